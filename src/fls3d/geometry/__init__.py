@@ -1,0 +1,32 @@
+"""Sensor geometry: the FLS fan, the paper's calibration model theta, and rigid transforms."""
+
+from fls3d.geometry.calibration import TOML_KEYS, TOML_TABLE, Calibration, Projection, project_points, project_xy
+from fls3d.geometry.errors import GeometryError
+from fls3d.geometry.fan import FanGeometry
+from fls3d.geometry.transforms import (
+    FRD_TO_FLU,
+    apply,
+    frd_to_flu,
+    invert,
+    make_pose,
+    rotation_rpy,
+    rpy_from_rotation,
+)
+
+__all__ = [
+    "FRD_TO_FLU",
+    "TOML_KEYS",
+    "TOML_TABLE",
+    "Calibration",
+    "FanGeometry",
+    "GeometryError",
+    "Projection",
+    "apply",
+    "frd_to_flu",
+    "invert",
+    "make_pose",
+    "project_points",
+    "project_xy",
+    "rotation_rpy",
+    "rpy_from_rotation",
+]

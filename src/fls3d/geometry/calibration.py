@@ -1,0 +1,237 @@
+"""The paper's four-parameter FLS <-> 3D-sonar model, theta = (d_y, psi, s_r, s_alpha), and its projection.
+
+A 3D-sonar point ``p = (x, y, z)`` (FRD, metres) maps to the FLS fan image as (ARCHITECTURE.md)::
+
+    x_f = cos(psi) x - sin(psi) y
+    y_f = sin(psi) x + cos(psi) y + d_y
+    r = hypot(x_f, y_f),  alpha = atan2(y_f, x_f)
+    r_px = h s_r r / range_max
+    u = w/2 + r_px sin(s_alpha alpha),  v = h - r_px cos(s_alpha alpha)
+
+The model drops ``z``: it uses the horizontal range. Identity is ``theta = (0, 0, 1, 1)``. ``psi`` is in radians
+(positive turns +x towards +y, i.e. to starboard), ``d_y`` in metres, the scales are dimensionless.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fls3d.geometry._validate import as_points, as_same_shape
+from fls3d.geometry.errors import GeometryError
+from fls3d.geometry.fan import FanGeometry
+
+__all__ = [
+    "TOML_KEYS",
+    "TOML_TABLE",
+    "Calibration",
+    "Projection",
+    "project_points",
+    "project_xy",
+]
+
+TOML_TABLE = "calibration_params"
+"""Name of the authors' TOML table that holds theta."""
+
+TOML_KEYS = ("dy", "psi", "radius_scale", "az_scale")
+"""Keys of :data:`TOML_TABLE`, in theta order."""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """theta of the paper's model.
+
+    Attributes:
+        dy: lateral offset d_y in metres (FLS frame, starboard positive).
+        psi: yaw in radians (positive turns the 3D-sonar x axis towards starboard).
+        s_r: range scale (dimensionless, > 0).
+        s_alpha: azimuth scale (dimensionless, > 0).
+    """
+
+    dy: float = 0.0
+    psi: float = 0.0
+    s_r: float = 1.0
+    s_alpha: float = 1.0
+
+    def __post_init__(self) -> None:
+        values = (self.dy, self.psi, self.s_r, self.s_alpha)
+        names = ("dy", "psi", "s_r", "s_alpha")
+        for name, value in zip(names, values, strict=True):
+            if not isinstance(value, int | float | np.floating | np.integer) or not math.isfinite(value):
+                raise GeometryError(f"calibration {name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.s_r <= 0 or self.s_alpha <= 0:
+            raise GeometryError(f"calibration scales must be positive, got s_r={self.s_r}, s_alpha={self.s_alpha}")
+
+    @classmethod
+    def identity(cls) -> Calibration:
+        """theta = (0, 0, 1, 1): the two sonars coincide and the FLS display is unscaled."""
+        return cls()
+
+    @classmethod
+    def from_array(cls, theta: ArrayLike) -> Calibration:
+        """Build from ``[d_y, psi, s_r, s_alpha]`` (metres, radians, -, -)."""
+        values = np.asarray(theta, dtype=np.float64).reshape(-1)
+        if values.shape != (4,):
+            raise GeometryError(f"theta must hold 4 values (dy, psi, s_r, s_alpha), got {values.size}")
+        return cls(*(float(x) for x in values))
+
+    def as_array(self) -> NDArray[np.float64]:
+        """``[d_y, psi, s_r, s_alpha]`` as a float64 array of shape ``(4,)``."""
+        return np.array([self.dy, self.psi, self.s_r, self.s_alpha], dtype=np.float64)
+
+    def project(
+        self, points: ArrayLike, fan: FanGeometry, *, range_crop: tuple[float, float] | None = None
+    ) -> Projection:
+        """Project 3D-sonar points into ``fan`` (see :func:`project_points`)."""
+        return project_points(points, self, fan, range_crop=range_crop)
+
+    def unproject(
+        self, u: ArrayLike, v: ArrayLike, fan: FanGeometry
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Invert the projection: pixel ``(u, v)`` to the horizontal position ``(x, y)`` in the 3D-sonar frame.
+
+        The model ignores ``z``, so a pixel fixes only the horizontal position (metres). Exact inverse of
+        :meth:`project` for azimuths within ``pi / s_alpha``.
+        """
+        display_range, display_azimuth = fan.pixel_to_polar(u, v)
+        r = display_range / self.s_r
+        alpha = display_azimuth / self.s_alpha
+        x_f = r * np.cos(alpha)
+        y_f = r * np.sin(alpha) - self.dy
+        c, s = math.cos(self.psi), math.sin(self.psi)
+        return c * x_f + s * y_f, -s * x_f + c * y_f
+
+    # --- the authors' TOML table -------------------------------------------------------------------------
+
+    def to_toml_table(self) -> dict[str, float]:
+        """The authors' ``[calibration_params]`` table: ``dy``, ``psi``, ``radius_scale``, ``az_scale``."""
+        return dict(zip(TOML_KEYS, (self.dy, self.psi, self.s_r, self.s_alpha), strict=True))
+
+    def to_toml(self) -> str:
+        """TOML text with only the authors' ``[calibration_params]`` table, in their key order."""
+        lines = [f"[{TOML_TABLE}]"]
+        lines += [f"{key} = {value!r}" for key, value in self.to_toml_table().items()]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_toml_table(cls, table: Mapping[str, Any], *, source: str = "calibration") -> Calibration:
+        """Build from a parsed ``[calibration_params]`` table; ``source`` names the file in error messages."""
+        missing = [key for key in TOML_KEYS if key not in table]
+        if missing:
+            raise GeometryError(f"{source}: [{TOML_TABLE}] lacks {', '.join(missing)}")
+        values = []
+        for key in TOML_KEYS:
+            value = table[key]
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise GeometryError(f"{source}: [{TOML_TABLE}] {key} must be a finite number, got {value!r}")
+            values.append(float(value))
+        try:
+            return cls(*values)
+        except GeometryError as error:
+            raise GeometryError(f"{source}: {error}") from None
+
+    @classmethod
+    def from_toml(cls, text: str, *, source: str = "calibration") -> Calibration:
+        """Parse TOML text holding a ``[calibration_params]`` table (other tables are ignored)."""
+        try:
+            document = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise GeometryError(f"{source}: not valid TOML ({error})") from None
+        table = document.get(TOML_TABLE)
+        if not isinstance(table, Mapping):
+            raise GeometryError(f"{source}: no [{TOML_TABLE}] table")
+        return cls.from_toml_table(table, source=source)
+
+
+@dataclass(frozen=True)
+class Projection:
+    """Points projected into a fan image.
+
+    Attributes:
+        u: column in pixels, ``(N,)`` float64.
+        v: row in pixels, ``(N,)`` float64.
+        range_m: displayed range ``s_r * r`` in metres, ``(N,)``.
+        azimuth: displayed azimuth ``s_alpha * alpha`` in radians, ``(N,)``.
+        inside: ``(N,)`` bool, True where the point lands inside the fan, the image and the range crop.
+    """
+
+    u: NDArray[np.float64]
+    v: NDArray[np.float64]
+    range_m: NDArray[np.float64]
+    azimuth: NDArray[np.float64]
+    inside: NDArray[np.bool_]
+
+    @property
+    def uv(self) -> NDArray[np.float64]:
+        """``(N, 2)`` pixel coordinates ``(u, v)``."""
+        return np.stack([self.u, self.v], axis=1)
+
+    def pixel_indices(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Integer ``(rows, cols)`` of the points that are ``inside``, for indexing an ``(h, w)`` image."""
+        rows = np.floor(self.v[self.inside]).astype(np.intp)
+        cols = np.floor(self.u[self.inside]).astype(np.intp)
+        return rows, cols
+
+
+def project_xy(
+    x: NDArray[np.float64], y: NDArray[np.float64], theta: NDArray[np.float64], fan: FanGeometry
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Unchecked fast path of the projection for inner loops (optimisers).
+
+    Args:
+        x, y: horizontal coordinates of the points in the 3D-sonar frame, metres, same shape.
+        theta: ``[d_y, psi, s_r, s_alpha]``.
+        fan: the target fan.
+
+    Returns:
+        ``(u, v, display_range_m, display_azimuth_rad)``, each of the shape of ``x``.
+    """
+    dy, psi, s_r, s_alpha = theta
+    c, s = math.cos(psi), math.sin(psi)
+    x_f = c * x - s * y
+    y_f = s * x + c * y + dy
+    display_range = s_r * np.hypot(x_f, y_f)
+    display_azimuth = s_alpha * np.arctan2(y_f, x_f)
+    r_px = display_range * fan.pixels_per_metre
+    u = fan.w / 2 + r_px * np.sin(display_azimuth)
+    v = fan.height - r_px * np.cos(display_azimuth)
+    return u, v, display_range, display_azimuth
+
+
+def project_points(
+    points: ArrayLike,
+    theta: Calibration | ArrayLike,
+    fan: FanGeometry,
+    *,
+    range_crop: tuple[float, float] | None = None,
+) -> Projection:
+    """Project 3D-sonar points into the fan image with the paper's model.
+
+    Args:
+        points: ``(N, 3)`` (or ``(N, 2)``) points in the 3D-sonar frame (FRD), metres; ``z`` is ignored.
+        theta: a :class:`Calibration` or ``[d_y, psi, s_r, s_alpha]``.
+        fan: the FLS fan geometry.
+        range_crop: optional ``(min, max)`` displayed range in metres; points outside are not ``inside``.
+
+    Returns:
+        A :class:`Projection`; ``inside`` marks points inside the fan's range and aperture, the image bounds
+        and the crop. Non-finite points are never ``inside``.
+    """
+    xy = as_points(points, min_columns=2)
+    calibration = theta if isinstance(theta, Calibration) else Calibration.from_array(theta)
+    u, v, display_range, display_azimuth = project_xy(xy[:, 0], xy[:, 1], calibration.as_array(), fan)
+    inside = fan.contains_polar(display_range, display_azimuth)
+    inside &= (u >= 0) & (u < fan.w) & (v >= 0) & (v < fan.height)
+    if range_crop is not None:
+        low, high = as_same_shape(range_crop[0], range_crop[1], names=("range_crop min", "range_crop max"))
+        if not (np.isfinite(low) and np.isfinite(high) and low < high):
+            raise GeometryError(f"range_crop must be (min, max) metres with min < max, got {range_crop}")
+        inside &= (display_range >= low) & (display_range <= high)
+    return Projection(u=u, v=v, range_m=display_range, azimuth=display_azimuth, inside=inside)

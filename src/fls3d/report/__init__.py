@@ -1,0 +1,1 @@
+"""fls3d.report."""
