@@ -186,14 +186,15 @@ def project_xy(
     """Unchecked fast path of the projection for inner loops (optimisers).
 
     Args:
-        x, y: horizontal coordinates of the points in the 3D-sonar frame, metres, same shape.
+        x, y: horizontal coordinates of the points in the 3D-sonar frame, metres, same shape; float32 input
+            is computed in float32 (faster), float64 in float64.
         theta: ``[d_y, psi, s_r, s_alpha]``.
         fan: the target fan.
 
     Returns:
         ``(u, v, display_range_m, display_azimuth_rad)``, each of the shape of ``x``.
     """
-    dy, psi, s_r, s_alpha = theta
+    dy, psi, s_r, s_alpha = (float(value) for value in theta)
     c, s = math.cos(psi), math.sin(psi)
     x_f = c * x - s * y
     y_f = s * x + c * y + dy
@@ -226,9 +227,10 @@ def project_points(
     """
     xy = as_points(points, min_columns=2)
     calibration = theta if isinstance(theta, Calibration) else Calibration.from_array(theta)
-    u, v, display_range, display_azimuth = project_xy(xy[:, 0], xy[:, 1], calibration.as_array(), fan)
-    inside = fan.contains_polar(display_range, display_azimuth)
-    inside &= (u >= 0) & (u < fan.w) & (v >= 0) & (v < fan.height)
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite points become NaN and are never inside
+        u, v, display_range, display_azimuth = project_xy(xy[:, 0], xy[:, 1], calibration.as_array(), fan)
+        inside = fan.contains_polar(display_range, display_azimuth)
+        inside &= (u >= 0) & (u < fan.w) & (v >= 0) & (v < fan.height)
     if range_crop is not None:
         low, high = as_same_shape(range_crop[0], range_crop[1], names=("range_crop min", "range_crop max"))
         if not (np.isfinite(low) and np.isfinite(high) and low < high):

@@ -1,0 +1,54 @@
+"""The ``fls3d`` command line: a thin typer app.
+
+Each command lives in its own module and imports its heavy dependencies (the simulator, OpenCV, matplotlib,
+joblib) inside the command function, so ``fls3d --help`` stays fast. Any :class:`~fls3d.errors.Fls3dError`
+becomes a one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from fls3d.cli import info, overlay, simulate
+from fls3d.errors import Fls3dError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="fls3d",
+    help="Calibrate a forward-looking sonar against a 3D sonar, and denoise 3D-sonar clouds with the FLS image.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.command("simulate")(simulate.simulate)
+app.command("info")(info.info)
+app.command("overlay")(overlay.overlay)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; return the exit code (0 success, 1 failure of the job, 2 bad input)."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except Fls3dError as error:
+        typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
+        return 2
+    except typer.Exit as done:
+        return int(done.exit_code or 0)
+    except typer.Abort:
+        typer.secho("aborted", err=True)
+        return 130
+    except Exception as error:  # click usage errors carry their own exit code and message
+        import click
+
+        if isinstance(error, click.ClickException):
+            error.show()
+            return error.exit_code
+        raise
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""``fls3d info DATASET``: what a dataset holds, at a glance."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["info"]
+
+
+def info(
+    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    range_max: Annotated[
+        float | None, typer.Option("--range-max", help="FLS display range in metres (snapshots: default 6).")
+    ] = None,
+    max_gap: Annotated[
+        float | None, typer.Option("--max-gap", help="Largest FLS <-> 3D stamp gap accepted when pairing, seconds.")
+    ] = None,
+) -> None:
+    """Summarise a dataset: frames, rates, pairing gaps, point counts, and which ground truth exists."""
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
+    from fls3d.io.detect import read_dataset
+
+    data = read_dataset(dataset, range_max=range_max)
+    frames = data.frames(max_gap_s=max_gap)
+    console = Console()
+    table = Table(title=f"{dataset}  ({data.kind})", show_header=False, title_justify="left")
+    table.add_column("what", style="bold")
+    table.add_column("value")
+
+    fan = data.fan
+    table.add_row(
+        "FLS",
+        f"{len(data.pings)} pings, {fan.w} x {fan.height} px, range {fan.range_max:g} m, "
+        f"{math.degrees(fan.hfov):.0f} x {math.degrees(fan.vfov):.0f} deg, {fan.n_beams} beams",
+    )
+    table.add_row(
+        "3D sonar",
+        f"{len(data.clouds)} clouds, {data.sonar3d.model}, {math.degrees(data.sonar3d.hfov):.0f} x "
+        f"{math.degrees(data.sonar3d.vfov):.0f} deg, {data.sonar3d.width} x {data.sonar3d.height} px",
+    )
+    for name, stamps in (("FLS rate", data.fls_stamps_ns), ("3D rate", data.cloud_stamps_ns)):
+        if stamps.size > 1:
+            period = float(np.median(np.diff(stamps))) / 1e9
+            span = float(stamps[-1] - stamps[0]) / 1e9
+            table.add_row(name, f"{1 / period:.2f} Hz (median period {period * 1e3:.1f} ms), span {span:.1f} s")
+    if frames:
+        gaps_ms = np.abs([f.gap_ns for f in frames]) / 1e6
+        table.add_row(
+            "pairing",
+            f"{len(frames)} frames paired; |gap| median {np.median(gaps_ms):.1f} ms, max {gaps_ms.max():.1f} ms",
+        )
+    else:
+        table.add_row("pairing", "no frame pairs (one stream is empty or every gap exceeds --max-gap)")
+    if data.clouds:
+        counts = np.array([len(c) for c in data.clouds])
+        dropped = sum(c.dropped_nonfinite for c in data.clouds)
+        table.add_row(
+            "points",
+            f"min {counts.min()}, median {int(np.median(counts))}, max {counts.max()} per cloud; "
+            f"{dropped} non-finite dropped",
+        )
+    truth = data.truth
+    labelled = sum(c.labels is not None for c in data.clouds)
+    table.add_row("point labels", f"{labelled} of {len(data.clouds)} clouds" if labelled else "none")
+    table.add_row("corner labels", f"{len(data.corner_labels)} frames" if data.corner_labels else "none")
+    if truth is None:
+        table.add_row("ground truth", "none")
+    else:
+        c = truth.calibration
+        table.add_row(
+            "ground truth",
+            f"{truth.geometry_mode} geometry; dy {c.dy:+.4f} m, psi {math.degrees(c.psi):+.3f} deg, "
+            f"s_r {c.s_r:.4f}, s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s",
+        )
+    console.print(table)

@@ -1,0 +1,96 @@
+"""``fls3d simulate OUT``: a simulated recording of both sonars with its ground truth."""
+
+from __future__ import annotations
+
+import enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["simulate"]
+
+
+class DatasetFormat(enum.StrEnum):
+    """On-disk layouts ``fls3d simulate`` can write."""
+
+    native = "native"
+    paper = "paper"
+
+
+class GeometryMode(enum.StrEnum):
+    """How the simulated FLS relates to the 3D sonar."""
+
+    paper = "paper"
+    physical = "physical"
+
+
+def simulate(
+    out: Annotated[Path, typer.Argument(help="Directory to create for the dataset.")],
+    frames: Annotated[int, typer.Option("--frames", "-n", min=1, help="Number of 3D-sonar clouds.")] = 60,
+    seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed gives the same dataset.")] = 0,
+    turbidity: Annotated[
+        float, typer.Option("--turbidity", min=0.0, help="0 clear, 1 default, 3+ very turbid.")
+    ] = 1.0,
+    theta: Annotated[
+        str | None,
+        typer.Option("--theta", help="True calibration dy_m,psi_deg,s_r,s_alpha (default near the paper's)."),
+    ] = None,
+    random_theta: Annotated[
+        bool, typer.Option("--random-theta", help="Draw the true calibration from the seed within the bounds.")
+    ] = False,
+    time_offset: Annotated[
+        float, typer.Option("--time-offset", help="True offset added to 3D-sonar stamps to reach the FLS clock, s.")
+    ] = 0.0,
+    geometry: Annotated[
+        GeometryMode, typer.Option("--geometry", help="paper: exact 4-parameter model; physical: 6-DoF, slant range.")
+    ] = GeometryMode.paper,
+    dataset_format: Annotated[
+        DatasetFormat, typer.Option("--format", help="native (fls3d layout) or paper (the authors' snapshot).")
+    ] = DatasetFormat.native,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace OUT if it exists.")] = False,
+) -> None:
+    """Simulate an FLS and a 3D sonar looking at cinder blocks on a seafloor, with known ground truth."""
+    import dataclasses
+    import math
+
+    from rich.progress import Progress
+
+    from fls3d.cli._options import parse_theta
+    from fls3d.io.calibration_file import write_calibration_toml
+    from fls3d.sim import SimConfig, simulate_dataset
+
+    if theta is not None and random_theta:
+        raise typer.BadParameter("give either --theta or --random-theta, not both")
+    config = SimConfig(
+        seed=seed, frames=frames, turbidity=turbidity, time_offset_s=time_offset, geometry_mode=geometry.value
+    )
+    if theta is not None:
+        config = dataclasses.replace(config, theta=parse_theta(theta, option="--theta"))
+    elif random_theta:
+        config = config.with_random_theta()
+
+    with Progress(transient=True) as progress:
+        task = progress.add_task("simulating", total=frames)
+        data = simulate_dataset(config, on_frame=lambda done: progress.update(task, completed=done))
+    if dataset_format is DatasetFormat.native:
+        from fls3d.io.native import write_native
+
+        write_native(data, out, overwrite=overwrite)
+    else:
+        from fls3d.io.reference import write_snapshot
+
+        write_snapshot(data, out, overwrite=overwrite)
+    assert data.truth is not None
+    truth = data.truth
+    write_calibration_toml(
+        out / "truth" / "calibration.toml",
+        truth.calibration,
+        extra_tables={"truth": {"time_offset_s": truth.time_offset_s, "geometry_mode": truth.geometry_mode}},
+    )
+    c = truth.calibration
+    typer.echo(
+        f"wrote {len(data.clouds)} clouds and {len(data.pings)} FLS pings to {out} ({dataset_format.value} format)\n"
+        f"true theta: dy {c.dy:+.4f} m, psi {math.degrees(c.psi):+.3f} deg, s_r {c.s_r:.4f}, "
+        f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}"
+    )
