@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from fls3d.geometry import Calibration, FanGeometry
 from fls3d.io.errors import DatasetError
+from fls3d.io.slicing import parse_frame_slice
 
 __all__ = [
     "Cloud",
@@ -32,6 +33,7 @@ __all__ = [
     "Sonar3DInfo",
     "Truth",
     "pair_by_timestamp",
+    "parse_frame_slice",
 ]
 
 NS_PER_S = 1_000_000_000

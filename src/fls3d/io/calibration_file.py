@@ -1,0 +1,119 @@
+"""Calibration files: the authors' TOML (``[calibration_params]``) and fls3d's ``calibration.json``.
+
+The TOML table is read and written exactly as the paper authors' tool does (``dy``, ``psi``, ``radius_scale``,
+``az_scale``; metres, radians, -, -), so a file can be swapped between the two tools; fls3d's own tables (spread,
+provenance, ...) follow it and are ignored by their reader.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from fls3d.geometry import TOML_KEYS, TOML_TABLE, Calibration, GeometryError
+from fls3d.io._checks import json_compatible
+from fls3d.io.atomic import atomic_write_text
+from fls3d.io.errors import DatasetError
+
+__all__ = ["read_calibration", "write_calibration_toml"]
+
+
+def _from_params(params: Any, *, where: str) -> Calibration:
+    if not isinstance(params, Mapping):
+        raise DatasetError(f"{where}: expected an object with {', '.join(TOML_KEYS)}")
+    missing = [key for key in TOML_KEYS if key not in params]
+    if missing:
+        raise DatasetError(f"{where}: lacks {', '.join(missing)}")
+    values = []
+    for key in TOML_KEYS:
+        value = params[key]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise DatasetError(f"{where}: {key} must be a finite number, got {value!r}")
+        values.append(float(value))
+    try:
+        return Calibration(*values)
+    except GeometryError as error:
+        raise DatasetError(f"{where}: {error}") from None
+
+
+def read_calibration(path: Path | str) -> Calibration:
+    """Read theta from a calibration file.
+
+    Two formats, told apart by the ``.json`` suffix or a leading ``{``:
+
+    * TOML with the authors' ``[calibration_params]`` table (other tables ignored);
+    * JSON with a ``"params"`` object holding the same four keys.
+
+    Args:
+        path: the file.
+
+    Returns:
+        The :class:`Calibration` (``dy`` metres, ``psi`` radians, ``radius_scale`` -> ``s_r``, ``az_scale`` ->
+        ``s_alpha``).
+
+    Raises:
+        DatasetError: missing or unreadable file, invalid TOML or JSON, a missing table or key, or a non-finite
+            or non-positive-scale value; the message names the file.
+    """
+    source = Path(path)
+    if not source.is_file():
+        raise DatasetError(f"{source}: calibration file not found")
+    try:
+        text = source.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise DatasetError(f"{source}: cannot read ({error})") from None
+    if source.suffix.lower() == ".json" or text.lstrip().startswith("{"):
+        try:
+            document = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise DatasetError(f"{source}: not valid JSON ({error})") from None
+        if not isinstance(document, Mapping) or "params" not in document:
+            raise DatasetError(f'{source}: a JSON calibration needs a "params" object')
+        return _from_params(document["params"], where=f"{source}: params")
+    try:
+        toml_document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise DatasetError(f"{source}: not valid TOML ({error})") from None
+    if TOML_TABLE not in toml_document:
+        raise DatasetError(f"{source}: no [{TOML_TABLE}] table")
+    return _from_params(toml_document[TOML_TABLE], where=f"{source}: [{TOML_TABLE}]")
+
+
+def write_calibration_toml(
+    path: Path | str,
+    calibration: Calibration,
+    *,
+    extra_tables: Mapping[str, Mapping[str, Any]] | None = None,
+) -> None:
+    """Write theta as the authors' TOML, then fls3d's extra tables, atomically.
+
+    The first lines are exactly :meth:`Calibration.to_toml` (``[calibration_params]`` with ``dy``, ``psi``,
+    ``radius_scale``, ``az_scale`` in that order); ``extra_tables`` follow, written by ``tomli_w``.
+
+    Args:
+        path: the file to create or replace (missing parent directories are created).
+        calibration: theta.
+        extra_tables: table name -> JSON-compatible table without ``None`` values (TOML has no null), e.g.
+            ``{"spread": {...}, "provenance": {...}}``; may not reuse ``calibration_params``.
+
+    Raises:
+        DatasetError: an invalid extra table (the message names the key) or an unwritable file.
+    """
+    target = Path(path)
+    text = calibration.to_toml()
+    if extra_tables:
+        tables: dict[str, Any] = {}
+        for name, table in extra_tables.items():
+            if name == TOML_TABLE:
+                raise DatasetError(f"{target}: extra table name {TOML_TABLE!r} is reserved for theta")
+            if not isinstance(table, Mapping):
+                raise DatasetError(f"{target}: extra table {name!r} must be a mapping, got {type(table).__name__}")
+            tables[name] = json_compatible(table, where=f"{target}: [{name}]", allow_none=False)
+        text += "\n" + tomli_w.dumps(tables)
+    atomic_write_text(target, text, make_parents=True)

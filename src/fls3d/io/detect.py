@@ -1,0 +1,91 @@
+"""Open any dataset fls3d reads, telling the layouts apart by their marker file."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from fls3d.geometry import GeometryError
+from fls3d.io.dataset import NS_PER_S, Dataset, pair_by_timestamp
+from fls3d.io.errors import DatasetError
+from fls3d.io.native import DATASET_TOML, read_native
+from fls3d.io.reference import DEFAULT_RANGE_MAX, SONAR_NPY, read_snapshot
+
+__all__ = ["detect_layout", "read_dataset"]
+
+
+def detect_layout(path: Path | str) -> str:
+    """``"native"`` for a directory holding ``dataset.toml``, ``"paper"`` for one holding ``sonar.npy``.
+
+    A path to either marker file counts as its directory.
+
+    Raises:
+        DatasetError: the path is missing or holds neither marker (the message lists what was expected).
+    """
+    root = Path(path)
+    if root.is_file() and root.name in (DATASET_TOML, SONAR_NPY):
+        root = root.parent
+    if not root.exists():
+        raise DatasetError(f"{root}: no such dataset directory")
+    if not root.is_dir():
+        raise DatasetError(f"{root}: not a directory (a dataset is a directory)")
+    if (root / DATASET_TOML).is_file():
+        return "native"
+    if (root / SONAR_NPY).is_file():
+        return "paper"
+    raise DatasetError(
+        f"{root}: not a dataset: expected {DATASET_TOML} (native layout: fls3d simulate / extract) or "
+        f"{SONAR_NPY} with sonar_times.npy, points.npy, points_times.npy (the paper's snapshot layout)"
+    )
+
+
+def _check_pairs(dataset: Dataset, max_gap_s: float) -> None:
+    if not (math.isfinite(max_gap_s) and max_gap_s >= 0):
+        raise DatasetError(f"max_gap_s must be a non-negative number of seconds, got {max_gap_s}")
+    if not dataset.pings or dataset.frames(max_gap_s=max_gap_s):
+        return
+    _, _, gaps_ns = pair_by_timestamp(dataset.fls_stamps_ns, dataset.cloud_stamps_ns)
+    nearest = float(np.min(np.abs(gaps_ns))) / NS_PER_S
+    raise DatasetError(
+        f"{dataset.source}: no cloud has an FLS ping within {max_gap_s} s (the closest pair is {nearest:.3f} s "
+        "apart); raise the maximum gap or check the time offset"
+    )
+
+
+def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s: float | None = None) -> Dataset:
+    """Read a native dataset or a paper snapshot, whichever ``path`` holds (see :func:`detect_layout`).
+
+    Args:
+        path: the dataset directory (or its ``dataset.toml`` / ``sonar.npy``).
+        range_max: display range of the FLS images in metres. Snapshots do not store it (default 6 m); for a
+            native dataset it replaces the ``dataset.toml`` value (same pixels, another scale).
+        max_gap_s: if given, require at least one cloud with an FLS ping within this many seconds, so a
+            dataset whose two streams do not overlap fails here with the closest gap in the message. The
+            dataset itself is returned whole: pairing is :meth:`Dataset.frames`.
+
+    Returns:
+        The :class:`Dataset` (``kind`` ``"native"`` or ``"paper"``).
+
+    Raises:
+        DatasetError: not a dataset, any reading error (naming the file), an invalid ``range_max``, or no pair
+            within ``max_gap_s``.
+    """
+    if range_max is not None and not (math.isfinite(range_max) and range_max > 0):
+        raise DatasetError(f"range_max must be a positive number of metres, got {range_max}")
+    layout = detect_layout(path)
+    if layout == "paper":
+        dataset = read_snapshot(path, range_max=DEFAULT_RANGE_MAX if range_max is None else range_max)
+    else:
+        dataset = read_native(path)
+        if range_max is not None and range_max != dataset.fan.range_max:
+            try:
+                fan = dataset.fan.with_range_max(range_max)
+            except GeometryError as error:
+                raise DatasetError(f"{dataset.source}: {error}") from None
+            dataset = replace(dataset, fan=fan)
+    if max_gap_s is not None:
+        _check_pairs(dataset, max_gap_s)
+    return dataset

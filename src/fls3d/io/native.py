@@ -1,0 +1,508 @@
+"""The native dataset layout: plain files that common tools read (TOML, CSV, PNG, PLY, JSON, NPZ).
+
+::
+
+    DATASET/
+      dataset.toml        [format] version = 1
+                          [fls] range_max_m, hfov_deg, vfov_deg, width, height, n_beams, range_min_m
+                          [sonar3d] model, hfov_deg, vfov_deg, width, height, range_min_m, range_max_m
+                          [provenance] free-form table (no null values: TOML has none)
+                          [truth] (simulated data) dy, psi, radius_scale, az_scale, time_offset_s,
+                                  geometry_mode, sonar3d_to_fls (4 x 4 nested list)
+      frames.csv          index,fls_file,fls_stamp_ns,cloud_file,cloud_stamp_ns
+      fls/NNNNNN.png      grey uint8 fan images, NNNNNN = index within the FLS stream
+      cloud/NNNNNN.ply    binary little-endian PLY (see fls3d.io.ply), NNNNNN = index within the cloud stream
+      labels.json         optional corner labels, polygon order
+      truth/poses.npz     optional: cloud_poses (M, 4, 4), fls_poses (K, 4, 4), float64
+      truth/settings.json optional: the simulator settings (JSON keeps nulls and nesting exactly)
+
+Each row of ``frames.csv`` is one message: it appends its FLS image (if any) to the FLS stream and its cloud (if
+any) to the cloud stream, and ``index`` is the row number. The writer writes one message per row, sorted by
+stamp; the reader also accepts rows that fill both (hand-made or bag-extracted pairs). The two streams keep
+their own rates; pairing happens later, in :meth:`Dataset.frames`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import tomli_w
+from numpy.typing import NDArray
+
+from fls3d.geometry import TOML_KEYS, Calibration, FanGeometry, GeometryError
+from fls3d.io._checks import (
+    check_clouds_not_all_empty,
+    check_corner_labels,
+    check_sorted_stamps,
+    check_writable_image,
+    corner_labels_from_json,
+    corner_labels_to_json,
+    decode_grey_png,
+    json_compatible,
+)
+from fls3d.io.atomic import atomic_directory, write_file_synced
+from fls3d.io.dataset import Cloud, Dataset, FlsPing, Sonar3DInfo, Truth
+from fls3d.io.errors import DatasetError
+from fls3d.io.ply import encode_ply, read_ply
+
+__all__ = [
+    "DATASET_TOML",
+    "FORMAT_VERSION",
+    "FRAMES_COLUMNS",
+    "FRAMES_CSV",
+    "LABELS_JSON",
+    "POSES_NPZ",
+    "SETTINGS_JSON",
+    "read_native",
+    "write_native",
+]
+
+FORMAT_VERSION = 1
+DATASET_TOML = "dataset.toml"
+FRAMES_CSV = "frames.csv"
+LABELS_JSON = "labels.json"
+POSES_NPZ = "truth/poses.npz"
+SETTINGS_JSON = "truth/settings.json"
+FRAMES_COLUMNS = ("index", "fls_file", "fls_stamp_ns", "cloud_file", "cloud_stamp_ns")
+
+# Level 1 halves a speckled 600 x 1088 fan (655 kB raw -> 351 kB) in 13 ms; level 9 saves 1 % more in 21 ms.
+_PNG_COMPRESSION = 1
+
+
+# --- writing -------------------------------------------------------------------------------------------------
+
+
+def _fan_table(fan: FanGeometry) -> dict[str, Any]:
+    return {
+        "range_max_m": float(fan.range_max),
+        "hfov_deg": math.degrees(fan.hfov),
+        "vfov_deg": math.degrees(fan.vfov),
+        "width": int(fan.w),
+        "height": int(fan.height),
+        "n_beams": int(fan.n_beams),
+        "range_min_m": float(fan.range_min),
+    }
+
+
+def _sonar3d_table(info: Sonar3DInfo) -> dict[str, Any]:
+    return {
+        "model": str(info.model),
+        "hfov_deg": math.degrees(info.hfov),
+        "vfov_deg": math.degrees(info.vfov),
+        "width": int(info.width),
+        "height": int(info.height),
+        "range_min_m": float(info.range_min),
+        "range_max_m": float(info.range_max),
+    }
+
+
+def _checked_poses(poses: Any, expected: int, *, name: str, where: str) -> NDArray[np.float64]:
+    array = np.asarray(poses)
+    if array.ndim != 3 or array.shape[1:] != (4, 4) or not np.issubdtype(array.dtype, np.number):
+        raise DatasetError(f"{where}: {name} must be a numeric (n, 4, 4) array, got shape {array.shape}")
+    if array.shape[0] not in (0, expected):
+        raise DatasetError(f"{where}: {name} holds {array.shape[0]} poses for {expected} messages (need 0 or equal)")
+    result = array.astype(np.float64)
+    if not np.all(np.isfinite(result)):
+        raise DatasetError(f"{where}: {name} holds non-finite values")
+    return result
+
+
+def _checked_transform(value: Any, *, where: str) -> NDArray[np.float64]:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DatasetError(f"{where}: sonar3d_to_fls must be a 4 x 4 matrix of numbers") from None
+    if array.shape != (4, 4) or not np.all(np.isfinite(array)):
+        raise DatasetError(f"{where}: sonar3d_to_fls must be a finite 4 x 4 matrix, got shape {array.shape}")
+    return array
+
+
+def _truth_table(truth: Truth, *, where: str) -> dict[str, Any]:
+    if not math.isfinite(truth.time_offset_s):
+        raise DatasetError(f"{where}: truth time_offset_s must be finite, got {truth.time_offset_s}")
+    table: dict[str, Any] = dict(truth.calibration.to_toml_table())
+    table["time_offset_s"] = float(truth.time_offset_s)
+    table["geometry_mode"] = str(truth.geometry_mode)
+    table["sonar3d_to_fls"] = _checked_transform(truth.sonar3d_to_fls, where=where).tolist()
+    return table
+
+
+def _frames_rows(fls_stamps: list[int], cloud_stamps: list[int]) -> list[list[str]]:
+    messages = [(stamp, 0, index) for index, stamp in enumerate(fls_stamps)]
+    messages += [(stamp, 1, index) for index, stamp in enumerate(cloud_stamps)]
+    # At equal stamps the ping comes first, so a tie reads back in the order it was written.
+    messages.sort()
+    rows = []
+    for row, (stamp, stream, index) in enumerate(messages):
+        if stream == 0:
+            rows.append([str(row), f"fls/{index:06d}.png", str(stamp), "", ""])
+        else:
+            rows.append([str(row), "", "", f"cloud/{index:06d}.ply", str(stamp)])
+    return rows
+
+
+def _encode_png(image: NDArray[np.uint8], *, where: str) -> bytes:
+    ok, buffer = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, _PNG_COMPRESSION])
+    if not ok:
+        raise DatasetError(f"{where}: OpenCV could not encode the image as PNG")
+    return bytes(buffer.tobytes())
+
+
+def write_native(dataset: Dataset, path: Path | str, *, overwrite: bool = False) -> Path:
+    """Write ``dataset`` in the native layout (module docstring) into the directory ``path``.
+
+    Everything is checked before the first file is written, then written into ``PATH.partial-<random>`` and
+    renamed to ``path`` at the end, so a failure leaves no half dataset (see :func:`atomic_directory`).
+
+    Args:
+        dataset: FLS images must be ``dataset.fan.shape`` uint8; clouds ``(N, 3)`` finite float (written as
+            float32, FRD metres); truth poses ``(0 or len(stream), 4, 4)``; ``provenance`` a TOML-compatible
+            table (no ``None``); ``truth.settings`` JSON-compatible (``None`` allowed).
+        path: the dataset directory to create.
+        overwrite: replace an existing non-empty dataset directory (one holding ``dataset.toml`` or ``sonar.npy``).
+
+    Returns:
+        ``path`` as a :class:`Path`.
+
+    Raises:
+        DatasetError: invalid content (the message names the item) or a file-system failure.
+    """
+    target = Path(path)
+    where = str(target)
+    fan = dataset.fan
+    pings, clouds = list(dataset.pings), list(dataset.clouds)
+    images = [check_writable_image(ping, fan, where=f"{where}: FLS image {i}") for i, ping in enumerate(pings)]
+    fls_stamps = [int(ping.stamp_ns) for ping in pings]
+    cloud_stamps = [int(cloud.stamp_ns) for cloud in clouds]
+    check_sorted_stamps(fls_stamps, where=where, stream="FLS")
+    check_sorted_stamps(cloud_stamps, where=where, stream="3D-sonar")
+    check_corner_labels(dataset.corner_labels, n_clouds=len(clouds), n_pings=len(pings), where=f"{where}: labels")
+    document: dict[str, Any] = {
+        "format": {"version": FORMAT_VERSION},
+        "fls": _fan_table(fan),
+        "sonar3d": _sonar3d_table(dataset.sonar3d),
+        "provenance": json_compatible(dataset.provenance, where=f"{where}: provenance", allow_none=False),
+    }
+    truth = dataset.truth
+    settings_text = ""
+    poses: dict[str, NDArray[np.float64]] = {}
+    if truth is not None:
+        document["truth"] = _truth_table(truth, where=f"{where}: truth")
+        settings = json_compatible(truth.settings, where=f"{where}: truth settings")
+        settings_text = json.dumps(settings, indent=2, sort_keys=True, allow_nan=False) + "\n"
+        poses["cloud_poses"] = _checked_poses(truth.cloud_poses, len(clouds), name="cloud_poses", where=where)
+        poses["fls_poses"] = _checked_poses(truth.fls_poses, len(pings), name="fls_poses", where=where)
+    toml_text = tomli_w.dumps(document)
+
+    with atomic_directory(target, overwrite=overwrite) as staging:
+        (staging / "fls").mkdir()
+        (staging / "cloud").mkdir()
+        for index, image in enumerate(images):
+            name = f"fls/{index:06d}.png"
+            write_file_synced(staging / name, _encode_png(image, where=f"{where}: {name}"))
+        for index, cloud in enumerate(clouds):
+            name = f"cloud/{index:06d}.ply"
+            write_file_synced(staging / name, encode_ply(cloud, where=f"{where}: {name}"))
+        rows = io.StringIO()
+        writer = csv.writer(rows, lineterminator="\n")
+        writer.writerow(FRAMES_COLUMNS)
+        writer.writerows(_frames_rows(fls_stamps, cloud_stamps))
+        write_file_synced(staging / FRAMES_CSV, rows.getvalue().encode("utf-8"))
+        if dataset.corner_labels:
+            labels = {
+                "version": 1,
+                "order": "polygon",
+                "labels": corner_labels_to_json(dataset.corner_labels, z_order=False),
+            }
+            write_file_synced(staging / LABELS_JSON, (json.dumps(labels, indent=1) + "\n").encode("utf-8"))
+        if truth is not None:
+            (staging / "truth").mkdir()
+            buffer = io.BytesIO()
+            np.savez(buffer, cloud_poses=poses["cloud_poses"], fls_poses=poses["fls_poses"])
+            write_file_synced(staging / POSES_NPZ, buffer.getvalue())
+            write_file_synced(staging / SETTINGS_JSON, settings_text.encode("utf-8"))
+        # Written last: a directory with dataset.toml is a finished dataset.
+        write_file_synced(staging / DATASET_TOML, toml_text.encode("utf-8"))
+    return target
+
+
+# --- reading -------------------------------------------------------------------------------------------------
+
+
+def _table(document: Mapping[str, Any], name: str, *, where: str, required: bool) -> Mapping[str, Any]:
+    table = document.get(name)
+    if table is None:
+        if required:
+            raise DatasetError(f"{where}: missing the [{name}] table")
+        return {}
+    if not isinstance(table, Mapping):
+        raise DatasetError(f"{where}: [{name}] must be a table")
+    return table
+
+
+def _number(table: Mapping[str, Any], key: str, *, where: str, default: float | None = None) -> float:
+    value = table.get(key, default)
+    if value is None:
+        raise DatasetError(f"{where}: missing {key}")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise DatasetError(f"{where}: {key} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _integer(table: Mapping[str, Any], key: str, *, where: str, default: int | None = None) -> int:
+    value = table.get(key, default)
+    if value is None:
+        raise DatasetError(f"{where}: missing {key}")
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise DatasetError(f"{where}: {key} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _string(table: Mapping[str, Any], key: str, *, where: str, default: str) -> str:
+    value = table.get(key, default)
+    if not isinstance(value, str):
+        raise DatasetError(f"{where}: {key} must be a string, got {value!r}")
+    return value
+
+
+def _read_fan(document: Mapping[str, Any], *, where: str) -> FanGeometry:
+    here = f"{where} [fls]"
+    table = _table(document, "fls", where=where, required=True)
+    defaults = FanGeometry()
+    try:
+        return FanGeometry(
+            height=_integer(table, "height", where=here),
+            width=_integer(table, "width", where=here) if "width" in table else None,
+            range_max=_number(table, "range_max_m", where=here),
+            hfov=math.radians(_number(table, "hfov_deg", where=here)),
+            vfov=math.radians(_number(table, "vfov_deg", where=here, default=math.degrees(defaults.vfov))),
+            n_beams=_integer(table, "n_beams", where=here, default=defaults.n_beams),
+            range_min=_number(table, "range_min_m", where=here, default=defaults.range_min),
+        )
+    except GeometryError as error:
+        raise DatasetError(f"{here}: {error}") from None
+
+
+def _read_sonar3d(document: Mapping[str, Any], *, where: str) -> Sonar3DInfo:
+    here = f"{where} [sonar3d]"
+    table = _table(document, "sonar3d", where=where, required=False)
+    defaults = Sonar3DInfo()
+    info = Sonar3DInfo(
+        model=_string(table, "model", where=here, default=defaults.model),
+        hfov=math.radians(_number(table, "hfov_deg", where=here, default=math.degrees(defaults.hfov))),
+        vfov=math.radians(_number(table, "vfov_deg", where=here, default=math.degrees(defaults.vfov))),
+        width=_integer(table, "width", where=here, default=defaults.width),
+        height=_integer(table, "height", where=here, default=defaults.height),
+        range_min=_number(table, "range_min_m", where=here, default=defaults.range_min),
+        range_max=_number(table, "range_max_m", where=here, default=defaults.range_max),
+    )
+    if not (0 <= info.range_min < info.range_max) or info.width < 1 or info.height < 1:
+        raise DatasetError(f"{here}: needs 0 <= range_min_m < range_max_m and positive width, height")
+    if not (0 < info.hfov < 2 * math.pi and 0 < info.vfov < math.pi):
+        raise DatasetError(f"{here}: hfov_deg must lie in (0, 360) and vfov_deg in (0, 180)")
+    return info
+
+
+def _member(root: Path, relative: str, *, where: str) -> Path:
+    candidate = Path(relative)
+    if candidate.is_absolute() or ".." in candidate.parts:
+        raise DatasetError(f"{where}: {relative!r} must be a path inside the dataset directory")
+    return root / candidate
+
+
+def _stamp(value: str, *, where: str, column: str) -> int:
+    try:
+        return int(value)
+    except ValueError:
+        raise DatasetError(f"{where}: {column} must be an integer number of nanoseconds, got {value!r}") from None
+
+
+def _read_frames_csv(root: Path) -> tuple[list[tuple[str, int, int]], list[tuple[str, int, int]]]:
+    """``(fls, clouds)``, each a list of ``(relative file, stamp_ns, frames.csv line)`` in stream order."""
+    csv_path = root / FRAMES_CSV
+    if not csv_path.is_file():
+        raise DatasetError(f"{csv_path}: file not found")
+    try:
+        # utf-8-sig: a spreadsheet may have added a byte-order mark when the file was edited by hand.
+        text = csv_path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as error:
+        raise DatasetError(f"{csv_path}: cannot read ({error})") from None
+    reader = csv.DictReader(io.StringIO(text))
+    columns = reader.fieldnames or []
+    missing = [column for column in FRAMES_COLUMNS if column not in columns]
+    if missing:
+        raise DatasetError(f"{csv_path}: header lacks {', '.join(missing)} (expected {','.join(FRAMES_COLUMNS)})")
+    fls: list[tuple[str, int, int]] = []
+    clouds: list[tuple[str, int, int]] = []
+    try:
+        for row_number, row in enumerate(reader):
+            line = reader.line_num
+            where = f"{csv_path} line {line}"
+            values = {column: (row.get(column) or "").strip() for column in FRAMES_COLUMNS}
+            if _stamp(values["index"], where=where, column="index") != row_number:
+                raise DatasetError(f"{where}: index is {values['index']}, expected the row number {row_number}")
+            filled = False
+            for kind, stream in (("fls", fls), ("cloud", clouds)):
+                name, stamp = values[f"{kind}_file"], values[f"{kind}_stamp_ns"]
+                if bool(name) != bool(stamp):
+                    raise DatasetError(f"{where}: {kind}_file and {kind}_stamp_ns must be both filled or both empty")
+                if name:
+                    stream.append((name, _stamp(stamp, where=where, column=f"{kind}_stamp_ns"), line))
+                    filled = True
+            if not filled:
+                raise DatasetError(f"{where}: the row names neither an FLS image nor a cloud")
+    except csv.Error as error:
+        raise DatasetError(f"{csv_path} line {reader.line_num}: malformed CSV ({error})") from None
+    for name, stream in (("FLS", fls), ("3D-sonar", clouds)):
+        for position in range(1, len(stream)):
+            if stream[position][1] < stream[position - 1][1]:
+                raise DatasetError(
+                    f"{csv_path} line {stream[position][2]}: {name} stamp {stream[position][1]} ns is older than the "
+                    f"previous {name} message ({stream[position - 1][1]} ns, line {stream[position - 1][2]})"
+                )
+    return fls, clouds
+
+
+def _read_ping(root: Path, name: str, stamp: int, line: int, fan: FanGeometry) -> FlsPing:
+    path = _member(root, name, where=f"{root / FRAMES_CSV} line {line}")
+    if not path.is_file():
+        raise DatasetError(f"{path}: FLS image listed in {FRAMES_CSV} line {line} not found")
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise DatasetError(f"{path}: cannot read ({error.strerror or error})") from None
+    return FlsPing(stamp_ns=stamp, image=decode_grey_png(data, fan, where=str(path)), source=str(path))
+
+
+def _read_cloud(root: Path, name: str, stamp: int, line: int) -> Cloud:
+    path = _member(root, name, where=f"{root / FRAMES_CSV} line {line}")
+    if not path.is_file():
+        raise DatasetError(f"{path}: cloud listed in {FRAMES_CSV} line {line} not found")
+    return read_ply(path, stamp_ns=stamp)
+
+
+def _read_labels(root: Path, *, n_clouds: int, n_pings: int) -> list[Any]:
+    path = root / LABELS_JSON
+    if not path.exists():
+        return []
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise DatasetError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(document, Mapping):
+        raise DatasetError(f"{path}: expected an object with version, order and labels")
+    if document.get("version") != 1:
+        raise DatasetError(f"{path}: unsupported labels version {document.get('version')!r} (expected 1)")
+    order = document.get("order", "polygon")
+    if order not in ("polygon", "z"):
+        raise DatasetError(f"{path}: order must be 'polygon' or 'z', got {order!r}")
+    labels = corner_labels_from_json(document.get("labels"), where=str(path), z_order=order == "z")
+    check_corner_labels(labels, n_clouds=n_clouds, n_pings=n_pings, where=str(path))
+    return labels
+
+
+def _read_truth(root: Path, document: Mapping[str, Any], *, n_clouds: int, n_pings: int) -> Truth | None:
+    where = f"{root / DATASET_TOML} [truth]"
+    table = _table(document, "truth", where=str(root / DATASET_TOML), required=False)
+    if not table:
+        return None
+    theta = [_number(table, key, where=where) for key in TOML_KEYS]
+    try:
+        calibration = Calibration(*theta)
+    except GeometryError as error:
+        raise DatasetError(f"{where}: {error}") from None
+    poses: dict[str, NDArray[np.float64]] = {"cloud_poses": np.zeros((0, 4, 4)), "fls_poses": np.zeros((0, 4, 4))}
+    poses_path = root / POSES_NPZ
+    if poses_path.exists():
+        try:
+            with np.load(poses_path, allow_pickle=False) as archive:
+                stored = {key: archive[key] for key in archive.files}
+        except (OSError, ValueError, EOFError) as error:
+            raise DatasetError(f"{poses_path}: not a readable .npz of plain arrays ({error})") from None
+        expected = {"cloud_poses": n_clouds, "fls_poses": n_pings}
+        for key, count in expected.items():
+            if key in stored:
+                poses[key] = _checked_poses(stored[key], count, name=key, where=str(poses_path))
+    settings: Any = {}
+    settings_path = root / SETTINGS_JSON
+    if settings_path.exists():
+        try:
+            settings = json.loads(settings_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise DatasetError(f"{settings_path}: not valid JSON ({error})") from None
+        if not isinstance(settings, dict):
+            raise DatasetError(f"{settings_path}: expected a JSON object, got {type(settings).__name__}")
+    geometry_mode = _string(table, "geometry_mode", where=where, default="paper")
+    return Truth(
+        calibration=calibration,
+        time_offset_s=_number(table, "time_offset_s", where=where, default=0.0),
+        geometry_mode=geometry_mode,
+        sonar3d_to_fls=_checked_transform(table.get("sonar3d_to_fls", np.eye(4).tolist()), where=where),
+        cloud_poses=poses["cloud_poses"],
+        fls_poses=poses["fls_poses"],
+        settings=settings,
+    )
+
+
+def read_native(path: Path | str) -> Dataset:
+    """Read a native dataset directory (module docstring) into memory.
+
+    Args:
+        path: the dataset directory (or its ``dataset.toml``).
+
+    Returns:
+        A :class:`Dataset` with ``kind="native"`` and ``source`` the directory: FLS images ``(H, W)`` uint8 of
+        the ``[fls]`` fan, clouds ``(N, 3)`` float32 in the 3D-sonar frame with non-finite points dropped and
+        counted, stamps int ns from ``frames.csv``, corner labels in polygon order, truth if present.
+
+    Raises:
+        DatasetError: a missing or malformed file, an image of the wrong size or depth (3-channel images are
+            converted to grey, 16-bit ones refused), unsorted stamps, labels outside the streams, or no cloud
+            with any point; the message names the file (and the ``frames.csv`` line).
+    """
+    root = Path(path)
+    if root.name == DATASET_TOML and root.is_file():
+        root = root.parent
+    toml_path = root / DATASET_TOML
+    if not root.is_dir():
+        raise DatasetError(f"{root}: dataset directory not found")
+    if not toml_path.is_file():
+        raise DatasetError(f"{toml_path}: file not found (a native dataset needs {DATASET_TOML})")
+    try:
+        document = tomllib.loads(toml_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise DatasetError(f"{toml_path}: not valid TOML ({error})") from None
+    where = str(toml_path)
+    version = _table(document, "format", where=where, required=True).get("version")
+    if version != FORMAT_VERSION:
+        raise DatasetError(f"{where}: unsupported [format] version {version!r} (this reader knows {FORMAT_VERSION})")
+    fan = _read_fan(document, where=where)
+    sonar3d = _read_sonar3d(document, where=where)
+    provenance = dict(_table(document, "provenance", where=where, required=False))
+    fls_rows, cloud_rows = _read_frames_csv(root)
+    pings = [_read_ping(root, name, stamp, line, fan) for name, stamp, line in fls_rows]
+    clouds = [_read_cloud(root, name, stamp, line) for name, stamp, line in cloud_rows]
+    check_clouds_not_all_empty(clouds, where=str(root))
+    labels = _read_labels(root, n_clouds=len(clouds), n_pings=len(pings))
+    truth = _read_truth(root, document, n_clouds=len(clouds), n_pings=len(pings))
+    return Dataset(
+        fan=fan,
+        pings=pings,
+        clouds=clouds,
+        sonar3d=sonar3d,
+        truth=truth,
+        corner_labels=labels,
+        source=root,
+        kind="native",
+        provenance=provenance,
+    )
