@@ -1,1 +1,69 @@
-"""fls3d.sim."""
+"""The simulator: a seeded, vectorised model of a cinder-block scene seen by an FLS and a 3D sonar.
+
+``simulate(SimConfig(...))`` returns a :class:`~fls3d.io.Dataset` with both streams and the ground truth; the
+per-frame renderers :func:`render_fls` and :func:`render_cloud` work on their own with a :class:`Scene` and a
+sensor pose.
+"""
+
+from fls3d.sim.config import (
+    CINDER_BLOCK_SIZE,
+    DEFAULT_BLOCKS,
+    EPOCH_NS,
+    PAPER_THETA,
+    BlockPlacement,
+    BoxSpec,
+    FlsSettings,
+    GeometryMode,
+    RigConfig,
+    SceneConfig,
+    SimConfig,
+    Sonar3DSettings,
+    TimingConfig,
+    TrajectoryConfig,
+    random_theta,
+)
+from fls3d.sim.errors import SimulationError
+from fls3d.sim.fls import render_fls, scan_convert
+from fls3d.sim.generate import SimulationPlan, plan, simulate
+from fls3d.sim.raycast import RayHits, cast_rays
+from fls3d.sim.rig import FlsDisplay, fls_display, sonar3d_to_fls, vehicle_to_sonar3d
+from fls3d.sim.scene import Box, Scene, default_scene
+from fls3d.sim.sonar3d import pixel_directions, point_pixels, render_cloud
+from fls3d.sim.trajectory import Trajectory
+
+__all__ = [
+    "CINDER_BLOCK_SIZE",
+    "DEFAULT_BLOCKS",
+    "EPOCH_NS",
+    "PAPER_THETA",
+    "BlockPlacement",
+    "Box",
+    "BoxSpec",
+    "FlsDisplay",
+    "FlsSettings",
+    "GeometryMode",
+    "RayHits",
+    "RigConfig",
+    "Scene",
+    "SceneConfig",
+    "SimConfig",
+    "SimulationError",
+    "SimulationPlan",
+    "Sonar3DSettings",
+    "TimingConfig",
+    "Trajectory",
+    "TrajectoryConfig",
+    "cast_rays",
+    "default_scene",
+    "fls_display",
+    "pixel_directions",
+    "plan",
+    "point_pixels",
+    "random_theta",
+    "render_cloud",
+    "render_fls",
+    "scan_convert",
+    "simulate",
+    "sonar3d_to_fls",
+    "vehicle_to_sonar3d",
+]
