@@ -1,0 +1,43 @@
+"""``fls3d export CALIBRATION --to FORMAT``: the calibration as a ROS static transform, URDF joint, YAML or JSON."""
+
+from __future__ import annotations
+
+import enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["export"]
+
+
+class ExportFormat(enum.StrEnum):
+    """Formats ``fls3d export`` writes."""
+
+    ros2 = "ros2"
+    ros1 = "ros1"
+    urdf = "urdf"
+    yaml = "yaml"
+    json = "json"
+
+
+def export(
+    calibration: Annotated[Path, typer.Argument(help="Calibration file: TOML [calibration_params] or JSON.")],
+    to: Annotated[
+        ExportFormat, typer.Option("--to", help="ros2 / ros1 (static_transform_publisher), urdf, yaml, json.")
+    ],
+    parent: Annotated[str, typer.Option("--parent", help="Parent frame id: the FLS.")] = "fls_link",
+    child: Annotated[str, typer.Option("--child", help="Child frame id: the 3D sonar.")] = "sonar3d_link",
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="File to write (default: print).")] = None,
+) -> None:
+    """Write the pose of the 3D sonar (child) in the FLS frame (parent), REP-103 FLU, with theta's scales."""
+    from fls3d.io.calibration_file import read_calibration
+    from fls3d.io.export import export_calibration, write_export
+
+    theta = read_calibration(calibration)
+    text = export_calibration(theta, to.value, parent=parent, child=child)
+    if out is None:
+        typer.echo(text, nl=False)
+        return
+    write_export(out, text)
+    typer.echo(f"wrote {out} ({to.value}: {parent} -> {child})")

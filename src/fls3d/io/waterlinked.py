@@ -1,0 +1,286 @@
+"""Water Linked Sonar 3D-15 recordings (``.sonar`` files of Range Image Protocol packets) to point clouds.
+
+A recording is a sequence of RIP1/RIP2 packets (``wlsonar.range_image_protocol``): per ping a ``RangeImage``
+(``width x height`` pixels, each ``distance / image_pixel_scale`` or 0 for no return) and usually a
+``BitmapImageGreyscale8`` signal-strength image with the same header (sequence id and stamp).
+
+Pixel to ray, from ``wlsonar.range_image_to_xyz``: for column ``i`` and row ``j``::
+
+    yaw   = i / (width - 1)  * fov_h - fov_h / 2
+    pitch = j / (height - 1) * fov_v - fov_v / 2
+    vendor (x, y, z) = d (cos(pitch) cos(yaw), cos(pitch) sin(yaw), -sin(pitch))
+
+The images are rasters shown as they are (row 0 at the top, column 0 on the left, as the vendor's bitmap "can be
+shown to user without further processing"), so the vendor's triple is (forward, starboard, up): its z is up for
+the top rows. fls3d's FRD frame keeps x and y and flips z: ``(x, y, z)_FRD = (x, y, -z)_vendor``, i.e. a point in
+the top row lies above the sonar (negative FRD z) and one in the left column to port (negative y).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.geometry import FanGeometry
+from fls3d.io.dataset import Cloud, Dataset, Sonar3DInfo
+from fls3d.io.errors import DatasetError
+
+__all__ = [
+    "MODEL_NAME",
+    "RangeImageFrame",
+    "is_sonar_recording",
+    "range_image_to_points",
+    "read_range_images",
+    "read_sonar_recording",
+]
+
+MODEL_NAME: Final = "Water Linked Sonar 3D-15"
+_MAGICS: Final = (b"RIP1", b"RIP2")
+# A recorded packet is not bound by the UDP datagram size that wlsonar assumes by default.
+_MAX_PACKET_BYTES: Final = 64 * 1024 * 1024
+
+
+def is_sonar_recording(path: Path | str) -> bool:
+    """True if ``path`` is a file that starts with a Range Image Protocol packet (``RIP1`` or ``RIP2``)."""
+    candidate = Path(path)
+    if not candidate.is_file():
+        return False
+    try:
+        with open(candidate, "rb") as handle:
+            return handle.read(4) in _MAGICS
+    except OSError:
+        return False
+
+
+@dataclass(frozen=True)
+class RangeImageFrame:
+    """One ping of the 3D sonar as recorded.
+
+    Attributes:
+        stamp_ns: header time, int ns since the epoch (sonar clock).
+        sequence_id: the sonar's ping counter.
+        distances: ``(height, width)`` float32 metres, 0 where there is no return.
+        strength: ``(height, width)`` uint8 log signal strength (vendor's ``100 log10(linear / 30)``), or
+            ``None`` if the recording has no signal-strength image for this ping.
+        fov_h, fov_v: field of view in radians.
+        range_max: configured range in metres.
+        speed_of_sound: m/s.
+        frequency: the recorded ``frequency`` field (documented as Hz; recordings hold a small setting code).
+    """
+
+    stamp_ns: int
+    sequence_id: int
+    distances: NDArray[np.float32]
+    strength: NDArray[np.uint8] | None
+    fov_h: float
+    fov_v: float
+    range_max: float
+    speed_of_sound: float
+    frequency: int
+
+
+def range_image_to_points(
+    distances: NDArray[np.floating[Any]], *, fov_h: float, fov_v: float
+) -> tuple[NDArray[np.float32], NDArray[np.intp]]:
+    """Points (FRD) of the pixels with a return, by the vendor's pixel-to-ray formula (module docstring).
+
+    Args:
+        distances: ``(height, width)`` metres, 0 (or negative / non-finite) where there is no return;
+            ``height, width >= 2``.
+        fov_h, fov_v: horizontal and vertical field of view in radians.
+
+    Returns:
+        ``(points, pixels)``: ``(N, 3)`` float32 FRD metres and the ``(N,)`` flat pixel indices they came from,
+        in raster order.
+
+    Raises:
+        DatasetError: a wrong shape or a field of view outside ``(0, pi)``.
+    """
+    d = np.asarray(distances, dtype=np.float64)
+    if d.ndim != 2 or d.shape[0] < 2 or d.shape[1] < 2:
+        raise DatasetError(f"a range image must be 2-D with at least 2 x 2 pixels, got shape {d.shape}")
+    for name, value in (("fov_h", fov_h), ("fov_v", fov_v)):
+        if not (math.isfinite(value) and 0 < value < math.pi):
+            raise DatasetError(f"{name} must lie in (0, pi) radians, got {value}")
+    height, width = d.shape
+    yaw = np.arange(width, dtype=np.float64) / (width - 1) * fov_h - fov_h / 2
+    pitch = np.arange(height, dtype=np.float64) / (height - 1) * fov_v - fov_v / 2
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d) & (d > 0)
+    pixels = np.flatnonzero(valid).astype(np.intp)
+    rows, cols = np.divmod(pixels, width)
+    r = d.reshape(-1)[pixels]
+    horizontal = r * np.cos(pitch[rows])
+    points = np.empty((pixels.size, 3), dtype=np.float32)
+    points[:, 0] = horizontal * np.cos(yaw[cols])
+    points[:, 1] = horizontal * np.sin(yaw[cols])
+    points[:, 2] = r * np.sin(pitch[rows])  # vendor z is -d sin(pitch), up; FRD z is down
+    return points, pixels
+
+
+def _stamp(header: Any) -> int:
+    return int(header.timestamp.seconds) * 1_000_000_000 + int(header.timestamp.nanos)
+
+
+def read_range_images(path: Path | str) -> tuple[list[RangeImageFrame], dict[str, int]]:
+    """Every ``RangeImage`` of a ``.sonar`` recording with its signal-strength image, in file order.
+
+    Returns:
+        ``(frames, counts)``; ``counts`` tallies the packets by kind (``range_images``, ``strength_images``,
+        ``other_bitmaps``, ``imu_batches``, ``unknown``).
+
+    Raises:
+        DatasetError: a missing file, a file that is not a recording, or a damaged packet (bad identifier, CRC
+            mismatch, truncated packet); the message names the file, the packet number and its byte offset.
+    """
+    import wlsonar.range_image_protocol as rip
+
+    source = Path(path)
+    if not source.is_file():
+        raise DatasetError(f"{source}: file not found")
+    range_images: list[Any] = []
+    strength: dict[tuple[int, int], NDArray[np.uint8]] = {}
+    counts = {"range_images": 0, "strength_images": 0, "other_bitmaps": 0, "imu_batches": 0, "unknown": 0}
+    try:
+        with open(source, "rb") as handle:
+            packet = 0
+            while True:
+                offset = handle.tell()
+                try:
+                    message = rip.unpack(handle, max_packet_size=_MAX_PACKET_BYTES)
+                except EOFError:
+                    break
+                except rip.UnknownProtobufTypeError:
+                    counts["unknown"] += 1
+                    packet += 1
+                    continue
+                except ValueError as error:
+                    what = "not a Range Image Protocol recording" if packet == 0 else "damaged or truncated"
+                    raise DatasetError(f"{source}: {what}: packet {packet} at byte {offset}: {error}") from None
+                packet += 1
+                if isinstance(message, rip.RangeImage):
+                    counts["range_images"] += 1
+                    range_images.append(message)
+                elif isinstance(message, rip.BitmapImageGreyscale8):
+                    if message.type != rip.BitmapImageType.Value("SIGNAL_STRENGTH_IMAGE"):
+                        counts["other_bitmaps"] += 1
+                        continue
+                    counts["strength_images"] += 1
+                    pixels = np.frombuffer(message.image_pixel_data, dtype=np.uint8)
+                    if pixels.size == message.width * message.height and message.width and message.height:
+                        key = (int(message.header.sequence_id), _stamp(message.header))
+                        strength[key] = pixels.reshape(message.height, message.width)
+                else:
+                    counts["imu_batches"] += 1
+    except OSError as error:
+        raise DatasetError(f"{source}: cannot read ({error.strerror or error})") from None
+    frames = [_frame(message, strength, source=source, index=i) for i, message in enumerate(range_images)]
+    return frames, counts
+
+
+def _frame(
+    message: Any, strength: dict[tuple[int, int], NDArray[np.uint8]], *, source: Path, index: int
+) -> RangeImageFrame:
+    width, height = int(message.width), int(message.height)
+    values = np.asarray(message.image_pixel_data, dtype=np.float64)
+    if width < 2 or height < 2 or values.size != width * height:
+        raise DatasetError(
+            f"{source}: range image {index} holds {values.size} pixels for {width} x {height} (need at least 2 x 2)"
+        )
+    scale = float(message.image_pixel_scale)
+    if not (math.isfinite(scale) and scale > 0):
+        raise DatasetError(f"{source}: range image {index} has an invalid pixel scale {scale}")
+    key = (int(message.header.sequence_id), _stamp(message.header))
+    signal = strength.get(key)
+    if signal is not None and signal.shape != (height, width):
+        signal = None
+    return RangeImageFrame(
+        stamp_ns=_stamp(message.header),
+        sequence_id=int(message.header.sequence_id),
+        distances=(values * scale).astype(np.float32).reshape(height, width),
+        strength=signal,
+        fov_h=math.radians(float(message.fov_horizontal)),
+        fov_v=math.radians(float(message.fov_vertical)),
+        range_max=float(message.range),
+        speed_of_sound=float(message.speed_of_sound),
+        frequency=int(message.frequency),
+    )
+
+
+def read_sonar_recording(path: Path | str, *, fan: FanGeometry | None = None) -> Dataset:
+    """A Water Linked 3D-15 ``.sonar`` recording as a cloud-only :class:`Dataset`.
+
+    Each ``RangeImage`` becomes a :class:`Cloud` of its pixels with a return (FRD metres, module docstring),
+    stamped with its header time (int ns); ``intensity`` is the log signal strength (0..255 as float32) of the
+    ping's signal-strength image when the recording has one. ``pings`` is empty.
+
+    Args:
+        path: the ``.sonar`` file.
+        fan: FLS geometry to put in the dataset (there is no FLS; default ``FanGeometry()``).
+
+    Returns:
+        ``kind="sonar"`` dataset; ``sonar3d`` from the first range image (field of view, image size, configured
+        range); ``provenance`` with the packet counts, speed of sound, frequency and sequence ids.
+
+    Raises:
+        DatasetError: see :func:`read_range_images`; also a recording without range images, or range images of
+            changing size or field of view.
+    """
+    source = Path(path)
+    frames, counts = read_range_images(source)
+    if not frames:
+        raise DatasetError(f"{source}: the recording holds no range images (packets: {counts})")
+    first = frames[0]
+    for index, frame in enumerate(frames):
+        if frame.distances.shape != first.distances.shape or (frame.fov_h, frame.fov_v) != (first.fov_h, first.fov_v):
+            raise DatasetError(
+                f"{source}: range image {index} is {frame.distances.shape[1]} x {frame.distances.shape[0]} px, "
+                f"{math.degrees(frame.fov_h):g} x {math.degrees(frame.fov_v):g} deg; the first was "
+                f"{first.distances.shape[1]} x {first.distances.shape[0]} px, {math.degrees(first.fov_h):g} x "
+                f"{math.degrees(first.fov_v):g} deg"
+            )
+    clouds = []
+    for index, frame in enumerate(frames):
+        points, pixels = range_image_to_points(frame.distances, fov_h=frame.fov_h, fov_v=frame.fov_v)
+        intensity = None
+        if frame.strength is not None:
+            intensity = frame.strength.reshape(-1)[pixels].astype(np.float32)
+        clouds.append(
+            Cloud(stamp_ns=frame.stamp_ns, points=points, intensity=intensity, source=f"{source}: range image {index}")
+        )
+    order = np.argsort([cloud.stamp_ns for cloud in clouds], kind="stable")
+    height, width = first.distances.shape
+    defaults = Sonar3DInfo()
+    info = Sonar3DInfo(
+        model=MODEL_NAME,
+        hfov=first.fov_h,
+        vfov=first.fov_v,
+        width=int(width),
+        height=int(height),
+        range_min=min(defaults.range_min, first.range_max / 2),
+        range_max=first.range_max if first.range_max > 0 else defaults.range_max,
+    )
+    provenance: dict[str, Any] = {
+        "source": "waterlinked",
+        "recording": str(source),
+        "packets": counts,
+        "speed_of_sound_mps": first.speed_of_sound,
+        "frequency": first.frequency,
+        "sequence_ids": [frames[0].sequence_id, frames[-1].sequence_id],
+        "frame_convention": "FRD = vendor (x, y, -z): vendor z is up (row 0 is the top of the view)",
+        "intensity": "log signal strength 0..255 (100 log10(linear / 30))" if clouds[0].intensity is not None else "",
+    }
+    return Dataset(
+        fan=fan or FanGeometry(),
+        pings=[],
+        clouds=[clouds[int(i)] for i in order],
+        sonar3d=info,
+        source=source,
+        kind="sonar",
+        provenance=provenance,
+    )
