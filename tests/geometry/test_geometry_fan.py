@@ -16,7 +16,8 @@ def test_default_is_an_oculus_m750d_fan_that_fits_its_image() -> None:
     assert math.isclose(fan.pixels_per_metre, 100.0)
     # The fan's widest point (range_max at +-65 deg) fits inside the image width.
     u, _ = fan.polar_to_pixel(fan.range_max, [-fan.half_fov, fan.half_fov])
-    assert 0 <= u.min() and u.max() <= fan.w
+    assert u.min() >= 0
+    assert u.max() <= fan.w
 
 
 @given(
@@ -61,8 +62,15 @@ def test_contains_pixel_rejects_outside_image_and_outside_aperture() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"height": 1}, {"range_max": 0.0}, {"range_max": float("nan")}, {"hfov": 0.0}, {"n_beams": 1},
-     {"range_min": 7.0}, {"width": 1}],
+    [
+        {"height": 1},
+        {"range_max": 0.0},
+        {"range_max": float("nan")},
+        {"hfov": 0.0},
+        {"n_beams": 1},
+        {"range_min": 7.0},
+        {"width": 1},
+    ],
 )
 def test_invalid_fans_are_refused_with_a_named_parameter(kwargs: dict[str, float]) -> None:
     with pytest.raises(GeometryError, match=next(iter(kwargs)).split("_")[0]):

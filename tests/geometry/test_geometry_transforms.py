@@ -5,8 +5,16 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fls3d.geometry import FRD_TO_FLU, GeometryError, apply, frd_to_flu, invert, make_pose, rotation_rpy
-from fls3d.geometry import rpy_from_rotation
+from fls3d.geometry import (
+    FRD_TO_FLU,
+    GeometryError,
+    apply,
+    frd_to_flu,
+    invert,
+    make_pose,
+    rotation_rpy,
+    rpy_from_rotation,
+)
 
 angles = st.floats(-1.5, 1.5)
 

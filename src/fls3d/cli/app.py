@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from fls3d.cli import info, overlay, simulate
+from fls3d.cli import calibrate, export, extract, info, overlay, simulate
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -24,8 +24,11 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command("simulate")(simulate.simulate)
+app.command("calibrate")(calibrate.calibrate)
 app.command("info")(info.info)
 app.command("overlay")(overlay.overlay)
+app.command("extract")(extract.extract)
+app.command("export")(export.export)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,13 +43,13 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         typer.secho("aborted", err=True)
         return 130
-    except Exception as error:  # click usage errors carry their own exit code and message
-        import click
-
-        if isinstance(error, click.ClickException):
-            error.show()
-            return error.exit_code
-        raise
+    except typer.TyperException as error:  # usage errors: bad option values, missing arguments
+        show = getattr(error, "show", None)
+        if callable(show):
+            show()
+        else:
+            typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
+        return int(getattr(error, "exit_code", 2))
     return 0
 
 

@@ -29,9 +29,7 @@ def simulate(
     out: Annotated[Path, typer.Argument(help="Directory to create for the dataset.")],
     frames: Annotated[int, typer.Option("--frames", "-n", min=1, help="Number of 3D-sonar clouds.")] = 60,
     seed: Annotated[int, typer.Option("--seed", help="Seed: the same seed gives the same dataset.")] = 0,
-    turbidity: Annotated[
-        float, typer.Option("--turbidity", min=0.0, help="0 clear, 1 default, 3+ very turbid.")
-    ] = 1.0,
+    turbidity: Annotated[float, typer.Option("--turbidity", min=0.0, help="0 clear, 1 default, 3+ very turbid.")] = 1.0,
     theta: Annotated[
         str | None,
         typer.Option("--theta", help="True calibration dy_m,psi_deg,s_r,s_alpha (default near the paper's)."),
@@ -58,7 +56,8 @@ def simulate(
 
     from fls3d.cli._options import parse_theta
     from fls3d.io.calibration_file import write_calibration_toml
-    from fls3d.sim import SimConfig, simulate_dataset
+    from fls3d.sim import SimConfig
+    from fls3d.sim import simulate as simulate_dataset
 
     if theta is not None and random_theta:
         raise typer.BadParameter("give either --theta or --random-theta, not both")

@@ -18,7 +18,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -180,9 +180,21 @@ class Projection:
         return rows, cols
 
 
+@overload
+def project_xy(  # type: ignore[overload-overlap]  # numpy's array types overlap in their shape parameter
+    x: NDArray[np.float32], y: NDArray[np.float32], theta: ArrayLike, fan: FanGeometry
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]: ...
+
+
+@overload
 def project_xy(
-    x: NDArray[np.float64], y: NDArray[np.float64], theta: NDArray[np.float64], fan: FanGeometry
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    x: NDArray[np.float64], y: NDArray[np.float64], theta: ArrayLike, fan: FanGeometry
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+
+
+def project_xy(
+    x: NDArray[np.floating[Any]], y: NDArray[np.floating[Any]], theta: ArrayLike, fan: FanGeometry
+) -> tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]], NDArray[np.floating[Any]], NDArray[np.floating[Any]]]:
     """Unchecked fast path of the projection for inner loops (optimisers).
 
     Args:
@@ -194,7 +206,7 @@ def project_xy(
     Returns:
         ``(u, v, display_range_m, display_azimuth_rad)``, each of the shape of ``x``.
     """
-    dy, psi, s_r, s_alpha = (float(value) for value in theta)
+    dy, psi, s_r, s_alpha = (float(value) for value in np.asarray(theta, dtype=np.float64).reshape(4))
     c, s = math.cos(psi), math.sin(psi)
     x_f = c * x - s * y
     y_f = s * x + c * y + dy
