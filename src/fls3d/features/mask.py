@@ -91,7 +91,8 @@ def bright_mask(
         settings: threshold and size settings (defaults: 99.5th percentile, blobs of at least 0.01 m^2).
 
     Returns:
-        ``(H, W)`` bool mask: pixels inside the fan brighter than the threshold, in blobs (8-connected) of at
+        ``(H, W)`` bool mask: pixels inside the fan brighter than the threshold (at 255 when the threshold is
+        255, i.e. the image saturates), in blobs (8-connected) of at
         least ``settings.min_area_m2``.
     """
     settings = settings or MaskSettings()
@@ -99,7 +100,9 @@ def bright_mask(
     if grey.shape != fan.shape:
         raise FeatureError(f"FLS image has shape {grey.shape}, but the fan geometry says {fan.shape}")
     tau = threshold_value(grey, fan, settings)
-    mask = (grey > tau) & fan.fan_mask
+    # A saturated image has more than the top 0.5 % of its pixels at 255, so the percentile is 255 itself and
+    # "> tau" would keep nothing: keep the saturated pixels then.
+    mask = ((grey > tau) if tau < 255 else (grey >= 255)) & fan.fan_mask
     if settings.range_crop is not None:
         mask &= _range_band(fan, settings.range_crop)
     min_area = settings.min_area_px(fan)

@@ -56,9 +56,7 @@ def draw_points(
     inside = projection.inside
     cols = np.round(projection.u[inside]).astype(np.int32)
     rows = np.round(projection.v[inside]).astype(np.int32)
-    point_labels = (
-        labels[inside] if labels is not None else np.full(cols.size, PointLabel.UNKNOWN, dtype=np.uint8)
-    )
+    point_labels = labels[inside] if labels is not None else np.full(cols.size, PointLabel.UNKNOWN, dtype=np.uint8)
     # Draw clutter and noise first so object points stay visible on top.
     order = np.argsort(point_labels == PointLabel.OBJECT, kind="stable")
     for col, row, label in zip(cols[order], rows[order], point_labels[order], strict=True):

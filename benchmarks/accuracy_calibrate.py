@@ -1,0 +1,167 @@
+"""Accuracy of ``fls3d.calib.calibrate_dataset`` on simulated data with known truth.
+
+Usage (prints markdown tables for docs/design/calib.md):
+
+    .venv/bin/python benchmarks/accuracy_calibrate.py --frames 60 --cases 20 --jobs 2
+    .venv/bin/python benchmarks/accuracy_calibrate.py --only default,profile     # a subset
+
+Sections: ``default`` (default scene and turbidity, identity start, plus the corner reprojection error),
+``random`` (random true thetas, identity start; turbidity 1 and 2: within-bounds count and interval coverage),
+``turbidity`` (default scene at turbidity 2), ``snapshot`` (the same data through a paper snapshot),
+``profile`` (1-D loss profiles through the truth).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fls3d.calib import (
+    CalibrationSettings,
+    FrameSkippedError,
+    build_frame_context,
+    calibrate_dataset,
+    loss_profile,
+)
+from fls3d.geometry import project_points
+from fls3d.io import Dataset
+from fls3d.sim import SimConfig, simulate
+
+FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])
+HEADER = "| case | d_y err [cm] | psi err [deg] | s_r err [%] | s_alpha err [%] | in 95 % interval | frames used | s |"
+
+
+def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, float]:
+    assert data.truth is not None
+    truth = data.truth.calibration.as_array()
+    began = time.perf_counter()
+    result = calibrate_dataset(data, n_jobs=jobs)
+    seconds = time.perf_counter() - began
+    error = (result.calibration.as_array() - truth) * FACTORS
+    inside = bool(np.all((result.interval95[:, 0] <= truth) & (truth <= result.interval95[:, 1])))
+    corners = _corner_error(data, result.calibration.as_array())
+    line = (
+        f"| {name} | {error[0]:+.3f} | {error[1]:+.3f} | {error[2]:+.3f} | {error[3]:+.3f} | "
+        f"{'yes' if inside else 'no'} | {result.frames_used}/{result.frames_total} | {seconds:.1f} |"
+    )
+    return line, error, inside, corners
+
+
+def _corner_error(data: Dataset, theta: np.ndarray) -> float:
+    """Mean pixel distance between labelled corners projected with ``theta`` and with the true theta."""
+    if not data.corner_labels or data.truth is None:
+        return math.nan
+    distances = []
+    for label in data.corner_labels:
+        estimate = project_points(label.points, theta, data.fan).uv
+        true = project_points(label.points, data.truth.calibration, data.fan).uv
+        distances.append(np.hypot(*(estimate - true).T))
+    return float(np.mean(np.concatenate(distances)))
+
+
+def default(frames: int, jobs: int, turbidity: float = 1.0) -> None:
+    data = simulate(SimConfig(frames=frames, seed=0, turbidity=turbidity))
+    line, _, _, corners = _row(f"default, turbidity {turbidity:g}, {frames} frames", data, jobs)
+    print(HEADER + " corners [px] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    print(line + f" {corners:.3f} |")
+
+
+def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
+    print(
+        "\nrandom true thetas (|d_y| <= 0.5 m, |psi| <= 15 deg, scales 0.9-1.1), identity start, "
+        f"turbidity {turbidity:g}"
+    )
+    print(HEADER)
+    print("|---|---|---|---|---|---|---|---|")
+    errors, inside = [], []
+    for seed in range(cases):
+        data = simulate(SimConfig(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
+        line, error, covered, _ = _row(f"seed {100 + seed}", data, jobs)
+        print(line, flush=True)
+        errors.append(error)
+        inside.append(covered)
+    array = np.abs(np.array(errors))
+    within = np.sum((array[:, 0] <= 2.0) & (array[:, 1] <= 0.5) & (array[:, 2] <= 1.5) & (array[:, 3] <= 1.5))
+    print(
+        f"\nwithin 2 cm, 0.5 deg, 1.5 %: {within}/{cases}; interval contains the truth: {sum(inside)}/{cases}; "
+        f"median |error| {np.round(np.median(array, axis=0), 3).tolist()} (cm, deg, %, %)"
+    )
+
+
+def snapshot(frames: int, jobs: int) -> None:
+    from fls3d.io.reference import read_snapshot, write_snapshot
+
+    data = simulate(SimConfig(frames=frames, seed=0))
+    native_line, _, _, _ = _row("in memory / native", data, jobs)
+    with tempfile.TemporaryDirectory() as folder:
+        path = write_snapshot(data, Path(folder) / "snapshot")
+        paper = read_snapshot(path)
+        paper.truth = data.truth
+        paper_line, _, _, _ = _row("paper snapshot", paper, jobs)
+    print(HEADER)
+    print("|---|---|---|---|---|---|---|---|")
+    print(native_line)
+    print(paper_line)
+
+
+def profile(frames: int) -> None:
+    data = simulate(SimConfig(frames=frames, seed=0))
+    assert data.truth is not None
+    settings = CalibrationSettings()
+    truth = data.truth.calibration.as_array()
+    result = calibrate_dataset(data, frames=slice(0, min(frames, 12)))
+    contexts = []
+    for frame in data.frames()[: min(frames, 20)]:
+        try:
+            contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
+        except FrameSkippedError:
+            continue
+    print(f"\n1-D profiles of the weighted loss through the truth ({len(contexts)} frames)")
+    print("| parameter | offsets | best offset | loss at truth | min loss elsewhere | rise at +-2 steps |")
+    print("|---|---|---|---|---|---|")
+    steps = {"dy": 0.005, "psi": math.radians(0.1), "s_r": 0.0025, "s_alpha": 0.0025}
+    for name, step in steps.items():
+        offsets = step * np.arange(-8, 9)
+        curve = loss_profile(contexts, truth, result.weights, parameter=name, offsets=offsets)
+        centre = int(np.argmin(np.abs(offsets)))
+        others = np.delete(curve.combined, centre)
+        rise = 0.5 * (curve.combined[centre - 2] + curve.combined[centre + 2]) - curve.combined[centre]
+        unit = "deg" if name == "psi" else ("cm" if name == "dy" else "%")
+        factor = 180 / math.pi if name == "psi" else 100.0
+        print(
+            f"| {name} | +-{8 * step * factor:.2f} {unit} | {curve.best_offset * factor:+.3f} {unit} | "
+            f"{curve.combined[centre]:.4f} | {others.min():.4f} | {rise:+.4f} |"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--random-frames", type=int, default=30)
+    parser.add_argument("--cases", type=int, default=20)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--only", default="default,turbidity,random,random2,snapshot,profile")
+    options = parser.parse_args()
+    sections = set(options.only.split(","))
+    if "default" in sections:
+        default(options.frames, options.jobs)
+    if "turbidity" in sections:
+        default(options.frames, options.jobs, turbidity=2.0)
+    if "random" in sections:
+        random_cases(options.random_frames, options.cases, options.jobs, 1.0)
+    if "random2" in sections:
+        random_cases(options.random_frames, options.cases, options.jobs, 2.0)
+    if "snapshot" in sections:
+        snapshot(options.frames, options.jobs)
+    if "profile" in sections:
+        profile(options.frames)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,319 @@
+"""The coarse global stage: a vectorised cheap score over a grid of thetas, then a local refinement.
+
+Powell is local and the contour losses are flat far from the optimum, so the per-frame optimisation starts from
+the result of this stage, which is joint over several frames (the targets move between frames while theta does
+not, which removes most ambiguities). The cheap score of a theta on one frame is, in units of the truncation
+distance ``t``:
+
+* the mean over (a subsample of) the selected cloud points of ``min(D(p), t) / t``, where ``D`` is the
+  distance map to the FLS mask (0 inside; points outside the fan count ``t``), and
+* the share of FLS targets (connected blobs of the mask) left uncovered: each point credits the target nearest
+  to it with ``max(0, 1 - D(p) / t)`` and a target counts as covered from 3 credits on. Every target counts, so
+  theta cannot score well by putting the cloud on a subset of the targets (a cloud shifted by one block
+  spacing covers three blocks of four and scores worse than the true theta, which covers all), and
+* the mean offset (truncated, in units of ``t``) between each FLS target's centroid and the credit-weighted
+  centroid of the points credited to it. Unlike the two distance terms, which are flat while the points stay
+  inside the targets, this one has a sharp minimum; it keeps the grid from sliding along the ``d_y``/``psi``
+  valley (a yaw about the sonar that a sideways shift undoes).
+
+Both terms are gathers from per-frame images, evaluated for many thetas at once: a 4-D grid (coarse in
+``s_alpha``), then three levels of finer 4-D grids (5 values per parameter)
+around the best distinct cells.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.calib.context import FrameContext
+from fls3d.calib.errors import CalibrationError
+from fls3d.calib.settings import CoarseSettings, OptimizerSettings
+
+__all__ = ["CoarseResult", "cheap_score", "coarse_search", "refine_cheap", "theta_bounds"]
+
+_CHUNK_ELEMENTS = 1_500_000
+_EXPECTED_HITS = 3.0
+_REFINE_LEVELS = (1.0, 0.4, 0.16)
+
+
+@dataclass(frozen=True)
+class CoarseResult:
+    """Outcome of :func:`coarse_search`.
+
+    Attributes:
+        theta: ``(4,)`` best theta ``[d_y m, psi rad, s_r, s_alpha]``.
+        score: its cheap score (lower is better; 0 = every point on a target and every target covered).
+        start_score: the cheap score of the start.
+        n_grid: thetas scored on the grid.
+        n_frames: frames the score was summed over.
+    """
+
+    theta: NDArray[np.float64]
+    score: float
+    start_score: float
+    n_grid: int
+    n_frames: int
+
+
+def theta_bounds(settings: OptimizerSettings) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(lower, upper)`` ``(4,)`` bounds of theta for the whole problem."""
+    lower = np.array([-settings.dy_max_m, -settings.psi_max, settings.scale_min, settings.scale_min])
+    upper = np.array([settings.dy_max_m, settings.psi_max, settings.scale_max, settings.scale_max])
+    return lower, upper
+
+
+def _sample(values: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+    if values.shape[0] <= count:
+        return values
+    return values[np.linspace(0, values.shape[0] - 1, count).round().astype(np.intp)]
+
+
+@dataclass(frozen=True)
+class _ThetaBlock:
+    """A block of thetas with the distinct poses and azimuth scales factored out (see :func:`_project_many`)."""
+
+    thetas: NDArray[np.float64]
+    pose_keys: NDArray[np.float64]
+    pose_index: NDArray[np.intp]
+    angle_scale: NDArray[np.float32]
+    angle_pose: NDArray[np.intp]
+    angle_index: NDArray[np.intp]
+
+    @classmethod
+    def of(cls, thetas: NDArray[np.float64]) -> _ThetaBlock:
+        pose_keys, pose_index = np.unique(thetas[:, :2], axis=0, return_inverse=True)
+        angle_keys, angle_index = np.unique(thetas[:, [0, 1, 3]], axis=0, return_inverse=True)
+        lookup = {tuple(row): i for i, row in enumerate(pose_keys.tolist())}
+        angle_pose = np.array([lookup[tuple(row)] for row in angle_keys[:, :2].tolist()], dtype=np.intp)
+        return cls(
+            thetas=thetas,
+            pose_keys=pose_keys,
+            pose_index=pose_index.reshape(-1),
+            angle_scale=angle_keys[:, 2:3].astype(np.float32),
+            angle_pose=angle_pose,
+            angle_index=angle_index.reshape(-1),
+        )
+
+
+def _project_many(
+    x: NDArray[np.float64], y: NDArray[np.float64], block: _ThetaBlock, context: FrameContext
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]:
+    """``(T, n)`` pixel coordinates and inside flags of ``n`` points under the ``T`` thetas of ``block``.
+
+    The scales do not change ``(x_f, y_f)``: ``hypot``/``arctan2`` run once per distinct ``(d_y, psi)`` and
+    ``sin``/``cos`` once per distinct ``(d_y, psi, s_alpha)``, which makes a grid over the scales nearly free.
+    """
+    fan = context.fan
+    c = np.cos(block.pose_keys[:, 1:2]).astype(np.float32)
+    s = np.sin(block.pose_keys[:, 1:2]).astype(np.float32)
+    x32, y32 = x.astype(np.float32), y.astype(np.float32)
+    x_f = c * x32 - s * y32
+    y_f = s * x32 + c * y32 + block.pose_keys[:, 0:1].astype(np.float32)
+    radius = np.hypot(x_f, y_f)
+    angle = block.angle_scale * np.arctan2(y_f, x_f)[block.angle_pose]
+    sin_a, cos_a = np.sin(angle), np.cos(angle)
+    r_px = (block.thetas[:, 2:3] * fan.pixels_per_metre).astype(np.float32) * radius[block.pose_index]
+    u = np.float32(fan.w / 2) + r_px * sin_a[block.angle_index]
+    v = np.float32(fan.height) - r_px * cos_a[block.angle_index]
+    inside = (r_px >= fan.range_min * fan.pixels_per_metre) & (r_px < fan.height)
+    inside &= np.abs(angle[block.angle_index]) <= fan.half_fov
+    inside &= (u >= 0) & (u < fan.w - 1) & (v >= 0) & (v < fan.height - 1)
+    return u, v, inside
+
+
+def _terms(
+    context: FrameContext,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    block: _ThetaBlock,
+    *,
+    truncation_px: float,
+    bilinear: bool,
+    targets: bool,
+) -> NDArray[np.float64]:
+    u, v, inside = _project_many(x, y, block, context)
+    u = np.where(inside, u, 0.0)
+    v = np.where(inside, v, 0.0)
+    distance = context.distance_to_mask
+    if bilinear:
+        u0 = np.floor(u - 0.5)
+        v0 = np.floor(v - 0.5)
+        fu, fv = u - 0.5 - u0, v - 0.5 - v0
+        cols = np.clip(u0.astype(np.intp), 0, context.fan.w - 2)
+        rows = np.clip(v0.astype(np.intp), 0, context.fan.height - 2)
+        top = distance[rows, cols] * (1 - fu) + distance[rows, cols + 1] * fu
+        bottom = distance[rows + 1, cols] * (1 - fu) + distance[rows + 1, cols + 1] * fu
+        sampled = top * (1 - fv) + bottom * fv
+    else:
+        sampled = distance[v.astype(np.intp), u.astype(np.intp)]
+    capped = np.where(inside, np.minimum(sampled, truncation_px), truncation_px)
+    result: NDArray[np.float64] = capped.mean(axis=1, dtype=np.float64) / truncation_px
+    if targets:
+        result += _target_term(context, u, v, inside, truncation_px=truncation_px)
+    return result
+
+
+def _target_term(
+    context: FrameContext,
+    u: NDArray[np.float32],
+    v: NDArray[np.float32],
+    inside: NDArray[np.bool_],
+    *,
+    truncation_px: float,
+) -> NDArray[np.float64]:
+    n_thetas = u.shape[0]
+    rows = np.where(inside, v, 0.0).astype(np.intp)
+    cols = np.where(inside, u, 0.0).astype(np.intp)
+    distance = context.distance_to_mask[rows, cols]
+    credit = np.where(inside, np.maximum(0.0, 1.0 - distance / truncation_px), 0.0)
+    n_targets = context.n_targets
+    owner = context.nearest_target[rows, cols] + n_targets * np.arange(n_thetas)[:, None]
+    hits = np.bincount(owner.reshape(-1), weights=credit.reshape(-1), minlength=n_targets * n_thetas)
+    hits = hits.reshape(n_thetas, n_targets)
+    covered = np.minimum(1.0, hits / _EXPECTED_HITS)
+    sum_u = np.bincount(owner.reshape(-1), weights=(credit * u).reshape(-1), minlength=n_targets * n_thetas)
+    sum_v = np.bincount(owner.reshape(-1), weights=(credit * v).reshape(-1), minlength=n_targets * n_thetas)
+    safe = np.maximum(hits, 1e-9)
+    centroid_u = sum_u.reshape(n_thetas, n_targets) / safe
+    centroid_v = sum_v.reshape(n_thetas, n_targets) / safe
+    offset = np.hypot(centroid_u - context.target_centroids[:, 0], centroid_v - context.target_centroids[:, 1])
+    misplaced = np.where(hits > 0, np.minimum(offset, truncation_px) / truncation_px, 1.0)
+    result: NDArray[np.float64] = 1.0 - covered.mean(axis=1) + misplaced.mean(axis=1)
+    return result
+
+
+def cheap_score(
+    contexts: Sequence[FrameContext],
+    thetas: NDArray[np.float64],
+    *,
+    n_points: int,
+    truncation_m: float,
+    targets: bool = True,
+    bilinear: bool = True,
+) -> NDArray[np.float64]:
+    """The cheap score (module docstring) of ``(T, 4)`` thetas, summed over ``contexts``; returns ``(T,)``.
+
+    Args:
+        contexts: frame contexts.
+        thetas: ``(T, 4)`` thetas ``[d_y m, psi rad, s_r, s_alpha]``.
+        n_points: cloud points per frame (an even subsample).
+        truncation_m: distance cap in metres.
+        targets: include the all-targets coverage term.
+        bilinear: sample the distance map bilinearly (smooth in theta) instead of at the nearest pixel.
+    """
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+    if thetas.ndim != 2 or thetas.shape[1] != 4:
+        raise CalibrationError(f"thetas must be a (T, 4) array, got shape {thetas.shape}")
+    total = np.zeros(thetas.shape[0])
+    samples = [(context, _sample(context.x, n_points), _sample(context.y, n_points)) for context in contexts]
+    largest = max((x.size for _, x, _ in samples), default=1)
+    per_chunk = max(1, _CHUNK_ELEMENTS // max(1, largest))
+    for start in range(0, thetas.shape[0], per_chunk):
+        block = _ThetaBlock.of(thetas[start : start + per_chunk])
+        for context, x, y in samples:
+            total[start : start + per_chunk] += _terms(
+                context,
+                x,
+                y,
+                block,
+                truncation_px=truncation_m * context.fan.pixels_per_metre,
+                bilinear=bilinear,
+                targets=targets,
+            )
+    return total
+
+
+def _axis(centre: float, half_range: float, step: float, low: float, high: float) -> NDArray[np.float64]:
+    count = math.floor(half_range / step + 1e-9)
+    values = centre + step * np.arange(-count, count + 1)
+    return np.unique(np.clip(values, low, high))
+
+
+def refine_cheap(
+    contexts: Sequence[FrameContext],
+    theta: NDArray[np.float64],
+    settings: CoarseSettings,
+    optimizer: OptimizerSettings,
+    *,
+    levels: Sequence[float] = _REFINE_LEVELS,
+) -> tuple[NDArray[np.float64], float, int]:
+    """Refine ``theta`` by local 4-D grids of the cheap score (5 values per parameter, spacing ``level`` grid
+    steps, best cell kept, for each level in turn); returns ``(theta, score, thetas scored)``."""
+    lower, upper = theta_bounds(optimizer)
+    steps = np.array([settings.dy_step_m, settings.psi_step, settings.s_r_step, settings.s_alpha_step])
+    offsets = np.stack(np.meshgrid(*([np.linspace(-1.0, 1.0, 5)] * 4), indexing="ij"), axis=-1).reshape(-1, 4)
+    score = math.inf
+    evaluated = 0
+    for level in levels:
+        local = np.clip(theta + offsets * (level * steps), lower, upper)
+        scores = cheap_score(contexts, local, n_points=settings.n_points, truncation_m=settings.truncation_m)
+        evaluated += local.shape[0]
+        best = int(np.argmin(scores))
+        theta, score = local[best], float(scores[best])
+    return np.asarray(theta, dtype=np.float64), score, evaluated
+
+
+def coarse_search(
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    settings: CoarseSettings,
+    optimizer: OptimizerSettings,
+) -> CoarseResult:
+    """Find the basin of the optimum jointly over ``contexts``, from ``start`` (``(4,)`` theta).
+
+    A 4-D grid around ``start`` (``settings`` half-ranges and steps, clipped to the problem bounds; coarse in
+    ``s_alpha``, which moves the targets least) is scored with the mask term; the ``4 * n_candidates`` best cells
+    get the
+    full cheap score; the ``n_candidates`` best of those, at least two grid steps apart, are refined by three
+    levels of local 4-D grids (5 values per parameter, spacing 1, 0.4 and 0.16 grid steps; bilinear sampling)
+    and the best refinement wins.
+
+    Raises:
+        CalibrationError: no context given.
+    """
+    if not contexts:
+        raise CalibrationError("the coarse stage needs at least one frame with targets")
+    lower, upper = theta_bounds(optimizer)
+    start = np.clip(np.asarray(start, dtype=np.float64), lower, upper)
+    axes = [
+        _axis(start[0], settings.dy_half_range_m, settings.dy_step_m, lower[0], upper[0]),
+        _axis(start[1], settings.psi_half_range, settings.psi_step, lower[1], upper[1]),
+        _axis(start[2], settings.s_r_half_range, settings.s_r_step, lower[2], upper[2]),
+        _axis(start[3], settings.s_alpha_half_range, settings.s_alpha_step, lower[3], upper[3]),
+    ]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
+    n_points, truncation = settings.n_points, settings.truncation_m
+    mask_only = cheap_score(contexts, grid, n_points=n_points, truncation_m=truncation, targets=False, bilinear=False)
+    shortlist = grid[np.argsort(mask_only, kind="stable")[: 4 * settings.n_candidates]]
+    full = cheap_score(contexts, shortlist, n_points=n_points, truncation_m=truncation, bilinear=False)
+    steps = np.array([settings.dy_step_m, settings.psi_step, settings.s_r_step, settings.s_alpha_step])
+    chosen: list[NDArray[np.float64]] = []
+    for index in np.argsort(full, kind="stable"):
+        candidate = shortlist[index]
+        if all(np.max(np.abs(candidate - other) / steps) >= 2.0 for other in chosen):
+            chosen.append(candidate)
+        if len(chosen) == settings.n_candidates:
+            break
+    n_grid = int(grid.shape[0] + shortlist.shape[0])
+    best_theta, best_score = (
+        start,
+        float(cheap_score(contexts, start[None, :], n_points=n_points, truncation_m=truncation)[0]),
+    )
+    start_score = best_score
+    for candidate in chosen:
+        theta, score, evaluated = refine_cheap(contexts, candidate, settings, optimizer)
+        n_grid += evaluated
+        if score < best_score:
+            best_theta, best_score = theta, score
+    return CoarseResult(
+        theta=np.asarray(best_theta, dtype=np.float64),
+        score=best_score,
+        start_score=start_score,
+        n_grid=n_grid,
+        n_frames=len(contexts),
+    )

@@ -1,0 +1,238 @@
+"""The per-frame context: everything about one (FLS image, cloud) pair that does not depend on theta.
+
+Built once per frame, it holds the FLS mask, its contours and KD-tree, the crop around the targets, the
+quantised FLS intensities for mutual information, the selected cloud points, the distance map of the cheap
+coarse score and the pixel units of the optimiser. Every loss evaluation then only projects the points, runs
+the cloud contour pipeline once on the crop and compares (:mod:`fls3d.calib.losses`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fls3d.calib.errors import CalibrationError
+from fls3d.calib.selection import SelectedCloud, select_points
+from fls3d.calib.settings import CalibrationSettings
+from fls3d.features import CloudContourExtractor, ContourSet, Crop, as_grey, bright_mask, fls_contours
+from fls3d.features.errors import FeatureError
+from fls3d.geometry import FanGeometry
+
+__all__ = ["FrameContext", "FrameSkippedError", "build_frame_context"]
+
+_MIN_POINTS = 10
+_MAX_QUERY_POINTS = 256
+_MIN_AZIMUTH_LEVER = 0.15
+
+
+class FrameSkippedError(CalibrationError):
+    """A frame that cannot be used (no FLS target, too few cloud points); the message is the reason."""
+
+
+@dataclass(frozen=True)
+class FrameContext:
+    """Theta-independent data of one frame (see the module docstring).
+
+    Attributes:
+        index: the frame's index (the cloud's index in the dataset).
+        fan: the FLS fan geometry.
+        settings: the calibration settings it was built with.
+        crop: the box around the FLS targets where the losses are computed.
+        fls: the FLS contours (C_{k,E}) over ``crop``, full-image pixel coordinates.
+        fls_distance: ``crop.shape`` float32 exact Euclidean distance in pixels from every crop pixel to the
+            nearest FLS contour pixel (built once per frame; a lookup replaces a KD-tree query per evaluation).
+        fls_query_points: ``(q,)`` FLS contour points (at most ``_MAX_QUERY_POINTS``, spread evenly over all
+            contours) whose nearest cloud contour point is looked up in each evaluation.
+        fls_area_px: filled FLS area in the crop, square pixels.
+        mi_flat: ``(P,)`` flat crop indices of the mutual-information grid (strided, inside the fan).
+        mi_fls: ``(P,)`` quantised FLS intensity on that grid times ``mi_bins`` (the row of the joint table).
+        mi_levels: ``(256,)`` lookup table from a blurred raster value to its mutual-information level.
+        x, y: ``(N,)`` selected cloud points (horizontal, 3D-sonar frame, metres).
+        selection: counts of the point selection.
+        extractor: the projected-cloud contour pipeline for this fan.
+        distance_to_mask: ``fan.shape`` float32 distance in pixels from every pixel to the FLS mask (0 inside).
+        nearest_target: ``fan.shape`` int32, for every pixel the index of the nearest FLS target (connected blob
+            of the mask), in ``[0, n_targets)``.
+        n_targets: number of FLS targets (blobs) in the whole image.
+        target_centroids: ``(n_targets, 2)`` float64 centroid ``(u, v)`` of each FLS target, pixels.
+        target_range_m: median displayed range of the FLS target pixels, metres.
+        target_azimuth_rms: RMS displayed azimuth of the target pixels, radians (at least 0.15).
+        target_centre: ``(x, y)`` centre of the target pixels in the FLS display frame, metres.
+        target_spread_m: RMS distance of the target pixels from that centre, metres (at least 0.1).
+        target_azimuth_spread: RMS azimuth of the target pixels about their mean azimuth, radians (>= 0.1).
+    """
+
+    index: int
+    fan: FanGeometry
+    settings: CalibrationSettings
+    crop: Crop
+    fls: ContourSet
+    fls_distance: NDArray[np.float32]
+    fls_query_points: NDArray[np.float64]
+    fls_area_px: int
+    mi_flat: NDArray[np.intp]
+    mi_fls: NDArray[np.intp]
+    mi_levels: NDArray[np.intp]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    selection: SelectedCloud
+    extractor: CloudContourExtractor
+    distance_to_mask: NDArray[np.float32]
+    nearest_target: NDArray[np.int32]
+    n_targets: int
+    target_centroids: NDArray[np.float64]
+    target_range_m: float
+    target_azimuth_rms: float
+    target_centre: tuple[float, float]
+    target_spread_m: float
+    target_azimuth_spread: float
+
+    def pixel_units(self) -> NDArray[np.float64]:
+        """``(4,)`` change of each theta component that moves the targets by about one pixel.
+
+        ``[1/ppm m, 1/(ppm R) rad, 1/(ppm R), 1/(ppm R A)]`` with ``ppm`` the fan's pixels per metre, ``R`` the
+        median target range and ``A`` the RMS target azimuth.
+        """
+        ppm = self.fan.pixels_per_metre
+        lever = ppm * self.target_range_m
+        return np.array([1.0 / ppm, 1.0 / lever, 1.0 / lever, 1.0 / (lever * self.target_azimuth_rms)])
+
+    def search_basis(self) -> NDArray[np.float64]:
+        """``(4, 4)`` matrix ``B``: the optimiser searches ``theta = start + B z`` with decorrelated ``z``.
+
+        A yaw about the 3D sonar moves targets ``R`` metres ahead sideways by ``R psi``, which a change of
+        ``d_y`` undoes almost exactly: in ``(d_y, psi)`` the loss has a long narrow valley that coordinate-wise
+        searches (Powell's first sweep, the weight perturbations) cross instead of following. ``z`` instead is:
+        ``z0`` a sideways shift (1 px), ``z1`` a rotation about the centre of the targets (1 px at the targets'
+        spread from it), ``z2`` a range scaling (1 px at the median target range), ``z3`` an azimuth scaling
+        about the targets' mean bearing (1 px at their azimuth spread). Each column moves the target centre by
+        at most about a pixel's fraction, except the one that is meant to.
+        """
+        ppm = self.fan.pixels_per_metre
+        x_c, _ = self.target_centre
+        rotation = 1.0 / (ppm * self.target_spread_m)
+        scale = 1.0 / (ppm * self.target_range_m)
+        bearing = math.atan2(self.target_centre[1], self.target_centre[0])
+        azimuth = 1.0 / (ppm * self.target_range_m * self.target_azimuth_spread)
+        basis = np.zeros((4, 4))
+        basis[0, 0] = 1.0 / ppm
+        basis[:, 1] = [-x_c * rotation, rotation, 0.0, 0.0]
+        basis[2, 2] = scale
+        basis[:, 3] = [bearing * azimuth * x_c, -bearing * azimuth, 0.0, azimuth]
+        return basis
+
+
+def build_frame_context(
+    image: NDArray[np.generic],
+    points: ArrayLike,
+    fan: FanGeometry,
+    settings: CalibrationSettings,
+    *,
+    index: int = 0,
+) -> FrameContext:
+    """Build the :class:`FrameContext` of one frame.
+
+    Args:
+        image: ``(H, W)`` uint8 FLS fan image (or ``(H, W, 3)`` BGR) of shape ``fan.shape``.
+        points: ``(N, 3)`` 3D-sonar points (FRD, metres).
+        fan: the FLS fan geometry.
+        settings: calibration settings.
+        index: the frame's index, kept for reporting.
+
+    Raises:
+        FrameSkippedError: no FLS contour passes the minimum area, or too few cloud points remain after selection.
+        CalibrationError: malformed image or points.
+    """
+    try:
+        grey = as_grey(image)
+        if grey.shape != fan.shape:
+            raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
+        mask = bright_mask(grey, fan, settings.fls.mask)
+    except FeatureError as error:
+        raise CalibrationError(f"frame {index}: {error}") from None
+    if settings.fls.min_area_m2 > 0:
+        whole = fls_contours(grey, fan, settings.fls, mask=mask)
+        mask = whole.filled
+    ppm = fan.pixels_per_metre
+    crop = Crop.around(mask, margin_px=math.ceil(settings.losses.crop_margin_m * ppm))
+    if crop is None:
+        raise FrameSkippedError("no FLS target above the minimum area")
+    fls = fls_contours(grey, fan, settings.fls, crop=crop, mask=mask)
+    if fls.empty:
+        raise FrameSkippedError("no FLS target above the minimum area")
+
+    range_default = fan.range_max / settings.optimizer.scale_min
+    selection = select_points(points, settings.selection, range_max_default=range_default)
+    if selection.xy.shape[0] < _MIN_POINTS:
+        raise FrameSkippedError(
+            f"only {selection.xy.shape[0]} cloud points left after selection "
+            f"(of {selection.n_input}: {selection.n_range} out of range, {selection.n_floor} on the floor)"
+        )
+
+    stride = settings.losses.mi_stride
+    rows = np.arange(0, crop.height, stride)
+    cols = np.arange(0, crop.width, stride)
+    grid_rows, grid_cols = np.meshgrid(rows, cols, indexing="ij")
+    in_fan = fan.fan_mask[crop.slices][grid_rows, grid_cols]
+    mi_flat = (grid_rows[in_fan] * crop.width + grid_cols[in_fan]).astype(np.intp)
+    bins = settings.losses.mi_bins
+    levels = (np.arange(256, dtype=np.intp) * bins) // 256
+    mi_fls = levels[np.ascontiguousarray(grey[crop.slices]).reshape(-1)[mi_flat]] * bins
+
+    contour_image = np.full(crop.shape, 255, dtype=np.uint8)
+    local = fls.points.astype(np.intp) - np.array([crop.col0, crop.row0])
+    contour_image[local[:, 1], local[:, 0]] = 0
+    fls_distance = cv2.distanceTransform(contour_image, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float32)
+    query_order = np.unique(np.linspace(0, fls.points.shape[0] - 1, _MAX_QUERY_POINTS).round().astype(np.intp))
+
+    outside = np.where(mask, 0, 255).astype(np.uint8)
+    distance, labels = cv2.distanceTransformWithLabels(outside, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_CCOMP)
+    n_targets = int(labels.max())
+
+    target_rows, target_cols = np.nonzero(mask)
+    target_range, target_azimuth = fan.pixel_to_polar(target_cols + 0.5, target_rows + 0.5)
+    target_x = target_range * np.cos(target_azimuth)
+    target_y = target_range * np.sin(target_azimuth)
+    centre = (float(np.mean(target_x)), float(np.mean(target_y)))
+    spread = float(np.sqrt(np.mean((target_x - centre[0]) ** 2 + (target_y - centre[1]) ** 2)))
+    azimuth_spread = float(np.sqrt(np.mean((target_azimuth - np.mean(target_azimuth)) ** 2)))
+    owner = labels[target_rows, target_cols] - 1
+    n_blobs = max(1, n_targets)
+    counts = np.maximum(np.bincount(owner, minlength=n_blobs), 1)
+    centroids = np.column_stack(
+        [
+            np.bincount(owner, weights=target_cols + 0.5, minlength=n_blobs) / counts,
+            np.bincount(owner, weights=target_rows + 0.5, minlength=n_blobs) / counts,
+        ]
+    )
+
+    return FrameContext(
+        index=index,
+        fan=fan,
+        settings=settings,
+        crop=crop,
+        fls=fls,
+        fls_distance=fls_distance,
+        fls_query_points=fls.points[query_order],
+        fls_area_px=int(np.count_nonzero(fls.filled)),
+        mi_flat=mi_flat,
+        mi_fls=mi_fls,
+        mi_levels=levels,
+        x=np.ascontiguousarray(selection.xy[:, 0]),
+        y=np.ascontiguousarray(selection.xy[:, 1]),
+        selection=selection,
+        extractor=CloudContourExtractor(fan, settings.cloud_contours),
+        distance_to_mask=np.asarray(distance, dtype=np.float32),
+        nearest_target=np.asarray(labels - 1, dtype=np.int32),
+        n_targets=max(1, n_targets),
+        target_centroids=centroids,
+        target_range_m=float(np.median(target_range)),
+        target_azimuth_rms=max(_MIN_AZIMUTH_LEVER, float(np.sqrt(np.mean(target_azimuth**2)))),
+        target_centre=centre,
+        target_spread_m=max(0.1, spread),
+        target_azimuth_spread=max(0.1, azimuth_spread),
+    )

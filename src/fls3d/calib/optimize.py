@@ -1,0 +1,182 @@
+"""Per-frame optimisation: bounded Powell on the weighted loss, in pixel units around a start.
+
+The search variable ``z`` maps to ``theta = start + B z`` with :meth:`FrameContext.search_basis`: one unit of
+every component moves the targets by about one pixel, and the components are decorrelated (the ``d_y``/``psi``
+valley becomes an axis), so Powell's tolerances and box are meaningful for all four at once. The box
+(``box_px`` around the start, inside the problem bounds) keeps the bounded line
+searches in the basin found by the coarse stage. Non-finite losses are mapped to a large finite penalty before
+they reach scipy.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from fls3d.calib.coarse import theta_bounds
+from fls3d.calib.context import FrameContext
+from fls3d.calib.losses import loss_vector, weighted_loss
+from fls3d.calib.settings import OptimizerSettings, RefineSettings
+from fls3d.calib.weights import LossWeights
+
+__all__ = ["FrameEstimate", "JointEstimate", "frame_objective", "optimize_frame", "refine_jointly"]
+
+
+@dataclass(frozen=True)
+class FrameEstimate:
+    """Result of :func:`optimize_frame`.
+
+    Attributes:
+        theta: ``(4,)`` estimate ``[d_y m, psi rad, s_r, s_alpha]``.
+        loss: combined loss at ``theta``.
+        loss_start: combined loss at the start.
+        losses: ``(4,)`` individual losses at ``theta``.
+        n_evaluations: loss evaluations used.
+        seconds: wall time of the optimisation.
+        converged: scipy's success flag.
+    """
+
+    theta: NDArray[np.float64]
+    loss: float
+    loss_start: float
+    losses: NDArray[np.float64]
+    n_evaluations: int
+    seconds: float
+    converged: bool
+
+
+def frame_objective(context: FrameContext, theta: NDArray[np.float64], weights: LossWeights) -> float:
+    """The combined loss of ``theta`` on one frame (finite: non-finite values become the penalty)."""
+    return weighted_loss(context, theta, weights.weights, weights.scales)
+
+
+def optimize_frame(
+    context: FrameContext, start: NDArray[np.float64], weights: LossWeights, settings: OptimizerSettings
+) -> FrameEstimate:
+    """Minimise the weighted loss of one frame with bounded Powell from ``start``.
+
+    Args:
+        context: the frame.
+        start: ``(4,)`` start theta (the coarse stage's result, or the user's guess).
+        weights: loss weights and scales.
+        settings: box, tolerances and evaluation budget.
+    """
+    began = time.perf_counter()
+    basis = context.search_basis()
+    lower, upper = theta_bounds(settings)
+    start = np.clip(np.asarray(start, dtype=np.float64), lower, upper)
+    z_low = np.full(4, -settings.box_px)
+    z_high = np.full(4, settings.box_px)
+    penalty = context.settings.losses.penalty
+    evaluations = 0
+
+    def objective(z: NDArray[np.float64]) -> float:
+        nonlocal evaluations
+        evaluations += 1
+        if not np.all(np.isfinite(z)):
+            return penalty
+        theta = np.clip(start + basis @ np.clip(z, z_low, z_high), lower, upper)
+        return frame_objective(context, theta, weights)
+
+    loss_start = objective(np.zeros(4))
+    result = minimize(
+        objective,
+        np.zeros(4),
+        method="Powell",
+        bounds=list(zip(z_low, z_high, strict=True)),
+        options={
+            "xtol": settings.xtol_px,
+            "ftol": settings.ftol,
+            "maxfev": settings.max_evals,
+            "direc": np.eye(4),
+        },
+    )
+    z = np.clip(np.asarray(result.x, dtype=np.float64), z_low, z_high)
+    loss = float(result.fun)
+    if loss_start <= loss:
+        z, loss = np.zeros(4), loss_start
+    theta = np.clip(start + basis @ z, lower, upper)
+    return FrameEstimate(
+        theta=theta,
+        loss=loss,
+        loss_start=loss_start,
+        losses=loss_vector(context, theta),
+        n_evaluations=evaluations,
+        seconds=time.perf_counter() - began,
+        converged=bool(result.success),
+    )
+
+
+@dataclass(frozen=True)
+class JointEstimate:
+    """Result of :func:`refine_jointly`.
+
+    Attributes:
+        theta: ``(4,)`` refined theta ``[d_y m, psi rad, s_r, s_alpha]``.
+        loss: mean combined loss of the frames at ``theta``.
+        loss_start: the same at the start.
+        n_frames: frames in the joint loss.
+        n_evaluations: evaluations of the joint loss.
+    """
+
+    theta: NDArray[np.float64]
+    loss: float
+    loss_start: float
+    n_frames: int
+    n_evaluations: int
+
+
+def refine_jointly(
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    weights: LossWeights,
+    settings: RefineSettings,
+    bounds: OptimizerSettings,
+) -> JointEstimate:
+    """Minimise the mean weighted loss of ``contexts`` with bounded Powell from ``start``.
+
+    The search runs in the median of the frames' pixel-unit search bases (see :func:`optimize_frame`), inside
+    ``settings.box_px`` of the start and the problem bounds; the start is kept if nothing scores better.
+
+    Args:
+        contexts: the frames of the joint loss (at least one).
+        start: ``(4,)`` start theta (the median of the per-frame estimates).
+        weights: loss weights and scales.
+        settings: box, tolerance and evaluation budget.
+        bounds: the problem bounds (``OptimizerSettings``).
+    """
+    start = np.asarray(start, dtype=np.float64)
+    if not contexts:
+        return JointEstimate(theta=start, loss=float("nan"), loss_start=float("nan"), n_frames=0, n_evaluations=0)
+    basis = np.median(np.array([context.search_basis() for context in contexts]), axis=0)
+    lower, upper = theta_bounds(bounds)
+    box = np.full(4, settings.box_px)
+    evaluations = 0
+
+    def objective(z: NDArray[np.float64]) -> float:
+        nonlocal evaluations
+        evaluations += 1
+        theta = np.clip(start + basis @ np.clip(z, -box, box), lower, upper)
+        return float(np.mean([frame_objective(context, theta, weights) for context in contexts]))
+
+    loss_start = objective(np.zeros(4))
+    result = minimize(
+        objective,
+        np.zeros(4),
+        method="Powell",
+        bounds=list(zip(-box, box, strict=True)),
+        options={"xtol": settings.xtol_px, "ftol": 1e-6, "maxfev": settings.max_evals, "direc": np.eye(4)},
+    )
+    z = np.clip(np.asarray(result.x, dtype=np.float64), -box, box)
+    loss = float(result.fun)
+    if not loss < loss_start:
+        z, loss = np.zeros(4), loss_start
+    theta = np.clip(start + basis @ z, lower, upper)
+    return JointEstimate(
+        theta=theta, loss=loss, loss_start=loss_start, n_frames=len(contexts), n_evaluations=evaluations
+    )

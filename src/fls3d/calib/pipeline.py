@@ -1,0 +1,496 @@
+"""Dataset-level calibration driver (pure: no file I/O; the CLI reads, writes and resumes).
+
+Stages:
+
+1. pair the clouds with the FLS pings (``time_offset`` seconds, or 0 first for ``"auto"``) and apply ``frames``;
+2. build the contexts of a few frames with targets, spread evenly over the recording;
+3. coarse global stage on them from the start (:func:`~fls3d.calib.coarse.coarse_search`);
+4. loss weights around the coarse theta (:func:`~fls3d.calib.weights.estimate_weights`);
+5. for ``"auto"``: scan lags (:func:`~fls3d.calib.timeoffset.estimate_time_offset`), re-pair, redo 2-4;
+6. per-frame bounded Powell from the coarse theta, in parallel (:mod:`fls3d.calib.parallel`), reusing the
+   ``known_results`` of an interrupted run that carry the same run key;
+7. robust consolidation (:func:`~fls3d.calib.consolidate.consolidate`);
+8. joint refinement from the median on frames spread over the recording
+   (:func:`~fls3d.calib.optimize.refine_jointly`); the interval moves with it;
+9. held-out check: frames scored at the start and at the median of the *other* folds' estimates; a warning
+   when the result does not score better than the start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
+from fls3d.calib.consolidate import Consolidated, consolidate
+from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
+from fls3d.calib.errors import CalibrationError
+from fls3d.calib.optimize import JointEstimate, refine_jointly
+from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
+from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
+from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset
+from fls3d.calib.weights import LossWeights, estimate_weights
+from fls3d.geometry import Calibration
+from fls3d.io import Dataset, Frame
+
+__all__ = ["CalibrationResult", "FrameRecord", "ProgressCallback", "calibrate_dataset", "contexts_units", "run_key"]
+
+ProgressCallback = Callable[[str, int, int], None]
+"""``(stage, done, total)``, called as the calibration advances."""
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """A frame's result and whether the consolidation used it.
+
+    Attributes:
+        result: the per-frame result.
+        accepted: True when the estimate entered the median.
+        reason: why it was not (skipped or outlier); empty when accepted.
+    """
+
+    result: FrameResult
+    accepted: bool
+    reason: str
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """A consolidated calibration with its uncertainty and provenance.
+
+    Attributes:
+        calibration: the consolidated theta.
+        start: the start (identity or the user's guess).
+        spread: ``(4,)`` robust standard deviation of the accepted per-frame estimates (m, rad, -, -).
+        interval95: ``(4, 2)`` 95 % interval of theta (see :mod:`fls3d.calib.consolidate`; m, rad, -, -).
+        frames: one record per frame considered, in frame order.
+        frames_total: frames considered (after the ``frames`` selection).
+        time_offset_s: the time offset used (given or estimated), seconds.
+        time_offset: the scan, when the offset was estimated.
+        coarse: the coarse stage's outcome.
+        weights: the loss weights used.
+        loss_start: mean weighted loss of the start on the held-out frames.
+        loss_final: mean weighted loss of the result on the held-out frames (cross-fitted).
+        n_held_out: frames in the held-out comparison.
+        warnings: things the user should know (the result not better than the start, few inliers, ...).
+        settings: the settings used.
+        key: the run key the per-frame results carry (resume only reuses results with the same key).
+        joint: the joint refinement's outcome (``None`` when switched off).
+    """
+
+    calibration: Calibration
+    start: Calibration
+    spread: NDArray[np.float64]
+    interval95: NDArray[np.float64]
+    frames: tuple[FrameRecord, ...]
+    frames_total: int
+    time_offset_s: float
+    time_offset: TimeOffsetResult | None
+    coarse: CoarseResult
+    weights: LossWeights
+    loss_start: float
+    loss_final: float
+    n_held_out: int
+    warnings: tuple[str, ...]
+    settings: CalibrationSettings
+    key: str
+    joint: JointEstimate | None = None
+
+    @property
+    def frames_used(self) -> int:
+        """Frames whose estimate entered the median."""
+        return sum(record.accepted for record in self.frames)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``calibration.json`` (without the version, which the writer adds)."""
+        names = ("dy", "psi", "radius_scale", "az_scale")
+        theta = self.calibration.as_array()
+        return {
+            "params": dict(zip(names, map(float, theta), strict=True)),
+            "spread": dict(zip(names, map(float, self.spread), strict=True)),
+            "interval95": {
+                name: [float(low), float(high)] for name, (low, high) in zip(names, self.interval95, strict=True)
+            },
+            "frames_used": self.frames_used,
+            "frames_total": self.frames_total,
+            "time_offset_s": self.time_offset_s,
+            "time_offset_scan": None
+            if self.time_offset is None
+            else {
+                "offset_s": self.time_offset.offset_s,
+                "resolution_s": self.time_offset.resolution_s,
+                "at_edge": self.time_offset.at_edge,
+                "widenings": self.time_offset.widenings,
+                "n_frames": self.time_offset.n_frames,
+            },
+            "start": dict(zip(names, map(float, self.start.as_array()), strict=True)),
+            "coarse": {
+                "params": dict(zip(names, map(float, self.coarse.theta), strict=True)),
+                "score": self.coarse.score,
+                "start_score": self.coarse.start_score,
+                "n_grid": self.coarse.n_grid,
+                "n_frames": self.coarse.n_frames,
+            },
+            "joint_refinement": None
+            if self.joint is None
+            else {
+                "n_frames": self.joint.n_frames,
+                "n_evaluations": self.joint.n_evaluations,
+                "loss_start": _finite_or_none(self.joint.loss_start),
+                "loss": _finite_or_none(self.joint.loss),
+            },
+            "loss_start": _finite_or_none(self.loss_start),
+            "loss_final": _finite_or_none(self.loss_final),
+            "n_held_out": self.n_held_out,
+            "weights": self.weights.to_dict(),
+            "warnings": list(self.warnings),
+            "settings": self.settings.to_dict(),
+            "key": self.key,
+        }
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def run_key(
+    settings: CalibrationSettings,
+    start: NDArray[np.float64],
+    coarse: NDArray[np.float64],
+    weights: LossWeights,
+    time_offset_s: float,
+) -> str:
+    """A short hash of everything a per-frame result depends on besides its frame."""
+    payload = json.dumps(
+        {
+            "settings": settings.to_dict(),
+            "start": [float(x) for x in start],
+            "coarse": [float(x) for x in coarse],
+            "weights": weights.to_dict(),
+            "time_offset_s": float(time_offset_s),
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+def _spread_positions(count: int, wanted: int) -> list[int]:
+    if count <= wanted:
+        return list(range(count))
+    return sorted(set(np.linspace(0, count - 1, wanted).round().astype(int).tolist()))
+
+
+def _probe_contexts(
+    frames: Sequence[Frame], dataset: Dataset, settings: CalibrationSettings, wanted: int
+) -> tuple[list[FrameContext], Counter[str]]:
+    """Contexts of up to ``wanted`` frames with targets, spread over ``frames``; falls back to every frame."""
+    contexts: list[FrameContext] = []
+    reasons: Counter[str] = Counter()
+    tried: set[int] = set()
+    for positions in (_spread_positions(len(frames), 3 * wanted), list(range(len(frames)))):
+        for position in positions:
+            if position in tried:
+                continue
+            tried.add(position)
+            frame = frames[position]
+            try:
+                contexts.append(
+                    build_frame_context(frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index)
+                )
+            except FrameSkippedError as skipped:
+                reasons[str(skipped)] += 1
+            if len(contexts) >= 3 * wanted or (contexts and len(tried) >= 3 * wanted and len(contexts) >= wanted):
+                break
+        if contexts:
+            break
+    if len(contexts) > wanted:
+        contexts = [contexts[i] for i in _spread_positions(len(contexts), wanted)]
+    return contexts, reasons
+
+
+def _no_target_error(frames: Sequence[Frame], reasons: Counter[str]) -> CalibrationError:
+    summary = "; ".join(f"{reason} ({count} frames)" for reason, count in reasons.most_common(3))
+    return CalibrationError(
+        f"no usable frame among {len(frames)}: {summary or 'no frame'}. Check the FLS threshold settings, the "
+        "display range (--range-max) and that the targets are in view"
+    )
+
+
+def _select(frames: list[Frame], selection: slice | None) -> list[Frame]:
+    return frames if selection is None else frames[selection]
+
+
+def calibrate_dataset(
+    dataset: Dataset,
+    *,
+    settings: CalibrationSettings | None = None,
+    start: Calibration | None = None,
+    time_offset: float | Literal["auto"] = 0.0,
+    frames: slice | None = None,
+    n_jobs: int = 1,
+    scheduler: str | None = None,
+    known_results: Iterable[FrameResult] = (),
+    on_result: Callable[[FrameResult], None] | None = None,
+    on_progress: ProgressCallback | None = None,
+) -> CalibrationResult:
+    """Calibrate the FLS against the 3D sonar over a dataset (see the module docstring for the stages).
+
+    Args:
+        dataset: both sonars' streams and the FLS fan geometry.
+        settings: all calibration settings (defaults: :class:`CalibrationSettings`).
+        start: the start theta (default: identity).
+        time_offset: seconds added to the 3D-sonar stamps before pairing, or ``"auto"`` to estimate it.
+        frames: a slice of the paired frames to use (positions in cloud order).
+        n_jobs: local worker processes for the per-frame stage.
+        scheduler: a Dask scheduler address instead of local workers (optional ``cluster`` extra).
+        known_results: per-frame results of an earlier, interrupted run; those whose key matches this run are
+            reused instead of recomputed.
+        on_result: called with every new per-frame result, as soon as it is ready (to persist it).
+        on_progress: called as ``(stage, done, total)``.
+
+    Raises:
+        CalibrationError: no FLS pings or clouds, no frame with a target, invalid options.
+    """
+    settings = settings or CalibrationSettings()
+    start_calibration = start or Calibration.identity()
+    start_theta = start_calibration.as_array()
+    progress = on_progress or (lambda stage, done, total: None)
+    if not dataset.pings:
+        raise CalibrationError("the dataset has no FLS images: calibration needs both sonars")
+    if not dataset.clouds:
+        raise CalibrationError("the dataset has no 3D-sonar clouds")
+    lower, upper = theta_bounds(settings.optimizer)
+    if np.any(start_theta < lower) or np.any(start_theta > upper):
+        raise CalibrationError(
+            f"the start {start_theta.tolist()} lies outside the search bounds (|dy| <= {upper[0]} m, "
+            f"|psi| <= {math.degrees(upper[1]):.0f} deg, scales in [{lower[2]}, {upper[2]}])"
+        )
+    if not (time_offset == "auto" or (isinstance(time_offset, int | float) and math.isfinite(time_offset))):
+        raise CalibrationError(f"time_offset must be a number of seconds or 'auto', got {time_offset!r}")
+    warnings: list[str] = []
+    offset = 0.0 if time_offset == "auto" else float(time_offset)
+    wanted = max(settings.coarse.n_frames, settings.weights.n_frames)
+
+    def prepare(lag: float) -> tuple[list[Frame], list[FrameContext], CoarseResult, LossWeights, NDArray[np.float64]]:
+        selected = _select(dataset.frames(time_offset_s=lag), frames)
+        if not selected:
+            raise CalibrationError(
+                f"the frame selection {frames} leaves no frame (the dataset pairs {len(dataset.clouds)})"
+            )
+        progress("coarse", 0, 1)
+        contexts, reasons = _probe_contexts(selected, dataset, settings, wanted)
+        if not contexts:
+            raise _no_target_error(selected, reasons)
+        coarse = coarse_search(contexts[: settings.coarse.n_frames], start_theta, settings.coarse, settings.optimizer)
+        progress("coarse", 1, 1)
+        weights = estimate_weights(
+            [contexts[i] for i in _spread_positions(len(contexts), settings.weights.n_frames)],
+            coarse.theta,
+            settings.weights,
+        )
+        return selected, contexts, coarse, weights, coarse.theta
+
+    selected, contexts, coarse, weights, centre = prepare(offset)
+    offset_result: TimeOffsetResult | None = None
+    if time_offset == "auto":
+        progress("time offset", 0, 1)
+        positions = _spread_positions(len(selected), settings.time_offset.n_frames)
+        offset_result = estimate_time_offset(
+            dataset, centre, settings, cloud_indices=[selected[p].index for p in positions]
+        )
+        progress("time offset", 1, 1)
+        if offset_result.at_edge:
+            warnings.append(
+                f"the time-offset scan's best lag {offset_result.offset_s:+.3f} s lies on the edge of the widest scan "
+                f"(+-{offset_result.lags_s.max() - offset_result.offset_s:.2f} s); the true offset may be larger"
+            )
+        offset = offset_result.offset_s
+        if offset != 0.0:
+            selected, contexts, coarse, weights, centre = prepare(offset)
+    if weights.fallback:
+        warnings.append("no loss grew away from the coarse theta: equal weights were used")
+    _warn_coarse_edge(coarse, start_theta, settings, warnings)
+
+    key = run_key(settings, start_theta, coarse.theta, weights, offset)
+    known = {result.index: result for result in known_results if result.key == key}
+    jobs = [
+        FrameJob(
+            index=frame.index,
+            fls_index=frame.fls_index,
+            image=frame.ping.image,
+            points=frame.cloud.points,
+            fan=dataset.fan,
+            settings=settings,
+            start=centre,
+            weights=weights,
+            key=key,
+        )
+        for frame in selected
+        if not (frame.index in known and known[frame.index].fls_index == frame.fls_index)
+    ]
+    results: dict[int, FrameResult] = {
+        frame.index: known[frame.index]
+        for frame in selected
+        if frame.index in known and known[frame.index].fls_index == frame.fls_index
+    }
+    total = len(selected)
+    progress("frames", len(results), total)
+    for result in run_parallel(run_frame_job, jobs, n_jobs=n_jobs, scheduler=scheduler):
+        results[result.index] = result
+        if on_result is not None:
+            on_result(result)
+        progress("frames", len(results), total)
+
+    ordered = [results[frame.index] for frame in selected]
+    ok = [result for result in ordered if result.status == "ok" and result.theta is not None]
+    if not ok:
+        reasons = Counter(result.reason for result in ordered)
+        raise _no_target_error(selected, reasons)
+    units = contexts_units(contexts)
+    consolidated = consolidate(np.array([result.theta for result in ok]), settings.consolidation, units=units)
+    inlier_of = {result.index: bool(flag) for result, flag in zip(ok, consolidated.inliers, strict=True)}
+    reason_of = {result.index: reason for result, reason in zip(ok, consolidated.reasons, strict=True)}
+    records = tuple(
+        FrameRecord(
+            result=result,
+            accepted=inlier_of.get(result.index, False),
+            reason=result.reason if result.status != "ok" else reason_of.get(result.index, ""),
+        )
+        for result in ordered
+    )
+    if consolidated.n_inliers < 5:
+        warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
+    joint: JointEstimate | None = None
+    if settings.refine.n_frames > 0:
+        progress("joint refinement", 0, 1)
+        accepted = [frame for frame in selected if inlier_of.get(frame.index, False)]
+        refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames)
+        joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
+        shift = joint.theta - consolidated.theta
+        consolidated = dataclasses.replace(
+            consolidated, theta=joint.theta, interval95=consolidated.interval95 + shift[:, None]
+        )
+        progress("joint refinement", 1, 1)
+
+    loss_start, loss_final, n_held = _held_out(
+        dataset,
+        selected,
+        ok,
+        consolidated,
+        start_theta,
+        weights,
+        settings,
+        n_jobs=n_jobs,
+        scheduler=scheduler,
+        progress=progress,
+    )
+    if math.isfinite(loss_start) and math.isfinite(loss_final) and loss_final >= loss_start:
+        warnings.append(
+            f"on {n_held} held-out frames the result does not score better than the start "
+            f"(loss {loss_final:.4g} vs {loss_start:.4g}): the start may already be right, or the data may not "
+            "constrain theta"
+        )
+    return CalibrationResult(
+        calibration=Calibration.from_array(consolidated.theta),
+        start=start_calibration,
+        spread=consolidated.spread,
+        interval95=consolidated.interval95,
+        frames=records,
+        frames_total=total,
+        time_offset_s=offset,
+        time_offset=offset_result,
+        coarse=coarse,
+        weights=weights,
+        loss_start=loss_start,
+        loss_final=loss_final,
+        n_held_out=n_held,
+        warnings=tuple(warnings),
+        settings=settings,
+        key=key,
+        joint=joint,
+    )
+
+
+def contexts_units(contexts: Sequence[FrameContext]) -> NDArray[np.float64]:
+    """Median pixel units of ``contexts`` (``(4,)``; see :meth:`FrameContext.pixel_units`)."""
+    units: NDArray[np.float64] = np.median(np.array([context.pixel_units() for context in contexts]), axis=0)
+    return units
+
+
+def _warn_coarse_edge(
+    coarse: CoarseResult, start: NDArray[np.float64], settings: CalibrationSettings, warnings: list[str]
+) -> None:
+    half = np.array(
+        [
+            settings.coarse.dy_half_range_m,
+            settings.coarse.psi_half_range,
+            settings.coarse.s_r_half_range,
+            settings.coarse.s_alpha_half_range,
+        ]
+    )
+    lower, upper = theta_bounds(settings.optimizer)
+    near = (np.abs(coarse.theta - start) >= 0.95 * half) & (half > 0)
+    near |= (coarse.theta <= lower + 1e-9) | (coarse.theta >= upper - 1e-9)
+    for name, flag in zip(PARAMETER_NAMES, near, strict=True):
+        if flag:
+            warnings.append(
+                f"the coarse stage's {name} lies on the edge of its search range: the start may be too far off "
+                "(give a better --init)"
+            )
+
+
+def _held_out(
+    dataset: Dataset,
+    selected: Sequence[Frame],
+    ok: Sequence[FrameResult],
+    consolidated: Consolidated,
+    start: NDArray[np.float64],
+    weights: LossWeights,
+    settings: CalibrationSettings,
+    *,
+    n_jobs: int,
+    scheduler: str | None,
+    progress: ProgressCallback,
+) -> tuple[float, float, int]:
+    frame_of = {frame.index: frame for frame in selected}
+    folds = settings.consolidation.folds
+    chosen = _spread_positions(len(ok), settings.consolidation.held_out_frames)
+    estimates = np.array([result.theta for result in ok])
+    fold_of = np.full(len(ok), -1)
+    for rank, position in enumerate(chosen):
+        fold_of[position] = rank % folds
+    jobs = []
+    for position in chosen:
+        others = consolidated.inliers & (fold_of != fold_of[position])
+        theta = np.median(estimates[others], axis=0) if others.any() else consolidated.theta
+        frame = frame_of[ok[position].index]
+        jobs.append(
+            ScoreJob(
+                index=frame.index,
+                image=frame.ping.image,
+                points=frame.cloud.points,
+                fan=dataset.fan,
+                settings=settings,
+                weights=weights,
+                thetas=np.stack([start, theta]),
+            )
+        )
+    starts, finals = [], []
+    progress("held-out check", 0, len(jobs))
+    for done, scored in enumerate(run_parallel(score_frame_job, jobs, n_jobs=n_jobs, scheduler=scheduler), 1):
+        if scored.losses is not None:
+            starts.append(scored.losses[0])
+            finals.append(scored.losses[1])
+        progress("held-out check", done, len(jobs))
+    if not starts:
+        return math.nan, math.nan, 0
+    return float(np.mean(starts)), float(np.mean(finals)), len(starts)

@@ -1,0 +1,127 @@
+"""Which 3D-sonar points take part in the calibration: range limits and seafloor removal (theta-independent).
+
+The FLS bright mask holds the targets (blocks), not the seafloor, while the 3D sonar returns the seafloor
+everywhere; left in, the floor fills the projected raster and its contour is the edge of the floor, not the
+blocks. So the floor is found by a robust plane fit (RANSAC, seeded, then least squares on the inliers) and
+points close to it are dropped. The fit is trusted only when the plane carries a good share of the points, so a
+cloud without floor (or a toy scene) keeps all its points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fls3d.calib.errors import CalibrationError
+from fls3d.calib.settings import CloudSelectionSettings
+
+__all__ = ["SelectedCloud", "fit_floor_plane", "select_points"]
+
+_RANSAC_ITERATIONS = 48
+_MAX_FLOOR_TILT = math.radians(60.0)
+_MAX_BELOW_FRACTION = 0.05
+
+
+@dataclass(frozen=True)
+class SelectedCloud:
+    """The points kept for the calibration.
+
+    Attributes:
+        xy: ``(N, 2)`` float64 horizontal coordinates in the 3D-sonar frame (FRD), metres.
+        n_input: points given.
+        n_floor: points dropped as seafloor.
+        n_range: points dropped by the range limits or as non-finite.
+        floor: the fitted floor plane ``(n_x, n_y, n_z, d)`` with ``n . p + d = height above floor`` (unit
+            normal pointing up, i.e. towards -z in FRD), or ``None`` when no floor was removed.
+    """
+
+    xy: NDArray[np.float64]
+    n_input: int
+    n_floor: int
+    n_range: int
+    floor: tuple[float, float, float, float] | None
+
+
+def fit_floor_plane(
+    points: NDArray[np.float64], *, inlier_m: float, min_fraction: float, seed: int = 0
+) -> tuple[float, float, float, float] | None:
+    """Robust plane through the dominant, roughly horizontal surface of ``points`` (``(N, 3)`` FRD, metres).
+
+    Returns ``(n_x, n_y, n_z, d)`` with a unit normal pointing up (``n_z < 0`` in FRD) such that ``n . p + d`` is
+    the height of ``p`` above the plane, or ``None`` if no plane within 60 degrees of horizontal holds at least
+    ``min_fraction`` of the points with at most 5 % of the points below it.
+    """
+    count = points.shape[0]
+    if count < 30:
+        return None
+    rng = np.random.default_rng(seed)
+    sample = points if count <= 3000 else points[rng.choice(count, 3000, replace=False)]
+    triples = rng.integers(0, sample.shape[0], size=(_RANSAC_ITERATIONS, 3))
+    a, b, c = sample[triples[:, 0]], sample[triples[:, 1]], sample[triples[:, 2]]
+    normals = np.cross(b - a, c - a)
+    lengths = np.linalg.norm(normals, axis=1)
+    valid = lengths > 1e-9
+    normals[valid] /= lengths[valid, None]
+    valid &= np.abs(normals[:, 2]) >= math.cos(_MAX_FLOOR_TILT)
+    if not valid.any():
+        return None
+    normals, a = normals[valid], a[valid]
+    normals[normals[:, 2] > 0] *= -1.0
+    offsets = -np.einsum("ij,ij->i", normals, a)
+    heights = sample @ normals.T + offsets
+    inliers = (np.abs(heights) < inlier_m).sum(axis=0)
+    # The floor is the lowest dominant surface: a plane through the block tops has the blocks' sides and the
+    # floor below it, so planes with more than a few per cent of the points below them are not the floor.
+    below = (heights < -3.0 * inlier_m).sum(axis=0)
+    inliers[below > _MAX_BELOW_FRACTION * sample.shape[0]] = 0
+    best = int(np.argmax(inliers))
+    if inliers[best] < min_fraction * sample.shape[0]:
+        return None
+    mask = np.abs(points @ normals[best] + offsets[best]) < inlier_m
+    centre = points[mask].mean(axis=0)
+    _, _, vt = np.linalg.svd(points[mask] - centre, full_matrices=False)
+    normal = vt[2] if vt[2, 2] < 0 else -vt[2]
+    if abs(normal[2]) < math.cos(_MAX_FLOOR_TILT):
+        return None
+    d = -float(normal @ centre)
+    return (float(normal[0]), float(normal[1]), float(normal[2]), d)
+
+
+def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_max_default: float) -> SelectedCloud:
+    """Keep the points that can show the targets.
+
+    Args:
+        points: ``(N, 3)`` 3D-sonar points (FRD, metres).
+        settings: range limits, floor removal and subsampling.
+        range_max_default: the horizontal range limit in metres when ``settings.range_max_m`` is ``None``.
+
+    Returns:
+        The kept horizontal coordinates and the counts of what was dropped.
+    """
+    array = np.asarray(points)
+    if array.ndim != 2 or array.shape[1] < 3 or not np.issubdtype(array.dtype, np.number):
+        raise CalibrationError(f"cloud points must be a numeric (N, 3) array in metres, got shape {array.shape}")
+    xyz = array[:, :3].astype(np.float64, copy=False)
+    n_input = xyz.shape[0]
+    range_max = settings.range_max_m if settings.range_max_m is not None else range_max_default
+    horizontal = np.hypot(xyz[:, 0], xyz[:, 1])
+    keep = np.isfinite(xyz).all(axis=1) & (horizontal >= settings.range_min_m) & (horizontal <= range_max)
+    xyz = xyz[keep]
+    n_range = n_input - xyz.shape[0]
+    floor = None
+    n_floor = 0
+    if settings.floor == "auto":
+        floor = fit_floor_plane(xyz, inlier_m=settings.floor_inlier_m, min_fraction=settings.floor_min_fraction)
+        if floor is not None:
+            height = xyz @ np.asarray(floor[:3]) + floor[3]
+            above = height > settings.floor_clearance_m
+            n_floor = int(xyz.shape[0] - above.sum())
+            xyz = xyz[above]
+    if xyz.shape[0] > settings.max_points:
+        xyz = xyz[:: math.ceil(xyz.shape[0] / settings.max_points)]
+    return SelectedCloud(
+        xy=np.ascontiguousarray(xyz[:, :2]), n_input=n_input, n_floor=n_floor, n_range=n_range, floor=floor
+    )

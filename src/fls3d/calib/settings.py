@@ -1,0 +1,379 @@
+"""Settings of the calibration, one frozen dataclass per stage, gathered in :class:`CalibrationSettings`.
+
+Sizes are in metres (converted with the fan's pixels per metre where pixels are needed), angles in radians.
+Tolerances of the optimiser are in *pixel units*: one unit of a parameter is the change that moves a target by
+about one pixel (see :meth:`fls3d.calib.context.FrameContext.pixel_units`), which makes one tolerance fit all
+four parameters and every fan size.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from fls3d.calib.errors import CalibrationError
+from fls3d.features import CloudContourSettings, FlsContourSettings
+
+__all__ = [
+    "LOSS_NAMES",
+    "PARAMETER_NAMES",
+    "CalibrationSettings",
+    "CloudSelectionSettings",
+    "CoarseSettings",
+    "ConsolidationSettings",
+    "LossSettings",
+    "OptimizerSettings",
+    "RefineSettings",
+    "TimeOffsetSettings",
+    "WeightSettings",
+]
+
+PARAMETER_NAMES = ("dy", "psi", "s_r", "s_alpha")
+"""theta's components, in order: metres, radians, -, -."""
+
+LOSS_NAMES = ("chamfer", "mi", "iou", "coverage")
+"""The paper's four losses (III.C), in the order used by every loss vector."""
+
+
+def _positive(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise CalibrationError(f"{owner}.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class CloudSelectionSettings:
+    """Which 3D-sonar points take part (theta-independent, once per frame).
+
+    Attributes:
+        range_min_m: points with a horizontal range below this are dropped (metres).
+        range_max_m: points with a horizontal range above this are dropped; ``None`` uses the fan's range
+            divided by the smallest allowed ``s_r`` (every point that could land in the fan).
+        floor: ``"auto"`` removes the seafloor (a robust plane fit, used only when the plane carries at least
+            ``floor_min_fraction`` of the points); ``"none"`` keeps every point.
+        floor_clearance_m: points less than this above the fitted floor are dropped.
+        floor_inlier_m: distance from the plane under which a point counts as floor during the fit.
+        floor_min_fraction: the fitted plane is trusted only when it holds this fraction of the points.
+        max_points: deterministic subsample (every k-th point) above this many points, for speed.
+    """
+
+    range_min_m: float = 0.0
+    range_max_m: float | None = None
+    floor: Literal["auto", "none"] = "auto"
+    floor_clearance_m: float = 0.05
+    floor_inlier_m: float = 0.03
+    floor_min_fraction: float = 0.3
+    max_points: int = 6000
+
+    def __post_init__(self) -> None:
+        if self.floor not in ("auto", "none"):
+            raise CalibrationError(f"floor must be 'auto' or 'none', got {self.floor!r}")
+        if self.range_max_m is not None:
+            _positive("CloudSelectionSettings", range_max_m=self.range_max_m)
+            if self.range_max_m <= self.range_min_m:
+                raise CalibrationError(f"range_max_m ({self.range_max_m}) must exceed range_min_m ({self.range_min_m})")
+        if not self.range_min_m >= 0:
+            raise CalibrationError(f"range_min_m must be >= 0, got {self.range_min_m}")
+        _positive(
+            "CloudSelectionSettings", floor_clearance_m=self.floor_clearance_m, floor_inlier_m=self.floor_inlier_m
+        )
+        if not 0 < self.floor_min_fraction <= 1:
+            raise CalibrationError(f"floor_min_fraction must lie in (0, 1], got {self.floor_min_fraction}")
+        if self.max_points < 10:
+            raise CalibrationError(f"max_points must be at least 10, got {self.max_points}")
+
+
+@dataclass(frozen=True)
+class LossSettings:
+    """The four losses of paper III.C.
+
+    Attributes:
+        crop_margin_m: the losses are computed on the box around the FLS targets grown by this margin (metres).
+        chamfer_truncation_m: nearest-neighbour distances are capped here, so a far clutter contour adds a
+            constant instead of pulling theta.
+        mi_bins: quantisation levels of each image for mutual information (joint table ``bins x bins``).
+        mi_stride: mutual information uses every ``mi_stride``-th row and column of the crop (the blurred
+            density is smooth, so this loses nothing but time).
+        penalty: the finite value that replaces a non-finite combined loss.
+        subpixel: splat the projected points bilinearly into the raster (see
+            :func:`fls3d.features.rasterize_points`) instead of the paper's one pixel per point; this makes the
+            losses move with sub-pixel changes of theta instead of in pixel steps.
+    """
+
+    crop_margin_m: float = 0.4
+    chamfer_truncation_m: float = 0.3
+    mi_bins: int = 16
+    mi_stride: int = 2
+    penalty: float = 1.0e3
+    subpixel: bool = True
+
+    def __post_init__(self) -> None:
+        _positive(
+            "LossSettings",
+            crop_margin_m=self.crop_margin_m,
+            chamfer_truncation_m=self.chamfer_truncation_m,
+            penalty=self.penalty,
+        )
+        if not 2 <= self.mi_bins <= 256:
+            raise CalibrationError(f"mi_bins must lie in [2, 256], got {self.mi_bins}")
+        if self.mi_stride < 1:
+            raise CalibrationError(f"mi_stride must be at least 1, got {self.mi_stride}")
+
+
+MI_ONLY: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
+"""Weights (chamfer, mi, iou, coverage) of the default combined loss: mutual information alone."""
+
+
+@dataclass(frozen=True)
+class WeightSettings:
+    """Loss weights by perturbation and Spearman correlation (paper III.D).
+
+    Attributes:
+        n_perturbations: perturbations ``theta_j = theta_0 + U(-S0, S0)`` per frame.
+        n_frames: frames the weights are estimated on (evenly spread over the frames with targets).
+        step_px: ``S0`` in pixel units (one unit moves a target by about a pixel).
+        seed: seed of the perturbations.
+        fixed: weights for (chamfer, mi, iou, coverage) used instead of the Spearman estimate (still divided by
+            the losses' measured spreads); ``None`` uses the paper's Spearman weights. The default puts all the
+            weight on mutual information: on simulated scenes with known truth it is the only one of the four
+            losses whose optimum sits at the truth in all four parameters (Chamfer, IoU and coverage compare the
+            whole projected block with the FLS's bright, sensor-facing faces and prefer a theta off by up to
+            0.4 deg and 1 %), and it gave the smaller errors on 20 random scenes (docs/design/calib.md). The
+            Spearman correlations are still measured and reported.
+    """
+
+    n_perturbations: int = 32
+    n_frames: int = 4
+    step_px: float = 4.0
+    seed: int = 0
+    fixed: tuple[float, float, float, float] | None = MI_ONLY
+
+    def __post_init__(self) -> None:
+        if self.n_perturbations < 5:
+            raise CalibrationError(f"n_perturbations must be at least 5, got {self.n_perturbations}")
+        if self.n_frames < 1:
+            raise CalibrationError(f"weights n_frames must be at least 1, got {self.n_frames}")
+        _positive("WeightSettings", step_px=self.step_px)
+        if self.fixed is not None and (
+            len(self.fixed) != 4 or any(not (math.isfinite(w) and w >= 0) for w in self.fixed) or sum(self.fixed) <= 0
+        ):
+            raise CalibrationError(f"fixed weights must be 4 non-negative numbers, not all 0, got {self.fixed}")
+
+
+@dataclass(frozen=True)
+class CoarseSettings:
+    """The global stage: a vectorised grid of a cheap score around the start, then a local refinement.
+
+    The cheap score of theta is the mean truncated distance from the projected points to the FLS mask plus the
+    mean truncated distance from FLS target pixels to the nearest projected point (all targets jointly).
+
+    Attributes:
+        n_frames: frames (with targets, evenly spread) whose scores are summed.
+        dy_half_range_m, dy_step_m: grid of d_y around the start, metres.
+        psi_half_range, psi_step: grid of psi around the start, radians.
+        s_r_half_range, s_r_step: grid of s_r around the start.
+        s_alpha_half_range, s_alpha_step: grid of s_alpha around the start.
+        n_points: cloud points per frame in the score (deterministic subsample).
+        truncation_m: distances are capped at this many metres.
+        n_candidates: best grid cells refined locally.
+    """
+
+    n_frames: int = 6
+    dy_half_range_m: float = 0.7
+    dy_step_m: float = 0.06
+    psi_half_range: float = math.radians(20.0)
+    psi_step: float = math.radians(2.0)
+    s_r_half_range: float = 0.12
+    s_r_step: float = 0.04
+    s_alpha_half_range: float = 0.1
+    s_alpha_step: float = 0.1
+    n_points: int = 160
+    truncation_m: float = 0.3
+    n_candidates: int = 4
+
+    def __post_init__(self) -> None:
+        _positive(
+            "CoarseSettings",
+            dy_step_m=self.dy_step_m,
+            psi_step=self.psi_step,
+            s_r_step=self.s_r_step,
+            s_alpha_step=self.s_alpha_step,
+            truncation_m=self.truncation_m,
+        )
+        for name in ("dy_half_range_m", "psi_half_range", "s_r_half_range", "s_alpha_half_range"):
+            if not getattr(self, name) >= 0:
+                raise CalibrationError(f"CoarseSettings.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("n_frames", "n_points", "n_candidates"):
+            if getattr(self, name) < 1:
+                raise CalibrationError(f"CoarseSettings.{name} must be at least 1, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """Per-frame Powell (scipy ``method="Powell"``, bounded).
+
+    Attributes:
+        box_px: half-width of the per-frame Powell box around its start, pixel units.
+        xtol_px: Powell's ``xtol`` in pixel units.
+        ftol: Powell's relative ``ftol``.
+        max_evals: cap on loss evaluations per frame.
+        dy_max_m: |d_y| bound of the whole problem, metres.
+        psi_max: |psi| bound of the whole problem, radians.
+        scale_min, scale_max: bounds of s_r and s_alpha.
+    """
+
+    box_px: float = 4.0
+    xtol_px: float = 0.3
+    ftol: float = 1.0e-3
+    max_evals: int = 70
+    dy_max_m: float = 2.0
+    psi_max: float = math.radians(45.0)
+    scale_min: float = 0.7
+    scale_max: float = 1.4
+
+    def __post_init__(self) -> None:
+        _positive(
+            "OptimizerSettings",
+            box_px=self.box_px,
+            xtol_px=self.xtol_px,
+            ftol=self.ftol,
+            dy_max_m=self.dy_max_m,
+            psi_max=self.psi_max,
+            scale_min=self.scale_min,
+        )
+        if self.max_evals < 10:
+            raise CalibrationError(f"max_evals must be at least 10, got {self.max_evals}")
+        if not self.scale_max > self.scale_min:
+            raise CalibrationError(f"scale_max ({self.scale_max}) must exceed scale_min ({self.scale_min})")
+
+
+@dataclass(frozen=True)
+class ConsolidationSettings:
+    """Robust consolidation of the per-frame estimates.
+
+    Attributes:
+        mad_threshold: a frame whose estimate lies more than this many robust sigmas (1.4826 MAD) from the
+            median in any parameter is rejected.
+        mad_floor_px: the robust sigma of each parameter is at least this many pixel units (identical estimates
+            would otherwise reject every frame that differs by a rounding error).
+        n_bootstrap: bootstrap resamples of the median for the 95 % interval.
+        seed: seed of the bootstrap.
+        held_out_frames: at most this many frames score the start and the result (cross-fitted: each frame is
+            scored with the median of the estimates of the other folds).
+        folds: folds of the cross-fitting.
+        independent_views: how many statistically independent views the frames amount to. The frames of one
+            recording see one scene from nearly one viewpoint, so their errors are correlated and a bootstrap of
+            the median (which assumes independent frames) is far too narrow: the reported interval is at least
+            ``median +- 1.96 spread / sqrt(independent_views)``. 1 (the default) gives the range of a single
+            frame's estimate; raise it only for recordings that circle the targets.
+    """
+
+    mad_threshold: float = 3.5
+    mad_floor_px: float = 0.5
+    n_bootstrap: int = 2000
+    independent_views: float = 1.0
+    seed: int = 0
+    held_out_frames: int = 40
+    folds: int = 5
+
+    def __post_init__(self) -> None:
+        _positive(
+            "ConsolidationSettings",
+            mad_threshold=self.mad_threshold,
+            mad_floor_px=self.mad_floor_px,
+            independent_views=self.independent_views,
+        )
+        if self.n_bootstrap < 100:
+            raise CalibrationError(f"n_bootstrap must be at least 100, got {self.n_bootstrap}")
+        if self.folds < 2:
+            raise CalibrationError(f"folds must be at least 2, got {self.folds}")
+        if self.held_out_frames < 1:
+            raise CalibrationError(f"held_out_frames must be at least 1, got {self.held_out_frames}")
+
+
+@dataclass(frozen=True)
+class TimeOffsetSettings:
+    """The lag scan of ``--time-offset auto``.
+
+    Attributes:
+        half_range_s: lags in ``[-half_range_s, half_range_s]`` are scanned first.
+        step_s: grid step of the first scan, seconds.
+        refine_step_s: grid step of the refinement around the best lag.
+        n_frames: frames scored at each lag.
+        max_widenings: how often the scan is widened (doubled) when the best lag lies on its edge.
+    """
+
+    half_range_s: float = 1.0
+    step_s: float = 0.05
+    refine_step_s: float = 0.01
+    n_frames: int = 16
+    max_widenings: int = 2
+
+    def __post_init__(self) -> None:
+        _positive(
+            "TimeOffsetSettings", half_range_s=self.half_range_s, step_s=self.step_s, refine_step_s=self.refine_step_s
+        )
+        if self.n_frames < 1:
+            raise CalibrationError(f"time offset n_frames must be at least 1, got {self.n_frames}")
+        if self.max_widenings < 0:
+            raise CalibrationError(f"max_widenings must be >= 0, got {self.max_widenings}")
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    """Joint refinement: one bounded Powell on the mean loss of several frames, from the median of the frames.
+
+    Each frame's Powell stops after ``OptimizerSettings.max_evals`` evaluations on a single, noisy frame, and
+    the median of such estimates drifts along the scene's weak direction (d_y, psi and s_alpha trade off when
+    the targets span a narrow bearing). The mean loss of many frames is smoother and its optimum sits at the
+    truth, so a last joint search from the median removes that drift (measured in docs/design/calib.md).
+
+    Attributes:
+        n_frames: frames in the joint loss, spread evenly over the recording (0 switches the stage off).
+        box_px: half-width of the search box around the median, pixel units.
+        xtol_px: Powell's ``xtol`` in pixel units.
+        max_evals: cap on evaluations of the joint loss.
+    """
+
+    n_frames: int = 16
+    box_px: float = 8.0
+    xtol_px: float = 0.05
+    max_evals: int = 200
+
+    def __post_init__(self) -> None:
+        if self.n_frames < 0:
+            raise CalibrationError(f"refine n_frames must be >= 0, got {self.n_frames}")
+        _positive("RefineSettings", box_px=self.box_px, xtol_px=self.xtol_px)
+        if self.max_evals < 10:
+            raise CalibrationError(f"refine max_evals must be at least 10, got {self.max_evals}")
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Everything that shapes a calibration; JSON-compatible through :meth:`to_dict`."""
+
+    fls: FlsContourSettings = field(default_factory=FlsContourSettings)
+    cloud_contours: CloudContourSettings = field(default_factory=CloudContourSettings)
+    selection: CloudSelectionSettings = field(default_factory=CloudSelectionSettings)
+    losses: LossSettings = field(default_factory=LossSettings)
+    weights: WeightSettings = field(default_factory=WeightSettings)
+    coarse: CoarseSettings = field(default_factory=CoarseSettings)
+    optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
+    consolidation: ConsolidationSettings = field(default_factory=ConsolidationSettings)
+    refine: RefineSettings = field(default_factory=RefineSettings)
+    time_offset: TimeOffsetSettings = field(default_factory=TimeOffsetSettings)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain dict (tuples become lists) of every setting."""
+        plain: dict[str, Any] = _plain(dataclasses.asdict(self))
+        return plain
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(key): _plain(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(item) for item in value]
+    return value

@@ -1,0 +1,127 @@
+"""Loss weights from perturbations and Spearman correlation (paper III.D), with robust normalisation.
+
+Around a reference ``theta_0`` the parameters are perturbed, ``theta_j = theta_0 + u_j`` with
+``u_j ~ U(-S0, S0)`` per component of the decorrelated search coordinates of
+:meth:`~fls3d.calib.context.FrameContext.search_basis` (``S0`` in pixel units, so one draw moves the targets by a
+few pixels along every direction); ``D_j = ||u_j / S0||`` is the normalised distance. Each loss ``m`` is
+correlated with ``D`` by
+Spearman's rho over all perturbations of all frames (losses as differences ``L_m(theta_j) - L_m(theta_0)`` of
+the same frame, so frames of different difficulty do not mask the trend), and
+``w_m = max(0, rho_m) / sum max(0, rho)``. A loss that does not grow away from ``theta_0`` gets no weight.
+
+The losses have different units (metres, nats, fractions), so each is divided by its robust spread under the
+same perturbations, the median of ``|L_m(theta_j) - L_m(theta_0)|``: after that a typical perturbation changes
+each loss by about 1 and none dominates by its units alone. Deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import spearmanr
+
+from fls3d.calib.context import FrameContext
+from fls3d.calib.errors import CalibrationError
+from fls3d.calib.losses import loss_vector
+from fls3d.calib.settings import LOSS_NAMES, WeightSettings
+
+__all__ = ["LossWeights", "estimate_weights"]
+
+_TINY_SPREAD = 1e-9
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights and normalising scales of the four losses (:data:`LOSS_NAMES` order).
+
+    Attributes:
+        weights: ``(4,)`` non-negative, summing to 1.
+        scales: ``(4,)`` positive robust spreads the losses are divided by.
+        rho: ``(4,)`` Spearman correlations with the perturbation distance (NaN where a loss never changed).
+        n_samples: perturbations the estimate rests on.
+        fallback: True when no loss correlated positively and equal weights were used.
+    """
+
+    weights: NDArray[np.float64]
+    scales: NDArray[np.float64]
+    rho: NDArray[np.float64]
+    n_samples: int
+    fallback: bool = False
+
+    @classmethod
+    def equal(cls) -> LossWeights:
+        """Equal weights, unit scales (for tests and as the neutral choice)."""
+        return cls(weights=np.full(4, 0.25), scales=np.ones(4), rho=np.full(4, np.nan), n_samples=0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible ``{loss: {weight, scale, rho}}`` plus the sample count."""
+        table: dict[str, Any] = {
+            name: {
+                "weight": float(w),
+                "scale": float(s),
+                "rho": None if not np.isfinite(r) else float(r),
+            }
+            for name, w, s, r in zip(LOSS_NAMES, self.weights, self.scales, self.rho, strict=True)
+        }
+        table["n_samples"] = self.n_samples
+        table["fallback"] = self.fallback
+        return table
+
+    @classmethod
+    def from_dict(cls, table: dict[str, Any]) -> LossWeights:
+        """Inverse of :meth:`to_dict`."""
+        try:
+            weights = np.array([float(table[name]["weight"]) for name in LOSS_NAMES])
+            scales = np.array([float(table[name]["scale"]) for name in LOSS_NAMES])
+            rho = np.array([np.nan if table[name]["rho"] is None else float(table[name]["rho"]) for name in LOSS_NAMES])
+            return cls(weights, scales, rho, int(table["n_samples"]), bool(table.get("fallback", False)))
+        except (KeyError, TypeError, ValueError) as error:
+            raise CalibrationError(f"malformed loss weights table ({error})") from None
+
+
+def estimate_weights(
+    contexts: Sequence[FrameContext], theta0: NDArray[np.float64], settings: WeightSettings
+) -> LossWeights:
+    """Estimate the loss weights around ``theta0`` on ``contexts`` (see the module docstring).
+
+    Args:
+        contexts: frame contexts (a few frames suffice).
+        theta0: ``(4,)`` reference theta ``[d_y m, psi rad, s_r, s_alpha]``, ideally near the optimum.
+        settings: perturbation count, ``S0`` in pixel units, seed, or fixed weights.
+
+    Returns:
+        The weights; with ``settings.fixed`` those weights (normalised) with the measured scales.
+    """
+    if not contexts:
+        raise CalibrationError("estimating loss weights needs at least one frame with targets")
+    rng = np.random.default_rng(settings.seed)
+    distances: list[float] = []
+    changes: list[NDArray[np.float64]] = []
+    for context in contexts:
+        basis = context.search_basis()
+        reference = loss_vector(context, theta0)
+        for _ in range(settings.n_perturbations):
+            draw = rng.uniform(-1.0, 1.0, size=4)
+            theta = theta0 + basis @ (draw * settings.step_px)
+            theta[2:] = np.maximum(theta[2:], 1e-3)
+            distances.append(float(np.sqrt(np.sum(draw**2))))
+            changes.append(loss_vector(context, theta) - reference)
+    distance = np.asarray(distances)
+    delta = np.asarray(changes)
+    spread = np.median(np.abs(delta), axis=0)
+    scales = np.where(spread > _TINY_SPREAD, spread, 1.0)
+    rho = np.full(4, np.nan)
+    for m in range(4):
+        if np.ptp(delta[:, m]) > _TINY_SPREAD:
+            rho[m] = float(spearmanr(distance, delta[:, m]).statistic)
+    if settings.fixed is not None:
+        fixed = np.asarray(settings.fixed, dtype=np.float64)
+        return LossWeights(fixed / fixed.sum(), scales, rho, int(distance.size))
+    positive = np.where(np.isfinite(rho), np.maximum(rho, 0.0), 0.0)
+    if positive.sum() <= 0:
+        return LossWeights(np.full(4, 0.25), scales, rho, int(distance.size), fallback=True)
+    return LossWeights(positive / positive.sum(), scales, rho, int(distance.size))

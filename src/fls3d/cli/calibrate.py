@@ -1,0 +1,366 @@
+"""``fls3d calibrate DATASET``: auto-calibrate the FLS against the 3D sonar and write the result.
+
+Output directory (default ``./calibration``):
+
+* ``calibration.toml``: the authors' ``[calibration_params]`` table first (``Calibration.to_toml``), then the
+  spread, the interval, the frames used, the time offset, the settings and the version;
+* ``calibration.json``: the same and more (weights, losses of the start and the result, warnings);
+* ``frames.csv``: one row per frame: estimate, loss, accepted or rejected and why;
+* ``overlays/``: a few frames with the FLS contours and the cloud contours before and after, and
+  ``estimates.png``, the per-frame estimates with their median and interval;
+* ``frames.jsonl``: the append-only journal of per-frame results, flushed after each frame. An interrupted run
+  resumes from it: results whose run key (a hash of the settings, the start, the coarse stage, the weights and
+  the time offset) matches are reused. A torn last line (interruption mid-write) is ignored.
+
+The final files are written atomically (:mod:`fls3d.io.atomic`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+if TYPE_CHECKING:
+    from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
+    from fls3d.geometry import Calibration
+    from fls3d.io import Dataset
+
+__all__ = ["JOURNAL_NAME", "calibrate", "read_journal"]
+
+JOURNAL_NAME = "frames.jsonl"
+
+
+def read_journal(path: Path) -> list[FrameResult]:
+    """Per-frame results recorded in a journal; unreadable lines (a torn last line) are skipped."""
+    from fls3d.calib import CalibrationError, FrameResult
+
+    if not path.is_file():
+        return []
+    results = []
+    with open(path, encoding="utf-8") as handle:
+        for line in handle:
+            try:
+                results.append(FrameResult.from_dict(json.loads(line)))
+            except (json.JSONDecodeError, CalibrationError):
+                continue
+    return results
+
+
+def _parse_time_offset(text: str) -> float | str:
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise typer.BadParameter(f"--time-offset must be 'auto' or a number of seconds, got {text!r}") from None
+    if not math.isfinite(value):
+        raise typer.BadParameter(f"--time-offset must be finite, got {text!r}")
+    return value
+
+
+def calibrate(
+    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("calibration"),
+    init: Annotated[
+        str | None,
+        typer.Option("--init", help="Start guess dy_m,psi_DEGREES,s_r,s_alpha (psi in degrees; default identity)."),
+    ] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Local worker processes.")] = 1,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Dask scheduler tcp://HOST:PORT (needs the 'cluster' extra)."),
+    ] = None,
+    time_offset: Annotated[
+        str, typer.Option("--time-offset", help="'auto' or seconds added to the 3D-sonar stamps.")
+    ] = "0",
+    frames: Annotated[
+        str | None, typer.Option("--frames", help="Frames to use, START:STOP:STEP (Python slice) or an index.")
+    ] = None,
+    range_max: Annotated[
+        float | None,
+        typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).", min=0.0),
+    ] = None,
+    overlays: Annotated[int, typer.Option("--overlays", min=0, help="Frames drawn in overlays/.")] = 4,
+    weights: Annotated[
+        str,
+        typer.Option(
+            "--weights",
+            help="Loss weights: 'mi' (mutual information alone, the default), 'spearman' (the paper's weights "
+            "from perturbations) or four numbers chamfer,mi,iou,coverage.",
+        ),
+    ] = "mi",
+) -> None:
+    """Calibrate theta = (d_y, psi, s_r, s_alpha) between the FLS and the 3D sonar from a recording."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from fls3d.calib import calibrate_dataset
+    from fls3d.cli._options import parse_theta
+    from fls3d.io.detect import read_dataset
+    from fls3d.io.slicing import parse_frame_slice
+
+    settings = _settings_with_weights(weights)
+    start = parse_theta(init, option="--init") if init is not None else None
+    offset = _parse_time_offset(time_offset)
+    selection = parse_frame_slice(frames) if frames is not None else None
+    data = read_dataset(dataset, range_max=range_max)
+    console = Console(stderr=True)
+    out.mkdir(parents=True, exist_ok=True)
+    journal_path = out / JOURNAL_NAME
+    known = read_journal(journal_path)
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+    ) as progress:
+        tasks: dict[str, Any] = {}
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = progress.add_task(stage, total=max(total, 1))
+            progress.update(tasks[stage], completed=done, total=max(total, 1))
+
+        with open(journal_path, "a", encoding="utf-8") as journal:
+
+            def on_result(result: FrameResult) -> None:
+                journal.write(json.dumps(result.to_dict()) + "\n")
+                journal.flush()
+                os.fsync(journal.fileno())
+
+            result = calibrate_dataset(
+                data,
+                settings=settings,
+                start=start,
+                time_offset=offset,  # type: ignore[arg-type]
+                frames=selection,
+                n_jobs=jobs,
+                scheduler=scheduler,
+                known_results=known,
+                on_result=on_result,
+                on_progress=on_progress,
+            )
+    _write_outputs(out, data, result, overlays=overlays)
+    _summary(console, result, out)
+    if data.truth is not None:
+        _truth_table(console, result, data.truth.calibration, data.truth.time_offset_s)
+
+
+def _write_outputs(out: Path, data: Dataset, result: CalibrationResult, *, overlays: int) -> None:
+    from fls3d import __version__
+    from fls3d.io.atomic import atomic_write_text
+    from fls3d.io.calibration_file import write_calibration_toml
+
+    document = result.to_dict()
+    document["version"] = __version__
+    document["dataset"] = str(data.source) if data.source is not None else ""
+    atomic_write_text(out / "calibration.json", json.dumps(document, indent=2) + "\n")
+    names = ("dy", "psi", "radius_scale", "az_scale")
+    extra = {
+        "spread": document["spread"],
+        "interval95": {name: document["interval95"][name] for name in names},
+        "frames": {"used": result.frames_used, "total": result.frames_total},
+        "time_offset": {"seconds": result.time_offset_s, "estimated": result.time_offset is not None},
+        "settings": _without_none(result.settings.to_dict()),
+        "fls3d": {"version": __version__},
+    }
+    write_calibration_toml(out / "calibration.toml", result.calibration, extra_tables=extra)
+    atomic_write_text(out / "frames.csv", _frames_csv(result))
+    _write_pictures(out / "overlays", data, result, count=overlays)
+
+
+def _without_none(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {key: _without_none(item) for key, item in value.items() if item is not None}
+    if isinstance(value, list):
+        return [_without_none(item) for item in value if item is not None]
+    return value
+
+
+def _frames_csv(result: CalibrationResult) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(
+        [
+            "index",
+            "fls_index",
+            "status",
+            "reason",
+            "dy_m",
+            "psi_deg",
+            "s_r",
+            "s_alpha",
+            "loss",
+            "loss_start",
+            "n_evaluations",
+            "seconds",
+        ]
+    )
+    for record in result.frames:
+        frame = record.result
+        theta = frame.theta
+        status = "accepted" if record.accepted else ("skipped" if frame.status == "skipped" else "rejected")
+        writer.writerow(
+            [
+                frame.index,
+                frame.fls_index,
+                status,
+                record.reason,
+                "" if theta is None else f"{theta[0]:.6f}",
+                "" if theta is None else f"{math.degrees(theta[1]):.5f}",
+                "" if theta is None else f"{theta[2]:.6f}",
+                "" if theta is None else f"{theta[3]:.6f}",
+                "" if not math.isfinite(frame.loss) else f"{frame.loss:.6g}",
+                "" if not math.isfinite(frame.loss_start) else f"{frame.loss_start:.6g}",
+                frame.n_evaluations,
+                f"{frame.seconds:.4f}",
+            ]
+        )
+    return buffer.getvalue()
+
+
+def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, count: int) -> None:
+    import numpy as np
+
+    from fls3d.calib import FrameSkippedError, build_frame_context, evaluate
+    from fls3d.io.atomic import atomic_write_bytes
+    from fls3d.report.calib_plots import estimates_png, overlay_png
+
+    folder.mkdir(parents=True, exist_ok=True)
+    ok = [record for record in result.frames if record.result.theta is not None]
+    if ok:
+        truth = data.truth.calibration.as_array() if data.truth is not None else None
+        atomic_write_bytes(
+            folder / "estimates.png",
+            estimates_png(
+                [record.result.index for record in ok],
+                np.array([record.result.theta for record in ok]),
+                [record.accepted for record in ok],
+                median=result.calibration.as_array(),
+                interval95=result.interval95,
+                truth=truth,
+            ),
+        )
+    accepted = [record for record in ok if record.accepted]
+    if not accepted or count == 0:
+        return
+    pings = dict(enumerate(data.pings))
+    chosen = np.unique(np.linspace(0, len(accepted) - 1, min(count, len(accepted))).round().astype(int))
+    for position in chosen:
+        frame = accepted[int(position)].result
+        ping = pings[frame.fls_index]
+        cloud = data.clouds[frame.index]
+        try:
+            context = build_frame_context(ping.image, cloud.points, data.fan, result.settings, index=frame.index)
+        except FrameSkippedError:
+            continue
+        before = evaluate(context, result.start.as_array())
+        after = evaluate(context, result.calibration.as_array())
+        margin = 40
+        rows, cols = context.crop.slices
+        crop = (
+            slice(max(0, rows.start - margin), min(data.fan.height, rows.stop + margin)),
+            slice(max(0, cols.start - margin), min(data.fan.w, cols.stop + margin)),
+        )
+        png = overlay_png(
+            ping.image if ping.image.ndim == 2 else ping.image[..., 0],
+            fls_contours=context.fls.contours,
+            before=before.cloud.contours.contours,
+            after=after.cloud.contours.contours,
+            points_after=(after.u, after.v),
+            crop=crop,
+            title=(
+                f"frame {frame.index}: losses start {before.losses.round(3).tolist()} "
+                f"result {after.losses.round(3).tolist()}"
+            ),
+        )
+        atomic_write_bytes(folder / f"frame_{frame.index:06d}.png", png)
+
+
+def _settings_with_weights(text: str) -> CalibrationSettings:
+    """Calibration settings with the loss weights that ``--weights`` names."""
+    import dataclasses
+
+    from fls3d.calib import CalibrationError, CalibrationSettings
+    from fls3d.calib.settings import MI_ONLY
+
+    settings = CalibrationSettings()
+    choice = text.strip().lower()
+    fixed: tuple[float, float, float, float] | None
+    if choice == "mi":
+        fixed = MI_ONLY
+    elif choice == "spearman":
+        fixed = None
+    else:
+        try:
+            values = tuple(float(part) for part in choice.split(","))
+        except ValueError:
+            raise typer.BadParameter(f"--weights: expected mi, spearman or 4 numbers, got {text!r}") from None
+        if len(values) != 4:
+            raise typer.BadParameter(f"--weights: expected 4 numbers chamfer,mi,iou,coverage, got {text!r}")
+        fixed = (values[0], values[1], values[2], values[3])
+    try:
+        return dataclasses.replace(settings, weights=dataclasses.replace(settings.weights, fixed=fixed))
+    except CalibrationError as error:
+        raise typer.BadParameter(f"--weights: {error}") from None
+
+
+def _truth_table(console: Any, result: CalibrationResult, truth: Calibration, true_offset_s: float) -> None:
+    """Simulated data: the truth beside the estimate, with the error and whether the interval holds it."""
+    from rich.table import Table
+
+    table = Table(title="estimate against the simulator's ground truth", title_justify="left")
+    for column in ("parameter", "truth", "estimate", "error", "95 % interval", "holds truth"):
+        table.add_column(column, justify="right" if column != "parameter" else "left")
+    estimate = result.calibration.as_array()
+    true = truth.as_array()
+    rows = (
+        ("d_y", "m", 1.0, "{:+.4f}"),
+        ("psi", "deg", 180 / math.pi, "{:+.3f}"),
+        ("s_r", "", 1.0, "{:.4f}"),
+        ("s_alpha", "", 1.0, "{:.4f}"),
+    )
+    for i, (name, unit, factor, fmt) in enumerate(rows):
+        low, high = result.interval95[i] * factor
+        holds = bool(result.interval95[i, 0] <= true[i] <= result.interval95[i, 1])
+        table.add_row(
+            f"{name} {unit}".strip(),
+            fmt.format(true[i] * factor),
+            fmt.format(estimate[i] * factor),
+            fmt.format((estimate[i] - true[i]) * factor),
+            f"[{fmt.format(low)}, {fmt.format(high)}]",
+            "yes" if holds else "no",
+        )
+    table.add_row(
+        "time offset s",
+        f"{true_offset_s:+.3f}",
+        f"{result.time_offset_s:+.3f}",
+        f"{result.time_offset_s - true_offset_s:+.3f}",
+        "",
+        "",
+    )
+    console.print(table)
+
+
+def _summary(console: Any, result: CalibrationResult, out: Path) -> None:
+    c = result.calibration
+    low, high = result.interval95[1]
+    console.print(
+        f"theta: dy {c.dy:+.4f} m, psi {math.degrees(c.psi):+.3f} deg "
+        f"[{math.degrees(low):+.3f}, {math.degrees(high):+.3f}], s_r {c.s_r:.4f}, s_alpha {c.s_alpha:.4f}; "
+        f"{result.frames_used}/{result.frames_total} frames; time offset {result.time_offset_s:+.3f} s"
+    )
+    console.print(f"held-out loss: start {result.loss_start:.4g} -> result {result.loss_final:.4g}")
+    for warning in result.warnings:
+        console.print(f"[yellow]warning:[/yellow] {warning}")
+    console.print(f"wrote {out / 'calibration.toml'}, calibration.json, frames.csv, overlays/")
