@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.geometry import FanGeometry
+from fls3d.io import Dataset
 from fls3d.io.rosbag import (
     CLOUD_TYPE,
     COMPRESSED_IMAGE_TYPE,
@@ -310,3 +311,20 @@ def write_bag(
         for bag_time, topic, msgtype, message in sorted(messages, key=lambda item: item[0]):
             writer.write(topic, msgtype, bag_time, message)
     return content
+
+
+def write_dataset_bag(dataset: Dataset, path: Path, *, kind: BagKind) -> None:
+    """Write a dataset's FLS pings (Image mono8) and clouds (PointCloud2 in FLU, with intensity) into a bag."""
+    messages: list[tuple[int, str, str, Any]] = []
+    with _BagWriter(path, kind) as writer:
+        store, ros1 = writer.store, writer.ros1
+        for ping in dataset.pings:
+            header = _header(store, ping.stamp_ns, FLS_FRAME, ros1)
+            messages.append((ping.stamp_ns, FLS_TOPIC, IMAGE_TYPE, image_message(store, header, ping.image)))
+        for cloud in dataset.clouds:
+            intensity = cloud.intensity if cloud.intensity is not None else np.zeros(len(cloud), np.float32)
+            payload = cloud_bytes(cloud.points * FLU_FROM_FRD, intensity, "xyzi32")
+            header = _header(store, cloud.stamp_ns, CLOUD_FRAME, ros1)
+            messages.append((cloud.stamp_ns, CLOUD_TOPIC, CLOUD_TYPE, cloud_message(store, header, payload)))
+        for bag_time, topic, msgtype, message in sorted(messages, key=lambda item: item[0]):
+            writer.write(topic, msgtype, bag_time, message)

@@ -1,4 +1,5 @@
-"""Open any dataset fls3d reads, telling the layouts apart by their marker file."""
+"""Open any recording fls3d reads: native datasets and paper snapshots (by their marker file), ROS bags and
+Water Linked ``.sonar`` recordings (by their suffix or magic bytes)."""
 
 from __future__ import annotations
 
@@ -56,10 +57,13 @@ def _check_pairs(dataset: Dataset, max_gap_s: float) -> None:
 
 
 def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s: float | None = None) -> Dataset:
-    """Read a native dataset or a paper snapshot, whichever ``path`` holds (see :func:`detect_layout`).
+    """Read a native dataset, a paper snapshot, a ROS bag or a Water Linked recording, whichever ``path`` holds.
 
     Args:
-        path: the dataset directory (or its ``dataset.toml`` / ``sonar.npy``).
+        path: the dataset directory (or its ``dataset.toml`` / ``sonar.npy``), a ROS 1 ``.bag``, a ROS 2 bag
+            (directory with ``metadata.yaml``, or its ``.mcap`` / ``.db3``), or a ``.sonar`` recording. Bags
+            are read with their topics detected automatically (see :func:`fls3d.io.rosbag.read_bag` for the
+            options ``fls3d extract`` exposes).
         range_max: display range of the FLS images in metres. Snapshots do not store it (default 6 m); for a
             native dataset it replaces the ``dataset.toml`` value (same pixels, another scale).
         max_gap_s: if given, require at least one cloud with an FLS ping within this many seconds, so a
@@ -67,7 +71,7 @@ def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s:
             dataset itself is returned whole: pairing is :meth:`Dataset.frames`.
 
     Returns:
-        The :class:`Dataset` (``kind`` ``"native"`` or ``"paper"``).
+        The :class:`Dataset` (``kind`` ``"native"``, ``"paper"``, ``"bag"`` or ``"sonar"``).
 
     Raises:
         DatasetError: not a dataset, any reading error (naming the file), an invalid ``range_max``, or no pair
@@ -75,6 +79,16 @@ def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s:
     """
     if range_max is not None and not (math.isfinite(range_max) and range_max > 0):
         raise DatasetError(f"range_max must be a positive number of metres, got {range_max}")
+    from fls3d.io.rosbag import is_bag, read_bag
+    from fls3d.io.waterlinked import is_sonar_recording, read_sonar_recording
+
+    if is_bag(path) and Path(path).exists():
+        dataset = read_bag(path, range_max=range_max)
+        if max_gap_s is not None:
+            _check_pairs(dataset, max_gap_s)
+        return dataset
+    if is_sonar_recording(path):
+        return read_sonar_recording(path)
     layout = detect_layout(path)
     if layout == "paper":
         dataset = read_snapshot(path, range_max=DEFAULT_RANGE_MAX if range_max is None else range_max)

@@ -28,8 +28,10 @@ import csv
 import io
 import json
 import math
+import os
 import tomllib
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -207,9 +209,15 @@ def write_native(dataset: Dataset, path: Path | str, *, overwrite: bool = False)
     with atomic_directory(target, overwrite=overwrite) as staging:
         (staging / "fls").mkdir()
         (staging / "cloud").mkdir()
-        for index, image in enumerate(images):
-            name = f"fls/{index:06d}.png"
-            write_file_synced(staging / name, _encode_png(image, where=f"{where}: {name}"))
+        # PNG encoding dominates the write and cv2 releases the GIL while it encodes, so threads scale it
+        # over the cores; map() keeps the order and re-raises the first error.
+        names = [f"fls/{index:06d}.png" for index in range(len(images))]
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            encoded = pool.map(
+                lambda item: _encode_png(item[1], where=f"{where}: {item[0]}"), zip(names, images, strict=True)
+            )
+            for name, data in zip(names, encoded, strict=True):
+                write_file_synced(staging / name, data)
         for index, cloud in enumerate(clouds):
             name = f"cloud/{index:06d}.ply"
             write_file_synced(staging / name, encode_ply(cloud, where=f"{where}: {name}"))
