@@ -23,12 +23,15 @@ $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed-run
 
 demo: $(VENV)/.installed-run
-	rm -rf $(DEMO)/dataset
+	rm -rf $(DEMO)
 	$(BIN)/fls3d simulate $(DEMO)/dataset --frames $(FRAMES) --seed $(SEED)
 	$(BIN)/fls3d info $(DEMO)/dataset
-	$(BIN)/fls3d overlay $(DEMO)/dataset --calibration $(DEMO)/dataset/truth.toml --out $(DEMO)/overlays --frames 0:60:10
+	$(BIN)/fls3d calibrate $(DEMO)/dataset --out $(DEMO)/calibration --jobs 2
+	$(BIN)/fls3d overlay $(DEMO)/dataset --calibration $(DEMO)/calibration/calibration.toml --out $(DEMO)/overlays --frames 0:$(FRAMES):10
 	@echo
-	@echo "Demo done. Pictures: $(abspath $(DEMO))/overlays/ (projected 3D points over the FLS fan, coloured by truth label)"
+	@echo "Demo done. Pictures:"
+	@echo "  $(abspath $(DEMO))/calibration/overlays/  FLS and cloud contours before/after, per-frame estimates"
+	@echo "  $(abspath $(DEMO))/overlays/              the 3D points projected with the estimate, by truth label"
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests benchmarks

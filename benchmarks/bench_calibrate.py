@@ -23,6 +23,7 @@ from fls3d.calib import (
     coarse_search,
     estimate_weights,
     evaluate,
+    frame_objective,
     optimize_frame,
 )
 from fls3d.sim import SimConfig, simulate
@@ -65,6 +66,9 @@ def main() -> None:
     weights = estimate_weights(contexts[:4], coarse.theta, settings.weights)
     weights_s = time.perf_counter() - began
     evaluation_ms = np.median([_median_ms(lambda c=c: evaluate(c, coarse.theta), 20) for c in contexts[:10]])
+    objective_ms = np.median(
+        [_median_ms(lambda c=c: frame_objective(c, coarse.theta, weights), 20) for c in contexts[:10]]
+    )
     frame_ms, evaluations = [], []
     for context in contexts:
         began = time.perf_counter()
@@ -77,10 +81,13 @@ def main() -> None:
     print("| step | cost |")
     print("|---|---|")
     print(f"| frame context (mask, contours, distance maps, selection) | {np.median(build_ms):.1f} ms median |")
-    print(f"| one loss evaluation (projection, contours, 4 losses) | {evaluation_ms:.2f} ms median |")
+    print(f"| one evaluation of all four losses (projection, contours, 4 losses) | {evaluation_ms:.2f} ms median |")
+    print(f"| one evaluation of the objective Powell minimises (default weights) | {objective_ms:.2f} ms median |")
     print(
         f"| per-frame Powell, 1 job | {np.median(frame_ms):.1f} ms median, {np.percentile(frame_ms, 90):.1f} ms p90 |"
     )
+    job_ms = np.array(build_ms[: len(frame_ms)]) + np.array(frame_ms)
+    print(f"| whole per-frame job (context + Powell), 1 job | {np.median(job_ms):.1f} ms median |")
     print(f"| loss evaluations per frame | {np.median(evaluations):.0f} median, {max(evaluations)} max |")
     print(f"| coarse stage (6 frames, once per dataset) | {coarse_s:.2f} s |")
     print(f"| weights (4 frames x 32 perturbations, once per dataset) | {weights_s:.2f} s |")

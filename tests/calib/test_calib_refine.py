@@ -64,4 +64,5 @@ def test_interval_is_at_least_the_single_frame_range() -> None:
     half = (result.interval95[:, 1] - result.interval95[:, 0]) / 2
     np.testing.assert_array_less(1.959 * result.spread - 1e-12, half + 1e-12)
     narrower = consolidate(estimates, ConsolidationSettings(n_bootstrap=500, independent_views=4.0))
-    assert np.all(narrower.interval95[:, 1] - wider.interval95[:, 0] < result.interval95[:, 1] - result.interval95[:, 0])
+    narrow_width = narrower.interval95[:, 1] - narrower.interval95[:, 0]
+    assert np.all(narrow_width < result.interval95[:, 1] - result.interval95[:, 0])

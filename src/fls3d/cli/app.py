@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from fls3d.cli import calibrate, export, extract, info, overlay, simulate
+from fls3d.cli import calibrate, denoise, evaluate, export, extract, info, overlay, report, simulate
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -29,6 +29,9 @@ app.command("info")(info.info)
 app.command("overlay")(overlay.overlay)
 app.command("extract")(extract.extract)
 app.command("export")(export.export)
+app.command("denoise")(denoise.denoise)
+app.command("evaluate")(evaluate.evaluate)
+app.command("report")(report.report)
 
 
 def main(argv: list[str] | None = None) -> int:
