@@ -27,11 +27,16 @@ demo: $(VENV)/.installed-run
 	$(BIN)/fls3d simulate $(DEMO)/dataset --frames $(FRAMES) --seed $(SEED)
 	$(BIN)/fls3d info $(DEMO)/dataset
 	$(BIN)/fls3d calibrate $(DEMO)/dataset --out $(DEMO)/calibration --jobs 2
-	$(BIN)/fls3d overlay $(DEMO)/dataset --calibration $(DEMO)/calibration/calibration.toml --out $(DEMO)/overlays --frames 0:$(FRAMES):10
+	$(BIN)/fls3d denoise $(DEMO)/dataset --calibration $(DEMO)/calibration/calibration.toml --out $(DEMO)/denoised
+	cp $(DEMO)/dataset/truth/manual.toml $(DEMO)/manual.toml
+	cp $(DEMO)/calibration/calibration.toml $(DEMO)/auto.toml
+	$(BIN)/fls3d evaluate $(DEMO)/dataset --calibration $(DEMO)/manual.toml --against $(DEMO)/auto.toml --out $(DEMO)/evaluation
+	$(BIN)/fls3d report $(DEMO)/dataset --calibration $(DEMO)/calibration/calibration.toml --out $(DEMO)/report
 	@echo
-	@echo "Demo done. Pictures:"
-	@echo "  $(abspath $(DEMO))/calibration/overlays/  FLS and cloud contours before/after, per-frame estimates"
-	@echo "  $(abspath $(DEMO))/overlays/              the 3D points projected with the estimate, by truth label"
+	@echo "Demo done. Open $(abspath $(DEMO))/report/report.html for the whole picture. Also:"
+	@echo "  $(abspath $(DEMO))/calibration/   calibration.toml/.json, frames.csv, overlays/ (contours before/after)"
+	@echo "  $(abspath $(DEMO))/denoised/      cleaned clouds (PLY), keep masks, summary.json"
+	@echo "  $(abspath $(DEMO))/evaluation/    tables.md and metrics.json: manual vs auto (the paper's Tables I and II)"
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests benchmarks

@@ -106,3 +106,12 @@ def test_overlay_refuses_a_calibration_with_missing_keys(
     assert code == 2
     assert "broken.toml" in err
     assert "radius_scale" in err
+
+
+def test_simulate_writes_a_tape_measured_manual_calibration(native_dir: Path) -> None:
+    from fls3d.io.calibration_file import read_calibration
+
+    truth = read_calibration(native_dir / "truth" / "calibration.toml")
+    manual = read_calibration(native_dir / "truth" / "manual.toml")
+    assert 0.01 <= abs(manual.dy - truth.dy) <= 0.02
+    assert (manual.psi, manual.s_r, manual.s_alpha) == (0.0, 1.0, 1.0)

@@ -15,7 +15,7 @@ from fls3d.io.native import write_native
 from fls3d.sim import SimConfig, simulate
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "io"))
-from _bagfixtures import bag_path, write_dataset_bag  # noqa: E402
+from _bagfixtures import bag_path, write_dataset_bag
 
 
 @pytest.fixture(scope="module")

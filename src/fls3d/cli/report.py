@@ -308,7 +308,7 @@ def _estimates_section(out: Path, folder: Path, theta: Calibration, truth: Calib
     interval = document.get("interval95")
     if isinstance(interval, dict) and all(key in interval for key in names):
         band = np.array([interval[key] for key in names], dtype=np.float64)
-        band_note = "the 95 % bootstrap interval of the median from calibration.json"
+        band_note = "the 95 % interval from calibration.json"
     else:
         pool = estimates[kept] if kept.any() else estimates
         band = np.percentile(pool, [2.5, 97.5], axis=0).T

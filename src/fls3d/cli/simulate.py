@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import enum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-__all__ = ["simulate"]
+if TYPE_CHECKING:
+    from fls3d.geometry import Calibration
+
+__all__ = ["simulate", "tape_measured"]
 
 
 class DatasetFormat(enum.StrEnum):
@@ -87,9 +90,33 @@ def simulate(
         truth.calibration,
         extra_tables={"truth": {"time_offset_s": truth.time_offset_s, "geometry_mode": truth.geometry_mode}},
     )
+    manual = tape_measured(truth.calibration, seed=seed)
+    write_calibration_toml(
+        out / "truth" / "manual.toml",
+        manual,
+        extra_tables={
+            "provenance": {"what": "the truth as a tape measure gives it: d_y off by 1-2 cm, psi 0, scales 1"}
+        },
+    )
     c = truth.calibration
     typer.echo(
         f"wrote {len(data.clouds)} clouds and {len(data.pings)} FLS pings to {out} ({dataset_format.value} format)\n"
         f"true theta: dy {c.dy:+.4f} m, psi {math.degrees(c.psi):+.3f} deg, s_r {c.s_r:.4f}, "
-        f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}"
+        f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}\n"
+        f"a tape-measured 'manual' calibration for comparison -> {out / 'truth' / 'manual.toml'}"
     )
+
+
+def tape_measured(truth: Calibration, *, seed: int) -> Calibration:
+    """What a tape measure gives for ``truth``: d_y off by 1-2 cm (seeded sign and size), psi 0, both scales 1.
+
+    A tape measure reaches the lateral offset between the two sonars to a centimetre or two, cannot see a yaw of
+    a fraction of a degree, and knows nothing of the FLS display scales.
+    """
+    import numpy as np
+
+    from fls3d.geometry import Calibration
+
+    rng = np.random.default_rng([seed, 0x7A9E])
+    error = rng.uniform(0.01, 0.02) * rng.choice([-1.0, 1.0])
+    return Calibration(dy=truth.dy + float(error), psi=0.0, s_r=1.0, s_alpha=1.0)
