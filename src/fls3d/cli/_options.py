@@ -3,12 +3,26 @@
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import typer
 
 from fls3d.geometry import Calibration, GeometryError
 
-__all__ = ["parse_theta"]
+__all__ = ["MaxGapOption", "TimeOffsetOption", "parse_theta"]
+
+TimeOffsetOption = Annotated[
+    float | None,
+    typer.Option(
+        "--time-offset", help="Seconds added to the 3D-sonar stamps (default: the calibration file's, else 0)."
+    ),
+]
+"""``--time-offset`` of the commands that apply a calibration (its file may carry the offset)."""
+
+MaxGapOption = Annotated[
+    float | None, typer.Option("--max-gap", min=0.0, help="Skip clouds with no FLS ping within SECONDS.")
+]
+"""``--max-gap`` of the commands that pair frames."""
 
 
 def parse_theta(text: str, *, option: str) -> Calibration:

@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from fls3d.cli._options import MaxGapOption, TimeOffsetOption
+
 if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
@@ -149,15 +151,8 @@ def denoise(
     frames: Annotated[
         str | None, typer.Option("--frames", help="Frames to denoise, START:STOP:STEP (Python slice) or an index.")
     ] = None,
-    time_offset: Annotated[
-        float | None,
-        typer.Option(
-            "--time-offset", help="Seconds added to the 3D-sonar stamps (default: the calibration file's, else 0)."
-        ),
-    ] = None,
-    max_gap: Annotated[
-        float | None, typer.Option("--max-gap", min=0.0, help="Skip clouds with no FLS ping within SECONDS.")
-    ] = None,
+    time_offset: TimeOffsetOption = None,
+    max_gap: MaxGapOption = None,
     range_max: Annotated[
         float | None,
         typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6), as elsewhere."),

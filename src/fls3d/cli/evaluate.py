@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from fls3d.cli._options import MaxGapOption, TimeOffsetOption
+
 if TYPE_CHECKING:
     from fls3d.evaluate import Table
     from fls3d.io import CornerLabel
@@ -99,15 +101,8 @@ def evaluate(
     frames: Annotated[
         str | None, typer.Option("--frames", help="Frames for Table II, START:STOP:STEP (Python slice) or an index.")
     ] = None,
-    time_offset: Annotated[
-        float | None,
-        typer.Option(
-            "--time-offset", help="Seconds added to the 3D-sonar stamps (default: the calibration file's, else 0)."
-        ),
-    ] = None,
-    max_gap: Annotated[
-        float | None, typer.Option("--max-gap", min=0.0, help="Skip clouds with no FLS ping within SECONDS.")
-    ] = None,
+    time_offset: TimeOffsetOption = None,
+    max_gap: MaxGapOption = None,
     range_max: Annotated[
         float | None, typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).")
     ] = None,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -11,15 +12,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.geometry import FanGeometry
-from fls3d.io.dataset import Cloud, CornerLabel, FlsPing
+from fls3d.io.dataset import Cloud, CornerLabel, Dataset, FlsPing
 from fls3d.io.errors import DatasetError
 
 __all__ = [
+    "WritableStreams",
     "as_fan_image",
     "check_clouds_not_all_empty",
     "check_corner_labels",
     "check_sorted_stamps",
     "check_writable_image",
+    "checked_streams",
     "corner_labels_from_json",
     "corner_labels_to_json",
     "decode_grey_png",
@@ -210,3 +213,27 @@ def check_corner_labels(labels: Sequence[CornerLabel], *, n_clouds: int, n_pings
             raise DatasetError(f"{item}: points_frame {label.cloud_index} is outside the {n_clouds} clouds")
         if not 0 <= label.fls_index < n_pings:
             raise DatasetError(f"{item}: sonar_frame {label.fls_index} is outside the {n_pings} FLS images")
+
+
+@dataclass(frozen=True)
+class WritableStreams:
+    """A dataset's two streams, checked for writing (see :func:`checked_streams`)."""
+
+    pings: list[FlsPing]
+    clouds: list[Cloud]
+    images: list[NDArray[np.uint8]]
+    fls_stamps: list[int]
+    cloud_stamps: list[int]
+
+
+def checked_streams(dataset: Dataset, *, where: str) -> WritableStreams:
+    """Check what every writer needs before it writes anything: images of the fan's shape, sorted stamps, and
+    corner labels that point at existing messages; ``where`` names the target in the messages."""
+    pings, clouds = list(dataset.pings), list(dataset.clouds)
+    images = [check_writable_image(ping, dataset.fan, where=f"{where}: FLS image {i}") for i, ping in enumerate(pings)]
+    fls_stamps = [int(ping.stamp_ns) for ping in pings]
+    cloud_stamps = [int(cloud.stamp_ns) for cloud in clouds]
+    check_sorted_stamps(fls_stamps, where=where, stream="FLS")
+    check_sorted_stamps(cloud_stamps, where=where, stream="3D-sonar")
+    check_corner_labels(dataset.corner_labels, n_clouds=len(clouds), n_pings=len(pings), where=f"{where}: labels")
+    return WritableStreams(pings, clouds, images, fls_stamps, cloud_stamps)

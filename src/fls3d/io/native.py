@@ -44,8 +44,7 @@ from fls3d.geometry import TOML_KEYS, Calibration, FanGeometry, GeometryError
 from fls3d.io._checks import (
     check_clouds_not_all_empty,
     check_corner_labels,
-    check_sorted_stamps,
-    check_writable_image,
+    checked_streams,
     corner_labels_from_json,
     corner_labels_to_json,
     decode_grey_png,
@@ -182,13 +181,9 @@ def write_native(dataset: Dataset, path: Path | str, *, overwrite: bool = False)
     target = Path(path)
     where = str(target)
     fan = dataset.fan
-    pings, clouds = list(dataset.pings), list(dataset.clouds)
-    images = [check_writable_image(ping, fan, where=f"{where}: FLS image {i}") for i, ping in enumerate(pings)]
-    fls_stamps = [int(ping.stamp_ns) for ping in pings]
-    cloud_stamps = [int(cloud.stamp_ns) for cloud in clouds]
-    check_sorted_stamps(fls_stamps, where=where, stream="FLS")
-    check_sorted_stamps(cloud_stamps, where=where, stream="3D-sonar")
-    check_corner_labels(dataset.corner_labels, n_clouds=len(clouds), n_pings=len(pings), where=f"{where}: labels")
+    streams = checked_streams(dataset, where=where)
+    pings, clouds, images = streams.pings, streams.clouds, streams.images
+    fls_stamps, cloud_stamps = streams.fls_stamps, streams.cloud_stamps
     document: dict[str, Any] = {
         "format": {"version": FORMAT_VERSION},
         "fls": _fan_table(fan),

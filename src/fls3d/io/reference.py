@@ -34,7 +34,7 @@ from fls3d.io._checks import (
     check_clouds_not_all_empty,
     check_corner_labels,
     check_sorted_stamps,
-    check_writable_image,
+    checked_streams,
     corner_labels_from_json,
     corner_labels_to_json,
 )
@@ -217,13 +217,9 @@ def write_snapshot(dataset: Dataset, path: Path | str, *, overwrite: bool = Fals
     target = Path(path)
     where = str(target)
     fan = dataset.fan
-    pings, clouds = list(dataset.pings), list(dataset.clouds)
-    images = [check_writable_image(ping, fan, where=f"{where}: FLS image {k}") for k, ping in enumerate(pings)]
-    fls_stamps = [int(ping.stamp_ns) for ping in pings]
-    cloud_stamps = [int(cloud.stamp_ns) for cloud in clouds]
-    check_sorted_stamps(fls_stamps, where=where, stream="FLS")
-    check_sorted_stamps(cloud_stamps, where=where, stream="3D-sonar")
-    check_corner_labels(dataset.corner_labels, n_clouds=len(clouds), n_pings=len(pings), where=f"{where}: labels")
+    streams = checked_streams(dataset, where=where)
+    clouds, images = streams.clouds, streams.images
+    fls_stamps, cloud_stamps = streams.fls_stamps, streams.cloud_stamps
     point_arrays = np.empty(len(clouds), dtype=object)
     for index, cloud in enumerate(clouds):
         points = np.asarray(cloud.points)
