@@ -27,8 +27,8 @@ from fls3d.features import MaskSettings
 from fls3d.geometry import FanGeometry
 from fls3d.sim import PAPER_THETA, SimConfig, simulate
 
-# One core: the targets are per core (numpy's element-wise work and the KD-tree query, workers=1, are single
-# threaded already; OpenCV's dilation is not by default).
+# The FLS filter's target is per core (numpy's element-wise work is single threaded; OpenCV's dilation is not by
+# default). SOR is measured on one core and on all cores (its default, workers=-1).
 cv2.setNumThreads(1)
 
 
@@ -64,19 +64,24 @@ def speed(repeats: int) -> None:
             )
     for count in (10_000, 100_000):
         points = rng.normal(0.0, 1.0, (count, 3))
-        seconds = _best_of(lambda p=points: sor_keep(p, k=20, std_ratio=2.0), max(1, repeats // 2))
-        rows.append(
-            f"| SOR k=20, 2 sigma, Gaussian blob | {count:,} | {seconds * 1e3:.1f} | {count / seconds / 1e6:.2f} M/s |"
-        )
+        for workers, label in ((1, "1 core"), (-1, "all cores")):
+            seconds = _best_of(
+                lambda p=points, w=workers: sor_keep(p, k=20, std_ratio=2.0, workers=w), max(1, repeats // 2)
+            )
+            rows.append(
+                f"| SOR k=20, 2 sigma, Gaussian blob, {label} | {count:,} | {seconds * 1e3:.1f} | "
+                f"{count / seconds / 1e6:.2f} M/s |"
+            )
     # Sonar-like structure: 12 simulated clouds (floor, blocks, clutter) side by side, 8.5 k points each.
     data = simulate(SimConfig(frames=12, seed=0))
     stacked = np.concatenate([cloud.points + np.float32([0.0, 20.0 * i, 0.0]) for i, cloud in enumerate(data.clouds)])
     stacked = stacked[:100_000].astype(np.float64)
-    seconds = _best_of(lambda: sor_keep(stacked, k=20, std_ratio=2.0), max(1, repeats // 2))
-    rows.append(
-        f"| SOR k=20, 2 sigma, simulated clouds | {stacked.shape[0]:,} | {seconds * 1e3:.1f} | "
-        f"{stacked.shape[0] / seconds / 1e6:.2f} M/s |"
-    )
+    for workers, label in ((1, "1 core"), (-1, "all cores")):
+        seconds = _best_of(lambda w=workers: sor_keep(stacked, k=20, std_ratio=2.0, workers=w), max(1, repeats // 2))
+        rows.append(
+            f"| SOR k=20, 2 sigma, simulated clouds, {label} | {stacked.shape[0]:,} | {seconds * 1e3:.1f} | "
+            f"{stacked.shape[0] / seconds / 1e6:.2f} M/s |"
+        )
     print("\n".join(rows))
 
 

@@ -125,13 +125,16 @@ def _check_previous_run(out: Path, key: str, *, overwrite: bool) -> None:
 
 def denoise(
     dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
-    calibration: Annotated[
-        Path,
-        typer.Option(
-            "--calibration", "-c", help="Calibration file: the authors' TOML (calibration_params table) or fls3d JSON."
-        ),
-    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory (created; a rerun resumes).")],
+    calibration: Annotated[
+        Path | None,
+        typer.Option(
+            "--calibration",
+            "-c",
+            help="Calibration file: the authors' TOML (calibration_params table) or fls3d JSON; needed by the "
+            "FLS filter, not by --method sor.",
+        ),
+    ] = None,
     method: Annotated[
         Method, typer.Option("--method", help="fls (the paper's FLS-mask filter), sor, or fls+sor.")
     ] = Method.fls,
@@ -172,6 +175,7 @@ def denoise(
     from fls3d.errors import Fls3dError
     from fls3d.evaluate import LabelCounts, label_counts
     from fls3d.features import MaskSettings
+    from fls3d.geometry import Calibration
     from fls3d.io import Cloud
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.io.calibration_file import read_calibration
@@ -179,7 +183,6 @@ def denoise(
     from fls3d.io.ply import write_ply
     from fls3d.io.slicing import parse_frame_slice
 
-    theta = read_calibration(calibration)
     settings = DenoiseSettings(
         method=method.value,
         mask=MaskSettings(percentile=DEFAULT_PERCENTILE if percentile is None else percentile),
@@ -188,8 +191,12 @@ def denoise(
         sor_k=sor_k,
         sor_std_ratio=sor_std,
     )
+    if calibration is None and settings.uses_fls:
+        raise Fls3dError(f"--method {method.value} projects the cloud into the FLS image: give --calibration FILE")
+    theta = read_calibration(calibration) if calibration is not None else Calibration.identity()
     selection = parse_frame_slice(frames) if frames is not None else None
-    offset = time_offset if time_offset is not None else (file_time_offset(calibration) or 0.0)
+    file_offset = file_time_offset(calibration) if calibration is not None else None
+    offset = time_offset if time_offset is not None else (file_offset or 0.0)
     data = read_dataset(dataset, range_max=range_max)
     jobs: list[tuple[int, int, Cloud, FlsPing | None]]
     if settings.uses_fls:
@@ -211,8 +218,8 @@ def denoise(
         "key": key,
         "version": __version__,
         "dataset": str(dataset),
-        "calibration_file": str(calibration),
-        "calibration": theta.to_toml_table(),
+        "calibration_file": None if calibration is None else str(calibration),
+        "calibration": None if calibration is None else theta.to_toml_table(),
         "time_offset_s": offset,
         "settings": settings.to_dict(),
     }

@@ -146,7 +146,7 @@ def denoise_frame(
     fan: FanGeometry,
     calibration: Calibration,
     settings: DenoiseSettings | None = None,
-    sor_workers: int = 1,
+    sor_workers: int = -1,
 ) -> DenoiseResult:
     """Denoise one cloud with its paired FLS image.
 
