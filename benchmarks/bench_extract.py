@@ -50,7 +50,10 @@ def main() -> None:
         f"{args.frames} paired frames, clouds of {args.points} points (x, y, z, intensity float32); "
         f"ProjectedSonarImage {args.beams} beams x {args.ranges} bins; Image fans {fan.w} x {fan.height} px"
     )
-    print(f"{'FLS message':<22}{'bag MB':>8}{'read_bag s':>12}{'frames/s':>10}{'write_native s':>16}{'frames/s':>10}")
+    print(
+        f"{'FLS message':<22}{'bag MB':>8}{'read_bag s':>12}{'frames/s':>10}{'write_native s':>16}{'frames/s':>10}"
+        f"{'extract frames/s':>18}"
+    )
     with tempfile.TemporaryDirectory() as scratch:
         root = Path(scratch)
         for fls in ("projected", "image", "compressed"):
@@ -76,7 +79,7 @@ def main() -> None:
             )
             print(
                 f"{fls:<22}{size_mb:>8.1f}{read_s:>12.3f}{args.frames / read_s:>10.0f}{write_s:>16.3f}"
-                f"{args.frames / write_s:>10.0f}"
+                f"{args.frames / write_s:>10.0f}{args.frames / (read_s + write_s):>18.0f}"
             )
 
 

@@ -76,7 +76,10 @@ SETTINGS_JSON = "truth/settings.json"
 FRAMES_COLUMNS = ("index", "fls_file", "fls_stamp_ns", "cloud_file", "cloud_stamp_ns")
 
 # Level 1 halves a speckled 600 x 1088 fan (655 kB raw -> 351 kB) in 13 ms; level 9 saves 1 % more in 21 ms.
+# The run-length strategy is faster still and smaller on fans (a simulated fan: 8.4 ms and 236 kB against
+# 10.8 ms and 263 kB with the default strategy; random speckle: 10 ms against 18 ms, same size).
 _PNG_COMPRESSION = 1
+_PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, _PNG_COMPRESSION, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
 
 
 # --- writing -------------------------------------------------------------------------------------------------
@@ -153,7 +156,8 @@ def _frames_rows(fls_stamps: list[int], cloud_stamps: list[int]) -> list[list[st
 
 
 def _encode_png(image: NDArray[np.uint8], *, where: str) -> bytes:
-    ok, buffer = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, _PNG_COMPRESSION])
+    params = [cv2.IMWRITE_PNG_COMPRESSION, _PNG_COMPRESSION, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+    ok, buffer = cv2.imencode(".png", image, params)
     if not ok:
         raise DatasetError(f"{where}: OpenCV could not encode the image as PNG")
     return bytes(buffer.tobytes())

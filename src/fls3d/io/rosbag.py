@@ -27,9 +27,11 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import struct
 from collections import deque
 from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, Literal
@@ -945,6 +947,44 @@ def _read_streams(
     streams = _Streams()
     counters = {fls.name: 0, cloud.name: 0}
     image_shapes: list[tuple[int, int]] = []
+    # Compressed fans are decoded on a thread pool (cv2 releases the GIL while it decodes) and appended in
+    # message order once the bag has been read.
+    pending: list[tuple[int, str, Future[NDArray[np.uint8]]]] = []
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as decoder:
+        _read_messages(
+            reader,
+            connections,
+            source,
+            streams,
+            counters,
+            image_shapes,
+            pending,
+            decoder,
+            fls=fls,
+            fan_height=fan_height,
+            fls_mirror=fls_mirror,
+            cloud_convention=cloud_convention,
+        )
+        for stamp, where, image in pending:
+            _append_ping(image.result(), None, stamp, streams, image_shapes, fls_mirror, where=where)
+    return streams
+
+
+def _read_messages(
+    reader: AnyReader,
+    connections: Sequence[Connection],
+    source: Path,
+    streams: _Streams,
+    counters: dict[str, int],
+    image_shapes: list[tuple[int, int]],
+    pending: list[tuple[int, str, Future[NDArray[np.uint8]]]],
+    decoder: ThreadPoolExecutor,
+    *,
+    fls: BagTopic,
+    fan_height: int | None,
+    fls_mirror: bool,
+    cloud_convention: CloudConvention,
+) -> None:
     for connection, bag_time, message in _iterate(reader, connections, source):
         topic = connection.topic
         where = f"{source}: {topic} message {counters.get(topic, 0)}"
@@ -954,7 +994,11 @@ def _read_streams(
                 continue
             counters[topic] += 1
             stamp = _stamp_ns(message, bag_time, streams)
-            if topic == fls.name:
+            if topic == fls.name and fls.msgtype == COMPRESSED_IMAGE_TYPE:
+                streams.fls_frame = streams.fls_frame or _frame(str(message.header.frame_id))
+                job = decoder.submit(_decode_compressed_message, message.data, str(message.format), where)
+                pending.append((stamp, where, job))
+            elif topic == fls.name:
                 _add_ping(message, stamp, fls.msgtype, streams, image_shapes, fan_height, fls_mirror, where=where)
             else:
                 _add_cloud(message, stamp, streams, cloud_convention, where=where)
@@ -964,7 +1008,10 @@ def _read_streams(
                 f"{where}: the message lacks a field fls3d reads ({error}); its definition of "
                 f"{_short_type(connection.msgtype)} differs from the one fls3d knows"
             ) from None
-    return streams
+
+
+def _decode_compressed_message(data: Any, fmt: str, where: str) -> NDArray[np.uint8]:
+    return decode_compressed_image(data=data, fmt=fmt, where=where)
 
 
 def _add_ping(
@@ -980,6 +1027,19 @@ def _add_ping(
 ) -> None:
     streams.fls_frame = streams.fls_frame or _frame(str(message.header.frame_id))
     image, fan = _decode_fls(message, msgtype, streams, fan_height=fan_height, where=where)
+    _append_ping(image, fan, stamp, streams, image_shapes, fls_mirror, where=where)
+
+
+def _append_ping(
+    image: NDArray[np.uint8],
+    fan: FanGeometry | None,
+    stamp: int,
+    streams: _Streams,
+    image_shapes: list[tuple[int, int]],
+    fls_mirror: bool,
+    *,
+    where: str,
+) -> None:
     if fan is not None:
         streams.fan = streams.fan or fan
     elif not image_shapes:
