@@ -66,3 +66,16 @@ def test_interval_is_at_least_the_single_frame_range() -> None:
     narrower = consolidate(estimates, ConsolidationSettings(n_bootstrap=500, independent_views=4.0))
     narrow_width = narrower.interval95[:, 1] - narrower.interval95[:, 0]
     assert np.all(narrow_width < result.interval95[:, 1] - result.interval95[:, 0])
+
+
+def test_lag_uncertainty_follows_target_speed(toy_contexts: list[FrameContext]) -> None:
+    from fls3d.calib.timeoffset import lag_uncertainty, target_speed
+
+    stamps = [i * 200_000_000 for i in range(len(toy_contexts))]
+    centres = np.array([c.target_centre for c in toy_contexts])
+    path = np.sum(np.hypot(*np.diff(centres, axis=0).T))
+    assert target_speed(toy_contexts, stamps) == pytest.approx(path / (stamps[-1] / 1e9))
+    assert target_speed(toy_contexts[:1], stamps[:1]) == 0.0
+    assert lag_uncertainty(0.1, 0.01) == pytest.approx(0.196, rel=1e-3)
+    assert lag_uncertainty(0.2, 0.01) == pytest.approx(lag_uncertainty(0.1, 0.01) / 2)
+    assert lag_uncertainty(0.0, 0.01) == float("inf")

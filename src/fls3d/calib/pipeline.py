@@ -37,7 +37,7 @@ from fls3d.calib.errors import CalibrationError
 from fls3d.calib.optimize import JointEstimate, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
-from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset
+from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
 from fls3d.calib.weights import LossWeights, estimate_weights
 from fls3d.geometry import Calibration
 from fls3d.io import Dataset, Frame
@@ -131,6 +131,7 @@ class CalibrationResult:
                 "at_edge": self.time_offset.at_edge,
                 "widenings": self.time_offset.widenings,
                 "n_frames": self.time_offset.n_frames,
+                "uncertainty_s": _finite_or_none(self.time_offset.uncertainty_s),
             },
             "start": dict(zip(names, map(float, self.start.as_array()), strict=True)),
             "coarse": {
@@ -369,6 +370,18 @@ def calibrate_dataset(
     )
     if consolidated.n_inliers < 5:
         warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
+    if offset_result is not None:
+        stamps = [dataset.clouds[context.index].stamp_ns for context in contexts]
+        order = np.argsort(stamps, kind="stable")
+        speed = target_speed([contexts[i] for i in order], [stamps[i] for i in order])
+        uncertainty = lag_uncertainty(speed, float(consolidated.spread[0]))
+        offset_result = dataclasses.replace(offset_result, uncertainty_s=uncertainty)
+        if uncertainty > max(0.1, 2 * offset_result.resolution_s):
+            warnings.append(
+                f"the targets move through the FLS image at only {100 * speed:.1f} cm/s, so the time offset "
+                f"{offset:+.3f} s is determined to about +-{uncertainty:.2f} s only; record while the vehicle "
+                "moves (turns or sways) to pin it down"
+            )
     joint: JointEstimate | None = None
     if settings.refine.n_frames > 0:
         progress("joint refinement", 0, 1)

@@ -27,7 +27,7 @@ from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.io import Dataset
 
-__all__ = ["TimeOffsetResult", "estimate_time_offset"]
+__all__ = ["TimeOffsetResult", "estimate_time_offset", "lag_uncertainty", "target_speed"]
 
 _REFIT_LEVELS = (1.0, 0.4)
 
@@ -44,6 +44,9 @@ class TimeOffsetResult:
         at_edge: True when the best lag stayed on the edge of the widest grid.
         widenings: how often the grid was widened.
         n_frames: clouds scored per lag.
+        uncertainty_s: about how far off the estimate may be (95 %), from how fast the targets move through
+            the FLS image: a lag error tau misplaces them by ``speed * tau``, which is only seen once it exceeds
+            a frame's own scatter (see :func:`lag_uncertainty`); NaN until the pipeline has measured both.
     """
 
     offset_s: float
@@ -53,6 +56,7 @@ class TimeOffsetResult:
     at_edge: bool
     widenings: int
     n_frames: int
+    uncertainty_s: float = math.nan
 
 
 def estimate_time_offset(
@@ -156,3 +160,34 @@ def estimate_time_offset(
         widenings=widenings,
         n_frames=len(wanted),
     )
+
+
+def target_speed(contexts: Sequence[FrameContext], stamps_ns: Sequence[int]) -> float:
+    """Mean apparent speed of the FLS targets, metres per second, from the frames' target centres.
+
+    Args:
+        contexts: frame contexts in time order (their ``target_centre`` in the FLS display frame, metres).
+        stamps_ns: each context's stamp, int nanoseconds, ascending.
+
+    Returns:
+        Path length of the target centre over elapsed time (0 when fewer than two frames or no time passes).
+    """
+    if len(contexts) < 2 or len(contexts) != len(stamps_ns):
+        return 0.0
+    centres = np.array([context.target_centre for context in contexts], dtype=np.float64)
+    elapsed = (int(stamps_ns[-1]) - int(stamps_ns[0])) / 1e9
+    if elapsed <= 0:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(centres, axis=0).T)) / elapsed)
+
+
+def lag_uncertainty(speed_m_s: float, frame_scatter_m: float) -> float:
+    """About how far off (95 %) a lag estimate may be: ``1.96 * frame_scatter / speed`` seconds.
+
+    A lag error ``tau`` shifts the targets by ``speed * tau`` between the two sensors, which the loss only tells
+    from noise once it exceeds a frame's own lateral scatter (the robust spread of the per-frame ``d_y``).
+    Infinite when the targets do not move.
+    """
+    if not (speed_m_s > 0 and math.isfinite(speed_m_s)):
+        return math.inf
+    return 1.959964 * frame_scatter_m / speed_m_s

@@ -359,6 +359,11 @@ def _summary(console: Any, result: CalibrationResult, out: Path) -> None:
         f"theta: dy {c.dy:+.4f} m, psi {math.degrees(c.psi):+.3f} deg "
         f"[{math.degrees(low):+.3f}, {math.degrees(high):+.3f}], s_r {c.s_r:.4f}, s_alpha {c.s_alpha:.4f}; "
         f"{result.frames_used}/{result.frames_total} frames; time offset {result.time_offset_s:+.3f} s"
+        + (
+            f" (+-{result.time_offset.uncertainty_s:.2f} s)"
+            if result.time_offset is not None and math.isfinite(result.time_offset.uncertainty_s)
+            else ""
+        )
     )
     console.print(f"held-out loss: start {result.loss_start:.4g} -> result {result.loss_final:.4g}")
     for warning in result.warnings:
