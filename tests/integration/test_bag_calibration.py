@@ -49,3 +49,20 @@ def test_bag_extracts_and_calibrates_like_the_native_dataset(
         np.testing.assert_array_equal(got_cloud.points, want_cloud.points)
     estimate = calibrate_dataset(extracted).calibration.as_array()
     np.testing.assert_array_equal(estimate, native_estimate)
+
+
+def test_info_and_calibrate_read_a_bag_directly(
+    recording: tuple[Dataset, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from fls3d.cli.app import main
+
+    native, directory = recording
+    path = bag_path(directory, "cli_mcap", "mcap")
+    write_dataset_bag(native, path, kind="mcap")
+    assert main(["info", str(path), "--range-max", "6"]) == 0
+    shown = capsys.readouterr().out
+    assert "(bag)" in shown
+    assert f"{len(native.clouds)} clouds" in shown
+    out = tmp_path / "cal"
+    assert main(["calibrate", str(path), "--range-max", "6", "--out", str(out), "--overlays", "0"]) == 0
+    assert (out / "calibration.toml").read_text().startswith("[calibration_params]\n")
