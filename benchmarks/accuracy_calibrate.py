@@ -8,7 +8,8 @@ Usage (prints markdown tables for docs/design/calib.md):
 Sections: ``default`` (default scene and turbidity, identity start, plus the corner reprojection error),
 ``random`` (random true thetas, identity start; turbidity 1 and 2: within-bounds count and interval coverage),
 ``turbidity`` (default scene at turbidity 2), ``snapshot`` (the same data through a paper snapshot),
-``profile`` (1-D loss profiles through the truth).
+``physical`` (slant-range geometry against its best 4-parameter fit), ``profile`` (1-D loss profiles through the
+truth).
 """
 
 from __future__ import annotations
@@ -95,6 +96,17 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     )
 
 
+def physical(frames: int, jobs: int) -> None:
+    """Physical geometry (slant range, 6-DoF mount): errors against the best 4-parameter fit the simulator reports."""
+    print("\nphysical geometry (slant range, 8 cm height and 3 deg pitch between the sonars), identity start")
+    print(HEADER + " corners [px] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for seed in (3, 8):
+        data = simulate(SimConfig(frames=frames, seed=seed, geometry_mode="physical"))
+        line, _, _, corners = _row(f"physical, seed {seed}, {frames} frames", data, jobs)
+        print(f"{line} {corners:.3f} |", flush=True)
+
+
 def snapshot(frames: int, jobs: int) -> None:
     from fls3d.io.reference import read_snapshot, write_snapshot
 
@@ -154,7 +166,7 @@ def main() -> None:
     parser.add_argument("--random-frames", type=int, default=30)
     parser.add_argument("--cases", type=int, default=20)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--only", default="default,turbidity,random,random2,snapshot,profile")
+    parser.add_argument("--only", default="default,turbidity,random,random2,physical,snapshot,profile")
     options = parser.parse_args()
     sections = set(options.only.split(","))
     if "default" in sections:
@@ -165,6 +177,8 @@ def main() -> None:
         random_cases(options.random_frames, options.cases, options.jobs, 1.0)
     if "random2" in sections:
         random_cases(options.random_frames, options.cases, options.jobs, 2.0)
+    if "physical" in sections:
+        physical(options.random_frames, options.jobs)
     if "snapshot" in sections:
         snapshot(options.frames, options.jobs)
     if "profile" in sections:
