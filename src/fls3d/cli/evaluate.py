@@ -107,8 +107,11 @@ def evaluate(
         float | None, typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).")
     ] = None,
     percentile: Annotated[
-        float, typer.Option("--percentile", min=0.0, max=100.0, help="FLS mask percentile of the Table II contours.")
-    ] = 98.5,
+        float | None,
+        typer.Option(
+            "--percentile", min=0.0, max=100.0, help="FLS mask percentile of the Table II contours (default 98.5)."
+        ),
+    ] = None,
 ) -> None:
     """Score calibrations on hand-labelled frames (Table I) and on all frames' contours (Table II)."""
     from rich.console import Console
@@ -123,10 +126,14 @@ def evaluate(
         evaluation_settings,
         tables_markdown,
     )
+    from fls3d.features import WHOLE_TARGET_PERCENTILE
     from fls3d.io.atomic import atomic_write_text
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
     from fls3d.io.slicing import parse_frame_slice
+
+    if percentile is None:
+        percentile = WHOLE_TARGET_PERCENTILE
 
     paths = [calibration, *(against or [])]
     thetas = [read_calibration(path) for path in paths]

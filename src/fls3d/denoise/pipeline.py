@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from fls3d.denoise.errors import DenoiseError
 from fls3d.denoise.fls_mask import fls_mask_keep
 from fls3d.denoise.sor import sor_keep
-from fls3d.features import MaskSettings, bright_mask
+from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import Calibration, FanGeometry, project_xy
 
@@ -44,7 +44,7 @@ __all__ = [
     "denoise_frame",
 ]
 
-DEFAULT_PERCENTILE = 98.5
+DEFAULT_PERCENTILE = WHOLE_TARGET_PERCENTILE
 """Default bright-mask percentile of the denoising filter (measured on the simulator; module docstring)."""
 
 DenoiseMethod = Literal["fls", "sor", "fls+sor"]

@@ -45,7 +45,7 @@ from scipy.spatial import cKDTree
 from fls3d.calib import CalibrationSettings, FrameContext, FrameSkippedError, build_frame_context, evaluate
 from fls3d.evaluate.errors import EvaluationError
 from fls3d.evaluate.metrics import hausdorff_distance
-from fls3d.features import ContourSet
+from fls3d.features import WHOLE_TARGET_PERCENTILE, ContourSet
 from fls3d.geometry import Calibration
 from fls3d.io import Dataset, Frame
 
@@ -65,7 +65,7 @@ __all__ = [
 CONTOUR_METRICS = ("coverage", "iou", "mi", "hausdorff_px")
 """Table II columns, in order (higher is better for the first three, lower for the Hausdorff distance)."""
 
-EVALUATION_PERCENTILE = 98.5
+EVALUATION_PERCENTILE = WHOLE_TARGET_PERCENTILE
 """FLS bright-mask percentile of the evaluation contexts (module docstring)."""
 
 

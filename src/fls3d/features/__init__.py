@@ -15,10 +15,11 @@ from fls3d.features.contours import (
     rasterize_points,
 )
 from fls3d.features.errors import FeatureError
-from fls3d.features.mask import MaskSettings, as_grey, bright_mask, threshold_value
+from fls3d.features.mask import WHOLE_TARGET_PERCENTILE, MaskSettings, as_grey, bright_mask, threshold_value
 
 __all__ = [
     "REFERENCE_PIXELS_PER_METRE",
+    "WHOLE_TARGET_PERCENTILE",
     "CloudContourExtractor",
     "CloudContourSettings",
     "CloudContours",

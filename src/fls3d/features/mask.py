@@ -17,7 +17,14 @@ from numpy.typing import NDArray
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import FanGeometry
 
-__all__ = ["MaskSettings", "as_grey", "bright_mask", "threshold_value"]
+__all__ = ["WHOLE_TARGET_PERCENTILE", "MaskSettings", "as_grey", "bright_mask", "threshold_value"]
+
+WHOLE_TARGET_PERCENTILE = 98.5
+"""A percentile whose mask covers whole blocks, not only their saturated faces (denoising and Table II use it).
+
+Four cinder blocks cover about 1.5 % of the default fan, so the 99.5th percentile (the calibration's default,
+which only sets its crop and contour losses) keeps just their brightest faces: 0.64 of the object points fall
+inside it, 0.92 inside the 98.5th percentile (docs/design/sim.md, ``benchmarks/bench_denoise.py``)."""
 
 ThresholdMethod = Literal["percentile", "gamma"]
 
