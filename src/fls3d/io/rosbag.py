@@ -25,7 +25,6 @@ warning); each stream is sorted by stamp.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import struct
@@ -36,7 +35,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, Literal
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -44,11 +42,32 @@ from fls3d.geometry import FanGeometry, GeometryError
 from fls3d.io.dataset import Cloud, Dataset, FlsPing, Sonar3DInfo, pair_by_timestamp
 from fls3d.io.errors import DatasetError
 from fls3d.io.export import calibration_from_pose_frd, quaternion_to_rotation
+from fls3d.io.ros.images import (
+    MAX_RENDER_HEIGHT,
+    ProjectedFan,
+    beam_azimuths,
+    decode_compressed_image,
+    decode_image,
+    render_fan,
+    sonar_intensities,
+)
+from fls3d.io.ros.messages import (
+    CLOUD_TYPE,
+    COMPRESSED_IMAGE_TYPE,
+    FLS_TYPES,
+    IMAGE_TYPE,
+    MARINE_ACOUSTIC_MSGS,
+    PROJECTED_SONAR_TYPE,
+    TF_TYPE,
+    complete_typestore,
+    default_typestore,
+    make_typestore,
+)
+from fls3d.io.ros.pointcloud import DecodedCloud, decode_pointcloud2
 
 if TYPE_CHECKING:
     from rosbags.highlevel import AnyReader
     from rosbags.interfaces import Connection
-    from rosbags.typesys.store import Typestore
 
 __all__ = [
     "CLOUD_TYPE",
@@ -76,12 +95,12 @@ __all__ = [
     "render_fan",
 ]
 
-IMAGE_TYPE: Final = "sensor_msgs/msg/Image"
-COMPRESSED_IMAGE_TYPE: Final = "sensor_msgs/msg/CompressedImage"
-PROJECTED_SONAR_TYPE: Final = "marine_acoustic_msgs/msg/ProjectedSonarImage"
-CLOUD_TYPE: Final = "sensor_msgs/msg/PointCloud2"
-TF_TYPE: Final = "tf2_msgs/msg/TFMessage"
-FLS_TYPES: Final = (IMAGE_TYPE, COMPRESSED_IMAGE_TYPE, PROJECTED_SONAR_TYPE)
+_FRD_SUFFIX: Final = "_frd"
+
+_REPAIR_HINTS: Final[Mapping[str, str]] = {
+    ".bag": " A recording cut short can be re-indexed with `rosbag reindex`.",
+    ".mcap": " A recording cut short can be salvaged with `mcap recover`.",
+}
 
 DEFAULT_IMAGE_RANGE_MAX: Final = 6.0
 """Display range (metres) assumed for fan images when ``range_max`` is not given: the paper's 6 m."""
@@ -90,147 +109,6 @@ DEFAULT_IMAGE_HFOV: Final = math.radians(130.0)
 """Aperture (radians) assumed for fan images when ``fls_hfov`` is not given: the Oculus M750d's 130 deg."""
 
 CloudConvention = Literal["auto", "flu", "frd"]
-
-MARINE_ACOUSTIC_MSGS: Final[Mapping[str, str]] = {
-    "marine_acoustic_msgs/msg/PingInfo": """\
-# Information common to a single sonar ping.
-float32 frequency        # centre frequency, Hz
-float32 sound_speed      # speed of sound used, m/s
-float32[] tx_beamwidths  # transmit beam widths, radians
-float32[] rx_beamwidths  # receive beam widths, radians
-""",
-    "marine_acoustic_msgs/msg/SonarImageData": """\
-# Sonar intensities, stored range-major: data[range_index][beam_index], beams vary fastest.
-uint32 DTYPE_UINT8=0
-uint32 DTYPE_INT8=1
-uint32 DTYPE_UINT16=2
-uint32 DTYPE_INT16=3
-uint32 DTYPE_UINT32=4
-uint32 DTYPE_INT32=5
-uint32 DTYPE_UINT64=6
-uint32 DTYPE_INT64=7
-uint32 DTYPE_FLOAT32=8
-uint32 DTYPE_FLOAT64=9
-bool is_bigendian
-uint32 dtype
-uint32 beam_count
-uint8[] data
-""",
-    "marine_acoustic_msgs/msg/ProjectedSonarImage": """\
-# Imaging sonar data: beams with fixed directions, sampled at the same range bins.
-std_msgs/Header header
-marine_acoustic_msgs/PingInfo ping_info
-# Unit vector of each beam centre in the sonar frame.
-geometry_msgs/Vector3[] beam_directions
-# Range of each sample bin, metres, increasing.
-float32[] ranges
-marine_acoustic_msgs/SonarImageData image
-""",
-}
-"""``.msg`` definitions of ``marine_acoustic_msgs/ProjectedSonarImage`` and its dependencies (not in rosbags'
-stores); used to decode bags that carry no embedded definitions, and to write test bags."""
-
-_SONAR_DTYPES: Final[Mapping[int, str]] = {
-    0: "u1",
-    1: "i1",
-    2: "u2",
-    3: "i2",
-    4: "u4",
-    5: "i4",
-    6: "u8",
-    7: "i8",
-    8: "f4",
-    9: "f8",
-}
-_POINTFIELD_DTYPES: Final[Mapping[int, str]] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
-_POINTFIELD_NAMES: Final[Mapping[int, str]] = {
-    1: "INT8",
-    2: "UINT8",
-    3: "INT16",
-    4: "UINT16",
-    5: "INT32",
-    6: "UINT32",
-    7: "FLOAT32",
-    8: "FLOAT64",
-}
-# encoding -> (channels, bytes per channel, colour order for the grey conversion)
-_IMAGE_ENCODINGS: Final[Mapping[str, tuple[int, int, int | None]]] = {
-    "mono8": (1, 1, None),
-    "8uc1": (1, 1, None),
-    "mono16": (1, 2, None),
-    "16uc1": (1, 2, None),
-    "bgr8": (3, 1, cv2.COLOR_BGR2GRAY),
-    "rgb8": (3, 1, cv2.COLOR_RGB2GRAY),
-    "8uc3": (3, 1, cv2.COLOR_BGR2GRAY),
-    "bgra8": (4, 1, cv2.COLOR_BGRA2GRAY),
-    "rgba8": (4, 1, cv2.COLOR_RGBA2GRAY),
-    "8uc4": (4, 1, cv2.COLOR_BGRA2GRAY),
-}
-_TF_MESSAGE: Final = "geometry_msgs/TransformStamped[] transforms\n"
-_FRD_SUFFIX: Final = "_frd"
-_REPAIR_HINTS: Final[Mapping[str, str]] = {
-    ".bag": " A recording cut short can be re-indexed with `rosbag reindex`.",
-    ".mcap": " A recording cut short can be salvaged with `mcap recover`.",
-}
-_MAX_RENDER_HEIGHT: Final = 4096
-
-
-# --- typestore -----------------------------------------------------------------------------------------------
-
-
-def make_typestore(*, ros1: bool = False) -> Typestore:
-    """A rosbags typestore (ROS 1 Noetic or ROS 2 Humble) with :data:`MARINE_ACOUSTIC_MSGS` (and, for ROS 1,
-    ``tf2_msgs/TFMessage``) registered; a fresh one on each call, so a caller may register more types."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    types: dict[str, Any] = {}
-    for name, text in MARINE_ACOUSTIC_MSGS.items():
-        types.update(get_types_from_msg(text, name))
-    if TF_TYPE not in store.fielddefs:  # rosbags' ROS 1 store has no tf2_msgs
-        types.update(get_types_from_msg(_TF_MESSAGE, TF_TYPE))
-    store.register(types)
-    return store
-
-
-@functools.lru_cache(maxsize=2)
-def _default_typestore(ros1: bool) -> Typestore:
-    # Shared and only read from: building a store costs ~0.1 s, more than reading a small bag.
-    return make_typestore(ros1=ros1)
-
-
-def _type_closure(store: Typestore, msgtype: str) -> dict[str, Any]:
-    """``msgtype`` and every type its fields use, as rosbags field definitions from ``store``."""
-    found: dict[str, Any] = {}
-    pending = [msgtype]
-    while pending:
-        name = pending.pop()
-        if name in found or name not in store.fielddefs:
-            continue
-        found[name] = store.fielddefs[name]
-        stack: list[Any] = [found[name]]
-        while stack:
-            item = stack.pop()
-            if isinstance(item, str):
-                if item in store.fielddefs and item not in found:
-                    pending.append(item)
-            elif isinstance(item, tuple | list):
-                stack.extend(item)
-    return found
-
-
-def _complete_typestore(reader: AnyReader, msgtypes: Sequence[str]) -> None:
-    # Types a bag does not define (ROS 2 bags without embedded definitions, or with only some of them) come
-    # from the default store, so a bag with a ProjectedSonarImage topic but no definition for it still decodes.
-    default = _default_typestore(not reader.is2)
-    missing: dict[str, Any] = {}
-    for msgtype in msgtypes:
-        if msgtype not in reader.typestore.fielddefs:
-            closure = _type_closure(default, msgtype)
-            missing.update({k: v for k, v in closure.items() if k not in reader.typestore.fielddefs})
-    if missing:
-        reader.typestore.register(missing)
-
 
 # --- opening -------------------------------------------------------------------------------------------------
 
@@ -301,7 +179,7 @@ def _open_reader(path: Path) -> AnyReader:
 
     errors = _library_errors()
     try:
-        reader = AnyReader([path], default_typestore=_default_typestore(path.suffix.lower() == ".bag"))
+        reader = AnyReader([path], default_typestore=default_typestore(path.suffix.lower() == ".bag"))
         reader.open()
     except errors as error:
         hint = _REPAIR_HINTS.get(path.suffix.lower(), "")
@@ -383,334 +261,6 @@ def _choose_topic(
     )
 
 
-# --- images --------------------------------------------------------------------------------------------------
-
-
-def _grey_from_array(array: NDArray[Any], conversion: int | None, *, where: str) -> NDArray[np.uint8]:
-    if array.dtype == np.uint16:
-        array = (array >> 8).astype(np.uint8)
-    elif array.dtype != np.uint8:
-        raise DatasetError(f"{where}: unsupported pixel depth {array.dtype} (need 8 or 16 bit)")
-    if array.ndim == 3 and array.shape[2] == 1:
-        array = array[:, :, 0]
-    if array.ndim == 3:
-        if conversion is None:
-            conversion = cv2.COLOR_BGR2GRAY if array.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-        array = cv2.cvtColor(np.ascontiguousarray(array), conversion)
-    return np.ascontiguousarray(array, dtype=np.uint8)
-
-
-def decode_image(
-    *, data: Any, height: int, width: int, encoding: str, step: int, is_bigendian: int | bool, where: str = "image"
-) -> NDArray[np.uint8]:
-    """A ``sensor_msgs/Image`` as an ``(height, width)`` uint8 grey image.
-
-    Encodings: ``mono8``/``8UC1`` (as is), ``mono16``/``16UC1`` (high byte), ``bgr8``/``rgb8``/``8UC3`` and
-    ``bgra8``/``rgba8``/``8UC4`` (OpenCV's luma, exact for grey pictures with equal channels). ``step`` is the row
-    stride in bytes (rows may be padded).
-
-    Raises:
-        DatasetError: an unsupported encoding, or a data size that does not match (``where`` names the message).
-    """
-    key = encoding.strip().lower()
-    if key not in _IMAGE_ENCODINGS:
-        raise DatasetError(
-            f"{where}: unsupported image encoding {encoding!r} (supported: mono8, mono16, 8UC1, 16UC1, bgr8, rgb8, "
-            "bgra8, rgba8, 8UC3, 8UC4)"
-        )
-    channels, depth, conversion = _IMAGE_ENCODINGS[key]
-    row_bytes = width * channels * depth
-    if height < 1 or width < 1 or step < row_bytes:
-        raise DatasetError(f"{where}: image {width} x {height} with step {step} < {row_bytes} bytes per row")
-    raw = np.frombuffer(memoryview(data), dtype=np.uint8) if not isinstance(data, np.ndarray) else data
-    raw = raw.reshape(-1).view(np.uint8)
-    if raw.size < step * (height - 1) + row_bytes:
-        raise DatasetError(f"{where}: image data holds {raw.size} bytes, {width} x {height} {encoding} needs more")
-    rows = np.lib.stride_tricks.as_strided(raw, shape=(height, row_bytes), strides=(step, 1))
-    if depth == 2:
-        dtype = np.dtype(">u2" if is_bigendian else "<u2")
-        pixels: NDArray[Any] = np.ascontiguousarray(rows).view(dtype).astype(np.uint16)
-    else:
-        pixels = rows
-    return _grey_from_array(pixels.reshape(height, width, channels), conversion, where=where)
-
-
-def decode_compressed_image(*, data: Any, fmt: str, where: str = "image") -> NDArray[np.uint8]:
-    """A ``sensor_msgs/CompressedImage`` (PNG, JPEG, ... anything OpenCV decodes) as a uint8 grey image.
-
-    Colour images are converted with OpenCV's luma (decoded images are BGR); 16-bit ones keep their high byte.
-
-    Raises:
-        DatasetError: ``compressedDepth`` images or data OpenCV cannot decode.
-    """
-    if "compresseddepth" in fmt.replace(" ", "").lower():
-        raise DatasetError(f"{where}: compressedDepth images ({fmt!r}) are depth maps, not sonar fans")
-    buffer = np.frombuffer(memoryview(data), dtype=np.uint8) if not isinstance(data, np.ndarray) else data
-    decoded = cv2.imdecode(buffer.reshape(-1).view(np.uint8), cv2.IMREAD_UNCHANGED) if buffer.size else None
-    if decoded is None:
-        raise DatasetError(f"{where}: cannot decode the compressed image (format {fmt!r}, {buffer.size} bytes)")
-    return _grey_from_array(decoded, None, where=where)
-
-
-# --- projected sonar images ----------------------------------------------------------------------------------
-
-
-def beam_azimuths(directions: NDArray[np.float64], *, where: str = "beam_directions") -> NDArray[np.float64]:
-    """Azimuth of each beam in radians, starboard positive, from its direction vector.
-
-    The forward axis is the axis the beams point along on average, the lateral axis the one of the two others
-    along which they spread. The sign follows right-handed ROS frames: for a forward ``x`` (REP-103 FLU) or
-    forward ``z`` with lateral ``y`` (the sonar_image_proc reading of ProjectedSonarImage), ``+y`` is port, so
-    ``azimuth = atan2(-y, forward)``; for forward ``z`` with lateral ``x`` (camera optical frame), ``+x`` is
-    starboard, so ``azimuth = atan2(x, z)``.
-
-    Args:
-        directions: ``(B, 3)`` beam direction vectors (need not be unit length).
-
-    Raises:
-        DatasetError: no beams, non-finite vectors, or beams that do not share a forward axis.
-    """
-    vectors = np.asarray(directions, dtype=np.float64)
-    if vectors.ndim != 2 or vectors.shape[1] != 3 or vectors.shape[0] < 2:
-        raise DatasetError(f"{where}: need at least 2 beam direction vectors of 3 components, got {vectors.shape}")
-    if not np.all(np.isfinite(vectors)):
-        raise DatasetError(f"{where}: non-finite beam directions")
-    forward = int(np.argmax(np.abs(vectors.mean(axis=0))))
-    if np.any(np.sign(vectors[:, forward]) != np.sign(vectors[:, forward].mean())):
-        raise DatasetError(f"{where}: the beams do not all point to the same side of the sonar")
-    others = [axis for axis in range(3) if axis != forward]
-    lateral = max(others, key=lambda axis: float(np.ptp(vectors[:, axis])))
-    ahead = vectors[:, forward] * np.sign(vectors[:, forward].mean())
-    across = vectors[:, lateral]
-    starboard_sign = 1.0 if (forward == 2 and lateral == 0) else -1.0
-    azimuths: NDArray[np.float64] = np.arctan2(starboard_sign * across, ahead)
-    return azimuths
-
-
-@dataclass(frozen=True)
-class ProjectedFan:
-    """The fan a ProjectedSonarImage renders into, and the pixel -> sample lookup that draws it.
-
-    Attributes:
-        fan: the fan geometry (symmetric about the forward axis, covering every beam and range bin).
-        pixels: flat indices of the fan pixels that lie over a beam and a range bin.
-        samples: for each of ``pixels``, the flat index ``range_bin * n_beams + beam`` of its nearest sample.
-    """
-
-    fan: FanGeometry
-    pixels: NDArray[np.intp]
-    samples: NDArray[np.intp]
-
-    @classmethod
-    def build(
-        cls,
-        azimuths: NDArray[np.float64],
-        ranges: NDArray[np.float64],
-        *,
-        fan: FanGeometry | None = None,
-        height: int | None = None,
-        where: str = "sonar image",
-    ) -> ProjectedFan:
-        """The lookup for beams at ``azimuths`` (radians, starboard positive) and bins at ``ranges`` (metres).
-
-        Args:
-            azimuths: ``(B,)`` beam azimuths, in the order of the data's beam index (any order).
-            ranges: ``(R,)`` strictly increasing, non-negative range bin centres.
-            fan: render into this fan (a later message with other settings reuses the first one's fan); by
-                default a fan just covering the beams (half a beam spacing beyond the outer beams) and bins.
-            height: image height of the default fan in pixels; default one pixel per range bin.
-
-        Raises:
-            DatasetError: too few beams or bins, unsorted or negative ranges, an aperture of 360 deg or more.
-        """
-        az = np.asarray(azimuths, dtype=np.float64).reshape(-1)
-        rg = np.asarray(ranges, dtype=np.float64).reshape(-1)
-        if az.size < 2 or rg.size < 2:
-            raise DatasetError(f"{where}: need at least 2 beams and 2 range bins, got {az.size} and {rg.size}")
-        if not (np.all(np.isfinite(rg)) and np.all(np.diff(rg) > 0) and rg[0] >= 0):
-            raise DatasetError(f"{where}: ranges must be finite, non-negative and strictly increasing")
-        order = np.argsort(az, kind="stable")
-        sorted_az = az[order]
-        beam_step = float(np.median(np.diff(sorted_az)))
-        bin_step = float(np.median(np.diff(rg)))
-        if beam_step <= 0:
-            raise DatasetError(f"{where}: beam azimuths must differ")
-        half_aperture = float(np.max(np.abs(sorted_az))) + beam_step / 2
-        near, far = max(0.0, float(rg[0]) - bin_step / 2), float(rg[-1]) + bin_step / 2
-        if fan is None:
-            if height is None:
-                height = round(far / bin_step)
-            height = int(min(max(height, 2), _MAX_RENDER_HEIGHT))
-            try:
-                fan = FanGeometry(
-                    height=height,
-                    range_max=far,
-                    hfov=2 * half_aperture,
-                    n_beams=int(az.size),
-                    range_min=min(near, far / 2),
-                )
-            except GeometryError as error:
-                raise DatasetError(f"{where}: {error}") from None
-        v, u = np.mgrid[0 : fan.height, 0 : fan.w]
-        r, a = fan.pixel_to_polar(u.ravel() + 0.5, v.ravel() + 0.5)
-        covered = (r >= near) & (r < far) & (np.abs(a) <= half_aperture) & fan.fan_mask.ravel()
-        pixels = np.flatnonzero(covered).astype(np.intp)
-        beam_position = np.clip(np.searchsorted(sorted_az, a[pixels]), 1, az.size - 1)
-        closer_left = np.abs(a[pixels] - sorted_az[beam_position - 1]) <= np.abs(sorted_az[beam_position] - a[pixels])
-        beam = order[np.where(closer_left, beam_position - 1, beam_position)]
-        bin_position = np.clip(np.searchsorted(rg, r[pixels]), 1, rg.size - 1)
-        closer_low = np.abs(r[pixels] - rg[bin_position - 1]) <= np.abs(rg[bin_position] - r[pixels])
-        range_bin = np.where(closer_low, bin_position - 1, bin_position)
-        samples = (range_bin * az.size + beam).astype(np.intp)
-        return cls(fan=fan, pixels=pixels, samples=samples)
-
-
-def _intensity_to_uint8(values: NDArray[Any]) -> NDArray[np.uint8]:
-    # Integers span their type's positive range; floats are expected normalised to [0, 1].
-    if values.dtype == np.uint8:
-        return values
-    if np.issubdtype(values.dtype, np.integer):
-        top = float(np.iinfo(values.dtype).max)
-        scaled = np.clip(values.astype(np.float64), 0.0, None) * (255.0 / top)
-    else:
-        with np.errstate(invalid="ignore"):
-            scaled = np.nan_to_num(np.clip(values.astype(np.float64), 0.0, 1.0), nan=0.0) * 255.0
-    result: NDArray[np.uint8] = np.rint(scaled).astype(np.uint8)
-    return result
-
-
-def render_fan(intensities: NDArray[Any], lookup: ProjectedFan) -> NDArray[np.uint8]:
-    """Draw ``(R, B)`` sonar intensities (range-major) into ``lookup.fan`` by nearest sample.
-
-    Integer intensities are scaled from their type's positive range to 0..255 (uint8 as is); floats are taken
-    as normalised to [0, 1]. Pixels outside the beams or bins are 0.
-
-    Returns:
-        ``lookup.fan.shape`` uint8 fan image (apex bottom centre, starboard right).
-    """
-    image = np.zeros(lookup.fan.height * lookup.fan.w, dtype=np.uint8)
-    flat = _intensity_to_uint8(np.asarray(intensities).reshape(-1))
-    image[lookup.pixels] = flat[lookup.samples]
-    return image.reshape(lookup.fan.shape)
-
-
-def _sonar_intensities(message: Any, n_ranges: int, n_beams: int, *, where: str) -> NDArray[Any]:
-    image = message.image
-    code = int(image.dtype)
-    if code not in _SONAR_DTYPES:
-        raise DatasetError(f"{where}: unknown SonarImageData dtype {code} (known: 0..9)")
-    if int(image.beam_count) != n_beams:
-        raise DatasetError(f"{where}: beam_count {image.beam_count} but {n_beams} beam directions")
-    dtype = np.dtype(_SONAR_DTYPES[code]).newbyteorder(">" if image.is_bigendian else "<")
-    raw = np.asarray(image.data, dtype=np.uint8).reshape(-1)
-    expected = n_ranges * n_beams * dtype.itemsize
-    if raw.size != expected:
-        raise DatasetError(
-            f"{where}: image data holds {raw.size} bytes, {n_ranges} ranges x {n_beams} beams of {dtype.name} "
-            f"need {expected}"
-        )
-    values: NDArray[Any] = raw.view(dtype).reshape(n_ranges, n_beams)
-    return values.astype(dtype.newbyteorder("="))
-
-
-# --- point clouds --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class DecodedCloud:
-    """Points of one PointCloud2, in the message's own frame convention.
-
-    Attributes:
-        points: ``(N, 3)`` float32, finite.
-        intensity: ``(N,)`` float32 or ``None`` if the cloud has no ``intensity`` field.
-        dropped_nonfinite: points dropped because a coordinate was NaN or infinite.
-    """
-
-    points: NDArray[np.float32]
-    intensity: NDArray[np.float32] | None
-    dropped_nonfinite: int
-
-
-def decode_pointcloud2(
-    *,
-    data: Any,
-    fields: Sequence[Any],
-    point_step: int,
-    row_step: int,
-    width: int,
-    height: int,
-    is_bigendian: int | bool,
-    where: str = "PointCloud2",
-) -> DecodedCloud:
-    """Read ``x, y, z`` (FLOAT32 or FLOAT64) and an optional ``intensity`` from a PointCloud2's raw data.
-
-    Args:
-        data: the ``data`` byte array.
-        fields: the ``fields`` (objects with ``name``, ``offset``, ``datatype``, ``count``, as sensor_msgs/PointField).
-        point_step, row_step: bytes per point and per row (rows may be padded).
-        width, height: points per row and rows (``height > 1``: an organised cloud).
-        is_bigendian: byte order of the data.
-        where: names the message in error messages.
-
-    Returns:
-        A :class:`DecodedCloud` with non-finite points dropped (and counted). Coordinates are float32
-        (FLOAT64 ones are rounded to float32); the frame is the message's.
-
-    Raises:
-        DatasetError: no float x, y or z field, a field outside the point, or too little data.
-    """
-    by_name = {str(f.name): f for f in fields}
-    missing = [axis for axis in ("x", "y", "z") if axis not in by_name]
-    if missing:
-        present = ", ".join(by_name) or "none"
-        raise DatasetError(f"{where}: PointCloud2 has no {', '.join(missing)} field (fields: {present})")
-    order = ">" if is_bigendian else "<"
-    names, formats, offsets = [], [], []
-    wanted = ["x", "y", "z"] + (["intensity"] if "intensity" in by_name else [])
-    for name in wanted:
-        spec = by_name[name]
-        code = int(spec.datatype)
-        if name != "intensity" and code not in (7, 8):
-            kind = _POINTFIELD_NAMES.get(code, f"code {code}")
-            raise DatasetError(f"{where}: field {name} is {kind}; x, y, z must be FLOAT32 or FLOAT64")
-        if code not in _POINTFIELD_DTYPES:
-            raise DatasetError(f"{where}: field {name} has unknown datatype {code}")
-        dtype = np.dtype(order + _POINTFIELD_DTYPES[code])
-        if int(spec.offset) + dtype.itemsize > point_step:
-            raise DatasetError(
-                f"{where}: field {name} at offset {spec.offset} ({dtype.itemsize} bytes) overruns point_step "
-                f"{point_step}"
-            )
-        names.append(name)
-        formats.append(dtype)
-        offsets.append(int(spec.offset))
-    if width < 0 or height < 0 or point_step <= 0:
-        raise DatasetError(f"{where}: invalid cloud size {width} x {height}, point_step {point_step}")
-    if height > 1 and row_step < width * point_step:
-        raise DatasetError(f"{where}: row_step {row_step} < width {width} x point_step {point_step}")
-    raw = np.asarray(data).reshape(-1).view(np.uint8) if isinstance(data, np.ndarray) else np.frombuffer(data, np.uint8)
-    stride = row_step if height > 1 else width * point_step
-    needed = stride * (height - 1) + width * point_step if height and width else 0
-    if raw.size < needed:
-        raise DatasetError(f"{where}: data holds {raw.size} bytes, {width} x {height} points need {needed}")
-    record = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
-    if height <= 1 or stride == width * point_step:
-        table = np.frombuffer(np.ascontiguousarray(raw[:needed]), dtype=record)
-    else:
-        rows = np.lib.stride_tricks.as_strided(raw, shape=(height, width * point_step), strides=(stride, 1))
-        table = np.ascontiguousarray(rows).view(record).reshape(-1)
-    points = np.empty((table.size, 3), dtype=np.float32)
-    for column, axis in enumerate(("x", "y", "z")):
-        points[:, column] = table[axis]
-    finite = np.isfinite(points).all(axis=1)
-    intensity = table["intensity"].astype(np.float32) if "intensity" in names else None
-    dropped = int(finite.size - np.count_nonzero(finite))
-    if dropped:
-        points = points[finite]
-        intensity = intensity[finite] if intensity is not None else None
-    return DecodedCloud(points=np.ascontiguousarray(points), intensity=intensity, dropped_nonfinite=dropped)
-
-
 # --- static transforms ---------------------------------------------------------------------------------------
 
 
@@ -786,7 +336,7 @@ def _decode_projected(
             streams.geometry_changes += 1
         lookup = ProjectedFan.build(azimuths, ranges, fan=streams.fan, height=fan_height, where=where)
         streams.lookups[key] = lookup
-    intensities = _sonar_intensities(message, ranges.size, directions.shape[0], where=where)
+    intensities = sonar_intensities(message, ranges.size, directions.shape[0], where=where)
     return render_fan(intensities, lookup), lookup.fan
 
 
@@ -847,8 +397,8 @@ def _check_settings(
         raise DatasetError(f"range_max must be a positive number of metres, got {range_max}")
     if fls_hfov is not None and not (math.isfinite(fls_hfov) and 0 < fls_hfov < 2 * math.pi):
         raise DatasetError(f"fls_hfov must lie in (0, 2 pi) radians, got {fls_hfov}")
-    if fan_height is not None and not (2 <= fan_height <= _MAX_RENDER_HEIGHT):
-        raise DatasetError(f"fan_height must lie in [2, {_MAX_RENDER_HEIGHT}] pixels, got {fan_height}")
+    if fan_height is not None and not (2 <= fan_height <= MAX_RENDER_HEIGHT):
+        raise DatasetError(f"fan_height must lie in [2, {MAX_RENDER_HEIGHT}] pixels, got {fan_height}")
     if max_gap_s is not None and not (math.isfinite(max_gap_s) and max_gap_s >= 0):
         raise DatasetError(f"max_gap_s must be a non-negative number of seconds, got {max_gap_s}")
 
@@ -905,7 +455,7 @@ def read_bag(
         wanted = {fls.name, cloud.name} | tf_topics
         connections = [c for c in reader.connections if c.topic in wanted]
         try:
-            _complete_typestore(reader, sorted({c.msgtype for c in connections}))
+            complete_typestore(reader, sorted({c.msgtype for c in connections}))
         except _library_errors() as error:
             raise DatasetError(f"{source}: cannot load the message types ({_describe(error)})") from None
         streams = _read_streams(
