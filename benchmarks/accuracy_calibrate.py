@@ -4,6 +4,8 @@ Usage (prints markdown tables for docs/design/calib.md):
 
     .venv/bin/python benchmarks/accuracy_calibrate.py --frames 60 --cases 20 --jobs 2
     .venv/bin/python benchmarks/accuracy_calibrate.py --only default,profile     # a subset
+    .venv/bin/python benchmarks/accuracy_calibrate.py --only random --weights spearman --refine-frames 0
+                                                  # the paper's weights, no joint refinement (design notes)
 
 Sections: ``default`` (default scene and turbidity, identity start, plus the corner reprojection error),
 ``random`` (random true thetas, identity start; turbidity 1 and 2: within-bounds count and interval coverage),
@@ -15,6 +17,7 @@ truth).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import tempfile
 import time
@@ -38,11 +41,19 @@ FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])
 HEADER = "| case | d_y err [cm] | psi err [deg] | s_r err [%] | s_alpha err [%] | in 95 % interval | frames used | s |"
 
 
+# The settings every section calibrates with; ``main`` replaces them from --weights / --refine-frames, so the
+# design notes' comparisons (Spearman weights, no joint refinement) can be rerun.
+SETTINGS = CalibrationSettings()
+# |error| / per-frame robust spread of every random case, the evidence behind the interval's width.
+SPREAD_RATIOS: list[np.ndarray] = []
+
+
 def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, float]:
     assert data.truth is not None
     truth = data.truth.calibration.as_array()
     began = time.perf_counter()
-    result = calibrate_dataset(data, n_jobs=jobs)
+    result = calibrate_dataset(data, settings=SETTINGS, n_jobs=jobs)
+    SPREAD_RATIOS.append(np.abs(result.calibration.as_array() - truth) / np.maximum(result.spread, 1e-12))
     seconds = time.perf_counter() - began
     error = (result.calibration.as_array() - truth) * FACTORS
     inside = bool(np.all((result.interval95[:, 0] <= truth) & (truth <= result.interval95[:, 1])))
@@ -82,6 +93,7 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     print(HEADER)
     print("|---|---|---|---|---|---|---|---|")
     errors, inside = [], []
+    SPREAD_RATIOS.clear()
     for seed in range(cases):
         data = simulate(SimConfig(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
         line, error, covered, _ = _row(f"seed {100 + seed}", data, jobs)
@@ -92,7 +104,8 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     within = np.sum((array[:, 0] <= 2.0) & (array[:, 1] <= 0.5) & (array[:, 2] <= 1.5) & (array[:, 3] <= 1.5))
     print(
         f"\nwithin 2 cm, 0.5 deg, 1.5 %: {within}/{cases}; interval contains the truth: {sum(inside)}/{cases}; "
-        f"median |error| {np.round(np.median(array, axis=0), 3).tolist()} (cm, deg, %, %)"
+        f"median |error| {np.round(np.median(array, axis=0), 3).tolist()} (cm, deg, %, %); "
+        f"largest |error| / per-frame spread {np.max(SPREAD_RATIOS):.2f}"
     )
 
 
@@ -128,7 +141,7 @@ def profile(frames: int) -> None:
     assert data.truth is not None
     settings = CalibrationSettings()
     truth = data.truth.calibration.as_array()
-    result = calibrate_dataset(data, frames=slice(0, min(frames, 12)))
+    result = calibrate_dataset(data, settings=SETTINGS, frames=slice(0, min(frames, 12)))
     contexts = []
     for frame in data.frames()[: min(frames, 20)]:
         try:
@@ -167,7 +180,15 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=20)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--only", default="default,turbidity,random,random2,physical,snapshot,profile")
+    parser.add_argument("--weights", choices=("mi", "spearman"), default="mi", help="loss weights to calibrate with")
+    parser.add_argument("--refine-frames", type=int, default=None, help="joint-refinement frames (0: off)")
     options = parser.parse_args()
+    global SETTINGS
+    weights = dataclasses.replace(SETTINGS.weights, fixed=None) if options.weights == "spearman" else SETTINGS.weights
+    refine = SETTINGS.refine
+    if options.refine_frames is not None:
+        refine = dataclasses.replace(refine, n_frames=options.refine_frames)
+    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine)
     sections = set(options.only.split(","))
     if "default" in sections:
         default(options.frames, options.jobs)

@@ -12,7 +12,8 @@ Stages:
 7. robust consolidation (:func:`~fls3d.calib.consolidate.consolidate`);
 8. joint refinement from the median on frames spread over the recording
    (:func:`~fls3d.calib.optimize.refine_jointly`); the interval moves with it;
-9. held-out check: frames scored at the start and at the median of the *other* folds' estimates; a warning
+9. held-out check: frames scored at the start and at the median of the *other* folds' estimates (the joint
+   refinement is fitted on frames that may be held out, so it is judged by its own loss, ``joint``); a warning
    when the result does not score better than the start.
 """
 
@@ -79,7 +80,8 @@ class CalibrationResult:
         coarse: the coarse stage's outcome.
         weights: the loss weights used.
         loss_start: mean weighted loss of the start on the held-out frames.
-        loss_final: mean weighted loss of the result on the held-out frames (cross-fitted).
+        loss_final: mean weighted loss on the held-out frames of the per-fold medians (cross-fitted; the joint
+            refinement is not cross-fitted, its own before/after loss is in ``joint``).
         n_held_out: frames in the held-out comparison.
         warnings: things the user should know (the result not better than the start, few inliers, ...).
         settings: the settings used.
