@@ -33,8 +33,8 @@ from fls3d.calib import (
     calibrate_dataset,
     loss_profile,
 )
+from fls3d.data import Dataset
 from fls3d.geometry import project_points
-from fls3d.io import Dataset
 from fls3d.sim import SimConfig, simulate
 
 FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])

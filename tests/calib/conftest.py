@@ -8,8 +8,8 @@ import pytest
 from toy_scene import toy_dataset
 
 from fls3d.calib import CalibrationSettings, FrameContext, build_frame_context
+from fls3d.data import Dataset
 from fls3d.geometry import Calibration, FanGeometry
-from fls3d.io import Dataset
 
 TOY_TRUTH = Calibration(dy=0.12, psi=math.radians(-6.0), s_r=1.04, s_alpha=0.96)
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fls3d.calib import calibrate_dataset
-from fls3d.io import Dataset
+from fls3d.data import Dataset
 
 distributed = pytest.importorskip("distributed")
 

@@ -9,8 +9,8 @@ import pytest
 from toy_scene import toy_dataset
 
 from fls3d.calib import CalibrationError, FrameResult, calibrate_dataset, run_parallel
+from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.geometry import Calibration, FanGeometry
-from fls3d.io import Cloud, Dataset, FlsPing
 
 
 def _error_px(result_theta: np.ndarray, truth: Calibration, fan: FanGeometry) -> np.ndarray:

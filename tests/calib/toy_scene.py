@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud, CornerLabel, Dataset, FlsPing, Truth
 from fls3d.geometry import Calibration, FanGeometry, project_points
-from fls3d.io import Cloud, CornerLabel, Dataset, FlsPing, Truth
 
 BLOCKS = (
     # centre x, centre y (m, 3D-sonar frame), yaw (rad)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fls3d.data import Dataset, Frame
 from fls3d.denoise import DenoiseError, DenoiseSettings, denoise_frame, fls_mask_keep, sor_keep
 from fls3d.evaluate import LabelCounts, label_counts
 from fls3d.features import MaskSettings, bright_mask
 from fls3d.geometry import project_points
-from fls3d.io import Dataset, Frame
 from fls3d.sim import SimConfig, simulate
 
 

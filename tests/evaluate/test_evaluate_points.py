@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from fls3d.data import PointLabel
 from fls3d.evaluate import EvaluationError, label_counts
-from fls3d.io import PointLabel
 
 
 def test_scores_follow_their_definitions() -> None:

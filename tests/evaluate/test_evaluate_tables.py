@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fls3d.calib import calibrate_dataset
+from fls3d.data import CornerLabel, Dataset
 from fls3d.evaluate import (
     CONTOUR_METRICS,
     LABELLED_METRICS,
@@ -21,7 +22,6 @@ from fls3d.evaluate import (
     tables_markdown,
 )
 from fls3d.geometry import Calibration
-from fls3d.io import CornerLabel, Dataset
 from fls3d.sim import SimConfig, simulate
 
 HIGHER_IS_BETTER = {"dice": True, "iou": True, "chamfer_px": False, "reprojection_px": False}

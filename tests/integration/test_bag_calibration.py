@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fls3d.calib import calibrate_dataset
-from fls3d.io import Dataset
+from fls3d.data import Dataset
 from fls3d.io.detect import read_dataset
 from fls3d.io.native import write_native
 from fls3d.sim import SimConfig, simulate

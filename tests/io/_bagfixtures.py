@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import Dataset
 from fls3d.geometry import FanGeometry
-from fls3d.io import Dataset
 from fls3d.io.rosbag import (
     CLOUD_TYPE,
     COMPRESSED_IMAGE_TYPE,

@@ -7,8 +7,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from fls3d.data import Cloud, CornerLabel, Dataset, FlsPing, PointLabel, Sonar3DInfo, Truth
 from fls3d.geometry import Calibration, FanGeometry, make_pose
-from fls3d.io import Cloud, CornerLabel, Dataset, FlsPing, PointLabel, Sonar3DInfo, Truth
 
 FLS_PERIOD_NS = 100_000_000  # 10 Hz
 CLOUD_PERIOD_NS = 250_000_000  # 4 Hz

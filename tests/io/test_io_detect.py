@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fls3d.io import DatasetError, detect_layout, parse_frame_slice, read_dataset, write_native, write_snapshot
+from fls3d.data import parse_frame_slice
+from fls3d.io import DatasetError, detect_layout, read_dataset, write_native, write_snapshot
 
 
 def test_native_and_paper_are_told_apart(tmp_path, make_dataset):

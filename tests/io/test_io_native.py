@@ -15,8 +15,9 @@ import plyfile
 import pytest
 import tomli_w
 
+from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.geometry import FanGeometry
-from fls3d.io import Cloud, Dataset, DatasetError, FlsPing, read_native, write_native
+from fls3d.io import DatasetError, read_native, write_native
 
 
 def assert_same_dataset(read: Dataset, written: Dataset) -> None:

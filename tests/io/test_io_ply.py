@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from fls3d.io import Cloud, DatasetError, read_ply, write_ply
+from fls3d.data import Cloud
+from fls3d.io import DatasetError, read_ply, write_ply
 from fls3d.io.ply import encode_ply
 
 finite32 = st.floats(width=32, allow_nan=False, allow_infinity=False)

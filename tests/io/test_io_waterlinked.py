@@ -11,7 +11,8 @@ import wlsonar
 import wlsonar.range_image_protocol as rip
 
 from fls3d.cli.app import main
-from fls3d.io import Dataset, DatasetError
+from fls3d.data import Dataset
+from fls3d.io import DatasetError
 from fls3d.io.native import read_native, write_native
 from fls3d.io.waterlinked import (
     MODEL_NAME,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from fls3d.io import Dataset
+from fls3d.data import Dataset
 from fls3d.sim import SimConfig, TrajectoryConfig, simulate
 
 

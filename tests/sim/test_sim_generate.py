@@ -7,10 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from fls3d.data import NS_PER_S, Dataset, PointLabel
 from fls3d.features import MaskSettings, bright_mask
 from fls3d.geometry import Calibration, project_points
-from fls3d.io import Dataset, PointLabel
-from fls3d.io.dataset import NS_PER_S
 from fls3d.sim import EPOCH_NS, PAPER_THETA, SimConfig, SimulationError, plan, random_theta, simulate
 from fls3d.sim.generate import render_ping
 

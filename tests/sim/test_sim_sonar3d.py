@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from fls3d.io import Cloud, PointLabel, Sonar3DInfo
+from fls3d.data import Cloud, PointLabel, Sonar3DInfo
 from fls3d.sim import (
     RigConfig,
     SimulationError,

@@ -40,8 +40,8 @@ from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job,
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
 from fls3d.calib.weights import LossWeights, estimate_weights
+from fls3d.data import Dataset, Frame
 from fls3d.geometry import Calibration
-from fls3d.io import Dataset, Frame
 
 __all__ = ["CalibrationResult", "FrameRecord", "ProgressCallback", "calibrate_dataset", "contexts_units", "run_key"]
 

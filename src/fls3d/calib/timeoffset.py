@@ -25,7 +25,7 @@ from fls3d.calib.coarse import refine_cheap
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CalibrationSettings
-from fls3d.io import Dataset
+from fls3d.data import Dataset
 
 __all__ = ["TimeOffsetResult", "estimate_time_offset", "lag_uncertainty", "target_speed"]
 

@@ -29,8 +29,8 @@ import typer
 
 if TYPE_CHECKING:
     from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
+    from fls3d.data import Dataset
     from fls3d.geometry import Calibration
-    from fls3d.io import Dataset
 
 __all__ = ["JOURNAL_NAME", "calibrate", "read_journal"]
 
@@ -103,8 +103,8 @@ def calibrate(
 
     from fls3d.calib import calibrate_dataset
     from fls3d.cli._options import parse_theta
+    from fls3d.data import parse_frame_slice
     from fls3d.io.detect import read_dataset
-    from fls3d.io.slicing import parse_frame_slice
 
     settings = _settings_with_weights(weights)
     start = parse_theta(init, option="--init") if init is not None else None

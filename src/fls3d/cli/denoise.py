@@ -33,9 +33,9 @@ if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
 
+    from fls3d.data import Cloud, FlsPing
     from fls3d.denoise import DenoiseSettings
     from fls3d.evaluate import LabelCounts
-    from fls3d.io import Cloud, FlsPing
 
 __all__ = ["denoise", "parse_working_range"]
 
@@ -171,17 +171,16 @@ def denoise(
 
     from fls3d import __version__
     from fls3d.cli.evaluate import file_time_offset
+    from fls3d.data import Cloud, parse_frame_slice
     from fls3d.denoise import DEFAULT_PERCENTILE, DenoiseSettings, denoise_frame
     from fls3d.errors import Fls3dError
     from fls3d.evaluate import LabelCounts, label_counts
     from fls3d.features import MaskSettings
     from fls3d.geometry import Calibration
-    from fls3d.io import Cloud
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
     from fls3d.io.ply import write_ply
-    from fls3d.io.slicing import parse_frame_slice
 
     settings = DenoiseSettings(
         method=method.value,

@@ -24,8 +24,8 @@ import typer
 from fls3d.cli._options import MaxGapOption, TimeOffsetOption
 
 if TYPE_CHECKING:
+    from fls3d.data import CornerLabel
     from fls3d.evaluate import Table
-    from fls3d.io import CornerLabel
 
 __all__ = ["calibration_names", "evaluate", "file_time_offset", "read_labels_file"]
 
@@ -119,6 +119,7 @@ def evaluate(
     from rich.progress import Progress
 
     from fls3d import __version__
+    from fls3d.data import parse_frame_slice
     from fls3d.evaluate import (
         compare_calibrations,
         comparison_tables,
@@ -130,7 +131,6 @@ def evaluate(
     from fls3d.io.atomic import atomic_write_text
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
-    from fls3d.io.slicing import parse_frame_slice
 
     if percentile is None:
         percentile = WHOLE_TARGET_PERCENTILE

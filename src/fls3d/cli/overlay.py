@@ -27,10 +27,10 @@ def overlay(
     import cv2
     from rich.progress import track
 
+    from fls3d.data import parse_frame_slice
     from fls3d.errors import Fls3dError
     from fls3d.io.atomic import atomic_write_bytes
     from fls3d.io.calibration_file import read_calibration
-    from fls3d.io.dataset import parse_frame_slice
     from fls3d.io.detect import read_dataset
     from fls3d.report.overlay import render_overlay
 

@@ -24,9 +24,9 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from fls3d.calib import FrameContext, LossWeights
+    from fls3d.data import Dataset
     from fls3d.evaluate import FrameContexts
     from fls3d.geometry import Calibration
-    from fls3d.io import Dataset
     from fls3d.report.html import Figure, Section
 
 __all__ = ["read_frames_csv", "report"]
@@ -121,12 +121,12 @@ def report(
 
     from fls3d import __version__
     from fls3d.cli.evaluate import file_time_offset
+    from fls3d.data import parse_frame_slice
     from fls3d.errors import Fls3dError
     from fls3d.evaluate import build_contexts, compare_calibrations, comparison_tables, evaluation_settings
     from fls3d.io.atomic import atomic_write_text
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
-    from fls3d.io.slicing import parse_frame_slice
     from fls3d.report.html import ReportPage, Section, image_sources, render_report
 
     theta = read_calibration(calibration)

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fls3d.calib import CalibrationSettings
+from fls3d.data import CornerLabel, Dataset
 from fls3d.evaluate.contours import ContourResult, FrameContexts, build_contexts, evaluate_contours
 from fls3d.evaluate.errors import EvaluationError
 from fls3d.evaluate.labelled import LabelledResult, SkippedLabel, check_labels, evaluate_labelled
 from fls3d.geometry import Calibration, FanGeometry, project_points
-from fls3d.io import CornerLabel, Dataset
 
 __all__ = ["CalibrationScores", "Comparison", "compare_calibrations", "parameter_errors"]
 

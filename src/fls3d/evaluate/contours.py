@@ -43,11 +43,11 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from fls3d.calib import CalibrationSettings, FrameContext, FrameSkippedError, build_frame_context, evaluate
+from fls3d.data import Dataset, Frame
 from fls3d.evaluate.errors import EvaluationError
 from fls3d.evaluate.metrics import hausdorff_distance
 from fls3d.features import WHOLE_TARGET_PERCENTILE, ContourSet
 from fls3d.geometry import Calibration
-from fls3d.io import Dataset, Frame
 
 __all__ = [
     "CONTOUR_METRICS",
@@ -106,7 +106,7 @@ def build_contexts(
 
     Args:
         dataset: the dataset (for the fan geometry).
-        frames: the paired frames to use (:meth:`fls3d.io.Dataset.frames`, possibly sliced).
+        frames: the paired frames to use (:meth:`fls3d.data.Dataset.frames`, possibly sliced).
         settings: the calibration settings whose contour, crop and selection definitions are used (default:
             :func:`evaluation_settings`).
         on_progress: called with ``(done, total)`` after each frame.

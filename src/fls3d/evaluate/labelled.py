@@ -1,6 +1,6 @@
 """Table I of the paper: agreement on hand-labelled frames (four block corners seen by both sonars).
 
-For each :class:`~fls3d.io.CornerLabel` the four 3D corners are projected with the calibration
+For each :class:`~fls3d.data.CornerLabel` the four 3D corners are projected with the calibration
 (:func:`fls3d.geometry.project_points`) and compared with the four corners labelled in the FLS image: Dice and
 IoU of the two quadrilaterals, the symmetric boundary Chamfer distance and the mean corner (reprojection) error,
 all in pixels of the FLS image. A label that points at a cloud or an FLS image the dataset does not have is not
@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fls3d.data import CornerLabel
 from fls3d.evaluate.errors import EvaluationError
 from fls3d.evaluate.metrics import boundary_chamfer, polygon_overlap, reprojection_error
 from fls3d.geometry import Calibration, FanGeometry, project_points
-from fls3d.io import CornerLabel
 
 __all__ = ["LABELLED_METRICS", "LabelledFrame", "LabelledResult", "SkippedLabel", "check_labels", "evaluate_labelled"]
 
@@ -132,7 +132,7 @@ def evaluate_labelled(
     """Table I metrics of ``calibration`` on the corner labels.
 
     Args:
-        labels: corner labels (polygon order; :attr:`fls3d.io.Dataset.corner_labels` or a labels file).
+        labels: corner labels (polygon order; :attr:`fls3d.data.Dataset.corner_labels` or a labels file).
         calibration: theta to test.
         fan: the FLS fan geometry the pixel labels refer to.
         n_clouds, n_pings: sizes of the dataset's two streams, to detect labels that point nowhere.

@@ -1,7 +1,7 @@
 """Point-level scores of a denoising filter against per-point truth labels (simulated data).
 
 The filter's job, as in the paper (III.E), is "object kept, clutter removed". With the truth labels of
-:class:`~fls3d.io.PointLabel` the scores are:
+:class:`~fls3d.data.PointLabel` the scores are:
 
 * ``object_recall`` = kept OBJECT / all OBJECT points;
 * ``clutter_removal`` = removed NOISE / all NOISE points, where NOISE = CLUTTER + WATER_COLUMN + OUTLIER (every
@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fls3d.data import PointLabel
 from fls3d.evaluate.errors import EvaluationError
-from fls3d.io import PointLabel
 
 __all__ = ["NOISE_LABELS", "LabelCounts", "label_counts"]
 
@@ -42,7 +42,7 @@ def _ratio(numerator: int, denominator: int) -> float:
 
 @dataclass(frozen=True)
 class LabelCounts:
-    """Kept and total point counts per :class:`~fls3d.io.PointLabel` value.
+    """Kept and total point counts per :class:`~fls3d.data.PointLabel` value.
 
     Attributes:
         kept: ``(L,)`` int64, kept points per label value (index = the label's integer value).
@@ -118,7 +118,7 @@ def label_counts(keep: ArrayLike, labels: ArrayLike) -> LabelCounts:
 
     Args:
         keep: ``(N,)`` bool, True for the points a filter keeps.
-        labels: ``(N,)`` integer :class:`~fls3d.io.PointLabel` values of the same points.
+        labels: ``(N,)`` integer :class:`~fls3d.data.PointLabel` values of the same points.
     """
     kept = np.asarray(keep)
     values = np.asarray(labels)

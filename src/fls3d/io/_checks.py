@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud, CornerLabel, Dataset, FlsPing
 from fls3d.geometry import FanGeometry
-from fls3d.io.dataset import Cloud, CornerLabel, Dataset, FlsPing
 from fls3d.io.errors import DatasetError
 
 __all__ = [

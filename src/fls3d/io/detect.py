@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fls3d.data import NS_PER_S, Dataset, pair_by_timestamp
 from fls3d.geometry import GeometryError
-from fls3d.io.dataset import NS_PER_S, Dataset, pair_by_timestamp
 from fls3d.io.errors import DatasetError
 from fls3d.io.native import DATASET_TOML, read_native
 from fls3d.io.reference import DEFAULT_RANGE_MAX, SONAR_NPY, read_snapshot

@@ -1,9 +1,9 @@
-"""Errors of the io subpackage."""
+"""Errors of the io subpackage.
 
-from fls3d.errors import Fls3dError
+Readers raise :class:`~fls3d.data.errors.DatasetError`, the error of the types they produce, so a caller catches
+one class whether a dataset failed while being read or while being built in memory.
+"""
+
+from fls3d.data.errors import DatasetError
 
 __all__ = ["DatasetError"]
-
-
-class DatasetError(Fls3dError):
-    """A dataset or recording that cannot be read or written: the message names the file and the problem."""

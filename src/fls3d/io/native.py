@@ -40,6 +40,7 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud, Dataset, FlsPing, Sonar3DInfo, Truth
 from fls3d.geometry import TOML_KEYS, Calibration, FanGeometry, GeometryError
 from fls3d.io._checks import (
     check_clouds_not_all_empty,
@@ -51,7 +52,6 @@ from fls3d.io._checks import (
     json_compatible,
 )
 from fls3d.io.atomic import atomic_directory, write_file_synced
-from fls3d.io.dataset import Cloud, Dataset, FlsPing, Sonar3DInfo, Truth
 from fls3d.io.errors import DatasetError
 from fls3d.io.ply import encode_ply, read_ply
 

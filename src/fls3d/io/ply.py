@@ -1,7 +1,7 @@
 """3D-sonar clouds as binary little-endian PLY files (readable by CloudCompare, MeshLab, Open3D, plyfile).
 
 One ``vertex`` element with ``x``, ``y``, ``z`` float32 in the 3D-sonar frame (FRD, metres), and optionally
-``intensity`` float32 and ``label`` uint8 (:class:`~fls3d.io.dataset.PointLabel`). The PLY holds no timestamp:
+``intensity`` float32 and ``label`` uint8 (:class:`~fls3d.data.PointLabel`). The PLY holds no timestamp:
 the native layout keeps stamps in ``frames.csv``.
 """
 
@@ -14,8 +14,8 @@ import numpy as np
 import plyfile
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud
 from fls3d.io.atomic import atomic_write_bytes
-from fls3d.io.dataset import Cloud
 from fls3d.io.errors import DatasetError
 
 __all__ = ["encode_ply", "read_ply", "write_ply"]

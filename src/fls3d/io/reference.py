@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud, CornerLabel, Dataset, FlsPing
 from fls3d.geometry import FanGeometry, GeometryError
 from fls3d.io._checks import (
     as_fan_image,
@@ -39,7 +40,6 @@ from fls3d.io._checks import (
     corner_labels_to_json,
 )
 from fls3d.io.atomic import atomic_directory, write_file_synced
-from fls3d.io.dataset import Cloud, CornerLabel, Dataset, FlsPing
 from fls3d.io.errors import DatasetError
 from fls3d.io.safe_pickle import load_npy, load_point_clouds
 

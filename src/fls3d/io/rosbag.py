@@ -38,8 +38,8 @@ from typing import TYPE_CHECKING, Any, Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud, Dataset, FlsPing, Sonar3DInfo, pair_by_timestamp
 from fls3d.geometry import FanGeometry, GeometryError
-from fls3d.io.dataset import Cloud, Dataset, FlsPing, Sonar3DInfo, pair_by_timestamp
 from fls3d.io.errors import DatasetError
 from fls3d.io.export import calibration_from_pose_frd, quaternion_to_rotation
 from fls3d.io.ros.images import (

@@ -26,8 +26,8 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import Cloud, Dataset, Sonar3DInfo
 from fls3d.geometry import FanGeometry
-from fls3d.io.dataset import Cloud, Dataset, Sonar3DInfo
 from fls3d.io.errors import DatasetError
 
 __all__ = [

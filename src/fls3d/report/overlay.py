@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import PointLabel
 from fls3d.geometry import Projection
-from fls3d.io import PointLabel
 
 __all__ = ["LABEL_COLOURS_BGR", "draw_contours", "draw_points", "fan_to_bgr", "render_overlay"]
 
@@ -49,7 +49,7 @@ def draw_points(
     Args:
         canvas: ``(H, W, 3)`` uint8 BGR image.
         projection: the projected cloud (pixels).
-        labels: optional ``(N,)`` :class:`~fls3d.io.PointLabel` values choosing each point's colour.
+        labels: optional ``(N,)`` :class:`~fls3d.data.PointLabel` values choosing each point's colour.
         radius: dot radius in pixels (0 draws single pixels).
         colour: one BGR colour for all points, overriding ``labels``.
     """

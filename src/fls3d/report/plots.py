@@ -16,9 +16,9 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fls3d.data import PointLabel
 from fls3d.errors import Fls3dError
 from fls3d.features import Crop
-from fls3d.io import PointLabel
 from fls3d.report.overlay import LABEL_COLOURS_BGR
 
 __all__ = ["ProfileCurve", "ReportError", "cloud_views_png", "contour_overlay_png", "profiles_png"]
@@ -174,7 +174,7 @@ def cloud_views_png(
     Args:
         points: ``(N, 3)`` 3D-sonar points (FRD: x forward, y starboard, z down), metres.
         keep: ``(N,)`` bool, the filter's decision.
-        labels: optional ``(N,)`` :class:`~fls3d.io.PointLabel` values (colours as in the overlays).
+        labels: optional ``(N,)`` :class:`~fls3d.data.PointLabel` values (colours as in the overlays).
         title: figure title.
         after_title: title of the filtered column.
     """

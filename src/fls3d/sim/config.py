@@ -20,9 +20,9 @@ from typing import Any, Literal
 
 import numpy as np
 
+from fls3d.data import Sonar3DInfo
 from fls3d.errors import Fls3dError
 from fls3d.geometry import Calibration, FanGeometry
-from fls3d.io.dataset import Sonar3DInfo
 from fls3d.sim.errors import SimulationError
 
 __all__ = [
@@ -452,7 +452,7 @@ class SimConfig:
         turbidity: 0 = clear water, 1 = default, 3+ = very turbid (scales speckle, haze, clutter, dropouts).
         theta: the true calibration (exact in paper geometry; the display scales in physical geometry).
         time_offset_s: true clock offset; a cloud acquired at true time ``t`` is stamped ``t - time_offset_s``,
-            so adding it to the 3D-sonar stamps reaches the FLS clock (io.dataset convention).
+            so adding it to the 3D-sonar stamps reaches the FLS clock (fls3d.data.pairing convention).
         geometry_mode: ``"paper"`` (the FLS display obeys theta exactly) or ``"physical"`` (slant range and a
             6-DoF mount; theta is then only the best 4-parameter approximation).
         fan: the FLS image geometry.

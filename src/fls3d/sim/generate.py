@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data import NS_PER_S, Cloud, CornerLabel, Dataset, FlsPing, Truth
 from fls3d.geometry import Calibration, FanGeometry, apply, invert
-from fls3d.io.dataset import NS_PER_S, Cloud, CornerLabel, Dataset, FlsPing, Truth
 from fls3d.sim._linalg import rows_dot
 from fls3d.sim.config import SimConfig
 from fls3d.sim.errors import SimulationError

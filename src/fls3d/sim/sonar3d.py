@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.io.dataset import Cloud, PointLabel, Sonar3DInfo
+from fls3d.data import Cloud, PointLabel, Sonar3DInfo
 from fls3d.sim._checks import as_pose, check_render_inputs
 from fls3d.sim._linalg import rows_dot
 from fls3d.sim.config import Sonar3DSettings

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fls3d.io.errors import DatasetError
+from fls3d.data.errors import DatasetError
 
 __all__ = ["parse_frame_slice"]
 

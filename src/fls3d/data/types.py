@@ -1,4 +1,4 @@
-"""In-memory dataset types: the two sensor streams, their pairing by timestamp, and the ground truth.
+"""The shared dataset types: the two sensor streams, frames, labels and the ground truth (no file I/O).
 
 A dataset holds two independent streams, FLS pings and 3D-sonar clouds, each with its own timestamps (int64
 nanoseconds since the epoch). A :class:`Frame` is one cloud paired with the FLS ping nearest in time; its
@@ -19,11 +19,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.data.errors import DatasetError
+from fls3d.data.pairing import NS_PER_S, pair_by_timestamp
 from fls3d.geometry import Calibration, FanGeometry
-from fls3d.io.errors import DatasetError
-from fls3d.io.slicing import parse_frame_slice
 
 __all__ = [
+    "NS_PER_S",
     "Cloud",
     "CornerLabel",
     "Dataset",
@@ -32,11 +33,7 @@ __all__ = [
     "PointLabel",
     "Sonar3DInfo",
     "Truth",
-    "pair_by_timestamp",
-    "parse_frame_slice",
 ]
-
-NS_PER_S = 1_000_000_000
 
 
 class PointLabel(enum.IntEnum):
@@ -227,48 +224,3 @@ class Dataset:
             Frame(index=int(c), fls_index=int(f), ping=self.pings[int(f)], cloud=self.clouds[int(c)], gap_ns=int(g))
             for c, f, g in zip(cloud_index, fls_index, gaps, strict=True)
         ]
-
-
-def pair_by_timestamp(
-    fls_stamps_ns: NDArray[np.int64],
-    cloud_stamps_ns: NDArray[np.int64],
-    *,
-    max_gap_s: float | None = None,
-    time_offset_s: float = 0.0,
-) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.int64]]:
-    """Pair each cloud with the FLS ping nearest in time.
-
-    Args:
-        fls_stamps_ns: ``(K,)`` sorted FLS stamps, int64 nanoseconds.
-        cloud_stamps_ns: ``(M,)`` sorted 3D-sonar stamps, int64 nanoseconds.
-        max_gap_s: largest accepted ``|gap|`` in seconds, or ``None`` for no limit.
-        time_offset_s: seconds added to the cloud stamps first (see the module docstring).
-
-    Returns:
-        ``(cloud_index, fls_index, gap_ns)`` of the accepted pairs, in cloud order; ``gap_ns`` is the signed
-        ``fls_stamp - (cloud_stamp + offset)``.
-    """
-    fls = np.asarray(fls_stamps_ns, dtype=np.int64)
-    clouds = np.asarray(cloud_stamps_ns, dtype=np.int64)
-    for name, stamps in (("FLS", fls), ("3D-sonar", clouds)):
-        if stamps.ndim != 1:
-            raise DatasetError(f"{name} stamps must be a 1-D array, got shape {stamps.shape}")
-        if stamps.size > 1 and np.any(np.diff(stamps) < 0):
-            raise DatasetError(f"{name} stamps are not sorted")
-    if max_gap_s is not None and not (np.isfinite(max_gap_s) and max_gap_s >= 0):
-        raise DatasetError(f"max_gap_s must be a non-negative number of seconds, got {max_gap_s}")
-    if not np.isfinite(time_offset_s):
-        raise DatasetError(f"time_offset_s must be finite, got {time_offset_s}")
-    empty = np.zeros(0, dtype=np.intp)
-    if fls.size == 0 or clouds.size == 0:
-        return empty, empty, np.zeros(0, dtype=np.int64)
-    shifted = clouds + np.int64(round(time_offset_s * NS_PER_S))
-    right = np.clip(np.searchsorted(fls, shifted), 1, fls.size - 1) if fls.size > 1 else np.zeros_like(shifted)
-    left = np.maximum(right - 1, 0)
-    take_left = np.abs(fls[left] - shifted) <= np.abs(fls[right] - shifted)
-    nearest = np.where(take_left, left, right).astype(np.intp)
-    gaps = fls[nearest] - shifted
-    keep = np.ones(clouds.size, dtype=bool)
-    if max_gap_s is not None:
-        keep = np.abs(gaps) <= max_gap_s * NS_PER_S
-    return np.flatnonzero(keep).astype(np.intp), nearest[keep], gaps[keep]

@@ -1,0 +1,25 @@
+"""The shared types of fls3d, below everything that uses them.
+
+``fls3d.io`` produces these types from files; ``calib``, ``denoise``, ``evaluate``, ``sim`` and ``report``
+consume them. Nothing here reads or writes a file.
+"""
+
+from fls3d.data.errors import DatasetError
+from fls3d.data.pairing import NS_PER_S, pair_by_timestamp
+from fls3d.data.selection import parse_frame_slice
+from fls3d.data.types import Cloud, CornerLabel, Dataset, FlsPing, Frame, PointLabel, Sonar3DInfo, Truth
+
+__all__ = [
+    "NS_PER_S",
+    "Cloud",
+    "CornerLabel",
+    "Dataset",
+    "DatasetError",
+    "FlsPing",
+    "Frame",
+    "PointLabel",
+    "Sonar3DInfo",
+    "Truth",
+    "pair_by_timestamp",
+    "parse_frame_slice",
+]
