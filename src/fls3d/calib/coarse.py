@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from fls3d.calib.context import FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CoarseSettings, OptimizerSettings
+from fls3d.geometry import ThetaBlock, inside_fan, project_many
 
 __all__ = ["CoarseResult", "cheap_score", "coarse_search", "refine_cheap", "theta_bounds"]
 
@@ -73,70 +74,28 @@ def _sample(values: NDArray[np.float64], count: int) -> NDArray[np.float64]:
     return values[np.linspace(0, values.shape[0] - 1, count).round().astype(np.intp)]
 
 
-@dataclass(frozen=True)
-class _ThetaBlock:
-    """A block of thetas with the distinct poses and azimuth scales factored out (see :func:`_project_many`)."""
-
-    thetas: NDArray[np.float64]
-    pose_keys: NDArray[np.float64]
-    pose_index: NDArray[np.intp]
-    angle_scale: NDArray[np.float32]
-    angle_pose: NDArray[np.intp]
-    angle_index: NDArray[np.intp]
-
-    @classmethod
-    def of(cls, thetas: NDArray[np.float64]) -> _ThetaBlock:
-        pose_keys, pose_index = np.unique(thetas[:, :2], axis=0, return_inverse=True)
-        angle_keys, angle_index = np.unique(thetas[:, [0, 1, 3]], axis=0, return_inverse=True)
-        lookup = {tuple(row): i for i, row in enumerate(pose_keys.tolist())}
-        angle_pose = np.array([lookup[tuple(row)] for row in angle_keys[:, :2].tolist()], dtype=np.intp)
-        return cls(
-            thetas=thetas,
-            pose_keys=pose_keys,
-            pose_index=pose_index.reshape(-1),
-            angle_scale=angle_keys[:, 2:3].astype(np.float32),
-            angle_pose=angle_pose,
-            angle_index=angle_index.reshape(-1),
-        )
-
-
-def _project_many(
-    x: NDArray[np.float64], y: NDArray[np.float64], block: _ThetaBlock, context: FrameContext
+def _project_block(
+    x: NDArray[np.float32], y: NDArray[np.float32], block: ThetaBlock, context: FrameContext
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]:
     """``(T, n)`` pixel coordinates and inside flags of ``n`` points under the ``T`` thetas of ``block``.
 
-    The scales do not change ``(x_f, y_f)``: ``hypot``/``arctan2`` run once per distinct ``(d_y, psi)`` and
-    ``sin``/``cos`` once per distinct ``(d_y, psi, s_alpha)``, which makes a grid over the scales nearly free.
+    The border of one pixel keeps the bilinear lookup's right and lower neighbours in the image.
     """
-    fan = context.fan
-    c = np.cos(block.pose_keys[:, 1:2]).astype(np.float32)
-    s = np.sin(block.pose_keys[:, 1:2]).astype(np.float32)
-    x32, y32 = x.astype(np.float32), y.astype(np.float32)
-    x_f = c * x32 - s * y32
-    y_f = s * x32 + c * y32 + block.pose_keys[:, 0:1].astype(np.float32)
-    radius = np.hypot(x_f, y_f)
-    angle = block.angle_scale * np.arctan2(y_f, x_f)[block.angle_pose]
-    sin_a, cos_a = np.sin(angle), np.cos(angle)
-    r_px = (block.thetas[:, 2:3] * fan.pixels_per_metre).astype(np.float32) * radius[block.pose_index]
-    u = np.float32(fan.w / 2) + r_px * sin_a[block.angle_index]
-    v = np.float32(fan.height) - r_px * cos_a[block.angle_index]
-    inside = (r_px >= fan.range_min * fan.pixels_per_metre) & (r_px < fan.height)
-    inside &= np.abs(angle[block.angle_index]) <= fan.half_fov
-    inside &= (u >= 0) & (u < fan.w - 1) & (v >= 0) & (v < fan.height - 1)
-    return u, v, inside
+    u, v, display_range, display_azimuth = project_many(x, y, block, context.fan)
+    return u, v, inside_fan(u, v, display_range, display_azimuth, context.fan, border_px=1.0)
 
 
 def _terms(
     context: FrameContext,
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    block: _ThetaBlock,
+    x: NDArray[np.float32],
+    y: NDArray[np.float32],
+    block: ThetaBlock,
     *,
     truncation_px: float,
     bilinear: bool,
     targets: bool,
 ) -> NDArray[np.float64]:
-    u, v, inside = _project_many(x, y, block, context)
+    u, v, inside = _project_block(x, y, block, context)
     u = np.where(inside, u, 0.0)
     v = np.where(inside, v, 0.0)
     distance = context.distance_to_mask
@@ -210,11 +169,14 @@ def cheap_score(
     if thetas.ndim != 2 or thetas.shape[1] != 4:
         raise CalibrationError(f"thetas must be a (T, 4) array, got shape {thetas.shape}")
     total = np.zeros(thetas.shape[0])
-    samples = [(context, _sample(context.x, n_points), _sample(context.y, n_points)) for context in contexts]
+    samples = [
+        (context, _sample(context.x, n_points).astype(np.float32), _sample(context.y, n_points).astype(np.float32))
+        for context in contexts
+    ]
     largest = max((x.size for _, x, _ in samples), default=1)
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, largest))
     for start in range(0, thetas.shape[0], per_chunk):
-        block = _ThetaBlock.of(thetas[start : start + per_chunk])
+        block = ThetaBlock.of(thetas[start : start + per_chunk])
         for context, x, y in samples:
             total[start : start + per_chunk] += _terms(
                 context,

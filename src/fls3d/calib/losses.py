@@ -34,7 +34,7 @@ from fls3d.calib.context import FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import LOSS_NAMES
 from fls3d.features import CloudContours, rasterize_points
-from fls3d.geometry import project_xy
+from fls3d.geometry import inside_fan, project_xy
 
 __all__ = [
     "LOSS_NAMES",
@@ -79,10 +79,8 @@ def project_inside(
     context: FrameContext, theta: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Project the frame's selected points with ``theta``; keep those inside the fan; return ``(u, v)`` pixels."""
-    fan = context.fan
-    u, v, display_range, display_azimuth = project_xy(context.x, context.y, theta, fan)
-    inside = (display_range >= fan.range_min) & (display_range < fan.range_max)
-    inside &= np.abs(display_azimuth) <= fan.half_fov
+    u, v, display_range, display_azimuth = project_xy(context.x, context.y, theta, context.fan)
+    inside = inside_fan(u, v, display_range, display_azimuth, context.fan)
     return u[inside], v[inside]
 
 

@@ -32,6 +32,9 @@ __all__ = [
     "TOML_TABLE",
     "Calibration",
     "Projection",
+    "ThetaBlock",
+    "inside_fan",
+    "project_many",
     "project_points",
     "project_xy",
 ]
@@ -180,6 +183,119 @@ class Projection:
         return rows, cols
 
 
+@dataclass(frozen=True)
+class ThetaBlock:
+    """``(T, 4)`` thetas with their distinct poses and azimuth scales factored out, for :func:`project_many`.
+
+    The scales do not change ``(x_f, y_f)``: ``hypot``/``arctan2`` need to run once per distinct ``(d_y, psi)``
+    and ``sin``/``cos`` once per distinct ``(d_y, psi, s_alpha)``, which makes a grid over the scales nearly free.
+    Build once with :meth:`of` and reuse for every frame that is scored with the same thetas.
+
+    Attributes:
+        thetas: ``(T, 4)`` float64 ``[d_y m, psi rad, s_r, s_alpha]``.
+        pose_keys: ``(P, 2)`` distinct ``(d_y, psi)``.
+        pose_index: ``(T,)`` row of ``pose_keys`` of each theta, or ``None`` when the poses are ``thetas[:, :2]``.
+        angle_scale: ``(A, 1)`` ``s_alpha`` of each distinct ``(d_y, psi, s_alpha)``.
+        angle_pose: ``(A,)`` row of ``pose_keys`` of each of those, or ``None`` when it is the identity.
+        angle_index: ``(T,)`` row of ``angle_scale`` of each theta, or ``None`` when it is the identity.
+    """
+
+    thetas: NDArray[np.float64]
+    pose_keys: NDArray[np.float64]
+    pose_index: NDArray[np.intp] | None
+    angle_scale: NDArray[np.float64]
+    angle_pose: NDArray[np.intp] | None
+    angle_index: NDArray[np.intp] | None
+
+    @classmethod
+    def of(cls, thetas: ArrayLike) -> ThetaBlock:
+        """Factor ``(T, 4)`` (or ``(4,)``) thetas; unchecked beyond the shape (inner loops call it)."""
+        values = np.asarray(thetas, dtype=np.float64)
+        values = values.reshape(1, 4) if values.ndim == 1 else values
+        if values.ndim != 2 or values.shape[1] != 4:
+            raise GeometryError(f"thetas must be a (T, 4) array, got shape {np.shape(thetas)}")
+        if values.shape[0] == 1:
+            return cls(values, values[:, :2], None, values[:, 3:4], None, None)
+        pose_keys, pose_index = np.unique(values[:, :2], axis=0, return_inverse=True)
+        angle_keys, angle_index = np.unique(values[:, [0, 1, 3]], axis=0, return_inverse=True)
+        lookup = {tuple(row): i for i, row in enumerate(pose_keys.tolist())}
+        angle_pose = np.array([lookup[tuple(row)] for row in angle_keys[:, :2].tolist()], dtype=np.intp)
+        return cls(
+            thetas=values,
+            pose_keys=pose_keys,
+            pose_index=pose_index.reshape(-1),
+            angle_scale=angle_keys[:, 2:3],
+            angle_pose=angle_pose,
+            angle_index=angle_index.reshape(-1),
+        )
+
+
+_FloatArray = NDArray[np.floating[Any]]
+
+
+def _take(values: _FloatArray, index: NDArray[np.intp] | None) -> _FloatArray:
+    return values if index is None else values[index]
+
+
+def project_many(
+    x: _FloatArray, y: _FloatArray, thetas: ThetaBlock | ArrayLike, fan: FanGeometry
+) -> tuple[_FloatArray, _FloatArray, _FloatArray, _FloatArray]:
+    """The projection of ``n`` points under ``T`` thetas: the one implementation of the model (module docstring).
+
+    Unchecked fast path for inner loops (optimisers, grid searches); :func:`project_xy` is its one-theta case and
+    :func:`project_points` its checked form.
+
+    Args:
+        x, y: ``(n,)`` horizontal coordinates of the points in the 3D-sonar frame, metres; float32 input is
+            computed in float32 (faster), float64 in float64.
+        thetas: a :class:`ThetaBlock` or ``(T, 4)`` thetas ``[d_y m, psi rad, s_r, s_alpha]``.
+        fan: the target fan.
+
+    Returns:
+        ``(u, v, display_range_m, display_azimuth_rad)``, each ``(T, n)`` of the dtype of ``x``; test them
+        with :func:`inside_fan`.
+    """
+    block = thetas if isinstance(thetas, ThetaBlock) else ThetaBlock.of(thetas)
+    dtype: type[np.floating[Any]] = np.float32 if x.dtype == np.float32 else np.float64
+    psi = block.pose_keys[:, 1:2]
+    c: _FloatArray = np.cos(psi).astype(dtype)
+    s: _FloatArray = np.sin(psi).astype(dtype)
+    x_f = c * x - s * y
+    y_f = s * x + c * y + block.pose_keys[:, 0:1].astype(dtype)
+    radius = np.hypot(x_f, y_f)
+    scale: _FloatArray = block.angle_scale.astype(dtype)
+    angle = scale * _take(np.arctan2(y_f, x_f), block.angle_pose)
+    sin_a = _take(np.sin(angle), block.angle_index)
+    cos_a = _take(np.cos(angle), block.angle_index)
+    range_scale: _FloatArray = block.thetas[:, 2:3].astype(dtype)
+    display_range = range_scale * _take(radius, block.pose_index)
+    r_px = display_range * dtype(fan.pixels_per_metre)
+    u = dtype(fan.w / 2) + r_px * sin_a
+    v = dtype(fan.height) - r_px * cos_a
+    return u, v, display_range, _take(angle, block.angle_index)
+
+
+def inside_fan(
+    u: _FloatArray,
+    v: _FloatArray,
+    display_range: _FloatArray,
+    display_azimuth: _FloatArray,
+    fan: FanGeometry,
+    *,
+    border_px: float = 0.0,
+) -> NDArray[np.bool_]:
+    """The one fan test of a projection: inside the fan's range and aperture and inside the image.
+
+    ``range_min <= display_range < range_max`` (metres), ``|display_azimuth| <= hfov / 2`` (radians),
+    ``0 <= u < w - border_px`` and ``0 <= v < h - border_px`` (pixels; a border of 1 keeps a bilinear
+    lookup's right and lower neighbours inside the image). Arrays of any one shape; NaN is never inside.
+    """
+    inside: NDArray[np.bool_] = (display_range >= fan.range_min) & (display_range < fan.range_max)
+    inside &= np.abs(display_azimuth) <= fan.half_fov
+    inside &= (u >= 0) & (u < fan.w - border_px) & (v >= 0) & (v < fan.height - border_px)
+    return inside
+
+
 @overload
 def project_xy(  # type: ignore[overload-overlap]  # numpy's array types overlap in their shape parameter
     x: NDArray[np.float32], y: NDArray[np.float32], theta: ArrayLike, fan: FanGeometry
@@ -195,7 +311,7 @@ def project_xy(
 def project_xy(
     x: NDArray[np.floating[Any]], y: NDArray[np.floating[Any]], theta: ArrayLike, fan: FanGeometry
 ) -> tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]], NDArray[np.floating[Any]], NDArray[np.floating[Any]]]:
-    """Unchecked fast path of the projection for inner loops (optimisers).
+    """The one-theta case of :func:`project_many`, for points of any shape (unchecked, for inner loops).
 
     Args:
         x, y: horizontal coordinates of the points in the 3D-sonar frame, metres, same shape; float32 input
@@ -206,16 +322,11 @@ def project_xy(
     Returns:
         ``(u, v, display_range_m, display_azimuth_rad)``, each of the shape of ``x``.
     """
-    dy, psi, s_r, s_alpha = (float(value) for value in np.asarray(theta, dtype=np.float64).reshape(4))
-    c, s = math.cos(psi), math.sin(psi)
-    x_f = c * x - s * y
-    y_f = s * x + c * y + dy
-    display_range = s_r * np.hypot(x_f, y_f)
-    display_azimuth = s_alpha * np.arctan2(y_f, x_f)
-    r_px = display_range * fan.pixels_per_metre
-    u = fan.w / 2 + r_px * np.sin(display_azimuth)
-    v = fan.height - r_px * np.cos(display_azimuth)
-    return u, v, display_range, display_azimuth
+    shape = np.shape(x)
+    u, v, display_range, display_azimuth = project_many(
+        np.ravel(x), np.ravel(y), np.asarray(theta, dtype=np.float64).reshape(1, 4), fan
+    )
+    return u.reshape(shape), v.reshape(shape), display_range.reshape(shape), display_azimuth.reshape(shape)
 
 
 def project_points(
@@ -241,8 +352,7 @@ def project_points(
     calibration = theta if isinstance(theta, Calibration) else Calibration.from_array(theta)
     with np.errstate(invalid="ignore", over="ignore"):  # non-finite points become NaN and are never inside
         u, v, display_range, display_azimuth = project_xy(xy[:, 0], xy[:, 1], calibration.as_array(), fan)
-        inside = fan.contains_polar(display_range, display_azimuth)
-        inside &= (u >= 0) & (u < fan.w) & (v >= 0) & (v < fan.height)
+        inside = inside_fan(u, v, display_range, display_azimuth, fan)
     if range_crop is not None:
         low, high = as_same_shape(range_crop[0], range_crop[1], names=("range_crop min", "range_crop max"))
         if not (np.isfinite(low) and np.isfinite(high) and low < high):
