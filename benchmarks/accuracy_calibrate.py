@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 from fls3d.calib import (
-    LOSS_NAMES,
     CalibrationSettings,
     FrameSkippedError,
     build_frame_context,
@@ -153,6 +152,7 @@ def profile(frames: int) -> None:
     print("|---|---|---|---|---|---|")
     steps = {"dy": 0.005, "psi": math.radians(0.1), "s_r": 0.0025, "s_alpha": 0.0025}
     best_per_loss: dict[str, list[float]] = {}
+    loss_columns: tuple[str, ...] = ()
     for name, step in steps.items():
         offsets = step * np.arange(-8, 9)
         curve = loss_profile(contexts, truth, result.weights, parameter=name, offsets=offsets)
@@ -165,10 +165,11 @@ def profile(frames: int) -> None:
             f"| {name} | +-{8 * step * factor:.2f} {unit} | {curve.best_offset * factor:+.3f} {unit} | "
             f"{curve.combined[centre]:.4f} | {others.min():.4f} | {rise:+.4f} |"
         )
-        best_per_loss[name] = [float(offsets[int(np.argmin(curve.losses[:, m]))] * factor) for m in range(4)]
+        best_per_loss[name] = [float(offsets[int(np.argmin(curve.column(loss)))] * factor) for loss in curve.names]
+        loss_columns = curve.names
     print("\nwhere each loss alone has its optimum along the same profiles (offset from the truth)")
-    print("| parameter | " + " | ".join(LOSS_NAMES) + " |")
-    print("|---|---|---|---|---|")
+    print("| parameter | " + " | ".join(loss_columns) + " |")
+    print("|---|" + "---|" * len(loss_columns))
     for name, best in best_per_loss.items():
         print(f"| {name} | " + " | ".join(f"{value:+.3f}" for value in best) + " |")
 

@@ -72,7 +72,14 @@ def test_bad_input_gives_a_clear_error(toy_dir: Path, tmp_path: Path, capsys: py
 
 
 @pytest.mark.parametrize(
-    ("value", "message"), [("magic", "expected mi, spearman"), ("1,2", "4 numbers"), ("0,0,0,0", "not all 0")]
+    ("value", "message"),
+    [
+        ("magic", "expected mi, spearman"),
+        ("1,2", "4 numbers"),
+        ("0,0,0,0", "not all 0"),
+        ("mi=1,bogus=2", "unknown loss 'bogus'"),
+        ("mi=-1", "must be a finite number >= 0"),
+    ],
 )
 def test_bad_weights_are_refused(
     toy_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str, message: str

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fls3d.calib import (
+    PAPER_LOSSES,
     CalibrationSettings,
     ConsolidationSettings,
     FrameContext,
@@ -29,10 +30,11 @@ def test_weighted_loss_equals_the_full_combination(
     context = toy_contexts[0]
     w = np.array(weights)
     scales = np.array([0.01, 0.05, 0.1, 0.1])
+    loss_weights = LossWeights(PAPER_LOSSES, w, scales, np.full(4, np.nan), n_samples=0)
     for step in (0.0, 0.01, 0.03):
         theta = toy_truth.as_array() + np.array([step, -step / 4, step / 2, -step / 3])
         full = combined_loss(loss_vector(context, theta), w, scales, penalty=1e3)
-        assert weighted_loss(context, theta, w, scales) == pytest.approx(full, rel=1e-12, abs=1e-12)
+        assert weighted_loss(context, theta, loss_weights) == pytest.approx(full, rel=1e-12, abs=1e-12)
 
 
 def test_joint_refinement_moves_a_biased_start_towards_the_truth(

@@ -41,7 +41,7 @@ def test_weights_are_normalised_deterministic_and_positive_for_growing_losses(
     assert np.all(first.scales > 0)
     assert np.nanmin(first.rho) > 0, "every loss should grow away from the truth on the toy scene"
     fixed = estimate_weights(
-        toy_contexts[:1], toy_truth.as_array(), WeightSettings(n_perturbations=6, fixed=(1, 0, 0, 1))
+        toy_contexts[:1], toy_truth.as_array(), WeightSettings(n_perturbations=6, fixed={"chamfer": 1, "coverage": 1})
     )
     np.testing.assert_allclose(fixed.weights, [0.5, 0, 0, 0.5])
     assert LossWeights.from_dict(first.to_dict()).weights.tolist() == first.weights.tolist()

@@ -8,6 +8,7 @@ from fls3d.calib.coarse import CoarseResult, cheap_score, coarse_search, theta_b
 from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
 from fls3d.calib.errors import CalibrationError
+from fls3d.calib.lossbase import LossInputs, LossSpec
 from fls3d.calib.losses import (
     Evaluation,
     chamfer_loss,
@@ -30,6 +31,7 @@ from fls3d.calib.parallel import (
 )
 from fls3d.calib.pipeline import CalibrationResult, FrameRecord, calibrate_dataset, contexts_units, run_key
 from fls3d.calib.profile import LossProfile, loss_profile
+from fls3d.calib.registry import LOSSES, PAPER_LOSSES, loss_names, loss_spec
 from fls3d.calib.selection import SelectedCloud, fit_floor_plane, select_points
 from fls3d.calib.settings import (
     LOSS_NAMES,
@@ -48,7 +50,9 @@ from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset
 from fls3d.calib.weights import LossWeights, estimate_weights
 
 __all__ = [
+    "LOSSES",
     "LOSS_NAMES",
+    "PAPER_LOSSES",
     "PARAMETER_NAMES",
     "CalibrationError",
     "CalibrationResult",
@@ -66,8 +70,10 @@ __all__ = [
     "FrameResult",
     "FrameSkippedError",
     "JointEstimate",
+    "LossInputs",
     "LossProfile",
     "LossSettings",
+    "LossSpec",
     "LossWeights",
     "OptimizerSettings",
     "RefineSettings",
@@ -92,7 +98,9 @@ __all__ = [
     "fit_floor_plane",
     "frame_objective",
     "iou_loss",
+    "loss_names",
     "loss_profile",
+    "loss_spec",
     "loss_vector",
     "mutual_information",
     "optimize_frame",

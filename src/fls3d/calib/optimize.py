@@ -21,7 +21,7 @@ from scipy.optimize import minimize
 from fls3d.calib.coarse import theta_bounds
 from fls3d.calib.context import FrameContext
 from fls3d.calib.losses import loss_vector, weighted_loss
-from fls3d.calib.settings import OptimizerSettings, RefineSettings
+from fls3d.calib.settings import N_PARAMETERS, OptimizerSettings, RefineSettings
 from fls3d.calib.weights import LossWeights
 
 __all__ = ["FrameEstimate", "JointEstimate", "frame_objective", "optimize_frame", "refine_jointly"]
@@ -35,7 +35,7 @@ class FrameEstimate:
         theta: ``(4,)`` estimate ``[d_y m, psi rad, s_r, s_alpha]``.
         loss: combined loss at ``theta``.
         loss_start: combined loss at the start.
-        losses: ``(4,)`` individual losses at ``theta``.
+        losses: individual losses at ``theta``, in :func:`~fls3d.calib.registry.loss_names` order.
         n_evaluations: loss evaluations used.
         seconds: wall time of the optimisation.
         converged: scipy's success flag.
@@ -52,7 +52,7 @@ class FrameEstimate:
 
 def frame_objective(context: FrameContext, theta: NDArray[np.float64], weights: LossWeights) -> float:
     """The combined loss of ``theta`` on one frame (finite: non-finite values become the penalty)."""
-    return weighted_loss(context, theta, weights.weights, weights.scales)
+    return weighted_loss(context, theta, weights)
 
 
 def optimize_frame(
@@ -70,8 +70,8 @@ def optimize_frame(
     basis = context.search_basis()
     lower, upper = theta_bounds(settings)
     start = np.clip(np.asarray(start, dtype=np.float64), lower, upper)
-    z_low = np.full(4, -settings.box_px)
-    z_high = np.full(4, settings.box_px)
+    z_low = np.full(N_PARAMETERS, -settings.box_px)
+    z_high = np.full(N_PARAMETERS, settings.box_px)
     penalty = context.settings.losses.penalty
     evaluations = 0
 
@@ -155,7 +155,7 @@ def refine_jointly(
         return JointEstimate(theta=start, loss=float("nan"), loss_start=float("nan"), n_frames=0, n_evaluations=0)
     basis = np.median(np.array([context.search_basis() for context in contexts]), axis=0)
     lower, upper = theta_bounds(bounds)
-    box = np.full(4, settings.box_px)
+    box = np.full(N_PARAMETERS, settings.box_px)
     evaluations = 0
 
     def objective(z: NDArray[np.float64]) -> float:

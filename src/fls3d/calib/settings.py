@@ -10,14 +10,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Literal
 
 from fls3d.calib.errors import CalibrationError
+from fls3d.calib.registry import PAPER_LOSSES, check_loss_weights
 from fls3d.features import CloudContourSettings, FlsContourSettings
 
 __all__ = [
     "LOSS_NAMES",
+    "MI_ONLY",
+    "N_PARAMETERS",
     "PARAMETER_NAMES",
     "CalibrationSettings",
     "CloudSelectionSettings",
@@ -33,8 +38,12 @@ __all__ = [
 PARAMETER_NAMES = ("dy", "psi", "s_r", "s_alpha")
 """theta's components, in order: metres, radians, -, -."""
 
-LOSS_NAMES = ("chamfer", "mi", "iou", "coverage")
-"""The paper's four losses (III.C), in the order used by every loss vector."""
+N_PARAMETERS = len(PARAMETER_NAMES)
+"""theta's dimension."""
+
+LOSS_NAMES = PAPER_LOSSES
+"""The paper's four losses (III.C). Every loss vector follows :func:`fls3d.calib.registry.loss_names`, which
+starts with these and holds any loss added since."""
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -122,8 +131,8 @@ class LossSettings:
             raise CalibrationError(f"mi_stride must be at least 1, got {self.mi_stride}")
 
 
-MI_ONLY: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
-"""Weights (chamfer, mi, iou, coverage) of the default combined loss: mutual information alone."""
+MI_ONLY: Mapping[str, float] = MappingProxyType({"mi": 1.0})
+"""Weights of the default combined loss, by loss name: mutual information alone."""
 
 
 @dataclass(frozen=True)
@@ -135,8 +144,9 @@ class WeightSettings:
         n_frames: frames the weights are estimated on (evenly spread over the frames with targets).
         step_px: ``S0`` in pixel units (one unit moves a target by about a pixel).
         seed: seed of the perturbations.
-        fixed: weights for (chamfer, mi, iou, coverage) used instead of the Spearman estimate (still divided by
-            the losses' measured spreads); ``None`` uses the paper's Spearman weights. The default puts all the
+        fixed: weights by loss name (:mod:`fls3d.calib.registry`; a loss it does not name weighs 0) used instead
+            of the Spearman estimate (still divided by the losses' measured spreads); ``None`` uses the paper's
+            Spearman weights. The default puts all the
             weight on mutual information: on simulated scenes with known truth it is the only one of the four
             losses whose optimum sits at the truth in all four parameters (Chamfer, IoU and coverage compare the
             whole projected block with the FLS's bright, sensor-facing faces and prefer a theta off by up to
@@ -148,7 +158,7 @@ class WeightSettings:
     n_frames: int = 4
     step_px: float = 4.0
     seed: int = 0
-    fixed: tuple[float, float, float, float] | None = MI_ONLY
+    fixed: Mapping[str, float] | None = field(default_factory=lambda: dict(MI_ONLY))
 
     def __post_init__(self) -> None:
         if self.n_perturbations < 5:
@@ -156,10 +166,10 @@ class WeightSettings:
         if self.n_frames < 1:
             raise CalibrationError(f"weights n_frames must be at least 1, got {self.n_frames}")
         _positive("WeightSettings", step_px=self.step_px)
-        if self.fixed is not None and (
-            len(self.fixed) != 4 or any(not (math.isfinite(w) and w >= 0) for w in self.fixed) or sum(self.fixed) <= 0
-        ):
-            raise CalibrationError(f"fixed weights must be 4 non-negative numbers, not all 0, got {self.fixed}")
+        if self.fixed is not None:
+            if not isinstance(self.fixed, Mapping):
+                raise CalibrationError(f"fixed weights must map loss names to weights, got {self.fixed!r}")
+            object.__setattr__(self, "fixed", check_loss_weights(self.fixed, what="fixed weights"))
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ from scipy.stats import spearmanr
 from fls3d.calib.context import FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import loss_vector
-from fls3d.calib.settings import LOSS_NAMES, WeightSettings
+from fls3d.calib.registry import loss_names
+from fls3d.calib.settings import N_PARAMETERS, WeightSettings
 
 __all__ = ["LossWeights", "estimate_weights"]
 
@@ -36,26 +37,51 @@ _TINY_SPREAD = 1e-9
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Weights and normalising scales of the four losses (:data:`LOSS_NAMES` order).
+    """Weights and normalising scales of the losses, keyed by name (registry order when estimated).
 
     Attributes:
-        weights: ``(4,)`` non-negative, summing to 1.
-        scales: ``(4,)`` positive robust spreads the losses are divided by.
-        rho: ``(4,)`` Spearman correlations with the perturbation distance (NaN where a loss never changed).
+        names: the losses' names; every array below is in this order.
+        weights: ``(M,)`` non-negative, summing to 1.
+        scales: ``(M,)`` positive robust spreads the losses are divided by.
+        rho: ``(M,)`` Spearman correlations with the perturbation distance (NaN where a loss never changed).
         n_samples: perturbations the estimate rests on.
         fallback: True when no loss correlated positively and equal weights were used.
     """
 
+    names: tuple[str, ...]
     weights: NDArray[np.float64]
     scales: NDArray[np.float64]
     rho: NDArray[np.float64]
     n_samples: int
     fallback: bool = False
 
+    def __post_init__(self) -> None:
+        size = len(self.names)
+        for field_name in ("weights", "scales", "rho"):
+            array = np.asarray(getattr(self, field_name), dtype=np.float64).reshape(-1)
+            if array.shape != (size,):
+                raise CalibrationError(
+                    f"loss weights: {field_name} has {array.size} values for {size} losses ({', '.join(self.names)})"
+                )
+            object.__setattr__(self, field_name, array)
+
     @classmethod
-    def equal(cls) -> LossWeights:
-        """Equal weights, unit scales (for tests and as the neutral choice)."""
-        return cls(weights=np.full(4, 0.25), scales=np.ones(4), rho=np.full(4, np.nan), n_samples=0)
+    def equal(cls, names: Sequence[str] | None = None) -> LossWeights:
+        """Equal weights, unit scales over ``names`` (default: every registered loss)."""
+        chosen = tuple(loss_names() if names is None else names)
+        size = len(chosen)
+        return cls(chosen, np.full(size, 1.0 / size), np.ones(size), np.full(size, np.nan), n_samples=0)
+
+    def weight_of(self) -> dict[str, float]:
+        """``{loss name: weight}``."""
+        return {name: float(w) for name, w in zip(self.names, self.weights, strict=True)}
+
+    def aligned(self, names: Sequence[str]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(weights, scales)`` reordered to ``names`` (weight 0 and scale 1 for a loss these weights lack)."""
+        index = {name: i for i, name in enumerate(self.names)}
+        weights = np.array([self.weights[index[name]] if name in index else 0.0 for name in names])
+        scales = np.array([self.scales[index[name]] if name in index else 1.0 for name in names])
+        return weights, scales
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-compatible ``{loss: {weight, scale, rho}}`` plus the sample count."""
@@ -65,7 +91,7 @@ class LossWeights:
                 "scale": float(s),
                 "rho": None if not np.isfinite(r) else float(r),
             }
-            for name, w, s, r in zip(LOSS_NAMES, self.weights, self.scales, self.rho, strict=True)
+            for name, w, s, r in zip(self.names, self.weights, self.scales, self.rho, strict=True)
         }
         table["n_samples"] = self.n_samples
         table["fallback"] = self.fallback
@@ -73,14 +99,15 @@ class LossWeights:
 
     @classmethod
     def from_dict(cls, table: dict[str, Any]) -> LossWeights:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict` (the losses are the table's entries that are tables)."""
         try:
-            weights = np.array([float(table[name]["weight"]) for name in LOSS_NAMES])
-            scales = np.array([float(table[name]["scale"]) for name in LOSS_NAMES])
-            rho = np.array([np.nan if table[name]["rho"] is None else float(table[name]["rho"]) for name in LOSS_NAMES])
-            return cls(weights, scales, rho, int(table["n_samples"]), bool(table.get("fallback", False)))
+            names = tuple(str(name) for name, entry in table.items() if isinstance(entry, dict))
+            weights = np.array([float(table[name]["weight"]) for name in names])
+            scales = np.array([float(table[name]["scale"]) for name in names])
+            rho = np.array([np.nan if table[name]["rho"] is None else float(table[name]["rho"]) for name in names])
+            return cls(names, weights, scales, rho, int(table["n_samples"]), bool(table.get("fallback", False)))
         except (KeyError, TypeError, ValueError) as error:
-            raise CalibrationError(f"malformed loss weights table ({error})") from None
+            raise CalibrationError(f"malformed loss weights table ({error})") from error
 
 
 def estimate_weights(
@@ -94,10 +121,13 @@ def estimate_weights(
         settings: perturbation count, ``S0`` in pixel units, seed, or fixed weights.
 
     Returns:
-        The weights; with ``settings.fixed`` those weights (normalised) with the measured scales.
+        The weights over every registered loss; with ``settings.fixed`` those weights (normalised, 0 for the
+        losses it does not name) with the measured scales.
     """
     if not contexts:
         raise CalibrationError("estimating loss weights needs at least one frame with targets")
+    names = loss_names()
+    n_losses = len(names)
     rng = np.random.default_rng(settings.seed)
     distances: list[float] = []
     changes: list[NDArray[np.float64]] = []
@@ -105,23 +135,23 @@ def estimate_weights(
         basis = context.search_basis()
         reference = loss_vector(context, theta0)
         for _ in range(settings.n_perturbations):
-            draw = rng.uniform(-1.0, 1.0, size=4)
+            draw = rng.uniform(-1.0, 1.0, size=N_PARAMETERS)
             theta = theta0 + basis @ (draw * settings.step_px)
             theta[2:] = np.maximum(theta[2:], 1e-3)
             distances.append(float(np.sqrt(np.sum(draw**2))))
             changes.append(loss_vector(context, theta) - reference)
     distance = np.asarray(distances)
-    delta = np.asarray(changes)
+    delta = np.asarray(changes).reshape(-1, n_losses)
     spread = np.median(np.abs(delta), axis=0)
     scales = np.where(spread > _TINY_SPREAD, spread, 1.0)
-    rho = np.full(4, np.nan)
-    for m in range(4):
+    rho = np.full(n_losses, np.nan)
+    for m in range(n_losses):
         if np.ptp(delta[:, m]) > _TINY_SPREAD:
             rho[m] = float(spearmanr(distance, delta[:, m]).statistic)
     if settings.fixed is not None:
-        fixed = np.asarray(settings.fixed, dtype=np.float64)
-        return LossWeights(fixed / fixed.sum(), scales, rho, int(distance.size))
+        fixed = np.array([settings.fixed.get(name, 0.0) for name in names], dtype=np.float64)
+        return LossWeights(names, fixed / fixed.sum(), scales, rho, int(distance.size))
     positive = np.where(np.isfinite(rho), np.maximum(rho, 0.0), 0.0)
     if positive.sum() <= 0:
-        return LossWeights(np.full(4, 0.25), scales, rho, int(distance.size), fallback=True)
-    return LossWeights(positive / positive.sum(), scales, rho, int(distance.size))
+        return LossWeights(names, np.full(n_losses, 1.0 / n_losses), scales, rho, int(distance.size), fallback=True)
+    return LossWeights(names, positive / positive.sum(), scales, rho, int(distance.size))

@@ -93,7 +93,8 @@ def calibrate(
         typer.Option(
             "--weights",
             help="Loss weights: 'mi' (mutual information alone, the default), 'spearman' (the paper's weights "
-            "from perturbations) or four numbers chamfer,mi,iou,coverage.",
+            "from perturbations), name=weight pairs of the registered losses (e.g. 'mi=1,chamfer=0.5') or four "
+            "numbers chamfer,mi,iou,coverage.",
         ),
     ] = "mi",
 ) -> None:
@@ -288,31 +289,42 @@ def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, c
 
 
 def _settings_with_weights(text: str) -> CalibrationSettings:
-    """Calibration settings with the loss weights that ``--weights`` names."""
+    """Calibration settings with the loss weights that ``--weights`` names.
+
+    ``mi``, ``spearman``, ``name=weight,...`` (any registered loss) or four numbers for the paper's four losses.
+    """
     import dataclasses
 
-    from fls3d.calib import CalibrationError, CalibrationSettings
+    from fls3d.calib import PAPER_LOSSES, CalibrationError, CalibrationSettings
     from fls3d.calib.settings import MI_ONLY
 
     settings = CalibrationSettings()
     choice = text.strip().lower()
-    fixed: tuple[float, float, float, float] | None
+    fixed: dict[str, float] | None
     if choice == "mi":
-        fixed = MI_ONLY
+        fixed = dict(MI_ONLY)
     elif choice == "spearman":
         fixed = None
     else:
+        parts = [part.strip() for part in choice.split(",")]
         try:
-            values = tuple(float(part) for part in choice.split(","))
-        except ValueError:
-            raise typer.BadParameter(f"--weights: expected mi, spearman or 4 numbers, got {text!r}") from None
-        if len(values) != 4:
-            raise typer.BadParameter(f"--weights: expected 4 numbers chamfer,mi,iou,coverage, got {text!r}")
-        fixed = (values[0], values[1], values[2], values[3])
+            if all("=" in part for part in parts):
+                fixed = {name.strip(): float(value) for name, value in (part.split("=", 1) for part in parts)}
+            else:
+                values = [float(part) for part in parts]
+                if len(values) != len(PAPER_LOSSES):
+                    raise typer.BadParameter(
+                        f"--weights: expected name=weight pairs or 4 numbers {','.join(PAPER_LOSSES)}, got {text!r}"
+                    )
+                fixed = dict(zip(PAPER_LOSSES, values, strict=True))
+        except ValueError as error:
+            raise typer.BadParameter(
+                f"--weights: expected mi, spearman, name=weight pairs or 4 numbers, got {text!r}"
+            ) from error
     try:
         return dataclasses.replace(settings, weights=dataclasses.replace(settings.weights, fixed=fixed))
     except CalibrationError as error:
-        raise typer.BadParameter(f"--weights: {error}") from None
+        raise typer.BadParameter(f"--weights: {error}") from error
 
 
 def _truth_table(console: Any, result: CalibrationResult, truth: Calibration, true_offset_s: float) -> None:

@@ -213,7 +213,8 @@ def matched_hausdorff(fls: ContourSet, cloud: ContourSet) -> float:
 def score_context(context: FrameContext, calibration: Calibration) -> ContourFrame:
     """Table II metrics of ``calibration`` on one frame context."""
     result = evaluate(context, calibration.as_array())
-    chamfer_m, negative_mi, iou_loss, coverage_loss = (float(x) for x in result.losses)
+    named = result.by_name()
+    chamfer_m, negative_mi, iou_loss, coverage_loss = (named[name] for name in ("chamfer", "mi", "iou", "coverage"))
     hausdorff = matched_hausdorff(context.fls, result.cloud.contours)
     if not math.isfinite(hausdorff):
         hausdorff = math.hypot(context.crop.height, context.crop.width)
