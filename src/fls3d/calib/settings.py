@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -17,6 +18,7 @@ from typing import Any, Literal
 
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.registry import PAPER_LOSSES, check_loss_weights
+from fls3d.errors import Fls3dError
 from fls3d.features import CloudContourSettings, FlsContourSettings
 
 __all__ = [
@@ -379,6 +381,40 @@ class CalibrationSettings:
         """Nested plain dict (tuples become lists) of every setting."""
         plain: dict[str, Any] = _plain(dataclasses.asdict(self))
         return plain
+
+    @classmethod
+    def from_dict(cls, table: Mapping[str, Any], *, source: str = "settings") -> CalibrationSettings:
+        """Inverse of :meth:`to_dict` (a run's own settings, e.g. from ``calibration.json``).
+
+        Keys this version does not know are refused (they would silently change nothing); keys it has and the
+        table lacks keep their defaults, so settings written by an older version still read.
+        """
+        built = _from_plain(cls, table, source)
+        assert isinstance(built, CalibrationSettings)
+        return built
+
+
+def _from_plain(kind: type[Any], table: Any, where: str) -> Any:
+    if not isinstance(table, Mapping):
+        raise CalibrationError(f"{where}: expected a table, got {table!r}")
+    hints = typing.get_type_hints(kind)
+    fields = {item.name: item for item in dataclasses.fields(kind)}
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise CalibrationError(f"{where}: unknown setting(s) {', '.join(map(str, unknown))}")
+    values: dict[str, Any] = {}
+    for name, value in table.items():
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+            values[name] = _from_plain(hint, value, f"{where}.{name}")
+        elif isinstance(value, list):
+            values[name] = tuple(value)  # every sequence setting is a tuple (to_dict wrote it as a list)
+        else:
+            values[name] = value
+    try:
+        return kind(**values)
+    except (Fls3dError, TypeError, ValueError) as error:
+        raise CalibrationError(f"{where}: {error}") from error
 
 
 def _plain(value: Any) -> Any:

@@ -235,7 +235,8 @@ def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, c
 
     from fls3d.calib import FrameSkippedError, build_frame_context, evaluate
     from fls3d.io.atomic import atomic_write_bytes
-    from fls3d.report.calib_plots import estimates_png, overlay_png
+    from fls3d.report.calib_plots import estimates_png
+    from fls3d.report.overlay import draw_overlay, encode_png
 
     folder.mkdir(parents=True, exist_ok=True)
     ok = [record for record in result.frames if record.result.theta is not None]
@@ -267,24 +268,20 @@ def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, c
             continue
         before = evaluate(context, result.start.as_array())
         after = evaluate(context, result.calibration.as_array())
-        margin = 40
-        rows, cols = context.crop.slices
-        crop = (
-            slice(max(0, rows.start - margin), min(data.fan.height, rows.stop + margin)),
-            slice(max(0, cols.start - margin), min(data.fan.w, cols.stop + margin)),
-        )
-        png = overlay_png(
-            ping.image if ping.image.ndim == 2 else ping.image[..., 0],
+        named_before, named_after = before.by_name(), after.by_name()
+        picture = draw_overlay(
+            ping.image,
             fls_contours=context.fls.contours,
-            before=before.cloud.contours.contours,
-            after=after.cloud.contours.contours,
-            points_after=(after.u, after.v),
-            crop=crop,
-            title=(
-                f"frame {frame.index}: losses start {before.losses.round(3).tolist()} "
-                f"result {after.losses.round(3).tolist()}"
-            ),
+            start_contours=before.cloud.contours.contours,
+            cloud_contours=after.cloud.contours.contours,
+            points_uv=(after.u, after.v),
+            crop=context.crop,
+            margin_px=40,
+            min_height_px=480,
+            title=f"frame {frame.index}: "
+            + ", ".join(f"{name} {named_before[name]:.3g} -> {named_after[name]:.3g}" for name in after.names),
         )
+        png = encode_png(picture)
         atomic_write_bytes(folder / f"frame_{frame.index:06d}.png", png)
 
 

@@ -1,6 +1,6 @@
-"""Pictures of a calibration: contour overlays before and after, and the per-frame estimates (PNG bytes).
+"""The per-frame estimates of a calibration as a picture (PNG bytes; overlays: :mod:`fls3d.report.overlay`).
 
-Both functions return encoded PNG bytes; the caller writes them (through :mod:`fls3d.io.atomic`). matplotlib
+It returns encoded PNG bytes; the caller writes them (through :mod:`fls3d.io.atomic`). matplotlib
 is imported inside the functions with the Agg backend, so importing this module stays cheap.
 """
 
@@ -8,76 +8,12 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Sequence
 from typing import Any
 
-import cv2
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from fls3d.calib.errors import CalibrationError
-
-__all__ = ["estimates_png", "overlay_png"]
-
-_FLS_BGR = (40, 40, 240)
-_BEFORE_BGR = (0, 200, 255)
-_AFTER_BGR = (60, 220, 60)
-_POINT_BGR = (255, 200, 0)
-
-
-def _polylines(canvas: NDArray[np.uint8], contours: Sequence[NDArray[np.int32]], colour: tuple[int, int, int]) -> None:
-    if contours:
-        cv2.polylines(canvas, [c.reshape(-1, 1, 2) for c in contours], True, colour, 1, lineType=cv2.LINE_AA)
-
-
-def overlay_png(
-    image: NDArray[np.uint8],
-    *,
-    fls_contours: Sequence[NDArray[np.int32]],
-    before: Sequence[NDArray[np.int32]],
-    after: Sequence[NDArray[np.int32]],
-    points_after: tuple[ArrayLike, ArrayLike],
-    crop: tuple[slice, slice] | None = None,
-    title: str = "",
-) -> bytes:
-    """The FLS image with its contours (red), the cloud contours at the start (orange) and at the result (green)
-    and the points projected with the result (cyan), as PNG bytes.
-
-    Args:
-        image: ``(H, W)`` uint8 FLS fan image.
-        fls_contours: FLS contours, ``(K, 2)`` int32 ``(u, v)`` full-image pixels each.
-        before: cloud contours at the start theta.
-        after: cloud contours at the calibrated theta.
-        points_after: ``(u, v)`` pixel coordinates of the points projected with the calibrated theta.
-        crop: optional ``(rows, cols)`` slices to cut out (e.g. the box around the targets).
-        title: a line of text written in the top-left corner.
-    """
-    grey = np.asarray(image, dtype=np.uint8)
-    if grey.ndim != 2:
-        raise CalibrationError(f"overlay needs an (H, W) grey image, got shape {grey.shape}")
-    canvas: NDArray[np.uint8] = np.asarray(cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
-    u = np.asarray(points_after[0], dtype=np.float64)
-    v = np.asarray(points_after[1], dtype=np.float64)
-    rows, cols = np.floor(v).astype(np.intp), np.floor(u).astype(np.intp)
-    keep = (rows >= 0) & (rows < canvas.shape[0]) & (cols >= 0) & (cols < canvas.shape[1])
-    canvas[rows[keep], cols[keep]] = _POINT_BGR
-    _polylines(canvas, list(fls_contours), _FLS_BGR)
-    _polylines(canvas, list(before), _BEFORE_BGR)
-    _polylines(canvas, list(after), _AFTER_BGR)
-    if crop is not None:
-        canvas = np.ascontiguousarray(canvas[crop])
-    scale = max(1, math.ceil(480 / max(1, canvas.shape[0])))
-    if scale > 1:
-        canvas = np.asarray(
-            cv2.resize(canvas, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST), dtype=np.uint8
-        )
-    legend = "red FLS  orange start  green result  cyan points"
-    for line, text in enumerate(filter(None, (title, legend))):
-        cv2.putText(canvas, text, (6, 16 + 16 * line), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
-    ok, encoded = cv2.imencode(".png", canvas)
-    if not ok:
-        raise CalibrationError("PNG encoding of the overlay failed")
-    return bytes(encoded.tobytes())
+__all__ = ["estimates_png"]
 
 
 def estimates_png(

@@ -1,4 +1,4 @@
-"""Pictures of the report, as PNG bytes: contour overlays (OpenCV), loss profiles and cloud views (matplotlib).
+"""Plots of the report, as PNG bytes: loss profiles and cloud views (matplotlib; overlays: :mod:`.overlay`).
 
 matplotlib is imported inside the functions with the Agg backend, so importing this module stays cheap and
 never needs a display. Nothing here writes files: the caller does (through :mod:`fls3d.io.atomic`).
@@ -12,84 +12,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fls3d.data import PointLabel
-from fls3d.errors import Fls3dError
-from fls3d.features import Crop
+from fls3d.report.errors import ReportError
 from fls3d.report.overlay import LABEL_COLOURS_BGR
 
-__all__ = ["ProfileCurve", "ReportError", "cloud_views_png", "contour_overlay_png", "profiles_png"]
-
-_FLS_BGR = (40, 40, 240)
-_CLOUD_BGR = (60, 220, 60)
-_POINT_BGR = (255, 200, 0)
-
-
-class ReportError(Fls3dError):
-    """A picture of the report could not be made (malformed input)."""
-
-
-def _png(image: NDArray[np.uint8]) -> bytes:
-    ok, encoded = cv2.imencode(".png", image)
-    if not ok:
-        raise ReportError("PNG encoding failed")
-    return bytes(encoded.tobytes())
-
-
-def contour_overlay_png(
-    image: NDArray[np.uint8],
-    *,
-    fls_contours: Sequence[NDArray[np.int32]],
-    cloud_contours: Sequence[NDArray[np.int32]],
-    points_uv: tuple[ArrayLike, ArrayLike],
-    crop: Crop | None = None,
-    margin_px: int = 30,
-    min_height_px: int = 260,
-    title: str = "",
-) -> bytes:
-    """The FLS image with its contours (red), the projected cloud's contours (green) and points (cyan).
-
-    Args:
-        image: ``(H, W)`` uint8 fan image (or BGR).
-        fls_contours: FLS contours, ``(K, 2)`` int32 ``(u, v)`` full-image pixels each.
-        cloud_contours: contours of the projected cloud, same convention.
-        points_uv: ``(u, v)`` pixel coordinates of the projected points.
-        crop: cut this box (grown by ``margin_px``) out of the picture; ``None`` keeps the whole fan.
-        margin_px: margin around ``crop``, pixels.
-        min_height_px: the cut-out is enlarged (nearest neighbour, integer factor) to at least this height.
-        title: a line written at the top left.
-
-    Returns:
-        PNG bytes.
-    """
-    array = np.asarray(image)
-    if array.dtype != np.uint8 or array.ndim not in (2, 3):
-        raise ReportError(f"overlay needs an (H, W) uint8 image, got {array.dtype} {array.shape}")
-    canvas = np.asarray(cv2.cvtColor(array, cv2.COLOR_GRAY2BGR), dtype=np.uint8) if array.ndim == 2 else array.copy()
-    u = np.asarray(points_uv[0], dtype=np.float64).reshape(-1)
-    v = np.asarray(points_uv[1], dtype=np.float64).reshape(-1)
-    rows, cols = np.floor(v), np.floor(u)
-    inside = (rows >= 0) & (rows < canvas.shape[0]) & (cols >= 0) & (cols < canvas.shape[1])
-    canvas[rows[inside].astype(np.intp), cols[inside].astype(np.intp)] = _POINT_BGR
-    for contours, colour in ((fls_contours, _FLS_BGR), (cloud_contours, _CLOUD_BGR)):
-        shaped = [np.asarray(c, dtype=np.int32).reshape(-1, 1, 2) for c in contours if len(c)]
-        if shaped:
-            cv2.polylines(canvas, shaped, True, colour, 1, lineType=cv2.LINE_AA)
-    if crop is not None:
-        top, left = max(0, crop.row0 - margin_px), max(0, crop.col0 - margin_px)
-        bottom = min(canvas.shape[0], crop.row0 + crop.height + margin_px)
-        right = min(canvas.shape[1], crop.col0 + crop.width + margin_px)
-        canvas = np.ascontiguousarray(canvas[top:bottom, left:right])
-    factor = max(1, math.ceil(min_height_px / max(1, canvas.shape[0])))
-    if factor > 1:
-        canvas = np.asarray(cv2.resize(canvas, None, fx=factor, fy=factor, interpolation=cv2.INTER_NEAREST))
-    if title:
-        for colour, thickness in (((0, 0, 0), 3), ((255, 255, 255), 1)):
-            cv2.putText(canvas, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, thickness, cv2.LINE_AA)
-    return _png(canvas)
+__all__ = ["ProfileCurve", "ReportError", "cloud_views_png", "profiles_png"]
 
 
 @dataclass(frozen=True)
