@@ -153,7 +153,7 @@ def build_frame_context(
             raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
         mask = bright_mask(grey, fan, settings.fls.mask)
     except FeatureError as error:
-        raise CalibrationError(f"frame {index}: {error}") from None
+        raise CalibrationError(f"frame {index}: {error}") from error
     if settings.fls.min_area_m2 > 0:
         whole = fls_contours(grey, fan, settings.fls, mask=mask)
         mask = whole.filled

@@ -135,7 +135,7 @@ class FrameResult:
                 key=str(record["key"]),
             )
         except (KeyError, TypeError, ValueError) as error:
-            raise CalibrationError(f"malformed per-frame result ({error})") from None
+            raise CalibrationError(f"malformed per-frame result ({error})") from error
 
 
 def run_frame_job(job: FrameJob) -> FrameResult:
@@ -207,15 +207,15 @@ def score_frame_job(job: ScoreJob) -> ScoreResult:
 def _dask_client(address: str) -> Any:
     try:
         from distributed import Client
-    except ImportError:
+    except ImportError as error:
         raise CalibrationError(
             "running on a Dask cluster needs the optional 'cluster' extra: pip install 'fls3d[cluster]' "
             "(dask[distributed])"
-        ) from None
+        ) from error
     try:
         return Client(address, timeout=30)  # type: ignore[no-untyped-call]
     except OSError as error:
-        raise CalibrationError(f"cannot reach the Dask scheduler at {address!r} ({error})") from None
+        raise CalibrationError(f"cannot reach the Dask scheduler at {address!r} ({error})") from error
 
 
 def run_parallel(

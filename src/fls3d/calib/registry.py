@@ -41,8 +41,8 @@ def loss_spec(name: str) -> LossSpec:
     """The registered loss ``name``, or :class:`CalibrationError` naming the known ones."""
     try:
         return LOSSES[name]
-    except KeyError:
-        raise CalibrationError(f"unknown loss {name!r}; known: {', '.join(LOSSES)}") from None
+    except KeyError as error:
+        raise CalibrationError(f"unknown loss {name!r}; known: {', '.join(LOSSES)}") from error
 
 
 def check_loss_weights(weights: Mapping[str, float], *, what: str = "loss weights") -> dict[str, float]:

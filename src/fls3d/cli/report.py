@@ -56,7 +56,7 @@ def read_frames_csv(path: Path) -> tuple[list[int], NDArray[np.float64], list[bo
                 )
                 accepted.append(status == "accepted")
     except (OSError, KeyError, ValueError) as error:
-        raise Fls3dError(f"{path}: not a readable frames.csv of fls3d calibrate ({error})") from None
+        raise Fls3dError(f"{path}: not a readable frames.csv of fls3d calibrate ({error})") from error
     return indices, np.asarray(estimates, dtype=np.float64).reshape(-1, 4), accepted, statuses
 
 

@@ -31,8 +31,8 @@ def parse_frame_slice(text: str) -> slice:
             continue
         try:
             values.append(int(part))
-        except ValueError:
-            raise DatasetError(f"frame selection {text!r}: {name} {part!r} is not an integer") from None
+        except ValueError as error:
+            raise DatasetError(f"frame selection {text!r}: {name} {part!r} is not an integer") from error
     if len(values) == 1:
         index = values[0]
         assert index is not None

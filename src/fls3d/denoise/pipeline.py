@@ -177,7 +177,7 @@ def denoise_frame(
         try:
             mask = bright_mask(image, fan, settings.mask)
         except FeatureError as error:
-            raise DenoiseError(str(error)) from None
+            raise DenoiseError(str(error)) from error
         fls = fls_mask_keep(array, mask, fan, calibration, margin_px=settings.margin_px)
         keep &= fls
     sor = None

@@ -30,8 +30,8 @@ def as_same_shape(
     b = np.asarray(second, dtype=np.float64)
     try:
         a, b = np.broadcast_arrays(a, b)
-    except ValueError:
+    except ValueError as error:
         raise GeometryError(
             f"{names[0]} and {names[1]} must have the same shape, got {a.shape} and {b.shape}"
-        ) from None
+        ) from error
     return a, b

@@ -138,7 +138,7 @@ class Calibration:
         try:
             return cls(*values)
         except GeometryError as error:
-            raise GeometryError(f"{source}: {error}") from None
+            raise GeometryError(f"{source}: {error}") from error
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "calibration") -> Calibration:
@@ -146,7 +146,7 @@ class Calibration:
         try:
             document = tomllib.loads(text)
         except tomllib.TOMLDecodeError as error:
-            raise GeometryError(f"{source}: not valid TOML ({error})") from None
+            raise GeometryError(f"{source}: not valid TOML ({error})") from error
         table = document.get(TOML_TABLE)
         if not isinstance(table, Mapping):
             raise GeometryError(f"{source}: no [{TOML_TABLE}] table")
