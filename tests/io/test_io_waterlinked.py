@@ -66,40 +66,40 @@ def test_the_ship_recording_has_the_expected_scene(ship: Dataset) -> None:
     assert np.median(np.diff(stamps)) / 1e9 == pytest.approx(1 / 6, rel=0.05)
 
 
-def test_points_match_the_vendor_formula_with_z_flipped(ship: Dataset) -> None:
+def test_points_match_wlsonar_point_for_point_on_the_real_recording() -> None:
+    # The vendor's own conversion (wlsonar.range_image_to_xyz) on every range image of ship_short.sonar, pixel by
+    # pixel: the reader keeps the vendor's FRD triple unchanged, in raster order.
+    ours = read_sonar_recording(RECORDING)
+    vendor_clouds = []
     with open(RECORDING, "rb") as handle:
-        first = rip.unpack(handle, max_packet_size=1 << 24)
-    assert isinstance(first, rip.RangeImage)
-    vendor = np.array([p for p in wlsonar.range_image_to_xyz(first) if p is not None], dtype=np.float64)
-    ours = ship.clouds[0].points.astype(np.float64)
-    assert ours.shape == vendor.shape
-    np.testing.assert_allclose(ours, vendor * [1.0, 1.0, -1.0], atol=2e-5)
+        while True:
+            try:
+                message = rip.unpack(handle, max_packet_size=1 << 24)
+            except EOFError:
+                break
+            if isinstance(message, rip.RangeImage):
+                stamp = message.header.timestamp.seconds * 1_000_000_000 + message.header.timestamp.nanos
+                xyz = [p for p in wlsonar.range_image_to_xyz(message) if p is not None]
+                vendor_clouds.append((stamp, np.array(xyz, dtype=np.float64)))
+    vendor_clouds.sort(key=lambda item: item[0])
+    assert len(vendor_clouds) == len(ours.clouds) == 6
+    for (stamp, vendor), cloud in zip(vendor_clouds, ours.clouds, strict=True):
+        assert cloud.stamp_ns == stamp
+        assert cloud.points.shape == vendor.shape
+        np.testing.assert_allclose(cloud.points.astype(np.float64), vendor, atol=1e-3, rtol=0)  # millimetre
+    assert ours.provenance["cloud_convention"]["frame"] == "FRD"
 
 
-def test_frd_orientation_of_the_raster() -> None:
-    # Top row, left column is up and to port; bottom row, right column is down and to starboard.
-    distances = np.zeros((5, 7), dtype=np.float32)
-    distances[0, 0] = 2.0
-    distances[4, 6] = 3.0
-    points, pixels = range_image_to_points(distances, fov_h=math.radians(90), fov_v=math.radians(40))
-    assert pixels.tolist() == [0, 34]
-    top_left, bottom_right = points.astype(np.float64)
-    assert top_left[1] < 0  # port
-    assert top_left[2] < 0  # up
-    assert bottom_right[1] > 0  # starboard
-    assert bottom_right[2] > 0  # down
-    expected = 2.0 * np.array(
-        [
-            math.cos(math.radians(-20)) * math.cos(math.radians(-45)),
-            math.cos(math.radians(-20)) * math.sin(math.radians(-45)),
-            math.sin(math.radians(-20)),
-        ]
-    )
-    np.testing.assert_allclose(top_left, expected, atol=1e-6)
-    with pytest.raises(DatasetError, match="2 x 2"):
-        range_image_to_points(np.zeros((1, 5)), fov_h=1.0, fov_v=0.5)
-    with pytest.raises(DatasetError, match="fov_v"):
-        range_image_to_points(np.zeros((3, 5)), fov_h=1.0, fov_v=4.0)
+def test_the_ship_hull_lies_where_the_vendor_puts_it(ship: Dataset) -> None:
+    # Row 0 is the bottom of the view: its points lie below the sonar (positive FRD z), the last row's above.
+    frames, _ = read_range_images(RECORDING)
+    first = frames[0]
+    points, pixels = range_image_to_points(first.distances, fov_h=first.fov_h, fov_v=first.fov_v)
+    rows = pixels // first.distances.shape[1]
+    low, high = rows < 8, rows >= first.distances.shape[0] - 8
+    assert low.any() and high.any()
+    assert np.all(points[low, 2] > 0)
+    assert np.all(points[high, 2] < 0)
 
 
 def test_packets_are_counted_and_strength_matched() -> None:

@@ -4,16 +4,17 @@ A recording is a sequence of RIP1/RIP2 packets (``wlsonar.range_image_protocol``
 (``width x height`` pixels, each ``distance / image_pixel_scale`` or 0 for no return) and usually a
 ``BitmapImageGreyscale8`` signal-strength image with the same header (sequence id and stamp).
 
-Pixel to ray, from ``wlsonar.range_image_to_xyz``: for column ``i`` and row ``j``::
+Pixel to ray, from ``wlsonar.range_image_to_xyz`` and the 3D-15 integration API ("Coordinate and Image
+Conventions": x forward, y right, z down): for column ``i`` and row ``j``::
 
     yaw   = i / (width - 1)  * fov_h - fov_h / 2
     pitch = j / (height - 1) * fov_v - fov_v / 2
-    vendor (x, y, z) = d (cos(pitch) cos(yaw), cos(pitch) sin(yaw), -sin(pitch))
+    (x, y, z) = d (cos(pitch) cos(yaw), cos(pitch) sin(yaw), -sin(pitch))
 
-The images are rasters shown as they are (row 0 at the top, column 0 on the left, as the vendor's bitmap "can be
-shown to user without further processing"), so the vendor's triple is (forward, starboard, up): its z is up for
-the top rows. fls3d's FRD frame keeps x and y and flips z: ``(x, y, z)_FRD = (x, y, -z)_vendor``, i.e. a point in
-the top row lies above the sonar (negative FRD z) and one in the left column to port (negative y).
+The vendor's triple is already FRD, and fls3d keeps it unchanged: row 0 has the most negative pitch and so the
+largest positive z, i.e. row 0 is the *bottom* of the view (below the sonar), the last row the top; column 0 is
+to port (negative y). A reflection of z cannot be absorbed by any calibration, so no sign is touched here; the
+test suite compares these points with ``wlsonar.range_image_to_xyz`` on a real recording.
 """
 
 from __future__ import annotations
@@ -119,7 +120,7 @@ def range_image_to_points(
     points = np.empty((pixels.size, 3), dtype=np.float32)
     points[:, 0] = horizontal * np.cos(yaw[cols])
     points[:, 1] = horizontal * np.sin(yaw[cols])
-    points[:, 2] = r * np.sin(pitch[rows])  # vendor z is -d sin(pitch), up; FRD z is down
+    points[:, 2] = -r * np.sin(pitch[rows])  # the vendor's z, already down (FRD)
     return points, pixels
 
 
@@ -272,7 +273,8 @@ def read_sonar_recording(path: Path | str, *, fan: FanGeometry | None = None) ->
         "speed_of_sound_mps": first.speed_of_sound,
         "frequency": first.frequency,
         "sequence_ids": [frames[0].sequence_id, frames[-1].sequence_id],
-        "frame_convention": "FRD = vendor (x, y, -z): vendor z is up (row 0 is the top of the view)",
+        "frame_convention": "FRD = the vendor's (x, y, z) unchanged (wlsonar range_image_to_xyz; row 0 is the bottom)",
+        "cloud_convention": {"frame": "FRD", "reason": "Water Linked .sonar recording: the vendor's xyz is FRD"},
         "intensity": "log signal strength 0..255 (100 log10(linear / 30))" if clouds[0].intensity is not None else "",
     }
     return Dataset(
