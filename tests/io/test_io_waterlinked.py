@@ -97,7 +97,8 @@ def test_the_ship_hull_lies_where_the_vendor_puts_it(ship: Dataset) -> None:
     points, pixels = range_image_to_points(first.distances, fov_h=first.fov_h, fov_v=first.fov_v)
     rows = pixels // first.distances.shape[1]
     low, high = rows < 8, rows >= first.distances.shape[0] - 8
-    assert low.any() and high.any()
+    assert low.any()
+    assert high.any()
     assert np.all(points[low, 2] > 0)
     assert np.all(points[high, 2] < 0)
 
