@@ -392,7 +392,11 @@ def test_changing_image_sizes_are_refused(tmp_path: Path) -> None:
 def test_cli_extract_writes_a_native_dataset(
     bag: BagFactory, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    pose = make_pose([0.0, 0.25, 0.0], yaw=-0.02)
+    # The ProjectedSonarImage frame is the APL driver's (z forward, x down, y port: its beams say so), the cloud
+    # frame FLU; the wanted FRD pose is dy -0.25 m, psi 0.02 rad.
+    fls_axes = np.eye(4)
+    fls_axes[:3, :3] = [[0, 0, 1], [0, -1, 0], [1, 0, 0]]
+    pose = fls_axes.T @ make_pose([0.0, -0.25, 0.0], yaw=0.02) @ np.diag([1.0, -1.0, -1.0, 1.0])
     content = bag("mcap", fls="projected", transforms=((FLS_FRAME, CLOUD_FRAME, pose),))
     out = tmp_path / "extracted"
     assert main(["extract", str(content.path), "--out", str(out), "--max-gap", "0.5"]) == 0

@@ -2,9 +2,11 @@
 
 No ROS installation is needed. What is read:
 
-* FLS: ``sensor_msgs/Image`` or ``sensor_msgs/CompressedImage`` holding fan images (ARCHITECTURE.md layout:
-  apex bottom centre, starboard right; ``fls_mirror`` flips a fan drawn the other way round), or
-  ``marine_acoustic_msgs/ProjectedSonarImage`` (beams x range bins), rendered here to a fan (:func:`render_fan`).
+* FLS: every message type of the decoder table :data:`fls3d.io.ros.decoders.FLS_DECODERS`:
+  ``sensor_msgs/Image`` or ``sensor_msgs/CompressedImage`` holding fan images (ARCHITECTURE.md layout: apex
+  bottom centre, starboard right; ``fls_mirror`` flips a fan drawn the other way round), or
+  ``marine_acoustic_msgs/ProjectedSonarImage`` and its former name ``acoustic_msgs/ProjectedSonarImage`` (beams x
+  range bins, any of the message's versions), rendered here to a fan (:func:`render_fan`).
   A fan image carries no range scale, so for image topics the display range is ``range_max`` (default
   :data:`DEFAULT_IMAGE_RANGE_MAX` with a warning in ``provenance["warnings"]``) and the aperture ``fls_hfov``
   (default the Oculus M750d's 130 deg).
@@ -14,10 +16,14 @@ No ROS installation is needed. What is read:
   through a chain of static transforms, becomes the initial guess of theta.
 
 Frames. ROS sensor frames are REP-103 FLU (x forward, y left, z up); fls3d's are FRD (x forward, y starboard,
-z down). Cloud points are converted with ``diag(1, -1, -1)`` unless their frame id ends in ``_frd`` (or
-``cloud_convention="frd"`` says so). A static transform ``T`` (pose of the cloud frame in the FLS frame, in the
-frames' own conventions) becomes ``T_frd = C_fls T C_cloud`` with ``C = diag(1, -1, -1)`` for an FLU frame and
-the identity for an FRD one; theta's ``psi`` is its yaw about FRD z and ``d_y`` its FRD y translation (scales 1).
+z down). Cloud points are read as FRD when the driver is known to publish FRD (:func:`cloud_convention_for`:
+Water Linked's drivers publish the sonar's FRD xyz unchanged under ``sonar_frame`` / ``sonar_link`` and on
+``/sonar_point_cloud``; a frame id ending in ``_frd``), else converted from FLU with ``diag(1, -1, -1)``;
+``cloud_convention="flu"|"frd"`` overrides, and ``provenance["cloud_convention"]`` says which and why. A static
+transform ``T`` (pose of the cloud frame in the FLS frame, in the frames' own conventions) becomes
+``T_frd = C_fls T C_cloud^-1``, ``C`` the frame's FRD-from-native rotation: for a ProjectedSonarImage frame read
+from its beam directions (the APL driver: z forward, x down, y port), else ``diag(1, -1, -1)`` for FLU and the
+identity for FRD; theta's ``psi`` is its yaw about FRD z and ``d_y`` its FRD y translation (scales 1).
 
 Stamps are the message header stamps in int64 ns (the bag's receive time when a header stamp is zero, with a
 warning); each stream is sorted by stamp.
@@ -25,13 +31,14 @@ warning); each stream is sorted by stamp.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import struct
 from collections import deque
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final, Literal
 
@@ -42,20 +49,24 @@ from fls3d.data import Cloud, Dataset, FlsPing, Sonar3DInfo, pair_by_timestamp
 from fls3d.geometry import FanGeometry, GeometryError
 from fls3d.io.errors import DatasetError
 from fls3d.io.export import calibration_from_pose_frd, quaternion_to_rotation
+from fls3d.io.ros.decoders import FLS_DECODERS, FlsDecodeState, decoder_definitions, fls_types
 from fls3d.io.ros.images import (
     MAX_RENDER_HEIGHT,
+    SONAR_LAYOUTS,
     ProjectedFan,
+    SonarLayout,
     beam_azimuths,
     decode_compressed_image,
     decode_image,
     render_fan,
-    sonar_intensities,
 )
+from fls3d.io.ros.intensity import INTENSITY_SCALINGS, IntensityScaling
 from fls3d.io.ros.messages import (
+    ACOUSTIC_MSGS,
     CLOUD_TYPE,
     COMPRESSED_IMAGE_TYPE,
-    FLS_TYPES,
     IMAGE_TYPE,
+    LEGACY_PROJECTED_SONAR_TYPE,
     MARINE_ACOUSTIC_MSGS,
     PROJECTED_SONAR_TYPE,
     TF_TYPE,
@@ -70,24 +81,32 @@ if TYPE_CHECKING:
     from rosbags.interfaces import Connection
 
 __all__ = [
+    "ACOUSTIC_MSGS",
     "CLOUD_TYPE",
     "COMPRESSED_IMAGE_TYPE",
     "DEFAULT_IMAGE_HFOV",
     "DEFAULT_IMAGE_RANGE_MAX",
-    "FLS_TYPES",
+    "FRD_CLOUD_FRAMES",
+    "FRD_CLOUD_TOPICS",
     "IMAGE_TYPE",
+    "LEGACY_PROJECTED_SONAR_TYPE",
     "MARINE_ACOUSTIC_MSGS",
     "PROJECTED_SONAR_TYPE",
     "TF_TYPE",
+    "BagEvent",
+    "BagReadOptions",
+    "BagReader",
     "BagTopic",
     "CloudConvention",
     "DecodedCloud",
     "ProjectedFan",
     "beam_azimuths",
+    "cloud_convention_for",
     "decode_compressed_image",
     "decode_image",
     "decode_pointcloud2",
     "drop_unpaired",
+    "flip_cloud_convention",
     "is_bag",
     "list_bag_topics",
     "make_typestore",
@@ -109,6 +128,18 @@ DEFAULT_IMAGE_HFOV: Final = math.radians(130.0)
 """Aperture (radians) assumed for fan images when ``fls_hfov`` is not given: the Oculus M750d's 130 deg."""
 
 CloudConvention = Literal["auto", "flu", "frd"]
+
+FRD_CLOUD_FRAMES: Final[Mapping[str, str]] = {
+    "sonar_frame": "the frame of Water Linked's Sonar-3D-15-ROS-driver, which publishes the sonar's FRD xyz",
+    "sonar_link": "the frame of Water Linked's waterlinked_sonar_3d15 driver and the community 3D-15 driver, "
+    "which publish the sonar's FRD xyz",
+}
+"""PointCloud2 frame ids of drivers known to publish FRD points (the Water Linked 3D-15's own xyz, unchanged)."""
+
+FRD_CLOUD_TOPICS: Final[Mapping[str, str]] = {
+    "/sonar_point_cloud": "the topic of Water Linked's Sonar-3D-15-ROS-driver, which publishes the sonar's FRD xyz",
+}
+"""PointCloud2 topics of drivers known to publish FRD points."""
 
 # --- opening -------------------------------------------------------------------------------------------------
 
@@ -268,10 +299,32 @@ def _frame(name: str) -> str:
     return name.strip().lstrip("/")
 
 
-def _frame_is_frd(frame: str, convention: CloudConvention) -> bool:
-    if convention == "auto":
-        return frame.lower().endswith(_FRD_SUFFIX)
-    return convention == "frd"
+def cloud_convention_for(
+    frame: str, topic: str = "", *, requested: CloudConvention = "auto"
+) -> tuple[Literal["FRD", "FLU"], str]:
+    """The convention of a PointCloud2 and why: ``("FRD" | "FLU", reason)``.
+
+    ``requested`` ``"frd"`` / ``"flu"`` (the ``--cloud-frame`` flag) wins. Otherwise a frame id of
+    :data:`FRD_CLOUD_FRAMES`, a topic of :data:`FRD_CLOUD_TOPICS` or a frame id ending in ``_frd`` is FRD, and
+    every other frame FLU by REP-103.
+    """
+    if requested == "frd":
+        return "FRD", "--cloud-frame frd given"
+    if requested == "flu":
+        return "FLU", "--cloud-frame flu given"
+    name = _frame(frame).lower()
+    if name in FRD_CLOUD_FRAMES:
+        return "FRD", f"frame id {name!r} is {FRD_CLOUD_FRAMES[name]}"
+    key = "/" + topic.strip().lstrip("/")
+    if key in FRD_CLOUD_TOPICS:
+        return "FRD", f"topic {key} is {FRD_CLOUD_TOPICS[key]}"
+    if name.endswith(_FRD_SUFFIX):
+        return "FRD", f"frame id {name!r} ends in {_FRD_SUFFIX}"
+    return "FLU", f"frame id {name!r} is not a known FRD driver's, so REP-103 FLU (override with --cloud-frame frd)"
+
+
+def _frame_is_frd(frame: str, convention: CloudConvention, topic: str = "") -> bool:
+    return cloud_convention_for(frame, topic, requested=convention)[0] == "FRD"
 
 
 def _tf_chain(
@@ -301,62 +354,47 @@ def _tf_chain(
 # --- reading a bag -------------------------------------------------------------------------------------------
 
 
-@dataclass
-class _Streams:
-    pings: list[FlsPing] = field(default_factory=list)
-    clouds: list[Cloud] = field(default_factory=list)
-    fls_frame: str | None = None
-    cloud_frame: str | None = None
-    zero_stamps: int = 0
-    fan: FanGeometry | None = None
-    lookups: dict[bytes, ProjectedFan] = field(default_factory=dict)
-    geometry_changes: int = 0
-    static_edges: dict[tuple[str, str], NDArray[np.float64]] = field(default_factory=dict)
+@dataclass(frozen=True)
+class BagReadOptions:
+    """How :class:`BagReader` reads a bag (see :func:`read_bag` for each option)."""
+
+    fls_topic: str | None = None
+    cloud_topic: str | None = None
+    range_max: float | None = None
+    fls_hfov: float | None = None
+    fls_mirror: bool = False
+    fan_height: int | None = None
+    cloud_convention: CloudConvention = "auto"
+    max_gap_s: float | None = None
+    fls_layout: SonarLayout = "range-major"
+    intensity_scaling: IntensityScaling = "auto"
+
+    def check(self) -> None:
+        """Raise :class:`DatasetError` naming the first invalid option."""
+        if self.range_max is not None and not (math.isfinite(self.range_max) and self.range_max > 0):
+            raise DatasetError(f"range_max must be a positive number of metres, got {self.range_max}")
+        if self.fls_hfov is not None and not (math.isfinite(self.fls_hfov) and 0 < self.fls_hfov < 2 * math.pi):
+            raise DatasetError(f"fls_hfov must lie in (0, 2 pi) radians, got {self.fls_hfov}")
+        if self.fan_height is not None and not (2 <= self.fan_height <= MAX_RENDER_HEIGHT):
+            raise DatasetError(f"fan_height must lie in [2, {MAX_RENDER_HEIGHT}] pixels, got {self.fan_height}")
+        if self.max_gap_s is not None and not (math.isfinite(self.max_gap_s) and self.max_gap_s >= 0):
+            raise DatasetError(f"max_gap_s must be a non-negative number of seconds, got {self.max_gap_s}")
+        if self.cloud_convention not in ("auto", "flu", "frd"):
+            raise DatasetError(f"cloud_convention must be 'auto', 'flu' or 'frd', got {self.cloud_convention!r}")
+        if self.fls_layout not in SONAR_LAYOUTS:
+            raise DatasetError(f"fls_layout must be one of {', '.join(SONAR_LAYOUTS)}, got {self.fls_layout!r}")
+        if self.intensity_scaling not in INTENSITY_SCALINGS:
+            raise DatasetError(
+                f"intensity_scaling must be one of {', '.join(INTENSITY_SCALINGS)}, got {self.intensity_scaling!r}"
+            )
 
 
-def _stamp_ns(message: Any, bag_time_ns: int, streams: _Streams) -> int:
-    stamp = message.header.stamp
-    value = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-    if value == 0:
-        streams.zero_stamps += 1
-        return int(bag_time_ns)
-    return value
+@dataclass(frozen=True)
+class BagEvent:
+    """One decoded message of :meth:`BagReader.events`: an FLS ping or a cloud (exactly one is set)."""
 
-
-def _decode_projected(
-    message: Any, streams: _Streams, *, fan_height: int | None, where: str
-) -> tuple[NDArray[np.uint8], FanGeometry]:
-    directions = np.array([[d.x, d.y, d.z] for d in message.beam_directions], dtype=np.float64).reshape(-1, 3)
-    ranges = np.asarray(message.ranges, dtype=np.float64).reshape(-1)
-    key = directions.tobytes() + b"|" + ranges.tobytes()
-    lookup = streams.lookups.get(key)
-    if lookup is None:
-        azimuths = beam_azimuths(directions, where=f"{where} beam_directions")
-        if streams.lookups:
-            streams.geometry_changes += 1
-        lookup = ProjectedFan.build(azimuths, ranges, fan=streams.fan, height=fan_height, where=where)
-        streams.lookups[key] = lookup
-    intensities = sonar_intensities(message, ranges.size, directions.shape[0], where=where)
-    return render_fan(intensities, lookup), lookup.fan
-
-
-def _decode_fls(
-    message: Any, msgtype: str, streams: _Streams, *, fan_height: int | None, where: str
-) -> tuple[NDArray[np.uint8], FanGeometry | None]:
-    if msgtype == PROJECTED_SONAR_TYPE:
-        return _decode_projected(message, streams, fan_height=fan_height, where=where)
-    if msgtype == COMPRESSED_IMAGE_TYPE:
-        return decode_compressed_image(data=message.data, fmt=str(message.format), where=where), None
-    image = decode_image(
-        data=message.data,
-        height=int(message.height),
-        width=int(message.width),
-        encoding=str(message.encoding),
-        step=int(message.step),
-        is_bigendian=bool(message.is_bigendian),
-        where=where,
-    )
-    return image, None
+    ping: FlsPing | None = None
+    cloud: Cloud | None = None
 
 
 def _image_fan(shape: tuple[int, int], *, range_max: float, hfov: float, where: str) -> FanGeometry:
@@ -364,7 +402,332 @@ def _image_fan(shape: tuple[int, int], *, range_max: float, hfov: float, where: 
     try:
         return FanGeometry(height=height, width=width, range_max=range_max, hfov=hfov)
     except GeometryError as error:
-        raise DatasetError(f"{where}: {error}") from None
+        raise DatasetError(f"{where}: {error}") from error
+
+
+class BagReader:
+    """Reads the FLS and 3D-sonar streams of one bag, holding what the reading needs between messages.
+
+    ``read()`` returns the whole :class:`Dataset`; ``events()`` yields the decoded messages one by one in bag
+    order (for writing as it reads, in bounded memory) and ``dataset_header()`` gives, once the events are
+    exhausted, the fan, sensor info and provenance of the stream (a dataset without pings and clouds).
+    """
+
+    def __init__(self, path: Path | str, options: BagReadOptions | None = None) -> None:
+        self.source = Path(path)
+        self.options = options or BagReadOptions()
+        self.options.check()
+        self.decode_state = FlsDecodeState(
+            fan_height=self.options.fan_height, layout=self.options.fls_layout, scaling=self.options.intensity_scaling
+        )
+        self.fls: BagTopic | None = None
+        self.cloud: BagTopic | None = None
+        self.fls_frame: str | None = None
+        self.cloud_frame: str | None = None
+        self.zero_stamps = 0
+        self.static_edges: dict[tuple[str, str], NDArray[np.float64]] = {}
+        self.image_shape: tuple[int, int] | None = None
+        self.n_pings = 0
+        self.n_clouds = 0
+        self.nonfinite_dropped = 0
+        self.zero_dropped = 0
+        self.intensity_skipped: dict[str, int] = {}
+
+    # -- the whole bag ------------------------------------------------------------------------------------------
+
+    def read(self) -> Dataset:
+        """Every ping and cloud of the bag as a ``kind="bag"`` :class:`Dataset` (see :func:`read_bag`)."""
+        pings: list[FlsPing] = []
+        clouds: list[Cloud] = []
+        for event in self.events():
+            if event.ping is not None:
+                pings.append(event.ping)
+            elif event.cloud is not None:
+                clouds.append(event.cloud)
+        header = self.dataset_header()
+        dataset = Dataset(
+            fan=header.fan,
+            pings=sorted(pings, key=lambda ping: ping.stamp_ns),
+            clouds=sorted(clouds, key=lambda item: item.stamp_ns),
+            sonar3d=header.sonar3d,
+            source=self.source,
+            kind="bag",
+            provenance=header.provenance,
+        )
+        warnings: list[str] = header.provenance["warnings"]
+        max_gap_s = self.options.max_gap_s
+        if max_gap_s is not None:
+            before = (len(dataset.pings), len(dataset.clouds))
+            dataset = drop_unpaired(dataset, max_gap_s=max_gap_s)
+            after = (len(dataset.pings), len(dataset.clouds))
+            header.provenance["max_gap_s"] = float(max_gap_s)
+            if after != before:
+                warnings.append(
+                    f"max gap {max_gap_s:g} s dropped {before[0] - after[0]} FLS and {before[1] - after[1]} cloud "
+                    "messages without a partner"
+                )
+        return dataset
+
+    # -- streaming ----------------------------------------------------------------------------------------------
+
+    def events(self) -> Iterator[BagEvent]:
+        """The bag's FLS pings and clouds, decoded, in bag order (threaded decoders keep the order)."""
+        reader = _open_reader(self.source)
+        try:
+            topics = _topics(reader)
+            accepted = fls_types()
+            self.fls = _choose_topic(
+                topics, self.options.fls_topic, accepted, what="FLS", option="--fls-topic", where=self.source
+            )
+            self.cloud = _choose_topic(
+                topics,
+                self.options.cloud_topic,
+                (CLOUD_TYPE,),
+                what="3D-sonar",
+                option="--cloud-topic",
+                where=self.source,
+            )
+            if self.fls.name == self.cloud.name:
+                raise DatasetError(f"{self.source}: the FLS and 3D-sonar topics are both {self.fls.name}")
+            tf_topics = {t.name for t in topics if t.msgtype == TF_TYPE and t.name.rstrip("/").endswith("tf_static")}
+            wanted = {self.fls.name, self.cloud.name} | tf_topics
+            connections = [c for c in reader.connections if c.topic in wanted]
+            try:
+                complete_typestore(reader, sorted({c.msgtype for c in connections}), decoder_definitions())
+            except _library_errors() as error:
+                raise DatasetError(f"{self.source}: cannot load the message types ({_describe(error)})") from error
+            yield from self._decoded(reader, connections)
+        finally:
+            reader.close()
+
+    def _decoded(self, reader: AnyReader, connections: Sequence[Connection]) -> Iterator[BagEvent]:
+        assert self.fls is not None
+        decoder = FLS_DECODERS[self.fls.msgtype]
+        window = max(2, 2 * (os.cpu_count() or 1))
+        pending: deque[tuple[int, str, Future[Any] | None, Any]] = deque()
+        counters: dict[str, int] = {}
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            for connection, bag_time, message in _iterate(reader, connections, self.source):
+                topic = connection.topic
+                index = counters.get(topic, 0)
+                where = f"{self.source}: {topic} message {index}"
+                try:
+                    if connection.msgtype == TF_TYPE:
+                        self._add_static_transforms(message)
+                        continue
+                    counters[topic] = index + 1
+                    stamp = self._stamp_ns(message, bag_time)
+                    if topic == self.fls.name:
+                        self.fls_frame = self.fls_frame or _frame(str(message.header.frame_id))
+                        if decoder.threaded:
+                            job = pool.submit(decoder.decode, message, self.decode_state, where)
+                            pending.append((stamp, where, job, None))
+                        else:
+                            pending.append((stamp, where, None, decoder.decode(message, self.decode_state, where)))
+                    else:
+                        pending.append((stamp, where, None, self._cloud(message, stamp, where=where)))
+                except AttributeError as error:
+                    # The bag's own definition of the type lacks a field we read (another version of the message).
+                    raise DatasetError(
+                        f"{where}: the message lacks a field fls3d reads ({error}); its definition of "
+                        f"{_short_type(connection.msgtype)} differs from the one fls3d knows"
+                    ) from error
+                while len(pending) > window or (pending and pending[0][2] is None):
+                    yield self._finish(pending.popleft())
+            while pending:
+                yield self._finish(pending.popleft())
+
+    def _finish(self, item: tuple[int, str, Future[Any] | None, Any]) -> BagEvent:
+        stamp, where, job, value = item
+        if isinstance(value, Cloud):
+            return BagEvent(cloud=value)
+        decoded = job.result() if job is not None else value
+        image = decoded.image
+        if decoded.fan is None:
+            shape = (int(image.shape[0]), int(image.shape[1]))
+            if self.image_shape is None:
+                self.image_shape = shape
+            elif shape != self.image_shape:
+                first = self.image_shape
+                raise DatasetError(
+                    f"{where}: image is {shape[1]} x {shape[0]} px, the first was {first[1]} x {first[0]}; "
+                    "one dataset holds one fan size"
+                )
+        if self.options.fls_mirror:
+            image = np.ascontiguousarray(image[:, ::-1])
+        self.n_pings += 1
+        return BagEvent(ping=FlsPing(stamp_ns=stamp, image=image, source=where))
+
+    def _stamp_ns(self, message: Any, bag_time_ns: int) -> int:
+        stamp = message.header.stamp
+        value = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if value == 0:
+            self.zero_stamps += 1
+            return int(bag_time_ns)
+        return value
+
+    def _cloud(self, message: Any, stamp: int, *, where: str) -> Cloud:
+        assert self.cloud is not None
+        frame = _frame(str(message.header.frame_id))
+        self.cloud_frame = self.cloud_frame or frame
+        decoded = decode_pointcloud2(
+            data=message.data,
+            fields=message.fields,
+            point_step=int(message.point_step),
+            row_step=int(message.row_step),
+            width=int(message.width),
+            height=int(message.height),
+            is_bigendian=bool(message.is_bigendian),
+            where=where,
+        )
+        points = decoded.points
+        if not _frame_is_frd(frame, self.options.cloud_convention, self.cloud.name):
+            points = points * np.array([1.0, -1.0, -1.0], dtype=np.float32)
+        self.nonfinite_dropped += decoded.dropped_nonfinite
+        self.zero_dropped += decoded.dropped_zero
+        if decoded.intensity_skipped:
+            self.intensity_skipped[decoded.intensity_skipped] = (
+                self.intensity_skipped.get(decoded.intensity_skipped, 0) + 1
+            )
+        self.n_clouds += 1
+        return Cloud(
+            stamp_ns=stamp,
+            points=points,
+            intensity=decoded.intensity,
+            dropped_nonfinite=decoded.dropped_nonfinite,
+            source=where,
+        )
+
+    def _add_static_transforms(self, message: Any) -> None:
+        for item in message.transforms:
+            t, q = item.transform.translation, item.transform.rotation
+            try:
+                rotation = quaternion_to_rotation([q.x, q.y, q.z, q.w])
+            except GeometryError:
+                continue  # a broken entry that does not link our frames must not stop the extraction
+            pose = np.eye(4)
+            pose[:3, :3] = rotation
+            pose[:3, 3] = [float(t.x), float(t.y), float(t.z)]
+            self.static_edges[(_frame(str(item.header.frame_id)), _frame(str(item.child_frame_id)))] = pose
+
+    # -- after the events ---------------------------------------------------------------------------------------
+
+    def _fls_axes(self) -> tuple[NDArray[np.float64], str]:
+        if self.decode_state.frame_axes is not None:
+            return self.decode_state.frame_axes, "from the beam directions"
+        frame = (self.fls_frame or "").lower()
+        if frame.endswith(_FRD_SUFFIX):
+            return np.eye(3), "FRD (frame id ends in _frd)"
+        return np.diag([1.0, -1.0, -1.0]), "REP-103 FLU"
+
+    def _initial_guess(self) -> dict[str, Any]:
+        fls_frame, cloud_frame = self.fls_frame, self.cloud_frame
+        if not self.static_edges or not fls_frame or not cloud_frame:
+            return {}
+        chain = _tf_chain(self.static_edges, fls_frame, cloud_frame)
+        if chain is None:
+            return {}
+        pose_native, path = chain
+        fls_axes, fls_reason = self._fls_axes()
+        fls_change = np.eye(4)
+        fls_change[:3, :3] = fls_axes
+        cloud_change = np.eye(4)
+        assert self.cloud is not None
+        if not _frame_is_frd(cloud_frame, self.options.cloud_convention, self.cloud.name):
+            cloud_change = np.diag([1.0, -1.0, -1.0, 1.0])
+        pose_frd = fls_change @ pose_native @ np.linalg.inv(cloud_change)
+        calibration, dropped = calibration_from_pose_frd(pose_frd, where=f"/tf_static {fls_frame} -> {cloud_frame}")
+        return {
+            "initial_theta": calibration.to_toml_table(),
+            "tf_static": {
+                "parent": fls_frame,
+                "child": cloud_frame,
+                "chain": path,
+                "pose_native": pose_native.tolist(),
+                "pose_frd": pose_frd.tolist(),
+                "fls_axes": fls_axes.tolist(),
+                "fls_axes_from": fls_reason,
+                "dropped_by_model": dropped,
+                "note": "pose of the 3D-sonar frame in the FLS frame; theta keeps its FRD yaw (psi) and y (dy)",
+            },
+        }
+
+    def dataset_header(self) -> Dataset:
+        """Fan, sensor info and provenance of the streams read so far (no pings or clouds in it).
+
+        Raises:
+            DatasetError: the bag held no FLS ping or no cloud.
+        """
+        fls, cloud, options = self.fls, self.cloud, self.options
+        if fls is None or cloud is None or not self.n_pings or not self.n_clouds:
+            raise DatasetError(f"{self.source}: the bag holds {self.n_pings} FLS and {self.n_clouds} cloud messages")
+        warnings: list[str] = []
+        if FLS_DECODERS[fls.msgtype].carries_fan:
+            assert self.decode_state.fan is not None
+            fan = self.decode_state.fan
+            if options.range_max is not None:
+                warnings.append("range_max is ignored for ProjectedSonarImage topics: their range bins fix the fan")
+            if self.decode_state.geometry_changes:
+                warnings.append(
+                    f"the sonar geometry (beams or range bins) changed {self.decode_state.geometry_changes} times; "
+                    f"every ping is drawn into the first ping's fan ({fan.range_max:.2f} m)"
+                )
+        else:
+            if options.range_max is None:
+                warnings.append(
+                    f"{fls.name} holds fan images without a range scale; assuming a display range of "
+                    f"{DEFAULT_IMAGE_RANGE_MAX:g} m (set range_max / --range-max)"
+                )
+            assert self.image_shape is not None
+            fan = _image_fan(
+                self.image_shape,
+                range_max=DEFAULT_IMAGE_RANGE_MAX if options.range_max is None else options.range_max,
+                hfov=DEFAULT_IMAGE_HFOV if options.fls_hfov is None else options.fls_hfov,
+                where=f"{self.source}: {fls.name}",
+            )
+        if self.zero_stamps:
+            warnings.append(f"{self.zero_stamps} messages had a zero header stamp; their bag time was used")
+        for reason, count in sorted(self.intensity_skipped.items()):
+            warnings.append(f"{cloud.name}: {reason} in {count} clouds; intensity skipped, points kept")
+        convention, reason = cloud_convention_for(
+            self.cloud_frame or "", cloud.name, requested=options.cloud_convention
+        )
+        provenance: dict[str, Any] = {
+            "source": "rosbag",
+            "bag": str(self.source),
+            "fls_topic": {"name": fls.name, "type": _short_type(fls.msgtype), "frame_id": self.fls_frame or ""},
+            "cloud_topic": {
+                "name": cloud.name,
+                "type": _short_type(cloud.msgtype),
+                "frame_id": self.cloud_frame or "",
+                "convention": "FRD" if convention == "FRD" else "FLU->FRD",
+            },
+            "cloud_convention": {
+                "frame": convention,
+                "reason": reason,
+                "other": "--cloud-frame " + ("flu" if convention == "FRD" else "frd"),
+            },
+            "fls_mirror": bool(options.fls_mirror),
+            "fls_layout": options.fls_layout,
+            "intensity_scaling": options.intensity_scaling,
+            "nonfinite_points_dropped": int(self.nonfinite_dropped),
+            "zero_points_dropped": int(self.zero_dropped),
+        }
+        provenance.update(self._initial_guess())
+        if self.static_edges and "initial_theta" not in provenance:
+            warnings.append(
+                f"/tf_static has no chain from {self.fls_frame!r} to {self.cloud_frame!r}; no initial guess"
+            )
+        provenance["warnings"] = warnings
+        return Dataset(
+            fan=fan,
+            pings=[],
+            clouds=[],
+            sonar3d=Sonar3DInfo(model=f"PointCloud2 {cloud.name}"),
+            source=self.source,
+            kind="bag",
+            provenance=provenance,
+        )
 
 
 def _iterate(reader: AnyReader, connections: Sequence[Connection], path: Path) -> Iterator[tuple[Any, int, Any]]:
@@ -379,28 +742,15 @@ def _iterate(reader: AnyReader, connections: Sequence[Connection], path: Path) -
         except errors as error:
             raise DatasetError(
                 f"{path}: cannot read message {count + 1} ({_describe(error)}); is the bag truncated?"
-            ) from None
+            ) from error
         count += 1
         try:
             message = reader.deserialize(raw, connection.msgtype)
         except errors as error:
             raise DatasetError(
                 f"{path}: cannot decode message {count} on {connection.topic} ({_describe(error)})"
-            ) from None
+            ) from error
         yield connection, int(bag_time), message
-
-
-def _check_settings(
-    range_max: float | None, fls_hfov: float | None, fan_height: int | None, max_gap_s: float | None
-) -> None:
-    if range_max is not None and not (math.isfinite(range_max) and range_max > 0):
-        raise DatasetError(f"range_max must be a positive number of metres, got {range_max}")
-    if fls_hfov is not None and not (math.isfinite(fls_hfov) and 0 < fls_hfov < 2 * math.pi):
-        raise DatasetError(f"fls_hfov must lie in (0, 2 pi) radians, got {fls_hfov}")
-    if fan_height is not None and not (2 <= fan_height <= MAX_RENDER_HEIGHT):
-        raise DatasetError(f"fan_height must lie in [2, {MAX_RENDER_HEIGHT}] pixels, got {fan_height}")
-    if max_gap_s is not None and not (math.isfinite(max_gap_s) and max_gap_s >= 0):
-        raise DatasetError(f"max_gap_s must be a non-negative number of seconds, got {max_gap_s}")
 
 
 def read_bag(
@@ -414,346 +764,73 @@ def read_bag(
     fan_height: int | None = None,
     cloud_convention: CloudConvention = "auto",
     max_gap_s: float | None = None,
+    fls_layout: SonarLayout = "range-major",
+    intensity_scaling: IntensityScaling = "auto",
 ) -> Dataset:
     """Read the FLS and 3D-sonar streams of a ROS bag into a :class:`Dataset` (module docstring).
 
     Args:
         path: a ROS 1 ``.bag``, a ROS 2 bag directory, or a ROS 2 ``.mcap`` / ``.db3`` file.
         fls_topic, cloud_topic: the topics to read; found automatically when the bag has exactly one candidate
-            of each kind (Image / CompressedImage / ProjectedSonarImage; PointCloud2).
+            of each kind (a type of the FLS decoder table; PointCloud2).
         range_max: display range of fan-image topics in metres (default :data:`DEFAULT_IMAGE_RANGE_MAX`, with a
             warning); ignored for ProjectedSonarImage, whose range bins fix it.
         fls_hfov: aperture of fan-image topics in radians (default :data:`DEFAULT_IMAGE_HFOV`).
         fls_mirror: flip the fan images left-right (for drivers that draw starboard on the left).
         fan_height: image height in pixels for rendered ProjectedSonarImage fans (default one pixel per bin).
-        cloud_convention: ``"auto"`` (FLU unless the frame id ends in ``_frd``), ``"flu"`` or ``"frd"``.
+        cloud_convention: ``"auto"`` (:func:`cloud_convention_for`), ``"flu"`` or ``"frd"``.
         max_gap_s: if given, drop the messages with no partner of the other stream within this many seconds
             (see :func:`drop_unpaired`).
+        fls_layout: order of ProjectedSonarImage samples: ``range-major`` (``data[range][beam]``, what every
+            reference implementation writes) or ``beam-major``.
+        intensity_scaling: ``auto`` (default), ``linear``, ``percentile`` or ``log``
+            (:mod:`fls3d.io.ros.intensity`).
 
     Returns:
-        A ``kind="bag"`` dataset: FLS images ``(H, W)`` uint8, clouds ``(N, 3)`` float32 FRD metres, stamps int64
-        ns, both streams sorted. ``provenance`` holds ``bag``, ``fls_topic``, ``cloud_topic`` (with types and
-        frames), ``initial_theta`` = ``{dy, psi, radius_scale, az_scale}`` and ``tf_static`` when a static
-        transform links the two frames, and ``warnings`` (a list of strings; empty if none).
+        A ``kind="bag"`` dataset: FLS images ``(H, W)`` uint8, clouds ``(N, 3)`` float32 FRD metres (points at
+        ``(0, 0, 0)`` and non-finite ones dropped and counted), stamps int64 ns, both streams sorted.
+        ``provenance`` holds ``bag``, ``fls_topic``, ``cloud_topic`` (with types and frames),
+        ``cloud_convention`` (``frame``, ``reason``, ``other``: the flag that reads the other convention),
+        ``initial_theta`` = ``{dy, psi, radius_scale, az_scale}`` and ``tf_static`` when a static transform links
+        the two frames, and ``warnings`` (a list of strings; empty if none).
 
     Raises:
         DatasetError: a missing, foreign, truncated or damaged bag, a missing or ambiguous topic, undecodable
             messages, images of changing size, a PointCloud2 without float x, y, z; the message names the file.
     """
-    source = Path(path)
-    _check_settings(range_max, fls_hfov, fan_height, max_gap_s)
-    if cloud_convention not in ("auto", "flu", "frd"):
-        raise DatasetError(f"cloud_convention must be 'auto', 'flu' or 'frd', got {cloud_convention!r}")
-    reader = _open_reader(source)
-    try:
-        topics = _topics(reader)
-        fls = _choose_topic(topics, fls_topic, FLS_TYPES, what="FLS", option="--fls-topic", where=source)
-        cloud = _choose_topic(topics, cloud_topic, (CLOUD_TYPE,), what="3D-sonar", option="--cloud-topic", where=source)
-        if fls.name == cloud.name:
-            raise DatasetError(f"{source}: the FLS and 3D-sonar topics are both {fls.name}")
-        tf_topics = {t.name for t in topics if t.msgtype == TF_TYPE and t.name.rstrip("/").endswith("tf_static")}
-        wanted = {fls.name, cloud.name} | tf_topics
-        connections = [c for c in reader.connections if c.topic in wanted]
-        try:
-            complete_typestore(reader, sorted({c.msgtype for c in connections}))
-        except _library_errors() as error:
-            raise DatasetError(f"{source}: cannot load the message types ({_describe(error)})") from None
-        streams = _read_streams(
-            reader,
-            connections,
-            source,
-            fls=fls,
-            cloud=cloud,
-            fan_height=fan_height,
-            fls_mirror=fls_mirror,
-            cloud_convention=cloud_convention,
-        )
-    finally:
-        reader.close()
-    return _assemble(
-        source,
-        streams,
-        fls=fls,
-        cloud=cloud,
+    options = BagReadOptions(
+        fls_topic=fls_topic,
+        cloud_topic=cloud_topic,
         range_max=range_max,
         fls_hfov=fls_hfov,
         fls_mirror=fls_mirror,
+        fan_height=fan_height,
         cloud_convention=cloud_convention,
         max_gap_s=max_gap_s,
+        fls_layout=fls_layout,
+        intensity_scaling=intensity_scaling,
     )
+    return BagReader(path, options).read()
 
 
-def _read_streams(
-    reader: AnyReader,
-    connections: Sequence[Connection],
-    source: Path,
-    *,
-    fls: BagTopic,
-    cloud: BagTopic,
-    fan_height: int | None,
-    fls_mirror: bool,
-    cloud_convention: CloudConvention,
-) -> _Streams:
-    streams = _Streams()
-    counters = {fls.name: 0, cloud.name: 0}
-    image_shapes: list[tuple[int, int]] = []
-    # Compressed fans are decoded on a thread pool (cv2 releases the GIL while it decodes) and appended in
-    # message order once the bag has been read.
-    pending: list[tuple[int, str, Future[NDArray[np.uint8]]]] = []
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as decoder:
-        _read_messages(
-            reader,
-            connections,
-            source,
-            streams,
-            counters,
-            image_shapes,
-            pending,
-            decoder,
-            fls=fls,
-            fan_height=fan_height,
-            fls_mirror=fls_mirror,
-            cloud_convention=cloud_convention,
-        )
-        for stamp, where, image in pending:
-            _append_ping(image.result(), None, stamp, streams, image_shapes, fls_mirror, where=where)
-    return streams
+def flip_cloud_convention(dataset: Dataset) -> Dataset:
+    """``dataset`` with every cloud read in the other convention (FRD <-> FLU: ``y, z`` negated).
 
-
-def _read_messages(
-    reader: AnyReader,
-    connections: Sequence[Connection],
-    source: Path,
-    streams: _Streams,
-    counters: dict[str, int],
-    image_shapes: list[tuple[int, int]],
-    pending: list[tuple[int, str, Future[NDArray[np.uint8]]]],
-    decoder: ThreadPoolExecutor,
-    *,
-    fls: BagTopic,
-    fan_height: int | None,
-    fls_mirror: bool,
-    cloud_convention: CloudConvention,
-) -> None:
-    for connection, bag_time, message in _iterate(reader, connections, source):
-        topic = connection.topic
-        where = f"{source}: {topic} message {counters.get(topic, 0)}"
-        try:
-            if connection.msgtype == TF_TYPE:
-                _add_static_transforms(message, streams)
-                continue
-            counters[topic] += 1
-            stamp = _stamp_ns(message, bag_time, streams)
-            if topic == fls.name and fls.msgtype == COMPRESSED_IMAGE_TYPE:
-                streams.fls_frame = streams.fls_frame or _frame(str(message.header.frame_id))
-                job = decoder.submit(_decode_compressed_message, message.data, str(message.format), where)
-                pending.append((stamp, where, job))
-            elif topic == fls.name:
-                _add_ping(message, stamp, fls.msgtype, streams, image_shapes, fan_height, fls_mirror, where=where)
-            else:
-                _add_cloud(message, stamp, streams, cloud_convention, where=where)
-        except AttributeError as error:
-            # The bag's own definition of the type lacks a field we read (another version of the message).
-            raise DatasetError(
-                f"{where}: the message lacks a field fls3d reads ({error}); its definition of "
-                f"{_short_type(connection.msgtype)} differs from the one fls3d knows"
-            ) from None
-
-
-def _decode_compressed_message(data: Any, fmt: str, where: str) -> NDArray[np.uint8]:
-    return decode_compressed_image(data=data, fmt=fmt, where=where)
-
-
-def _add_ping(
-    message: Any,
-    stamp: int,
-    msgtype: str,
-    streams: _Streams,
-    image_shapes: list[tuple[int, int]],
-    fan_height: int | None,
-    fls_mirror: bool,
-    *,
-    where: str,
-) -> None:
-    streams.fls_frame = streams.fls_frame or _frame(str(message.header.frame_id))
-    image, fan = _decode_fls(message, msgtype, streams, fan_height=fan_height, where=where)
-    _append_ping(image, fan, stamp, streams, image_shapes, fls_mirror, where=where)
-
-
-def _append_ping(
-    image: NDArray[np.uint8],
-    fan: FanGeometry | None,
-    stamp: int,
-    streams: _Streams,
-    image_shapes: list[tuple[int, int]],
-    fls_mirror: bool,
-    *,
-    where: str,
-) -> None:
-    if fan is not None:
-        streams.fan = streams.fan or fan
-    elif not image_shapes:
-        image_shapes.append((int(image.shape[0]), int(image.shape[1])))
-    elif image.shape != image_shapes[0]:
-        first = image_shapes[0]
-        raise DatasetError(
-            f"{where}: image is {image.shape[1]} x {image.shape[0]} px, the first was {first[1]} x {first[0]}; "
-            "one dataset holds one fan size"
-        )
-    if fls_mirror:
-        image = np.ascontiguousarray(image[:, ::-1])
-    streams.pings.append(FlsPing(stamp_ns=stamp, image=image, source=where))
-
-
-def _add_cloud(message: Any, stamp: int, streams: _Streams, cloud_convention: CloudConvention, *, where: str) -> None:
-    frame = _frame(str(message.header.frame_id))
-    streams.cloud_frame = streams.cloud_frame or frame
-    decoded = decode_pointcloud2(
-        data=message.data,
-        fields=message.fields,
-        point_step=int(message.point_step),
-        row_step=int(message.row_step),
-        width=int(message.width),
-        height=int(message.height),
-        is_bigendian=bool(message.is_bigendian),
-        where=where,
-    )
-    points = decoded.points
-    if not _frame_is_frd(frame, cloud_convention):
-        points = points * np.array([1.0, -1.0, -1.0], dtype=np.float32)
-    streams.clouds.append(
-        Cloud(
-            stamp_ns=stamp,
-            points=points,
-            intensity=decoded.intensity,
-            dropped_nonfinite=decoded.dropped_nonfinite,
-            source=where,
-        )
-    )
-
-
-def _add_static_transforms(message: Any, streams: _Streams) -> None:
-    for item in message.transforms:
-        t, q = item.transform.translation, item.transform.rotation
-        try:
-            rotation = quaternion_to_rotation([q.x, q.y, q.z, q.w])
-        except GeometryError:
-            continue  # a broken entry that does not link our frames must not stop the extraction
-        pose = np.eye(4)
-        pose[:3, :3] = rotation
-        pose[:3, 3] = [float(t.x), float(t.y), float(t.z)]
-        streams.static_edges[(_frame(str(item.header.frame_id)), _frame(str(item.child_frame_id)))] = pose
-
-
-def _initial_guess(streams: _Streams, cloud_convention: CloudConvention) -> dict[str, Any]:
-    fls_frame, cloud_frame = streams.fls_frame, streams.cloud_frame
-    if not streams.static_edges or not fls_frame or not cloud_frame:
-        return {}
-    chain = _tf_chain(streams.static_edges, fls_frame, cloud_frame)
-    if chain is None:
-        return {}
-    pose_native, path = chain
-    flip = np.diag([1.0, -1.0, -1.0, 1.0])
-    fls_change = np.eye(4) if fls_frame.lower().endswith(_FRD_SUFFIX) else flip
-    cloud_change = np.eye(4) if _frame_is_frd(cloud_frame, cloud_convention) else flip
-    pose_frd = fls_change @ pose_native @ cloud_change
-    calibration, dropped = calibration_from_pose_frd(pose_frd, where=f"/tf_static {fls_frame} -> {cloud_frame}")
-    return {
-        "initial_theta": calibration.to_toml_table(),
-        "tf_static": {
-            "parent": fls_frame,
-            "child": cloud_frame,
-            "chain": path,
-            "pose_native": pose_native.tolist(),
-            "pose_frd": pose_frd.tolist(),
-            "dropped_by_model": dropped,
-            "note": "pose of the 3D-sonar frame in the FLS frame; theta keeps its FRD yaw (psi) and y (dy)",
-        },
+    ``provenance["cloud_convention"]`` is updated (``frame`` swapped, the reason saying so), so a caller that
+    checks the other convention (``calibrate``'s coarse stage) can report which one it kept.
+    """
+    flip = np.array([1.0, -1.0, -1.0], dtype=np.float32)
+    clouds = [dataclasses.replace(cloud, points=cloud.points * flip) for cloud in dataset.clouds]
+    provenance = dict(dataset.provenance)
+    current = provenance.get("cloud_convention", {})
+    frame = current.get("frame", "FRD") if isinstance(current, dict) else "FRD"
+    other = "FLU" if frame == "FRD" else "FRD"
+    provenance["cloud_convention"] = {
+        "frame": other,
+        "reason": f"flipped from {frame}",
+        "other": "--cloud-frame " + ("flu" if other == "FRD" else "frd"),
     }
-
-
-def _assemble(
-    source: Path,
-    streams: _Streams,
-    *,
-    fls: BagTopic,
-    cloud: BagTopic,
-    range_max: float | None,
-    fls_hfov: float | None,
-    fls_mirror: bool,
-    cloud_convention: CloudConvention,
-    max_gap_s: float | None,
-) -> Dataset:
-    warnings: list[str] = []
-    if not streams.pings or not streams.clouds:
-        raise DatasetError(f"{source}: the bag holds {len(streams.pings)} FLS and {len(streams.clouds)} cloud messages")
-    if fls.msgtype == PROJECTED_SONAR_TYPE:
-        assert streams.fan is not None
-        fan = streams.fan
-        if range_max is not None:
-            warnings.append("range_max is ignored for ProjectedSonarImage topics: their range bins fix the fan")
-        if streams.geometry_changes:
-            warnings.append(
-                f"the sonar geometry (beams or range bins) changed {streams.geometry_changes} times; every ping is "
-                f"drawn into the first ping's fan ({fan.range_max:.2f} m)"
-            )
-    else:
-        if range_max is None:
-            warnings.append(
-                f"{fls.name} holds fan images without a range scale; assuming a display range of "
-                f"{DEFAULT_IMAGE_RANGE_MAX:g} m (set range_max / --range-max)"
-            )
-        height, width = streams.pings[0].image.shape
-        fan = _image_fan(
-            (int(height), int(width)),
-            range_max=DEFAULT_IMAGE_RANGE_MAX if range_max is None else range_max,
-            hfov=DEFAULT_IMAGE_HFOV if fls_hfov is None else fls_hfov,
-            where=f"{source}: {fls.name}",
-        )
-    if streams.zero_stamps:
-        warnings.append(f"{streams.zero_stamps} messages had a zero header stamp; their bag time was used")
-    dropped = sum(c.dropped_nonfinite for c in streams.clouds)
-    pings = sorted(streams.pings, key=lambda ping: ping.stamp_ns)
-    clouds = sorted(streams.clouds, key=lambda item: item.stamp_ns)
-    provenance: dict[str, Any] = {
-        "source": "rosbag",
-        "bag": str(source),
-        "fls_topic": {"name": fls.name, "type": _short_type(fls.msgtype), "frame_id": streams.fls_frame or ""},
-        "cloud_topic": {
-            "name": cloud.name,
-            "type": _short_type(cloud.msgtype),
-            "frame_id": streams.cloud_frame or "",
-            "convention": "FRD" if _frame_is_frd(streams.cloud_frame or "", cloud_convention) else "FLU->FRD",
-        },
-        "fls_mirror": bool(fls_mirror),
-        "nonfinite_points_dropped": int(dropped),
-    }
-    provenance.update(_initial_guess(streams, cloud_convention))
-    if streams.static_edges and "initial_theta" not in provenance:
-        warnings.append(
-            f"/tf_static has no chain from {streams.fls_frame!r} to {streams.cloud_frame!r}; no initial guess"
-        )
-    dataset = Dataset(
-        fan=fan,
-        pings=pings,
-        clouds=clouds,
-        sonar3d=Sonar3DInfo(model=f"PointCloud2 {cloud.name}"),
-        source=source,
-        kind="bag",
-        provenance=provenance,
-    )
-    if max_gap_s is not None:
-        before = (len(dataset.pings), len(dataset.clouds))
-        dataset = drop_unpaired(dataset, max_gap_s=max_gap_s)
-        after = (len(dataset.pings), len(dataset.clouds))
-        provenance["max_gap_s"] = float(max_gap_s)
-        if after != before:
-            warnings.append(
-                f"max gap {max_gap_s:g} s dropped {before[0] - after[0]} FLS and {before[1] - after[1]} cloud "
-                "messages without a partner"
-            )
-    provenance["warnings"] = warnings
-    return dataset
+    return dataclasses.replace(dataset, clouds=clouds, provenance=provenance)
 
 
 def drop_unpaired(dataset: Dataset, *, max_gap_s: float) -> Dataset:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, Literal
 
 import cv2
 import numpy as np
@@ -12,14 +12,19 @@ from numpy.typing import NDArray
 
 from fls3d.geometry import FanGeometry, GeometryError
 from fls3d.io.errors import DatasetError
+from fls3d.io.ros.intensity import IntensityScaling, scale_intensity
 
 __all__ = [
     "MAX_RENDER_HEIGHT",
+    "SONAR_LAYOUTS",
     "ProjectedFan",
+    "SonarLayout",
     "beam_azimuths",
+    "beam_frame",
     "decode_compressed_image",
     "decode_image",
     "render_fan",
+    "sonar_beam_count",
     "sonar_intensities",
 ]
 
@@ -51,13 +56,18 @@ _SONAR_DTYPES: Final[Mapping[int, str]] = {
 
 MAX_RENDER_HEIGHT: Final = 4096
 
+SonarLayout = Literal["range-major", "beam-major"]
+SONAR_LAYOUTS: Final = ("range-major", "beam-major")
+
 
 # --- images --------------------------------------------------------------------------------------------------
 
 
-def _grey_from_array(array: NDArray[Any], conversion: int | None, *, where: str) -> NDArray[np.uint8]:
+def _grey_from_array(
+    array: NDArray[Any], conversion: int | None, *, where: str, scaling: IntensityScaling = "linear"
+) -> NDArray[np.uint8]:
     if array.dtype == np.uint16:
-        array = (array >> 8).astype(np.uint8)
+        array = (array >> 8).astype(np.uint8) if scaling == "linear" else scale_intensity(array, mode=scaling)
     elif array.dtype != np.uint8:
         raise DatasetError(f"{where}: unsupported pixel depth {array.dtype} (need 8 or 16 bit)")
     if array.ndim == 3 and array.shape[2] == 1:
@@ -70,11 +80,20 @@ def _grey_from_array(array: NDArray[Any], conversion: int | None, *, where: str)
 
 
 def decode_image(
-    *, data: Any, height: int, width: int, encoding: str, step: int, is_bigendian: int | bool, where: str = "image"
+    *,
+    data: Any,
+    height: int,
+    width: int,
+    encoding: str,
+    step: int,
+    is_bigendian: int | bool,
+    where: str = "image",
+    scaling: IntensityScaling = "linear",
 ) -> NDArray[np.uint8]:
     """A ``sensor_msgs/Image`` as an ``(height, width)`` uint8 grey image.
 
-    Encodings: ``mono8``/``8UC1`` (as is), ``mono16``/``16UC1`` (high byte), ``bgr8``/``rgb8``/``8UC3`` and
+    Encodings: ``mono8``/``8UC1`` (as is), ``mono16``/``16UC1`` (high byte with ``scaling="linear"``, else
+    :func:`fls3d.io.ros.intensity.scale_intensity`), ``bgr8``/``rgb8``/``8UC3`` and
     ``bgra8``/``rgba8``/``8UC4`` (OpenCV's luma, exact for grey pictures with equal channels). ``step`` is the row
     stride in bytes (rows may be padded).
 
@@ -101,7 +120,7 @@ def decode_image(
         pixels: NDArray[Any] = np.ascontiguousarray(rows).view(dtype).astype(np.uint16)
     else:
         pixels = rows
-    return _grey_from_array(pixels.reshape(height, width, channels), conversion, where=where)
+    return _grey_from_array(pixels.reshape(height, width, channels), conversion, where=where, scaling=scaling)
 
 
 def decode_compressed_image(*, data: Any, fmt: str, where: str = "image") -> NDArray[np.uint8]:
@@ -124,14 +143,32 @@ def decode_compressed_image(*, data: Any, fmt: str, where: str = "image") -> NDA
 # --- projected sonar images ----------------------------------------------------------------------------------
 
 
+def _beam_axes(vectors: NDArray[np.float64], *, where: str) -> tuple[int, float, int, float]:
+    """``(forward axis, its sign, lateral axis, sign of starboard along it)`` of a set of beam directions."""
+    if vectors.ndim != 2 or vectors.shape[1] != 3 or vectors.shape[0] < 2:
+        raise DatasetError(f"{where}: need at least 2 beam direction vectors of 3 components, got {vectors.shape}")
+    if not np.all(np.isfinite(vectors)):
+        raise DatasetError(f"{where}: non-finite beam directions")
+    forward = int(np.argmax(np.abs(vectors.mean(axis=0))))
+    sign = float(np.sign(vectors[:, forward].mean()))
+    if sign == 0 or np.any(np.sign(vectors[:, forward]) != sign):
+        raise DatasetError(f"{where}: the beams do not all point to the same side of the sonar")
+    others = [axis for axis in range(3) if axis != forward]
+    lateral = max(others, key=lambda axis: float(np.ptp(vectors[:, axis])))
+    # Right-handed ROS frames: +y is port for a forward x (REP-103) and for a forward z with lateral y (the APL
+    # driver: z forward, x down, y port); +x is starboard for a forward z with lateral x (camera optical frame).
+    starboard = 1.0 if (forward == 2 and lateral == 0) else -1.0
+    return forward, sign, lateral, starboard
+
+
 def beam_azimuths(directions: NDArray[np.float64], *, where: str = "beam_directions") -> NDArray[np.float64]:
     """Azimuth of each beam in radians, starboard positive, from its direction vector.
 
     The forward axis is the axis the beams point along on average, the lateral axis the one of the two others
     along which they spread. The sign follows right-handed ROS frames: for a forward ``x`` (REP-103 FLU) or
-    forward ``z`` with lateral ``y`` (the sonar_image_proc reading of ProjectedSonarImage), ``+y`` is port, so
-    ``azimuth = atan2(-y, forward)``; for forward ``z`` with lateral ``x`` (camera optical frame), ``+x`` is
-    starboard, so ``azimuth = atan2(x, z)``.
+    forward ``z`` with lateral ``y`` (the APL Oculus driver and sonar_image_proc: z forward, x down, y port),
+    ``+y`` is port, so ``azimuth = atan2(-y, forward)``; for forward ``z`` with lateral ``x`` (camera optical
+    frame), ``+x`` is starboard, so ``azimuth = atan2(x, z)``.
 
     Args:
         directions: ``(B, 3)`` beam direction vectors (need not be unit length).
@@ -140,20 +177,30 @@ def beam_azimuths(directions: NDArray[np.float64], *, where: str = "beam_directi
         DatasetError: no beams, non-finite vectors, or beams that do not share a forward axis.
     """
     vectors = np.asarray(directions, dtype=np.float64)
-    if vectors.ndim != 2 or vectors.shape[1] != 3 or vectors.shape[0] < 2:
-        raise DatasetError(f"{where}: need at least 2 beam direction vectors of 3 components, got {vectors.shape}")
-    if not np.all(np.isfinite(vectors)):
-        raise DatasetError(f"{where}: non-finite beam directions")
-    forward = int(np.argmax(np.abs(vectors.mean(axis=0))))
-    if np.any(np.sign(vectors[:, forward]) != np.sign(vectors[:, forward].mean())):
-        raise DatasetError(f"{where}: the beams do not all point to the same side of the sonar")
-    others = [axis for axis in range(3) if axis != forward]
-    lateral = max(others, key=lambda axis: float(np.ptp(vectors[:, axis])))
-    ahead = vectors[:, forward] * np.sign(vectors[:, forward].mean())
-    across = vectors[:, lateral]
-    starboard_sign = 1.0 if (forward == 2 and lateral == 0) else -1.0
-    azimuths: NDArray[np.float64] = np.arctan2(starboard_sign * across, ahead)
+    forward, sign, lateral, starboard = _beam_axes(vectors, where=where)
+    azimuths: NDArray[np.float64] = np.arctan2(starboard * vectors[:, lateral], sign * vectors[:, forward])
     return azimuths
+
+
+def beam_frame(directions: NDArray[np.float64], *, where: str = "beam_directions") -> NDArray[np.float64]:
+    """The FRD axes of the FLS frame, read from its beam directions: ``R`` with ``p_frd = R @ p_native``.
+
+    Forward is the axis the beams point along, starboard the lateral axis with the sign of
+    :func:`beam_azimuths`, down their cross product (right-handed). For the APL driver's frame (z forward, x down,
+    y port) the rows are ``(0, 0, 1), (0, -1, 0), (1, 0, 0)``; for REP-103 FLU beams ``diag(1, -1, -1)``.
+
+    Raises:
+        DatasetError: as :func:`beam_azimuths`.
+    """
+    vectors = np.asarray(directions, dtype=np.float64)
+    forward_axis, sign, lateral, starboard_sign = _beam_axes(vectors, where=where)
+    forward = np.zeros(3)
+    forward[forward_axis] = sign
+    starboard = np.zeros(3)
+    starboard[lateral] = starboard_sign
+    down = np.cross(forward, starboard)
+    rotation: NDArray[np.float64] = np.stack([forward, starboard, down])
+    return rotation
 
 
 @dataclass(frozen=True)
@@ -234,42 +281,55 @@ class ProjectedFan:
         return cls(fan=fan, pixels=pixels, samples=samples)
 
 
-def _intensity_to_uint8(values: NDArray[Any]) -> NDArray[np.uint8]:
-    # Integers span their type's positive range; floats are expected normalised to [0, 1].
-    if values.dtype == np.uint8:
-        return values
-    if np.issubdtype(values.dtype, np.integer):
-        top = float(np.iinfo(values.dtype).max)
-        scaled = np.clip(values.astype(np.float64), 0.0, None) * (255.0 / top)
-    else:
-        with np.errstate(invalid="ignore"):
-            scaled = np.nan_to_num(np.clip(values.astype(np.float64), 0.0, 1.0), nan=0.0) * 255.0
-    result: NDArray[np.uint8] = np.rint(scaled).astype(np.uint8)
-    return result
+def render_fan(
+    intensities: NDArray[Any], lookup: ProjectedFan, *, scaling: IntensityScaling = "auto"
+) -> NDArray[np.uint8]:
+    """Draw ``(R, B)`` sonar intensities (range index first) into ``lookup.fan`` by nearest sample.
 
-
-def render_fan(intensities: NDArray[Any], lookup: ProjectedFan) -> NDArray[np.uint8]:
-    """Draw ``(R, B)`` sonar intensities (range-major) into ``lookup.fan`` by nearest sample.
-
-    Integer intensities are scaled from their type's positive range to 0..255 (uint8 as is); floats are taken
-    as normalised to [0, 1]. Pixels outside the beams or bins are 0.
+    Intensities are brought to 0..255 by :func:`fls3d.io.ros.intensity.scale_intensity` with ``scaling`` (uint8
+    as is by default). Pixels outside the beams or bins are 0.
 
     Returns:
         ``lookup.fan.shape`` uint8 fan image (apex bottom centre, starboard right).
     """
     image = np.zeros(lookup.fan.height * lookup.fan.w, dtype=np.uint8)
-    flat = _intensity_to_uint8(np.asarray(intensities).reshape(-1))
+    flat = scale_intensity(np.asarray(intensities).reshape(-1), mode=scaling)
     image[lookup.pixels] = flat[lookup.samples]
     return image.reshape(lookup.fan.shape)
 
 
-def sonar_intensities(message: Any, n_ranges: int, n_beams: int, *, where: str) -> NDArray[Any]:
+def sonar_beam_count(image: Any) -> int | None:
+    """The beam count a ``SonarImageData`` states: ``beam_count`` (marine_acoustic_msgs, acoustic_msgs >= 1.1.0),
+    ``num_beams`` (acoustic_msgs 1.0.0) or ``None`` (before 1.0.0 the message had no count)."""
+    for name in ("beam_count", "num_beams"):
+        value = getattr(image, name, None)
+        if value is not None:
+            return int(value)
+    return None
+
+
+def sonar_intensities(
+    message: Any, n_ranges: int, n_beams: int, *, where: str, layout: SonarLayout = "range-major"
+) -> NDArray[Any]:
+    """The ``(n_ranges, n_beams)`` samples of a ProjectedSonarImage in native byte order.
+
+    ``layout`` says how ``image.data`` is ordered: ``range-major`` (``data[range][beam]``, beams vary fastest: what
+    every reference implementation writes) or ``beam-major``. A stated beam count of 0 (the APL Oculus driver
+    never sets it) or no count field at all means "the number of beam directions".
+
+    Raises:
+        DatasetError: an unknown dtype code, a nonzero beam count that disagrees with the beam directions, or a
+            data size that does not match.
+    """
+    if layout not in SONAR_LAYOUTS:
+        raise DatasetError(f"{where}: unknown sonar data layout {layout!r} (known: {', '.join(SONAR_LAYOUTS)})")
     image = message.image
     code = int(image.dtype)
     if code not in _SONAR_DTYPES:
         raise DatasetError(f"{where}: unknown SonarImageData dtype {code} (known: 0..9)")
-    if int(image.beam_count) != n_beams:
-        raise DatasetError(f"{where}: beam_count {image.beam_count} but {n_beams} beam directions")
+    count = sonar_beam_count(image)
+    if count not in (None, 0) and count != n_beams:
+        raise DatasetError(f"{where}: beam_count {count} but {n_beams} beam directions")
     dtype = np.dtype(_SONAR_DTYPES[code]).newbyteorder(">" if image.is_bigendian else "<")
     raw = np.asarray(image.data, dtype=np.uint8).reshape(-1)
     expected = n_ranges * n_beams * dtype.itemsize
@@ -278,5 +338,8 @@ def sonar_intensities(message: Any, n_ranges: int, n_beams: int, *, where: str) 
             f"{where}: image data holds {raw.size} bytes, {n_ranges} ranges x {n_beams} beams of {dtype.name} "
             f"need {expected}"
         )
-    values: NDArray[Any] = raw.view(dtype).reshape(n_ranges, n_beams)
+    flat = raw.view(dtype)
+    values: NDArray[Any] = (
+        flat.reshape(n_ranges, n_beams) if layout == "range-major" else flat.reshape(n_beams, n_ranges).T
+    )
     return values.astype(dtype.newbyteorder("="))

@@ -39,13 +39,18 @@ class DecodedCloud:
 
     Attributes:
         points: ``(N, 3)`` float32, finite.
-        intensity: ``(N,)`` float32 or ``None`` if the cloud has no ``intensity`` field.
+        intensity: ``(N,)`` float32 or ``None`` if the cloud has no usable ``intensity`` field.
         dropped_nonfinite: points dropped because a coordinate was NaN or infinite.
+        dropped_zero: points dropped because they lay at exactly ``(0, 0, 0)`` ("no return" for some drivers).
+        intensity_skipped: why an ``intensity`` field was not read (unknown datatype, outside the point, a
+            count other than 1), or ``""``.
     """
 
     points: NDArray[np.float32]
     intensity: NDArray[np.float32] | None
     dropped_nonfinite: int
+    dropped_zero: int = 0
+    intensity_skipped: str = ""
 
 
 def decode_pointcloud2(
@@ -70,11 +75,13 @@ def decode_pointcloud2(
         where: names the message in error messages.
 
     Returns:
-        A :class:`DecodedCloud` with non-finite points dropped (and counted). Coordinates are float32
-        (FLOAT64 ones are rounded to float32); the frame is the message's.
+        A :class:`DecodedCloud` with non-finite points and points at exactly ``(0, 0, 0)`` dropped (and
+        counted). Coordinates are float32 (FLOAT64 ones are rounded to float32); the frame is the message's. An
+        ``intensity`` field that cannot be read (unknown datatype, overrunning the point, count other than 1) is
+        skipped, with the reason in ``intensity_skipped``: the points are still good.
 
     Raises:
-        DatasetError: no float x, y or z field, a field outside the point, or too little data.
+        DatasetError: no float x, y or z field, an x, y or z field outside the point, or too little data.
     """
     by_name = {str(f.name): f for f in fields}
     missing = [axis for axis in ("x", "y", "z") if axis not in by_name]
@@ -83,7 +90,10 @@ def decode_pointcloud2(
         raise DatasetError(f"{where}: PointCloud2 has no {', '.join(missing)} field (fields: {present})")
     order = ">" if is_bigendian else "<"
     names, formats, offsets = [], [], []
-    wanted = ["x", "y", "z"] + (["intensity"] if "intensity" in by_name else [])
+    intensity_skipped = ""
+    if "intensity" in by_name:
+        intensity_skipped = _intensity_problem(by_name["intensity"], point_step)
+    wanted = ["x", "y", "z"] + (["intensity"] if "intensity" in by_name and not intensity_skipped else [])
     for name in wanted:
         spec = by_name[name]
         code = int(spec.datatype)
@@ -120,9 +130,31 @@ def decode_pointcloud2(
     for column, axis in enumerate(("x", "y", "z")):
         points[:, column] = table[axis]
     finite = np.isfinite(points).all(axis=1)
+    zero = ~np.any(points, axis=1)
+    keep = finite & ~zero
     intensity = table["intensity"].astype(np.float32) if "intensity" in names else None
     dropped = int(finite.size - np.count_nonzero(finite))
-    if dropped:
-        points = points[finite]
-        intensity = intensity[finite] if intensity is not None else None
-    return DecodedCloud(points=np.ascontiguousarray(points), intensity=intensity, dropped_nonfinite=dropped)
+    dropped_zero = int(np.count_nonzero(zero))
+    if dropped or dropped_zero:
+        points = points[keep]
+        intensity = intensity[keep] if intensity is not None else None
+    return DecodedCloud(
+        points=np.ascontiguousarray(points),
+        intensity=intensity,
+        dropped_nonfinite=dropped,
+        dropped_zero=dropped_zero,
+        intensity_skipped=intensity_skipped,
+    )
+
+
+def _intensity_problem(spec: Any, point_step: int) -> str:
+    code = int(spec.datatype)
+    if code not in _POINTFIELD_DTYPES:
+        return f"intensity field has unknown datatype {code}"
+    size = np.dtype(_POINTFIELD_DTYPES[code]).itemsize
+    if int(spec.offset) + size > point_step:
+        return f"intensity field at offset {spec.offset} ({size} bytes) overruns point_step {point_step}"
+    count = int(getattr(spec, "count", 1))
+    if count not in (0, 1):
+        return f"intensity field has count {count} (need 1)"
+    return ""
