@@ -195,3 +195,22 @@ def test_a_toy_fls_message_type_is_one_function_and_one_table_line(
     assert back.provenance["fls_topic"]["type"] == "toy_msgs/Fan"
     for got, want in zip(back.pings, data.pings, strict=True):
         np.testing.assert_array_equal(got.image, want.image)
+
+
+def test_simulate_writes_a_sample_bag_that_calibrate_reads_directly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from fls3d.cli.app import main
+
+    out = tmp_path / "sample"
+    assert main(["simulate", str(out), "--frames", "3", "--format", "bag", "--seed", "4"]) == 0
+    bag = out / "recording"
+    back = read_bag(bag)
+    assert back.provenance["fls_topic"]["type"] == "marine_acoustic_msgs/ProjectedSonarImage"
+    assert back.provenance["cloud_topic"]["frame_id"] == "sonar_frame"
+    assert len(back.clouds) == 3
+    assert main(["calibrate", str(bag), "--out", str(tmp_path / "cal"), "--overlays", "0"]) == 0
+    assert (tmp_path / "cal" / "calibration.toml").is_file()
+    capsys.readouterr()
+    assert main(["extract", str(bag), "--out", str(tmp_path / "ds")]) == 0
+    assert "cloud frame: FRD" in capsys.readouterr().out

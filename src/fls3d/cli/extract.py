@@ -12,6 +12,22 @@ import typer
 __all__ = ["extract"]
 
 
+class FlsLayout(enum.StrEnum):
+    """Order of ProjectedSonarImage samples."""
+
+    range_major = "range-major"
+    beam_major = "beam-major"
+
+
+class Scaling(enum.StrEnum):
+    """How FLS intensities wider than 8 bits become grey levels."""
+
+    auto = "auto"
+    linear = "linear"
+    percentile = "percentile"
+    log = "log"
+
+
 class CloudFrame(enum.StrEnum):
     """How the PointCloud2 coordinates are to be read."""
 
@@ -52,8 +68,23 @@ def extract(
     ] = None,
     cloud_frame: Annotated[
         CloudFrame,
-        typer.Option("--cloud-frame", help="PointCloud2 frame: auto (FLU unless the frame id ends in _frd), flu, frd."),
+        typer.Option(
+            "--cloud-frame",
+            help="PointCloud2 frame: auto (FRD for Water Linked's drivers' frames/topics and *_frd, else FLU), flu, "
+            "frd.",
+        ),
     ] = CloudFrame.auto,
+    fls_layout: Annotated[
+        FlsLayout,
+        typer.Option("--fls-layout", help="ProjectedSonarImage sample order (every reference driver: range-major)."),
+    ] = FlsLayout.range_major,
+    intensity_scaling: Annotated[
+        Scaling,
+        typer.Option(
+            "--intensity-scaling",
+            help="FLS samples wider than 8 bit: auto (percentile for 16/32-bit and dB), linear, percentile, log.",
+        ),
+    ] = Scaling.auto,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace OUT if it is a dataset.")] = False,
 ) -> None:
     """Extract both sonar streams (or the 3D sonar alone, for .sonar) into a native fls3d dataset."""
@@ -89,6 +120,8 @@ def extract(
             fan_height=fan_height,
             cloud_convention=cloud_frame.value,
             max_gap_s=max_gap,
+            fls_layout=fls_layout.value,
+            intensity_scaling=intensity_scaling.value,
         )
     else:
         raise DatasetError(
@@ -103,6 +136,12 @@ def extract(
         topic = data.provenance.get(key)
         if isinstance(topic, dict):
             typer.echo(f"  {key.replace('_', ' ')}: {topic['name']} ({topic['type']}, frame {topic['frame_id']!r})")
+    convention = data.provenance.get("cloud_convention")
+    if isinstance(convention, dict) and convention.get("frame"):
+        typer.echo(f"  cloud frame: {convention['frame']} ({convention.get('reason', '')})")
+    zero = data.provenance.get("zero_points_dropped")
+    if isinstance(zero, int) and zero:
+        typer.echo(f"  {zero} points at (0, 0, 0) dropped (no return)")
     theta = data.provenance.get("initial_theta")
     if isinstance(theta, dict):
         typer.echo(

@@ -66,6 +66,13 @@ def info(
             f"min {counts.min()}, median {int(np.median(counts))}, max {counts.max()} per cloud; "
             f"{dropped} non-finite dropped",
         )
+    convention = data.provenance.get("cloud_convention")
+    if isinstance(convention, dict) and convention.get("frame"):
+        other = f"; the other: {convention['other']}" if convention.get("other") else ""
+        table.add_row("cloud frame", f"{convention['frame']}: {convention.get('reason', '')}{other}")
+    zero = data.provenance.get("zero_points_dropped")
+    if isinstance(zero, int) and zero:
+        table.add_row("(0, 0, 0) points", f"{zero} dropped (no return)")
     truth = data.truth
     labelled = sum(c.labels is not None for c in data.clouds)
     table.add_row("point labels", f"{labelled} of {len(data.clouds)} clouds" if labelled else "none")

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 if TYPE_CHECKING:
+    from fls3d.data import Dataset
     from fls3d.geometry import Calibration
 
 __all__ = ["simulate", "tape_measured"]
@@ -19,6 +20,7 @@ class DatasetFormat(enum.StrEnum):
 
     native = "native"
     paper = "paper"
+    bag = "bag"
 
 
 class GeometryMode(enum.StrEnum):
@@ -47,7 +49,12 @@ def simulate(
         GeometryMode, typer.Option("--geometry", help="paper: exact 4-parameter model; physical: 6-DoF, slant range.")
     ] = GeometryMode.paper,
     dataset_format: Annotated[
-        DatasetFormat, typer.Option("--format", help="native (fls3d layout) or paper (the authors' snapshot).")
+        DatasetFormat,
+        typer.Option(
+            "--format",
+            help="native (fls3d layout), paper (the authors' snapshot) or bag (a ROS 2 mcap bag as the real drivers "
+            "record: OUT/recording holds an APL-style ProjectedSonarImage and a Water Linked PointCloud2).",
+        ),
     ] = DatasetFormat.native,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace OUT if it exists.")] = False,
 ) -> None:
@@ -79,6 +86,8 @@ def simulate(
         from fls3d.io.native import write_native
 
         write_native(data, out, overwrite=overwrite)
+    elif dataset_format is DatasetFormat.bag:
+        _write_sample_bag(data, out, overwrite=overwrite)
     else:
         from fls3d.io.reference import write_snapshot
 
@@ -100,11 +109,29 @@ def simulate(
     )
     c = truth.calibration
     typer.echo(
-        f"wrote {len(data.clouds)} clouds and {len(data.pings)} FLS pings to {out} ({dataset_format.value} format)\n"
+        f"wrote {len(data.clouds)} clouds and {len(data.pings)} FLS pings to "
+        f"{out / 'recording' if dataset_format is DatasetFormat.bag else out} ({dataset_format.value} format)\n"
         f"true theta: dy {c.dy:+.4f} m, psi {math.degrees(c.psi):+.3f} deg, s_r {c.s_r:.4f}, "
         f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}\n"
         f"a tape-measured 'manual' calibration for comparison -> {out / 'truth' / 'manual.toml'}"
     )
+
+
+def _write_sample_bag(data: Dataset, out: Path, *, overwrite: bool) -> None:
+    # OUT/recording is the bag (a ROS 2 directory), OUT/truth the ground truth, as for the other formats.
+    import shutil
+
+    from fls3d.io.errors import DatasetError
+    from fls3d.io.ros.writer import write_driver_bag
+
+    if out.exists():
+        if not overwrite:
+            raise DatasetError(f"{out}: already exists (use --overwrite)")
+        if not (out / "recording" / "metadata.yaml").is_file():
+            raise DatasetError(f"{out}: exists and is not a sample bag fls3d wrote; not replacing it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    write_driver_bag(data, out / "recording", flavour="mcap", fls_style="projected", cloud_frame="sonar_frame")
 
 
 def tape_measured(truth: Calibration, *, seed: int) -> Calibration:
