@@ -30,7 +30,7 @@ import math
 import re
 import shlex
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -41,11 +41,14 @@ from numpy.typing import ArrayLike, NDArray
 from fls3d.geometry import Calibration, GeometryError, frd_to_flu, rotation_rpy, rpy_from_rotation
 from fls3d.io.atomic import atomic_write_text
 from fls3d.io.errors import DatasetError
+from fls3d.io.mount import Mount, full_pose_frd
 
 __all__ = [
     "DEFAULT_CHILD_FRAME",
     "DEFAULT_PARENT_FRAME",
     "EXPORT_FORMATS",
+    "EXPORT_TARGETS",
+    "ExportTarget",
     "RosTransform",
     "calibration_from_pose_frd",
     "export_calibration",
@@ -57,7 +60,6 @@ __all__ = [
     "write_export",
 ]
 
-EXPORT_FORMATS: Final = ("ros2", "ros1", "urdf", "yaml", "json")
 """Formats :func:`export_calibration` writes and :func:`parse_export` reads."""
 
 DEFAULT_PARENT_FRAME: Final = "fls_link"
@@ -195,6 +197,8 @@ class RosTransform:
     rotation_xyzw: tuple[float, float, float, float]
     radius_scale: float | None = None
     az_scale: float | None = None
+    measured: Mount | None = None
+    rpy_exact: tuple[float, float, float] | None = None
 
     @property
     def matrix(self) -> NDArray[np.float64]:
@@ -223,6 +227,18 @@ class RosTransform:
         )
         return calibration
 
+    def mount(self) -> Mount:
+        """The parts of this transform theta cannot hold (x, z, roll, pitch), as an FRD :class:`Mount`."""
+        roll, pitch, _ = rpy_from_rotation(frd_to_flu(self.matrix)[:3, :3])
+        pose = frd_to_flu(self.matrix)
+        return Mount(
+            x=float(pose[0, 3]),
+            z=float(pose[2, 3]),
+            roll=roll,
+            pitch=pitch,
+            source=f"transform {self.parent} -> {self.child}",
+        )
+
 
 def _check_frame(name: str, *, role: str) -> str:
     if not _FRAME_NAME.match(name):
@@ -231,9 +247,16 @@ def _check_frame(name: str, *, role: str) -> str:
 
 
 def ros_transform(
-    calibration: Calibration, *, parent: str = DEFAULT_PARENT_FRAME, child: str = DEFAULT_CHILD_FRAME
+    calibration: Calibration,
+    *,
+    parent: str = DEFAULT_PARENT_FRAME,
+    child: str = DEFAULT_CHILD_FRAME,
+    mount: Mount | None = None,
 ) -> RosTransform:
     """The ROS (FLU) static transform parent (FLS) -> child (3D sonar) of ``calibration``, with its scales.
+
+    ``mount`` supplies the measured x, z, roll and pitch (:func:`fls3d.io.mount.full_pose_frd`); without it they
+    are 0 and the header says they were assumed.
 
     Raises:
         DatasetError: a frame id with characters that would break a command line or a URDF attribute.
@@ -242,7 +265,7 @@ def ros_transform(
     _check_frame(child, role="child")
     if parent == child:
         raise DatasetError(f"parent and child frame ids must differ, both are {parent!r}")
-    pose = frd_to_flu(rigid_pose_frd(calibration))
+    pose = frd_to_flu(full_pose_frd(calibration, mount))
     translation = (float(pose[0, 3]) + 0.0, float(pose[1, 3]) + 0.0, float(pose[2, 3]) + 0.0)
     return RosTransform(
         parent=parent,
@@ -251,6 +274,9 @@ def ros_transform(
         rotation_xyzw=rotation_to_quaternion(pose[:3, :3]),
         radius_scale=calibration.s_r,
         az_scale=calibration.s_alpha,
+        measured=mount,
+        # Straight from the rotation matrix: a detour through the quaternion would add rounding to psi.
+        rpy_exact=rpy_from_rotation(pose[:3, :3]),
     )
 
 
@@ -271,18 +297,31 @@ def _header_lines(transform: RosTransform, calibration: Calibration, *, what: st
         "Units: metres and radians; rotations roll, pitch, yaw about fixed X, Y, Z (R = Rz(yaw) Ry(pitch) Rx(roll)).",
         f"Paper's theta (FRD): dy = {_num(calibration.dy)} m, psi = {_num(calibration.psi)} rad "
         f"({math.degrees(calibration.psi):.4f} deg).",
+        _fields_line(transform.measured),
         f"Note: {_SCALES_NOTE}.",
         f"fls3d projection: radius_scale={_num(calibration.s_r)} az_scale={_num(calibration.s_alpha)}",
     ]
 
 
-def _flu_rpy(calibration: Calibration) -> tuple[float, float, float]:
-    # Straight from the rotation matrix: a detour through the quaternion would add rounding to psi.
-    return rpy_from_rotation(frd_to_flu(rigid_pose_frd(calibration))[:3, :3])
+def _fields_line(mount: Mount | None) -> str:
+    if mount is None:
+        return (
+            "Fields: y and yaw estimated by fls3d calibrate; x, z, roll and pitch ASSUMED 0 (the model cannot see "
+            "them: give the measured ones with fls3d export --mount x_m,z_m,roll_deg,pitch_deg or a mount file)."
+        )
+    return (
+        f"Fields: y and yaw estimated by fls3d calibrate; x, z, roll and pitch {mount.source}: FRD x "
+        f"{_num(mount.x)} m, z {_num(mount.z)} m, roll {math.degrees(mount.roll):.4f} deg, pitch "
+        f"{math.degrees(mount.pitch):.4f} deg."
+    )
+
+
+def _flu_rpy(transform: RosTransform) -> tuple[float, float, float]:
+    return transform.rpy_exact if transform.rpy_exact is not None else transform.rpy
 
 
 def _ros2_text(transform: RosTransform, calibration: Calibration) -> str:
-    roll, pitch, yaw = _flu_rpy(calibration)
+    roll, pitch, yaw = _flu_rpy(transform)
     x, y, z = transform.translation
     lines = [f"# {line}" for line in _header_lines(transform, calibration, what="ROS 2 static transform")]
     command = (
@@ -294,7 +333,7 @@ def _ros2_text(transform: RosTransform, calibration: Calibration) -> str:
 
 
 def _ros1_text(transform: RosTransform, calibration: Calibration) -> str:
-    roll, pitch, yaw = _flu_rpy(calibration)
+    roll, pitch, yaw = _flu_rpy(transform)
     x, y, z = transform.translation
     lines = [f"# {line}" for line in _header_lines(transform, calibration, what="ROS 1 static transform (tf)")]
     lines.append(f"# Arguments: x y z yaw pitch roll frame_id child_frame_id period_ms ({_ROS1_PERIOD_MS} ms).")
@@ -307,7 +346,7 @@ def _ros1_text(transform: RosTransform, calibration: Calibration) -> str:
 
 
 def _urdf_text(transform: RosTransform, calibration: Calibration) -> str:
-    roll, pitch, yaw = _flu_rpy(calibration)
+    roll, pitch, yaw = _flu_rpy(transform)
     x, y, z = transform.translation
     comment = "\n".join(f"     {line}" for line in _header_lines(transform, calibration, what="URDF fixed joint"))
     return (
@@ -376,15 +415,13 @@ def _json_text(transform: RosTransform, calibration: Calibration) -> str:
     return json.dumps(document, indent=2, allow_nan=False) + "\n"
 
 
-_WRITERS = {"ros2": _ros2_text, "ros1": _ros1_text, "urdf": _urdf_text, "yaml": _yaml_text, "json": _json_text}
-
-
 def export_calibration(
     calibration: Calibration,
     fmt: str,
     *,
     parent: str = DEFAULT_PARENT_FRAME,
     child: str = DEFAULT_CHILD_FRAME,
+    mount: Mount | None = None,
 ) -> str:
     """The text of ``calibration`` in export format ``fmt`` (one of :data:`EXPORT_FORMATS`).
 
@@ -392,15 +429,15 @@ def export_calibration(
     ``ros1``: ``rosrun tf static_transform_publisher x y z yaw pitch roll P C period_ms``; ``urdf``: a robot with
     the two links and a fixed joint; ``yaml`` / ``json``: a ``geometry_msgs/TransformStamped``-shaped document
     with a ``projection`` map for the scales. All are FLU, parent (FLS) -> child (3D sonar); each says so in a
-    comment (JSON: a ``comment`` list).
+    comment (JSON: a ``comment`` list), and which fields are estimated, measured (``mount``) or assumed 0.
 
     Raises:
         DatasetError: an unknown format or an unusable frame id.
     """
-    if fmt not in _WRITERS:
-        raise DatasetError(f"unknown export format {fmt!r}; choose one of {', '.join(EXPORT_FORMATS)}")
-    transform = ros_transform(calibration, parent=parent, child=child)
-    return _WRITERS[fmt](transform, calibration)
+    if fmt not in EXPORT_TARGETS:
+        raise DatasetError(f"unknown export format {fmt!r}; choose one of {', '.join(EXPORT_TARGETS)}")
+    transform = ros_transform(calibration, parent=parent, child=child, mount=mount)
+    return EXPORT_TARGETS[fmt].write(transform, calibration)
 
 
 def write_export(path: Path | str, text: str) -> Path:
@@ -600,9 +637,6 @@ def _parse_json(text: str, *, where: str) -> RosTransform:
     return _from_mapping(document, where=where)
 
 
-_PARSERS = {"ros2": _parse_ros2, "ros1": _parse_ros1, "urdf": _parse_urdf, "yaml": _parse_yaml, "json": _parse_json}
-
-
 def parse_export(text: str, fmt: str, *, source: str = "export") -> RosTransform:
     """Read back a transform written by :func:`export_calibration` (or hand-written in the same format).
 
@@ -618,9 +652,33 @@ def parse_export(text: str, fmt: str, *, source: str = "export") -> RosTransform
     Raises:
         DatasetError: an unknown format or text that does not hold a transform (the message says what is wrong).
     """
-    if fmt not in _PARSERS:
-        raise DatasetError(f"unknown export format {fmt!r}; choose one of {', '.join(EXPORT_FORMATS)}")
+    if fmt not in EXPORT_TARGETS:
+        raise DatasetError(f"unknown export format {fmt!r}; choose one of {', '.join(EXPORT_TARGETS)}")
     try:
-        return _PARSERS[fmt](text, where=source)
+        return EXPORT_TARGETS[fmt].parse(text, where=source)
     except GeometryError as error:
         raise DatasetError(f"{source}: {error}") from None
+
+
+# --- the export targets: one table ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ExportTarget:
+    """One export format: how to write a transform and how to read it back (a round trip)."""
+
+    write: Callable[[RosTransform, Calibration], str]
+    parse: Callable[..., RosTransform]
+    suffix: str
+
+
+EXPORT_TARGETS: dict[str, ExportTarget] = {
+    "ros2": ExportTarget(_ros2_text, _parse_ros2, ".sh"),
+    "ros1": ExportTarget(_ros1_text, _parse_ros1, ".sh"),
+    "urdf": ExportTarget(_urdf_text, _parse_urdf, ".urdf"),
+    "yaml": ExportTarget(_yaml_text, _parse_yaml, ".yaml"),
+    "json": ExportTarget(_json_text, _parse_json, ".json"),
+}
+"""Format name -> writer and parser. Adding a target is one module with the two functions plus one line here."""
+
+EXPORT_FORMATS: Final = tuple(EXPORT_TARGETS)

@@ -1,0 +1,156 @@
+"""The measured part of the mount: what the paper's 4-parameter model cannot see (x, z, roll, pitch).
+
+theta estimates the 3D sonar's lateral offset ``d_y`` and yaw ``psi`` in the FLS frame; the forward and vertical
+offsets and the roll and pitch between the two sonars are invisible to it and must come from a tape measure or a
+CAD drawing. A :class:`Mount` holds them in fls3d's FRD convention (pose of the 3D sonar in the FLS frame,
+metres, radians). :func:`parse_mount` reads them from
+
+* a CLI string ``x,z,roll,pitch`` (metres, metres, degrees, degrees; FRD: z down, pitch nose up positive about
+  the starboard axis), e.g. ``--mount 0.12,0.08,0,-3``;
+* a YAML file with a ``mount`` map (or top-level keys) ``x_m, z_m, roll_deg, pitch_deg`` (FRD), e.g.
+  ``mount: {x_m: 0.12, z_m: 0.08, roll_deg: 0, pitch_deg: -3}``;
+* a URDF snippet (a file holding ``<origin xyz="x y z" rpy="roll pitch yaw"/>``, REP-103 FLU, radians, the pose
+  of the 3D sonar in the FLS frame): converted to FRD (``z``, ``pitch`` negated); its ``y`` and ``yaw`` are
+  ignored, as theta estimates them.
+
+:func:`full_pose_frd` merges a mount with an estimated theta into the 6-DoF pose ``[R | t]`` with
+``R = Rz(psi) Ry(pitch) Rx(roll)`` and ``t = (x, d_y, z)``; ``calibrate --mount`` can reuse :func:`parse_mount`.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.geometry import Calibration, rotation_rpy
+from fls3d.io.errors import DatasetError
+
+__all__ = ["Mount", "full_pose_frd", "parse_mount"]
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Measured pose parts of the 3D sonar in the FLS frame (FRD, metres, radians) and where they came from."""
+
+    x: float = 0.0
+    z: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    source: str = "assumed 0"
+
+    def __post_init__(self) -> None:
+        for name in ("x", "z", "roll", "pitch"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise DatasetError(f"mount {self.source}: {name} must be a finite number, got {value}")
+        for name in ("roll", "pitch"):
+            if abs(getattr(self, name)) > math.pi / 2:
+                raise DatasetError(
+                    f"mount {self.source}: {name} {math.degrees(getattr(self, name)):.1f} deg is beyond +-90 deg"
+                )
+
+
+def _number(value: Any, *, what: str, where: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise DatasetError(f"{where}: {what} must be a number, got {value!r}") from error
+    if not math.isfinite(number):
+        raise DatasetError(f"{where}: {what} must be finite, got {value!r}")
+    return number
+
+
+def _from_string(text: str) -> Mount:
+    where = f"--mount {text!r}"
+    parts = [part.strip() for part in text.split(",")]
+    if len(parts) != 4:
+        raise DatasetError(f"{where}: expected x_m,z_m,roll_deg,pitch_deg (4 numbers), got {len(parts)}")
+    x, z, roll, pitch = (
+        _number(p, what=n, where=where) for p, n in zip(parts, ("x", "z", "roll", "pitch"), strict=True)
+    )
+    return Mount(x=x, z=z, roll=math.radians(roll), pitch=math.radians(pitch), source=f"measured (--mount {text})")
+
+
+def _from_urdf(text: str, where: str) -> Mount:
+    try:
+        root = ET.fromstring(text.strip())
+    except ET.ParseError as error:
+        raise DatasetError(f"{where}: not a URDF snippet ({error})") from error
+    origin = root if root.tag == "origin" else root.find(".//origin")
+    if origin is None:
+        raise DatasetError(f"{where}: the URDF snippet has no <origin xyz=... rpy=...> element")
+    xyz = (origin.get("xyz") or "0 0 0").split()
+    rpy = (origin.get("rpy") or "0 0 0").split()
+    if len(xyz) != 3 or len(rpy) != 3:
+        raise DatasetError(f"{where}: <origin> needs xyz and rpy of 3 numbers each")
+    x, _, z = (_number(v, what="xyz", where=where) for v in xyz)
+    roll, pitch, _ = (_number(v, what="rpy", where=where) for v in rpy)
+    # FLU -> FRD: diag(1, -1, -1) negates z and the rotation about y (pitch); x and roll are unchanged.
+    return Mount(x=x, z=-z, roll=roll, pitch=-pitch, source=f"measured ({where}, URDF FLU converted to FRD)")
+
+
+def _from_yaml(text: str, where: str) -> Mount:
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
+    try:
+        document = YAML(typ="safe").load(text)
+    except YAMLError as error:
+        raise DatasetError(f"{where}: not YAML ({error})") from error
+    table = document.get("mount", document) if isinstance(document, dict) else None
+    if not isinstance(table, dict):
+        raise DatasetError(f"{where}: expected a map with x_m, z_m, roll_deg, pitch_deg (optionally under 'mount')")
+    known = {"x_m", "z_m", "roll_deg", "pitch_deg"}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise DatasetError(
+            f"{where}: unknown mount keys {', '.join(map(str, unknown))} (known: {', '.join(sorted(known))})"
+        )
+    values = {key: _number(table.get(key, 0.0), what=key, where=where) for key in known}
+    return Mount(
+        x=values["x_m"],
+        z=values["z_m"],
+        roll=math.radians(values["roll_deg"]),
+        pitch=math.radians(values["pitch_deg"]),
+        source=f"measured ({where})",
+    )
+
+
+def parse_mount(value: str | Path) -> Mount:
+    """A :class:`Mount` from a CLI string ``x,z,roll_deg,pitch_deg`` or a YAML / URDF file (module docstring).
+
+    Raises:
+        DatasetError: a string that is not four numbers, an unreadable or malformed file, a non-finite value, or
+            a roll or pitch beyond 90 degrees; the message names the file or the option.
+    """
+    if isinstance(value, str) and "," in value and not Path(value).exists():
+        return _from_string(value)
+    path = Path(value)
+    if not path.is_file():
+        raise DatasetError(f"{path}: mount file not found (or give --mount x_m,z_m,roll_deg,pitch_deg)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise DatasetError(f"{path}: cannot read the mount file ({error})") from error
+    if text.lstrip().startswith("<"):
+        return _from_urdf(text, str(path))
+    return _from_yaml(text, str(path))
+
+
+def full_pose_frd(calibration: Calibration, mount: Mount | None = None) -> NDArray[np.float64]:
+    """4 x 4 FRD pose of the 3D sonar in the FLS frame: estimated ``d_y``, ``psi`` merged with ``mount``.
+
+    ``R = Rz(psi) Ry(pitch) Rx(roll)``, ``t = (x, d_y, z)``; without a mount x, z, roll and pitch are 0 (the
+    paper's rigid part).
+    """
+    part = mount or Mount()
+    pose = np.eye(4)
+    pose[:3, :3] = rotation_rpy(part.roll, part.pitch, calibration.psi)
+    pose[:3, 3] = [part.x, calibration.dy, part.z]
+    return pose
