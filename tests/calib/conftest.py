@@ -28,6 +28,8 @@ def toy_data() -> Dataset:
 def toy_contexts(toy_data: Dataset) -> list[FrameContext]:
     settings = CalibrationSettings()
     return [
-        build_frame_context(frame.ping.image, frame.cloud.points, toy_data.fan, settings, index=frame.index)
+        build_frame_context(
+            frame.ping.image, frame.cloud.points, toy_data.fan, settings, index=frame.index, coarse=True
+        )
         for frame in toy_data.frames()
     ]

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.context import FrameContext
+from fls3d.calib.context import CoarseMaps, FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CoarseSettings, OptimizerSettings
 from fls3d.geometry import ThetaBlock, inside_fan, project_many
@@ -95,16 +95,23 @@ def _terms(
     bilinear: bool,
     targets: bool,
 ) -> NDArray[np.float64]:
+    maps = _maps(context)
     u, v, inside = _project_block(x, y, block, context)
+    # Lookups in the maps' box; a point outside it lies farther than the truncation from every target, so it
+    # scores as on a full-image map: capped distance, no credit.
+    box = maps.crop
+    u = u - np.float32(box.col0)
+    v = v - np.float32(box.row0)
+    inside &= (u >= 0) & (u < box.width - 1) & (v >= 0) & (v < box.height - 1)
     u = np.where(inside, u, 0.0)
     v = np.where(inside, v, 0.0)
-    distance = context.distance_to_mask
+    distance = maps.distance_to_mask
     if bilinear:
         u0 = np.floor(u - 0.5)
         v0 = np.floor(v - 0.5)
         fu, fv = u - 0.5 - u0, v - 0.5 - v0
-        cols = np.clip(u0.astype(np.intp), 0, context.fan.w - 2)
-        rows = np.clip(v0.astype(np.intp), 0, context.fan.height - 2)
+        cols = np.clip(u0.astype(np.intp), 0, box.width - 2)
+        rows = np.clip(v0.astype(np.intp), 0, box.height - 2)
         top = distance[rows, cols] * (1 - fu) + distance[rows, cols + 1] * fu
         bottom = distance[rows + 1, cols] * (1 - fu) + distance[rows + 1, cols + 1] * fu
         sampled = top * (1 - fv) + bottom * fv
@@ -113,12 +120,20 @@ def _terms(
     capped = np.where(inside, np.minimum(sampled, truncation_px), truncation_px)
     result: NDArray[np.float64] = capped.mean(axis=1, dtype=np.float64) / truncation_px
     if targets:
-        result += _target_term(context, u, v, inside, truncation_px=truncation_px)
+        result += _target_term(maps, u, v, inside, truncation_px=truncation_px)
     return result
 
 
+def _maps(context: FrameContext) -> CoarseMaps:
+    if context.coarse is None:
+        raise CalibrationError(
+            f"frame {context.index}: the coarse stage needs a context built with coarse=True (build_frame_context)"
+        )
+    return context.coarse
+
+
 def _target_term(
-    context: FrameContext,
+    maps: CoarseMaps,
     u: NDArray[np.float32],
     v: NDArray[np.float32],
     inside: NDArray[np.bool_],
@@ -128,10 +143,10 @@ def _target_term(
     n_thetas = u.shape[0]
     rows = np.where(inside, v, 0.0).astype(np.intp)
     cols = np.where(inside, u, 0.0).astype(np.intp)
-    distance = context.distance_to_mask[rows, cols]
+    distance = maps.distance_to_mask[rows, cols]
     credit = np.where(inside, np.maximum(0.0, 1.0 - distance / truncation_px), 0.0)
-    n_targets = context.n_targets
-    owner = context.nearest_target[rows, cols] + n_targets * np.arange(n_thetas)[:, None]
+    n_targets = maps.n_targets
+    owner = maps.nearest_target[rows, cols] + n_targets * np.arange(n_thetas)[:, None]
     hits = np.bincount(owner.reshape(-1), weights=credit.reshape(-1), minlength=n_targets * n_thetas)
     hits = hits.reshape(n_thetas, n_targets)
     covered = np.minimum(1.0, hits / _EXPECTED_HITS)
@@ -140,7 +155,11 @@ def _target_term(
     safe = np.maximum(hits, 1e-9)
     centroid_u = sum_u.reshape(n_thetas, n_targets) / safe
     centroid_v = sum_v.reshape(n_thetas, n_targets) / safe
-    offset = np.hypot(centroid_u - context.target_centroids[:, 0], centroid_v - context.target_centroids[:, 1])
+    # the centroids are in the maps' box coordinates, the targets' in full-image pixels
+    offset = np.hypot(
+        centroid_u + maps.crop.col0 - maps.target_centroids[:, 0],
+        centroid_v + maps.crop.row0 - maps.target_centroids[:, 1],
+    )
     misplaced = np.where(hits > 0, np.minimum(offset, truncation_px) / truncation_px, 1.0)
     result: NDArray[np.float64] = 1.0 - covered.mean(axis=1) + misplaced.mean(axis=1)
     return result

@@ -8,6 +8,7 @@ the cloud contour pipeline once on the crop and compares (:mod:`fls3d.calib.loss
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -22,7 +23,7 @@ from fls3d.features import CloudContourExtractor, ContourSet, Crop, as_grey, bri
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import FanGeometry
 
-__all__ = ["FrameContext", "FrameSkippedError", "build_frame_context"]
+__all__ = ["CoarseMaps", "FrameContext", "FrameSkippedError", "build_frame_context"]
 
 _MIN_POINTS = 10
 _MAX_QUERY_POINTS = 256
@@ -31,6 +32,32 @@ _MIN_AZIMUTH_LEVER = 0.15
 
 class FrameSkippedError(CalibrationError):
     """A frame that cannot be used (no FLS target, too few cloud points); the message is the reason."""
+
+
+@dataclass(frozen=True)
+class CoarseMaps:
+    """The coarse stage's maps of one frame (:mod:`fls3d.calib.coarse`), on the box around the FLS targets.
+
+    The cheap score caps every distance at the truncation distance ``t`` and credits a target only within
+    ``t`` of it, so nothing farther than ``t`` from the mask matters: the maps cover the mask's bounding box
+    grown by ``t`` plus two pixels (the bilinear lookup's neighbour and a rounding pixel), and a point outside
+    that box scores exactly as it would on a full-image map. At the default fan that is a few hundred kB instead
+    of the 5 MB of two full-image maps, and only the frames of the coarse stage and the time-offset scan have it.
+
+    Attributes:
+        crop: the box of the maps (full-image pixels).
+        distance_to_mask: ``crop.shape`` float32 distance in pixels from every pixel to the FLS mask (0 inside).
+        nearest_target: ``crop.shape`` int32, for every pixel the index of the nearest FLS target (connected blob
+            of the mask), in ``[0, n_targets)``.
+        n_targets: number of FLS targets (blobs) in the whole image.
+        target_centroids: ``(n_targets, 2)`` float64 centroid ``(u, v)`` of each FLS target, full-image pixels.
+    """
+
+    crop: Crop
+    distance_to_mask: NDArray[np.float32]
+    nearest_target: NDArray[np.int32]
+    n_targets: int
+    target_centroids: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -54,16 +81,12 @@ class FrameContext:
         x, y: ``(N,)`` selected cloud points (horizontal, 3D-sonar frame, metres).
         selection: counts of the point selection.
         extractor: the projected-cloud contour pipeline for this fan.
-        distance_to_mask: ``fan.shape`` float32 distance in pixels from every pixel to the FLS mask (0 inside).
-        nearest_target: ``fan.shape`` int32, for every pixel the index of the nearest FLS target (connected blob
-            of the mask), in ``[0, n_targets)``.
-        n_targets: number of FLS targets (blobs) in the whole image.
-        target_centroids: ``(n_targets, 2)`` float64 centroid ``(u, v)`` of each FLS target, pixels.
         target_range_m: median displayed range of the FLS target pixels, metres.
         target_azimuth_rms: RMS displayed azimuth of the target pixels, radians (at least 0.15).
         target_centre: ``(x, y)`` centre of the target pixels in the FLS display frame, metres.
         target_spread_m: RMS distance of the target pixels from that centre, metres (at least 0.1).
         target_azimuth_spread: RMS azimuth of the target pixels about their mean azimuth, radians (>= 0.1).
+        coarse: the coarse stage's maps, only when built with ``coarse=True`` (``None`` otherwise).
     """
 
     index: int
@@ -81,15 +104,16 @@ class FrameContext:
     y: NDArray[np.float64]
     selection: SelectedCloud
     extractor: CloudContourExtractor
-    distance_to_mask: NDArray[np.float32]
-    nearest_target: NDArray[np.int32]
-    n_targets: int
-    target_centroids: NDArray[np.float64]
     target_range_m: float
     target_azimuth_rms: float
     target_centre: tuple[float, float]
     target_spread_m: float
     target_azimuth_spread: float
+    coarse: CoarseMaps | None = None
+
+    def without_coarse(self) -> FrameContext:
+        """This context without the coarse stage's maps (what the per-frame losses need)."""
+        return dataclasses.replace(self, coarse=None)
 
     def pixel_units(self) -> NDArray[np.float64]:
         """``(4,)`` change of each theta component that moves the targets by about one pixel.
@@ -133,6 +157,7 @@ def build_frame_context(
     settings: CalibrationSettings,
     *,
     index: int = 0,
+    coarse: bool = False,
 ) -> FrameContext:
     """Build the :class:`FrameContext` of one frame.
 
@@ -142,6 +167,7 @@ def build_frame_context(
         fan: the FLS fan geometry.
         settings: calibration settings.
         index: the frame's index, kept for reporting.
+        coarse: also build the coarse stage's :class:`CoarseMaps` (the coarse stage and the time-offset scan).
 
     Raises:
         FrameSkippedError: no FLS contour passes the minimum area, or too few cloud points remain after selection.
@@ -189,10 +215,6 @@ def build_frame_context(
     fls_distance = cv2.distanceTransform(contour_image, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float32)
     query_order = np.unique(np.linspace(0, fls.points.shape[0] - 1, _MAX_QUERY_POINTS).round().astype(np.intp))
 
-    outside = np.where(mask, 0, 255).astype(np.uint8)
-    distance, labels = cv2.distanceTransformWithLabels(outside, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_CCOMP)
-    n_targets = int(labels.max())
-
     target_rows, target_cols = np.nonzero(mask)
     target_range, target_azimuth = fan.pixel_to_polar(target_cols + 0.5, target_rows + 0.5)
     target_x = target_range * np.cos(target_azimuth)
@@ -200,15 +222,7 @@ def build_frame_context(
     centre = (float(np.mean(target_x)), float(np.mean(target_y)))
     spread = float(np.sqrt(np.mean((target_x - centre[0]) ** 2 + (target_y - centre[1]) ** 2)))
     azimuth_spread = float(np.sqrt(np.mean((target_azimuth - np.mean(target_azimuth)) ** 2)))
-    owner = labels[target_rows, target_cols] - 1
-    n_blobs = max(1, n_targets)
-    counts = np.maximum(np.bincount(owner, minlength=n_blobs), 1)
-    centroids = np.column_stack(
-        [
-            np.bincount(owner, weights=target_cols + 0.5, minlength=n_blobs) / counts,
-            np.bincount(owner, weights=target_rows + 0.5, minlength=n_blobs) / counts,
-        ]
-    )
+    maps = _coarse_maps(mask, target_rows, target_cols, settings, ppm) if coarse else None
 
     return FrameContext(
         index=index,
@@ -226,13 +240,40 @@ def build_frame_context(
         y=np.ascontiguousarray(selection.xy[:, 1]),
         selection=selection,
         extractor=CloudContourExtractor(fan, settings.cloud_contours),
-        distance_to_mask=np.asarray(distance, dtype=np.float32),
-        nearest_target=np.asarray(labels - 1, dtype=np.int32),
-        n_targets=max(1, n_targets),
-        target_centroids=centroids,
         target_range_m=float(np.median(target_range)),
         target_azimuth_rms=max(_MIN_AZIMUTH_LEVER, float(np.sqrt(np.mean(target_azimuth**2)))),
         target_centre=centre,
         target_spread_m=max(0.1, spread),
         target_azimuth_spread=max(0.1, azimuth_spread),
+        coarse=maps,
+    )
+
+
+def _coarse_maps(
+    mask: NDArray[np.bool_],
+    target_rows: NDArray[np.intp],
+    target_cols: NDArray[np.intp],
+    settings: CalibrationSettings,
+    ppm: float,
+) -> CoarseMaps:
+    box = Crop.around(mask, margin_px=math.ceil(settings.coarse.truncation_m * ppm) + 2)
+    assert box is not None  # the caller found targets in this mask
+    outside = np.where(mask[box.slices], 0, 255).astype(np.uint8)
+    distance, labels = cv2.distanceTransformWithLabels(outside, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_CCOMP)
+    n_targets = int(labels.max())
+    owner = labels[target_rows - box.row0, target_cols - box.col0] - 1
+    n_blobs = max(1, n_targets)
+    counts = np.maximum(np.bincount(owner, minlength=n_blobs), 1)
+    centroids = np.column_stack(
+        [
+            np.bincount(owner, weights=target_cols + 0.5, minlength=n_blobs) / counts,
+            np.bincount(owner, weights=target_rows + 0.5, minlength=n_blobs) / counts,
+        ]
+    )
+    return CoarseMaps(
+        crop=box,
+        distance_to_mask=np.asarray(distance, dtype=np.float32),
+        nearest_target=np.asarray(labels - 1, dtype=np.int32),
+        n_targets=n_blobs,
+        target_centroids=centroids,
     )

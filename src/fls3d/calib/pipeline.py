@@ -193,9 +193,12 @@ def _spread_positions(count: int, wanted: int) -> list[int]:
 
 
 def _probe_contexts(
-    frames: Sequence[Frame], dataset: Dataset, settings: CalibrationSettings, wanted: int
+    frames: Sequence[Frame], dataset: Dataset, settings: CalibrationSettings, wanted: int, *, coarse: bool = False
 ) -> tuple[list[FrameContext], Counter[str]]:
-    """Contexts of up to ``wanted`` frames with targets, spread over ``frames``; falls back to every frame."""
+    """Contexts of up to ``wanted`` frames with targets, spread over ``frames``; falls back to every frame.
+
+    ``coarse`` also builds the coarse stage's maps (see :class:`~fls3d.calib.context.CoarseMaps`).
+    """
     contexts: list[FrameContext] = []
     reasons: Counter[str] = Counter()
     tried: set[int] = set()
@@ -207,7 +210,9 @@ def _probe_contexts(
             frame = frames[position]
             try:
                 contexts.append(
-                    build_frame_context(frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index)
+                    build_frame_context(
+                        frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index, coarse=coarse
+                    )
                 )
             except FrameSkippedError as skipped:
                 reasons[str(skipped)] += 1
@@ -290,10 +295,11 @@ def calibrate_dataset(
                 f"the frame selection {frames} leaves no frame (the dataset pairs {len(dataset.clouds)})"
             )
         progress("coarse", 0, 1)
-        contexts, reasons = _probe_contexts(selected, dataset, settings, wanted)
+        contexts, reasons = _probe_contexts(selected, dataset, settings, wanted, coarse=True)
         if not contexts:
             raise _no_target_error(selected, reasons)
         coarse = coarse_search(contexts[: settings.coarse.n_frames], start_theta, settings.coarse, settings.optimizer)
+        contexts = [context.without_coarse() for context in contexts]  # the maps live only during the stage
         progress("coarse", 1, 1)
         weights = estimate_weights(
             [contexts[i] for i in _spread_positions(len(contexts), settings.weights.n_frames)],

@@ -15,6 +15,7 @@ centre of the best flat run and ``resolution_s`` its width.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -30,6 +31,7 @@ from fls3d.data import Dataset
 __all__ = ["TimeOffsetResult", "estimate_time_offset", "lag_uncertainty", "target_speed"]
 
 _REFIT_LEVELS = (1.0, 0.4)
+_CACHE_PER_CLOUD = 3
 
 
 @dataclass(frozen=True)
@@ -85,7 +87,10 @@ def estimate_time_offset(
     if not dataset.pings:
         raise CalibrationError("the time-offset scan needs FLS pings")
     wanted = {int(i) for i in cloud_indices}
-    cache: dict[tuple[int, int], FrameContext | None] = {}
+    # Contexts of (cloud, ping) pairs, most recently used last: consecutive lags share most pairs, and the
+    # cache is bounded so that the scan's memory does not grow with the lags scanned or the ping rate.
+    cache: OrderedDict[tuple[int, int], FrameContext | None] = OrderedDict()
+    cache_size = _CACHE_PER_CLOUD * len(wanted)
     scored: dict[float, float] = {}
     by_pairing: dict[tuple[tuple[int, int], ...], float] = {}
 
@@ -102,13 +107,17 @@ def estimate_time_offset(
             if frame.index not in wanted:
                 continue
             pair = (frame.index, frame.fls_index)
-            if pair not in cache:
+            if pair in cache:
+                cache.move_to_end(pair)
+            else:
                 try:
                     cache[pair] = build_frame_context(
-                        frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index
+                        frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index, coarse=True
                     )
                 except FrameSkippedError:
                     cache[pair] = None
+                while len(cache) > cache_size:
+                    cache.popitem(last=False)
             context = cache[pair]
             if context is not None:
                 contexts.append(context)
