@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sized
 from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
 
@@ -220,7 +220,7 @@ def _dask_client(address: str) -> Any:
 
 def run_parallel(
     function: Callable[[JobT], ResultT],
-    jobs: Sequence[JobT],
+    jobs: Iterable[JobT],
     *,
     n_jobs: int = 1,
     scheduler: str | None = None,
@@ -229,7 +229,8 @@ def run_parallel(
 
     Args:
         function: a top-level (picklable) function.
-        jobs: the jobs.
+        jobs: the jobs; a generator is consumed as workers free up (joblib dispatches ``2 * n_jobs`` ahead), so
+            a long recording's images are never all in memory.
         n_jobs: local worker processes (joblib ``loky``); 1 runs in this process.
         scheduler: address of a Dask scheduler (``tcp://HOST:PORT``); the jobs then run on that cluster through
             joblib's ``dask`` backend and ``n_jobs`` is ignored. Needs the optional ``cluster`` extra.
@@ -239,7 +240,7 @@ def run_parallel(
     """
     if n_jobs < 1:
         raise CalibrationError(f"--jobs must be at least 1, got {n_jobs}")
-    if scheduler is None and (n_jobs == 1 or len(jobs) <= 1):
+    if scheduler is None and (n_jobs == 1 or (isinstance(jobs, Sized) and len(jobs) <= 1)):
         for job in jobs:
             yield function(job)
         return

@@ -40,7 +40,7 @@ from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job,
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
 from fls3d.calib.weights import LossWeights, estimate_weights
-from fls3d.data import Dataset, Frame
+from fls3d.data import Dataset, Frame, FrameSequence
 from fls3d.geometry import Calibration
 
 __all__ = ["CalibrationResult", "FrameRecord", "ProgressCallback", "calibrate_dataset", "contexts_units", "run_key"]
@@ -233,7 +233,7 @@ def _no_target_error(frames: Sequence[Frame], reasons: Counter[str]) -> Calibrat
     )
 
 
-def _select(frames: list[Frame], selection: slice | None) -> list[Frame]:
+def _select(frames: FrameSequence, selection: slice | None) -> FrameSequence:
     return frames if selection is None else frames[selection]
 
 
@@ -288,7 +288,9 @@ def calibrate_dataset(
     offset = 0.0 if time_offset == "auto" else float(time_offset)
     wanted = max(settings.coarse.n_frames, settings.weights.n_frames)
 
-    def prepare(lag: float) -> tuple[list[Frame], list[FrameContext], CoarseResult, LossWeights, NDArray[np.float64]]:
+    def prepare(
+        lag: float,
+    ) -> tuple[FrameSequence, list[FrameContext], CoarseResult, LossWeights, NDArray[np.float64]]:
         selected = _select(dataset.frames(time_offset_s=lag), frames)
         if not selected:
             raise CalibrationError(
@@ -331,7 +333,15 @@ def calibrate_dataset(
 
     key = run_key(settings, start_theta, coarse.theta, weights, offset)
     known = {result.index: result for result in known_results if result.key == key}
-    jobs = [
+    # The pairing's index arrays decide what to run; a frame's ping and cloud are read only when its job is
+    # dispatched (a generator: the workers pull the jobs), so a long recording is never in memory whole.
+    cloud_of = selected.cloud_index.tolist()
+    ping_of = selected.fls_index.tolist()
+    reused = [cloud in known and known[cloud].fls_index == ping for cloud, ping in zip(cloud_of, ping_of, strict=True)]
+    results: dict[int, FrameResult] = {
+        cloud: known[cloud] for cloud, done in zip(cloud_of, reused, strict=True) if done
+    }
+    jobs = (
         FrameJob(
             index=frame.index,
             fls_index=frame.fls_index,
@@ -343,14 +353,8 @@ def calibrate_dataset(
             weights=weights,
             key=key,
         )
-        for frame in selected
-        if not (frame.index in known and known[frame.index].fls_index == frame.fls_index)
-    ]
-    results: dict[int, FrameResult] = {
-        frame.index: known[frame.index]
-        for frame in selected
-        if frame.index in known and known[frame.index].fls_index == frame.fls_index
-    }
+        for frame in selected.where([not done for done in reused])
+    )
     total = len(selected)
     progress("frames", len(results), total)
     for result in run_parallel(run_frame_job, jobs, n_jobs=n_jobs, scheduler=scheduler):
@@ -359,7 +363,7 @@ def calibrate_dataset(
             on_result(result)
         progress("frames", len(results), total)
 
-    ordered = [results[frame.index] for frame in selected]
+    ordered = [results[cloud] for cloud in cloud_of]
     ok = [result for result in ordered if result.status == "ok" and result.theta is not None]
     if not ok:
         reasons = Counter(result.reason for result in ordered)
@@ -379,7 +383,8 @@ def calibrate_dataset(
     if consolidated.n_inliers < 5:
         warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
     if offset_result is not None:
-        stamps = [dataset.clouds[context.index].stamp_ns for context in contexts]
+        cloud_stamps = dataset.cloud_stamps_ns
+        stamps = [int(cloud_stamps[context.index]) for context in contexts]
         order = np.argsort(stamps, kind="stable")
         speed = target_speed([contexts[i] for i in order], [stamps[i] for i in order])
         uncertainty = lag_uncertainty(speed, float(consolidated.spread[0]))
@@ -393,7 +398,7 @@ def calibrate_dataset(
     joint: JointEstimate | None = None
     if settings.refine.n_frames > 0:
         progress("joint refinement", 0, 1)
-        accepted = [frame for frame in selected if inlier_of.get(frame.index, False)]
+        accepted = selected.where([inlier_of.get(cloud, False) for cloud in cloud_of])
         refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames)
         joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
         shift = joint.theta - consolidated.theta
@@ -471,7 +476,7 @@ def _warn_coarse_edge(
 
 def _held_out(
     dataset: Dataset,
-    selected: Sequence[Frame],
+    selected: FrameSequence,
     ok: Sequence[FrameResult],
     consolidated: Consolidated,
     start: NDArray[np.float64],
@@ -482,7 +487,7 @@ def _held_out(
     scheduler: str | None,
     progress: ProgressCallback,
 ) -> tuple[float, float, int]:
-    frame_of = {frame.index: frame for frame in selected}
+    position_of = {int(cloud): position for position, cloud in enumerate(selected.cloud_index)}
     folds = settings.consolidation.folds
     chosen = _spread_positions(len(ok), settings.consolidation.held_out_frames)
     estimates = np.array([result.theta for result in ok])
@@ -493,7 +498,7 @@ def _held_out(
     for position in chosen:
         others = consolidated.inliers & (fold_of != fold_of[position])
         theta = np.median(estimates[others], axis=0) if others.any() else consolidated.theta
-        frame = frame_of[ok[position].index]
+        frame = selected[position_of[ok[position].index]]
         jobs.append(
             ScoreJob(
                 index=frame.index,

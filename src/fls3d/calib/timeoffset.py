@@ -98,18 +98,18 @@ def estimate_time_offset(
         key = round(lag, 9)
         if key in scored:
             return scored[key]
-        pairs = tuple((f.index, f.fls_index) for f in dataset.frames(time_offset_s=lag) if f.index in wanted)
+        # Only the scored clouds' frames are built (and their pings and clouds read), not the whole pairing.
+        paired = dataset.frames(time_offset_s=lag).frames_of_clouds(sorted(wanted))
+        pairs = tuple(zip(paired.cloud_index.tolist(), paired.fls_index.tolist(), strict=True))
         if pairs in by_pairing:
             scored[key] = by_pairing[pairs]
             return scored[key]
         contexts = []
-        for frame in dataset.frames(time_offset_s=lag):
-            if frame.index not in wanted:
-                continue
-            pair = (frame.index, frame.fls_index)
+        for position, pair in enumerate(pairs):
             if pair in cache:
                 cache.move_to_end(pair)
             else:
+                frame = paired[position]
                 try:
                     cache[pair] = build_frame_context(
                         frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index, coarse=True

@@ -111,7 +111,7 @@ def calibrate(
     start = parse_theta(init, option="--init") if init is not None else None
     offset = _parse_time_offset(time_offset)
     selection = parse_frame_slice(frames) if frames is not None else None
-    data = read_dataset(dataset, range_max=range_max)
+    data = read_dataset(dataset, range_max=range_max, lazy=True)
     console = Console(stderr=True)
     out.mkdir(parents=True, exist_ok=True)
     journal_path = out / JOURNAL_NAME
@@ -256,11 +256,10 @@ def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, c
     accepted = [record for record in ok if record.accepted]
     if not accepted or count == 0:
         return
-    pings = dict(enumerate(data.pings))
     chosen = np.unique(np.linspace(0, len(accepted) - 1, min(count, len(accepted))).round().astype(int))
     for position in chosen:
         frame = accepted[int(position)].result
-        ping = pings[frame.fls_index]
+        ping = data.pings[frame.fls_index]
         cloud = data.clouds[frame.index]
         try:
             context = build_frame_context(ping.image, cloud.points, data.fan, result.settings, index=frame.index)

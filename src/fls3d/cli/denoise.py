@@ -30,6 +30,8 @@ import typer
 from fls3d.cli._options import MaxGapOption, TimeOffsetOption
 
 if TYPE_CHECKING:
+    from collections.abc import Iterator
+
     import numpy as np
     from numpy.typing import NDArray
 
@@ -196,17 +198,25 @@ def denoise(
     selection = parse_frame_slice(frames) if frames is not None else None
     file_offset = file_time_offset(calibration) if calibration is not None else None
     offset = time_offset if time_offset is not None else (file_offset or 0.0)
-    data = read_dataset(dataset, range_max=range_max)
-    jobs: list[tuple[int, int, Cloud, FlsPing | None]]
+    data = read_dataset(dataset, range_max=range_max, lazy=True)
+    # (cloud index, ping index) pairs; each frame's cloud and ping are read only when it is denoised (a lazily
+    # read dataset then streams: memory stays that of a few frames however long the recording).
     if settings.uses_fls:
         if not data.pings:
             raise Fls3dError(f"{dataset}: the dataset has no FLS images; --method {method.value} needs them (try sor)")
-        jobs = [(f.index, f.fls_index, f.cloud, f.ping) for f in data.frames(max_gap_s=max_gap, time_offset_s=offset)]
+        paired_frames = data.frames(max_gap_s=max_gap, time_offset_s=offset)
+        pairs = list(zip(paired_frames.cloud_index.tolist(), paired_frames.fls_index.tolist(), strict=True))
     else:
-        jobs = [(index, -1, cloud, None) for index, cloud in enumerate(data.clouds)]
-    paired = len(jobs)
+        pairs = [(index, -1) for index in range(len(data.clouds))]
+    paired = len(pairs)
     if selection is not None:
-        jobs = jobs[selection]
+        pairs = pairs[selection]
+
+    def _jobs() -> Iterator[tuple[int, int, Cloud, FlsPing | None]]:
+        for index, fls_index in pairs:
+            yield index, fls_index, data.clouds[index], (data.pings[fls_index] if fls_index >= 0 else None)
+
+    jobs = pairs
     if not jobs:
         raise Fls3dError(f"{dataset}: no frame to denoise ({paired} paired frames, selection {frames!r})")
 
@@ -235,7 +245,7 @@ def denoise(
         TextColumn("denoising"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True
     ) as progress:
         task = progress.add_task("denoising", total=len(jobs))
-        for index, fls_index, cloud, ping in jobs:
+        for index, fls_index, cloud, ping in _jobs():
             keep = None if overwrite else _done_keep(out, index, key, len(cloud))
             if keep is None:
                 result = denoise_frame(

@@ -140,7 +140,7 @@ def evaluate(
     names = calibration_names(paths)
     selection = parse_frame_slice(frames) if frames is not None else None
     chosen_labels = read_labels_file(labels) if labels is not None else None
-    data = read_dataset(dataset, range_max=range_max)
+    data = read_dataset(dataset, range_max=range_max, lazy=True)
     offset = time_offset if time_offset is not None else (file_time_offset(calibration) or 0.0)
     console = Console()
     errors = Console(stderr=True)

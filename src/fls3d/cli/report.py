@@ -124,7 +124,7 @@ def report(
 
     theta = read_calibration(calibration)
     selection = parse_frame_slice(frames) if frames is not None else None
-    data = read_dataset(dataset, range_max=range_max)
+    data = read_dataset(dataset, range_max=range_max, lazy=True)
     offset = time_offset if time_offset is not None else (file_time_offset(calibration) or 0.0)
     paired = data.frames(time_offset_s=offset)
     selected = paired if selection is None else paired[selection]

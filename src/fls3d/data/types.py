@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.data.errors import DatasetError
+from fls3d.data.lazy import FrameSequence, stream_stamps_ns
 from fls3d.data.pairing import NS_PER_S, pair_by_timestamp
 from fls3d.geometry import Calibration, FanGeometry
 
@@ -190,7 +191,7 @@ class Dataset:
     def __post_init__(self) -> None:
         where = str(self.source) if self.source is not None else "dataset"
         for name, stream in (("FLS", self.pings), ("3D-sonar", self.clouds)):
-            stamps = np.array([item.stamp_ns for item in stream], dtype=np.int64)
+            stamps = stream_stamps_ns(stream)
             if stamps.size > 1 and np.any(np.diff(stamps) < 0):
                 first = int(np.argmax(np.diff(stamps) < 0))
                 raise DatasetError(
@@ -200,14 +201,14 @@ class Dataset:
     @property
     def fls_stamps_ns(self) -> NDArray[np.int64]:
         """``(K,)`` FLS stamps in nanoseconds."""
-        return np.array([ping.stamp_ns for ping in self.pings], dtype=np.int64)
+        return stream_stamps_ns(self.pings)
 
     @property
     def cloud_stamps_ns(self) -> NDArray[np.int64]:
         """``(M,)`` 3D-sonar stamps in nanoseconds."""
-        return np.array([cloud.stamp_ns for cloud in self.clouds], dtype=np.int64)
+        return stream_stamps_ns(self.clouds)
 
-    def frames(self, *, max_gap_s: float | None = None, time_offset_s: float = 0.0) -> list[Frame]:
+    def frames(self, *, max_gap_s: float | None = None, time_offset_s: float = 0.0) -> FrameSequence:
         """Pair every cloud with its nearest FLS ping (see :func:`pair_by_timestamp`).
 
         Args:
@@ -215,12 +216,15 @@ class Dataset:
             time_offset_s: seconds added to the 3D-sonar stamps before pairing.
 
         Returns:
-            Frames in cloud order; clouds with no ping within ``max_gap_s`` are left out.
+            Frames in cloud order; clouds with no ping within ``max_gap_s`` are left out. The sequence builds
+            each frame when it is accessed (a lazily read dataset loads its ping and cloud then).
         """
         cloud_index, fls_index, gaps = pair_by_timestamp(
             self.fls_stamps_ns, self.cloud_stamps_ns, max_gap_s=max_gap_s, time_offset_s=time_offset_s
         )
-        return [
-            Frame(index=int(c), fls_index=int(f), ping=self.pings[int(f)], cloud=self.clouds[int(c)], gap_ns=int(g))
-            for c, f, g in zip(cloud_index, fls_index, gaps, strict=True)
-        ]
+        return FrameSequence(
+            self,
+            np.asarray(cloud_index, dtype=np.intp),
+            np.asarray(fls_index, dtype=np.intp),
+            np.asarray(gaps, dtype=np.int64),
+        )

@@ -17,6 +17,7 @@ from fls3d.evaluate.contours import (
     evaluation_settings,
     matched_hausdorff,
     score_context,
+    stream_contours,
 )
 from fls3d.evaluate.errors import EvaluationError
 from fls3d.evaluate.labelled import (
@@ -74,5 +75,6 @@ __all__ = [
     "reprojection_error",
     "sample_boundary",
     "score_context",
+    "stream_contours",
     "tables_markdown",
 ]

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fls3d.calib import CalibrationSettings
-from fls3d.data import CornerLabel, Dataset
-from fls3d.evaluate.contours import ContourResult, FrameContexts, build_contexts, evaluate_contours
+from fls3d.data import CornerLabel, Dataset, Frame
+from fls3d.evaluate.contours import ContourResult, FrameContexts, evaluate_contours, stream_contours
 from fls3d.evaluate.errors import EvaluationError
 from fls3d.evaluate.labelled import LabelledResult, SkippedLabel, check_labels, evaluate_labelled
 from fls3d.geometry import Calibration, FanGeometry, project_points
@@ -119,6 +119,7 @@ def compare_calibrations(
     max_gap_s: float | None = None,
     settings: CalibrationSettings | None = None,
     contexts: FrameContexts | None = None,
+    paired: Sequence[Frame] | None = None,
     on_progress: Callable[[int, int], object] | None = None,
 ) -> Comparison:
     """Score calibrations on the labelled frames (Table I) and on all frames (Table II).
@@ -135,7 +136,12 @@ def compare_calibrations(
             :func:`~fls3d.evaluate.contours.evaluation_settings`, the FLS mask at the 98.5th percentile).
         contexts: frame contexts built before with :func:`build_contexts` (then ``frames``, ``time_offset_s`` and
             ``max_gap_s`` are not used for Table II).
-        on_progress: ``(done, total)`` while the frame contexts are built.
+        paired: the paired frames of Table II, instead of pairing with ``time_offset_s`` and ``max_gap_s`` (then
+            ``frames`` slices them).
+        on_progress: ``(done, total)`` while the frames are scored.
+
+    Without ``contexts`` the frames are scored one at a time (:func:`stream_contours`): memory does not grow
+    with the number of frames.
 
     Raises:
         EvaluationError: no calibration, duplicate names, or no frame and no label to evaluate on.
@@ -145,13 +151,18 @@ def compare_calibrations(
         raise EvaluationError(f"time_offset_s must be finite, got {time_offset_s}")
     chosen_labels = list(dataset.corner_labels if labels is None else labels)
     if contexts is None:
-        paired = dataset.frames(max_gap_s=max_gap_s, time_offset_s=time_offset_s)
-        selected = paired if frames is None else paired[frames]
-        contexts = build_contexts(dataset, selected, settings, on_progress=on_progress)
+        pairing = paired if paired is not None else dataset.frames(max_gap_s=max_gap_s, time_offset_s=time_offset_s)
+        selected = pairing if frames is None else pairing[frames]
+        streamed = stream_contours(dataset, selected, items, settings, on_progress=on_progress)
+        contour_results = streamed.results
+        frames_skipped, frames_total = streamed.skipped, streamed.n_frames
+    else:
+        contour_results = {name: evaluate_contours(contexts.contexts, calibration) for name, calibration in items}
+        frames_skipped, frames_total = dict(contexts.skipped), contexts.n_frames
     n_clouds, n_pings = len(dataset.clouds), len(dataset.pings)
     usable, skipped = check_labels(chosen_labels, n_clouds=n_clouds, n_pings=n_pings)
-    if not contexts.contexts and not usable:
-        reasons = "; ".join(f"{reason} ({count})" for reason, count in contexts.skipped.items()) or "no frame paired"
+    if not any(result.frames for result in contour_results.values()) and not usable:
+        reasons = "; ".join(f"{reason} ({count})" for reason, count in frames_skipped.items()) or "no frame paired"
         raise EvaluationError(f"nothing to evaluate: no usable labelled frame and no usable frame ({reasons})")
     truth = dataset.truth.calibration if dataset.truth is not None else None
     scores = []
@@ -164,7 +175,7 @@ def compare_calibrations(
                 name=name,
                 calibration=calibration,
                 labelled=evaluate_labelled(chosen_labels, calibration, dataset.fan, n_clouds=n_clouds, n_pings=n_pings),
-                contours=evaluate_contours(contexts.contexts, calibration),
+                contours=contour_results[name],
                 parameter_errors=errors,
             )
         )
@@ -172,8 +183,8 @@ def compare_calibrations(
         scores=tuple(scores),
         labels_total=len(chosen_labels),
         labels_skipped=tuple(skipped),
-        frames_total=contexts.n_frames,
-        frames_skipped=dict(contexts.skipped),
+        frames_total=frames_total,
+        frames_skipped=frames_skipped,
         time_offset_s=float(time_offset_s),
         truth=truth,
     )

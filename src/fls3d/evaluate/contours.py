@@ -55,11 +55,13 @@ __all__ = [
     "ContourFrame",
     "ContourResult",
     "FrameContexts",
+    "StreamedContours",
     "build_contexts",
     "evaluate_contours",
     "evaluation_settings",
     "matched_hausdorff",
     "score_context",
+    "stream_contours",
 ]
 
 CONTOUR_METRICS = ("coverage", "iou", "mi", "hausdorff_px")
@@ -234,3 +236,60 @@ def evaluate_contours(contexts: Sequence[FrameContext], calibration: Calibration
     if not all(isinstance(context, FrameContext) for context in contexts):
         raise EvaluationError("evaluate_contours needs FrameContext objects (see build_contexts)")
     return ContourResult(frames=tuple(score_context(context, calibration) for context in contexts))
+
+
+@dataclass(frozen=True)
+class StreamedContours:
+    """Table II of several calibrations, scored frame by frame (:func:`stream_contours`).
+
+    Attributes:
+        results: ``{calibration name: ContourResult}`` in the order given.
+        skipped: ``{reason: count}`` of the frames that could not be used.
+        n_frames: frames considered.
+    """
+
+    results: dict[str, ContourResult]
+    skipped: dict[str, int]
+    n_frames: int
+
+
+def stream_contours(
+    dataset: Dataset,
+    frames: Sequence[Frame],
+    calibrations: Sequence[tuple[str, Calibration]],
+    settings: CalibrationSettings | None = None,
+    *,
+    on_progress: Callable[[int, int], object] | None = None,
+) -> StreamedContours:
+    """Table II of every calibration, one frame at a time: each frame's context is built, scored and dropped.
+
+    Memory is that of one frame whatever the number of frames (with a lazily read dataset, see
+    :func:`fls3d.io.read_native`); the metrics equal :func:`evaluate_contours` on :func:`build_contexts`.
+
+    Args:
+        dataset: the dataset (for the fan geometry).
+        frames: the paired frames to use.
+        calibrations: ``[(name, calibration), ...]``.
+        settings: the contour, crop and selection definitions (default: :func:`evaluation_settings`).
+        on_progress: called with ``(done, total)`` after each frame.
+    """
+    settings = settings or evaluation_settings()
+    scored: dict[str, list[ContourFrame]] = {name: [] for name, _ in calibrations}
+    reasons: Counter[str] = Counter()
+    for done, frame in enumerate(frames, 1):
+        try:
+            context = build_frame_context(
+                frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index
+            )
+        except FrameSkippedError as skipped:
+            reasons[str(skipped)] += 1
+        else:
+            for name, calibration in calibrations:
+                scored[name].append(score_context(context, calibration))
+        if on_progress is not None:
+            on_progress(done, len(frames))
+    return StreamedContours(
+        results={name: ContourResult(frames=tuple(values)) for name, values in scored.items()},
+        skipped=dict(reasons),
+        n_frames=len(frames),
+    )

@@ -56,7 +56,9 @@ def _check_pairs(dataset: Dataset, max_gap_s: float) -> None:
     )
 
 
-def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s: float | None = None) -> Dataset:
+def read_dataset(
+    path: Path | str, *, range_max: float | None = None, max_gap_s: float | None = None, lazy: bool = False
+) -> Dataset:
     """Read a native dataset, a paper snapshot, a ROS bag or a Water Linked recording, whichever ``path`` holds.
 
     Args:
@@ -69,6 +71,8 @@ def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s:
         max_gap_s: if given, require at least one cloud with an FLS ping within this many seconds, so a
             dataset whose two streams do not overlap fails here with the closest gap in the message. The
             dataset itself is returned whole: pairing is :meth:`Dataset.frames`.
+        lazy: a native dataset reads each image and cloud when it is accessed (see
+            :func:`~fls3d.io.native.read_native`); the other layouts are read whole.
 
     Returns:
         The :class:`Dataset` (``kind`` ``"native"``, ``"paper"``, ``"bag"`` or ``"sonar"``).
@@ -93,7 +97,7 @@ def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s:
     if layout == "paper":
         dataset = read_snapshot(path, range_max=DEFAULT_RANGE_MAX if range_max is None else range_max)
     else:
-        dataset = read_native(path)
+        dataset = read_native(path, lazy=lazy)
         if range_max is not None and range_max != dataset.fan.range_max:
             try:
                 fan = dataset.fan.with_range_max(range_max)

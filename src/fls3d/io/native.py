@@ -25,12 +25,13 @@ their own rates; pairing happens later, in :meth:`Dataset.frames`.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
-from fls3d.data import Cloud, Dataset, FlsPing, Sonar3DInfo, Truth
+from fls3d.data import Cloud, Dataset, FlsPing, LazyStream, Sonar3DInfo, Truth
 from fls3d.geometry import TOML_KEYS, Calibration, FanGeometry, GeometryError
 from fls3d.io._checks import (
     check_clouds_not_all_empty,
@@ -398,6 +399,16 @@ def _read_cloud(root: Path, name: str, stamp: int, line: int) -> Cloud:
     return read_ply(path, stamp_ns=stamp)
 
 
+def _read_ping_row(root: Path, rows: Sequence[tuple[str, int, int]], fan: FanGeometry, index: int) -> FlsPing:
+    name, stamp, line = rows[index]
+    return _read_ping(root, name, stamp, line, fan)
+
+
+def _read_cloud_row(root: Path, rows: Sequence[tuple[str, int, int]], index: int) -> Cloud:
+    name, stamp, line = rows[index]
+    return _read_cloud(root, name, stamp, line)
+
+
 def _read_labels(root: Path, *, n_clouds: int, n_pings: int) -> list[Any]:
     path = root / LABELS_JSON
     if not path.exists():
@@ -461,11 +472,14 @@ def _read_truth(root: Path, document: Mapping[str, Any], *, n_clouds: int, n_pin
     )
 
 
-def read_native(path: Path | str) -> Dataset:
-    """Read a native dataset directory (module docstring) into memory.
+def read_native(path: Path | str, *, lazy: bool = False) -> Dataset:
+    """Read a native dataset directory (module docstring) into memory, or lazily.
 
     Args:
         path: the dataset directory (or its ``dataset.toml``).
+        lazy: read each FLS image and cloud only when it is accessed (:class:`~fls3d.data.LazyStream`; the last
+            few are kept), so a long recording takes the memory of a few frames. Every listed file must exist
+            up front; a file that cannot be decoded raises the same :class:`DatasetError` when it is accessed.
 
     Returns:
         A :class:`Dataset` with ``kind="native"`` and ``source`` the directory: FLS images ``(H, W)`` uint8 of
@@ -497,9 +511,19 @@ def read_native(path: Path | str) -> Dataset:
     sonar3d = _read_sonar3d(document, where=where)
     provenance = dict(_table(document, "provenance", where=where, required=False))
     fls_rows, cloud_rows = _read_frames_csv(root)
-    pings = [_read_ping(root, name, stamp, line, fan) for name, stamp, line in fls_rows]
-    clouds = [_read_cloud(root, name, stamp, line) for name, stamp, line in cloud_rows]
-    check_clouds_not_all_empty(clouds, where=str(root))
+    pings: Sequence[FlsPing]
+    clouds: Sequence[Cloud]
+    if lazy:
+        for kind, rows in (("FLS image", fls_rows), ("cloud", cloud_rows)):
+            for name, _, line in rows:
+                if not _member(root, name, where=f"{root / FRAMES_CSV} line {line}").is_file():
+                    raise DatasetError(f"{root / name}: {kind} listed in {FRAMES_CSV} line {line} not found")
+        pings = LazyStream([stamp for _, stamp, _ in fls_rows], functools.partial(_read_ping_row, root, fls_rows, fan))
+        clouds = LazyStream([stamp for _, stamp, _ in cloud_rows], functools.partial(_read_cloud_row, root, cloud_rows))
+    else:
+        pings = [_read_ping(root, name, stamp, line, fan) for name, stamp, line in fls_rows]
+        clouds = [_read_cloud(root, name, stamp, line) for name, stamp, line in cloud_rows]
+    check_clouds_not_all_empty(clouds, where=str(root))  # stops at the first cloud with points
     labels = _read_labels(root, n_clouds=len(clouds), n_pings=len(pings))
     truth = _read_truth(root, document, n_clouds=len(clouds), n_pings=len(pings))
     return Dataset(

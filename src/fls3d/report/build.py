@@ -30,7 +30,7 @@ from fls3d.calib import (
     evaluate,
     loss_profile,
 )
-from fls3d.data import Dataset, Frame
+from fls3d.data import Dataset, Frame, FrameSequence
 from fls3d.denoise import DEFAULT_PERCENTILE, DenoiseSettings, denoise_frame
 from fls3d.evaluate import (
     Comparison,
@@ -168,15 +168,32 @@ def build_report(
     """
     options = options or ReportOptions()
     evaluation = evaluation_settings()
-    contexts = build_contexts(data, frames, evaluation, on_progress=on_progress)
-    if not contexts.contexts:
-        reasons = "; ".join(f"{reason} ({count})" for reason, count in contexts.skipped.items()) or "no paired frame"
-        raise ReportError(f"{dataset_label}: no frame with an FLS target to report on ({reasons})")
     rows: list[tuple[str, Calibration]] = [(name, calibration)]
     truth = data.truth.calibration if data.truth is not None else None
     if truth is not None:
         rows.append(("truth" if name != "truth" else "true theta", truth))
-    comparison = compare_calibrations(data, rows, contexts=contexts, time_offset_s=time_offset_s)
+    # Tables I and II stream over every frame (one frame's context at a time); the pictures need only a few
+    # frames, whose contexts are built again below.
+    comparison = compare_calibrations(
+        data, rows, paired=frames, time_offset_s=time_offset_s, settings=evaluation, on_progress=on_progress
+    )
+    with_targets = [frame.index for frame in comparison.scores[0].contours.frames]
+    if not with_targets:
+        reasons = "; ".join(f"{reason} ({n})" for reason, n in comparison.frames_skipped.items()) or "no paired frame"
+        raise ReportError(f"{dataset_label}: no frame with an FLS target to report on ({reasons})")
+    wanted = max(options.overlays, options.profile_frames, 1)
+    shown = [with_targets[i] for i in _spread(len(with_targets), wanted)]
+    if options.denoise_frame is not None:
+        if options.denoise_frame not in with_targets:
+            raise ReportError(
+                f"denoise frame {options.denoise_frame} is not among the frames with targets "
+                f"({len(with_targets)} frames)"
+            )
+        denoise_index = options.denoise_frame
+    else:
+        denoise_index = with_targets[len(with_targets) // 2]
+    shown = sorted({*shown, denoise_index})
+    contexts = build_contexts(data, _frames_of(frames, shown), evaluation)
 
     pictures = _Pictures()
     run_settings = run.settings if run is not None and run.settings is not None else None
@@ -188,7 +205,7 @@ def build_report(
         _tables_section(comparison, evaluation),
         *([estimates] if (estimates := _estimates_section(pictures, run, calibration, truth)) is not None else []),
         profile,
-        _denoise_section(pictures, data, contexts, calibration, options=options),
+        _denoise_section(pictures, data, contexts, calibration, index=denoise_index, options=options),
         _settings_section(
             data,
             calibration,
@@ -198,7 +215,7 @@ def build_report(
             calibration_label=calibration_label,
             n_selected=len(frames),
             n_paired=len(frames) if n_paired is None else n_paired,
-            n_used=len(contexts.contexts),
+            n_used=len(with_targets),
             time_offset_s=time_offset_s,
         ),
     ]
@@ -243,6 +260,13 @@ def summary_lines(calibration: Calibration, comparison: Comparison) -> list[str]
             + (f", corners {e['corners_px']:.2f} px" if "corners_px" in e else "")
         )
     return lines
+
+
+def _frames_of(frames: Sequence[Frame], clouds: Sequence[int]) -> Sequence[Frame]:
+    if isinstance(frames, FrameSequence):
+        return frames.frames_of_clouds(clouds)
+    wanted = set(clouds)
+    return [frame for frame in frames if frame.index in wanted]
 
 
 def _spread(count: int, wanted: int) -> list[int]:
@@ -416,18 +440,15 @@ def _profile_section(
 
 
 def _denoise_section(
-    pictures: _Pictures, data: Dataset, contexts: FrameContexts, theta: Calibration, *, options: ReportOptions
+    pictures: _Pictures,
+    data: Dataset,
+    contexts: FrameContexts,
+    theta: Calibration,
+    *,
+    index: int,
+    options: ReportOptions,
 ) -> Section:
-    frames = list(contexts.frames)
-    if options.denoise_frame is None:
-        frame = frames[len(frames) // 2]
-    else:
-        matches = [f for f in frames if f.index == options.denoise_frame]
-        if not matches:
-            raise ReportError(
-                f"denoise frame {options.denoise_frame} is not among the frames with targets ({len(frames)} frames)"
-            )
-        frame = matches[0]
+    frame = next(f for f in contexts.frames if f.index == index)
     base = options.denoise
     rows = []
     chosen = None
