@@ -114,3 +114,39 @@ def test_bags_shaped_like_real_drivers_calibrate_without_flags(
     error = np.abs(estimate - truth)
     # As accurate as the native layout: within its own error plus 5 mm, 0.25 deg, 1 % in the scales.
     assert np.all(error <= native_error + np.array([0.005, np.radians(0.25), 0.01, 0.01])), (estimate, truth)
+
+
+def test_a_sonar_recording_and_a_separate_fls_bag_calibrate_through_extract(
+    recording: tuple[Dataset, Path], native_estimate: np.ndarray, tmp_path: Path
+) -> None:
+    import dataclasses
+
+    from fls3d.cli.app import main
+    from fls3d.io.native import read_native
+    from fls3d.io.ros.writer import write_driver_bag
+    from fls3d.io.waterlinked import write_sonar_recording
+
+    native, _ = recording
+    # The 3D sonar recorded on its own computer's clock, 1000.3 s behind the FLS's; the FLS as a bag.
+    behind = [dataclasses.replace(c, stamp_ns=c.stamp_ns - 1_000_300_000_000) for c in native.clouds]
+    sonar = write_sonar_recording(behind, tmp_path / "dive.sonar", info=native.sonar3d)
+    fls_only = dataclasses.replace(native, clouds=[], truth=None)
+    fls_bag = write_driver_bag(fls_only, tmp_path / "fls_bag", flavour="mcap", fls_style="projected")
+    out = tmp_path / "joined"
+    # Without the offset the two recordings do not overlap in time: refused, nothing written.
+    assert main(["extract", "--fls", str(fls_bag), "--cloud", str(sonar), "--out", str(out)]) == 2
+    assert not out.exists()
+    assert (
+        main(["extract", "--fls", str(fls_bag), "--cloud", str(sonar), "--out", str(out), "--time-offset", "1000.3"])
+        == 0
+    )
+    joined = read_native(out)
+    assert [c.stamp_ns for c in joined.clouds] == [c.stamp_ns for c in native.clouds]
+    assert joined.provenance["cloud_convention"]["frame"] == "FRD"
+    estimate = calibrate_dataset(joined).calibration.as_array()
+    assert native.truth is not None
+    truth = native.truth.calibration.as_array()
+    # The .sonar range image moves each point to its pixel's vendor ray (~5 mm here): within the native error plus
+    # 1 cm, 0.5 deg, 2 % in the scales.
+    allowed = np.abs(native_estimate - truth) + np.array([0.01, np.radians(0.5), 0.02, 0.02])
+    assert np.all(np.abs(estimate - truth) <= allowed), (estimate, truth)

@@ -24,14 +24,16 @@ their own rates; pairing happens later, in :meth:`Dataset.frames`.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
 import tomllib
+from collections import deque
 from collections.abc import Mapping
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +65,7 @@ __all__ = [
     "LABELS_JSON",
     "POSES_NPZ",
     "SETTINGS_JSON",
+    "NativeStreamWriter",
     "read_native",
     "write_native",
 ]
@@ -241,6 +244,126 @@ def write_native(dataset: Dataset, path: Path | str, *, overwrite: bool = False)
         # Written last: a directory with dataset.toml is a finished dataset.
         write_file_synced(staging / DATASET_TOML, toml_text.encode("utf-8"))
     return target
+
+
+class NativeStreamWriter:
+    """Writes a native dataset message by message, in bounded memory (``fls3d extract`` writes as it reads).
+
+    Usage::
+
+        with NativeStreamWriter(out) as writer:
+            for ping in pings: writer.add_ping(ping)
+            for cloud in clouds: writer.add_cloud(cloud)
+            writer.finish(fan=fan, sonar3d=info, provenance=provenance)
+
+    Messages may come in any order and interleaved; files are named by arrival within their stream and
+    ``frames.csv`` lists them by stamp (ties: ping first), so only the stamps stay in memory. PNG encoding runs on
+    a thread pool with at most ``2 x cores`` images in flight. Everything is written into a staging directory
+    renamed to ``path`` by a successful :meth:`finish` (:func:`fls3d.io.atomic.atomic_directory`); leaving the
+    block without :meth:`finish`, or with an error, leaves no dataset.
+    """
+
+    def __init__(self, path: Path | str, *, overwrite: bool = False) -> None:
+        self.path = Path(path)
+        self.overwrite = overwrite
+        self._stack = contextlib.ExitStack()
+        self._staging: Path | None = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: deque[tuple[str, Future[bytes]]] = deque()
+        self._window = 2 * (os.cpu_count() or 1)
+        self._fls: list[tuple[int, str]] = []
+        self._clouds: list[tuple[int, str]] = []
+        self._shape: tuple[int, int] | None = None
+        self._finished = False
+
+    def __enter__(self) -> NativeStreamWriter:
+        self._staging = self._stack.enter_context(atomic_directory(self.path, overwrite=self.overwrite))
+        (self._staging / "fls").mkdir()
+        (self._staging / "cloud").mkdir()
+        self._pool = self._stack.enter_context(ThreadPoolExecutor(max_workers=os.cpu_count() or 1))
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, trace: Any) -> None:
+        if kind is None and not self._finished:
+            try:
+                raise DatasetError(f"{self.path}: the stream writer was closed without finish(); nothing written")
+            except DatasetError as problem:
+                self._stack.__exit__(type(problem), problem, problem.__traceback__)
+                raise
+        self._stack.__exit__(kind, error, trace)
+
+    @property
+    def counts(self) -> tuple[int, int]:
+        """``(pings, clouds)`` added so far."""
+        return len(self._fls), len(self._clouds)
+
+    def _drain(self, keep: int) -> None:
+        assert self._staging is not None
+        while len(self._pending) > keep:
+            name, job = self._pending.popleft()
+            write_file_synced(self._staging / name, job.result())
+
+    def add_ping(self, ping: FlsPing) -> None:
+        """Queue one FLS image (``(H, W)`` uint8, the same size as the first)."""
+        assert self._pool is not None, "use NativeStreamWriter as a context manager"
+        where = f"{self.path}: FLS image {len(self._fls)}"
+        image = np.asarray(ping.image)
+        if image.ndim != 2 or image.dtype != np.uint8:
+            raise DatasetError(f"{where}: FLS images must be 2-D uint8, got {image.dtype} of shape {image.shape}")
+        shape = (int(image.shape[0]), int(image.shape[1]))
+        if self._shape is None:
+            self._shape = shape
+        elif shape != self._shape:
+            raise DatasetError(
+                f"{where}: image is {shape[1]} x {shape[0]} px, the first was {self._shape[1]} x {self._shape[0]}"
+            )
+        name = f"fls/{len(self._fls):06d}.png"
+        self._fls.append((int(ping.stamp_ns), name))
+        self._pending.append((name, self._pool.submit(_encode_png, np.ascontiguousarray(image), where=where)))
+        self._drain(self._window)
+
+    def add_cloud(self, cloud: Cloud) -> None:
+        """Write one cloud (PLY) now."""
+        assert self._staging is not None, "use NativeStreamWriter as a context manager"
+        name = f"cloud/{len(self._clouds):06d}.ply"
+        write_file_synced(self._staging / name, encode_ply(cloud, where=f"{self.path}: {name}"))
+        self._clouds.append((int(cloud.stamp_ns), name))
+
+    def finish(self, *, fan: FanGeometry, sonar3d: Sonar3DInfo, provenance: Mapping[str, Any]) -> Path:
+        """Write ``frames.csv`` and ``dataset.toml``; the dataset appears at ``path`` when the block ends.
+
+        Raises:
+            DatasetError: images of another size than ``fan``, no message at all, or provenance TOML cannot hold.
+        """
+        assert self._staging is not None, "use NativeStreamWriter as a context manager"
+        if self._shape is not None and self._shape != fan.shape:
+            raise DatasetError(
+                f"{self.path}: FLS images are {self._shape[1]} x {self._shape[0]} px, the fan {fan.w} x {fan.height}"
+            )
+        if not self._fls and not self._clouds:
+            raise DatasetError(f"{self.path}: no FLS image and no cloud to write")
+        document: dict[str, Any] = {
+            "format": {"version": FORMAT_VERSION},
+            "fls": _fan_table(fan),
+            "sonar3d": _sonar3d_table(sonar3d),
+            "provenance": json_compatible(dict(provenance), where=f"{self.path}: provenance", allow_none=False),
+        }
+        toml_text = tomli_w.dumps(document)
+        self._drain(0)
+        messages = [(stamp, 0, name) for stamp, name in self._fls] + [(stamp, 1, name) for stamp, name in self._clouds]
+        messages.sort()
+        rows = io.StringIO()
+        writer = csv.writer(rows, lineterminator="\n")
+        writer.writerow(FRAMES_COLUMNS)
+        for row, (stamp, stream, name) in enumerate(messages):
+            if stream == 0:
+                writer.writerow([str(row), name, str(stamp), "", ""])
+            else:
+                writer.writerow([str(row), "", "", name, str(stamp)])
+        write_file_synced(self._staging / FRAMES_CSV, rows.getvalue().encode("utf-8"))
+        write_file_synced(self._staging / DATASET_TOML, toml_text.encode("utf-8"))
+        self._finished = True
+        return self.path
 
 
 # --- reading -------------------------------------------------------------------------------------------------

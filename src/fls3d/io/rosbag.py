@@ -368,9 +368,13 @@ class BagReadOptions:
     max_gap_s: float | None = None
     fls_layout: SonarLayout = "range-major"
     intensity_scaling: IntensityScaling = "auto"
+    read_fls: bool = True
+    read_cloud: bool = True
 
     def check(self) -> None:
         """Raise :class:`DatasetError` naming the first invalid option."""
+        if not (self.read_fls or self.read_cloud):
+            raise DatasetError("a bag read needs at least one of its FLS and cloud streams")
         if self.range_max is not None and not (math.isfinite(self.range_max) and self.range_max > 0):
             raise DatasetError(f"range_max must be a positive number of metres, got {self.range_max}")
         if self.fls_hfov is not None and not (math.isfinite(self.fls_hfov) and 0 < self.fls_hfov < 2 * math.pi):
@@ -475,22 +479,23 @@ class BagReader:
         reader = _open_reader(self.source)
         try:
             topics = _topics(reader)
-            accepted = fls_types()
-            self.fls = _choose_topic(
-                topics, self.options.fls_topic, accepted, what="FLS", option="--fls-topic", where=self.source
-            )
-            self.cloud = _choose_topic(
-                topics,
-                self.options.cloud_topic,
-                (CLOUD_TYPE,),
-                what="3D-sonar",
-                option="--cloud-topic",
-                where=self.source,
-            )
-            if self.fls.name == self.cloud.name:
+            if self.options.read_fls:
+                self.fls = _choose_topic(
+                    topics, self.options.fls_topic, fls_types(), what="FLS", option="--fls-topic", where=self.source
+                )
+            if self.options.read_cloud:
+                self.cloud = _choose_topic(
+                    topics,
+                    self.options.cloud_topic,
+                    (CLOUD_TYPE,),
+                    what="3D-sonar",
+                    option="--cloud-topic",
+                    where=self.source,
+                )
+            if self.fls is not None and self.cloud is not None and self.fls.name == self.cloud.name:
                 raise DatasetError(f"{self.source}: the FLS and 3D-sonar topics are both {self.fls.name}")
             tf_topics = {t.name for t in topics if t.msgtype == TF_TYPE and t.name.rstrip("/").endswith("tf_static")}
-            wanted = {self.fls.name, self.cloud.name} | tf_topics
+            wanted = {topic.name for topic in (self.fls, self.cloud) if topic is not None} | tf_topics
             connections = [c for c in reader.connections if c.topic in wanted]
             try:
                 complete_typestore(reader, sorted({c.msgtype for c in connections}), decoder_definitions())
@@ -501,8 +506,8 @@ class BagReader:
             reader.close()
 
     def _decoded(self, reader: AnyReader, connections: Sequence[Connection]) -> Iterator[BagEvent]:
-        assert self.fls is not None
-        decoder = FLS_DECODERS[self.fls.msgtype]
+        fls_name = self.fls.name if self.fls is not None else None
+        decoder = FLS_DECODERS[self.fls.msgtype] if self.fls is not None else None
         window = max(2, 2 * (os.cpu_count() or 1))
         pending: deque[tuple[int, str, Future[Any] | None, Any]] = deque()
         counters: dict[str, int] = {}
@@ -517,7 +522,7 @@ class BagReader:
                         continue
                     counters[topic] = index + 1
                     stamp = self._stamp_ns(message, bag_time)
-                    if topic == self.fls.name:
+                    if topic == fls_name and decoder is not None:
                         self.fls_frame = self.fls_frame or _frame(str(message.header.frame_id))
                         if decoder.threaded:
                             job = pool.submit(decoder.decode, message, self.decode_state, where)
@@ -659,10 +664,15 @@ class BagReader:
             DatasetError: the bag held no FLS ping or no cloud.
         """
         fls, cloud, options = self.fls, self.cloud, self.options
-        if fls is None or cloud is None or not self.n_pings or not self.n_clouds:
+        missing_fls = options.read_fls and (fls is None or not self.n_pings)
+        missing_cloud = options.read_cloud and (cloud is None or not self.n_clouds)
+        if missing_fls or missing_cloud:
             raise DatasetError(f"{self.source}: the bag holds {self.n_pings} FLS and {self.n_clouds} cloud messages")
         warnings: list[str] = []
-        if FLS_DECODERS[fls.msgtype].carries_fan:
+        fan = FanGeometry()
+        if fls is None:
+            pass
+        elif FLS_DECODERS[fls.msgtype].carries_fan:
             assert self.decode_state.fan is not None
             fan = self.decode_state.fan
             if options.range_max is not None:
@@ -687,33 +697,41 @@ class BagReader:
             )
         if self.zero_stamps:
             warnings.append(f"{self.zero_stamps} messages had a zero header stamp; their bag time was used")
-        for reason, count in sorted(self.intensity_skipped.items()):
-            warnings.append(f"{cloud.name}: {reason} in {count} clouds; intensity skipped, points kept")
-        convention, reason = cloud_convention_for(
-            self.cloud_frame or "", cloud.name, requested=options.cloud_convention
-        )
-        provenance: dict[str, Any] = {
-            "source": "rosbag",
-            "bag": str(self.source),
-            "fls_topic": {"name": fls.name, "type": _short_type(fls.msgtype), "frame_id": self.fls_frame or ""},
-            "cloud_topic": {
+        provenance: dict[str, Any] = {"source": "rosbag", "bag": str(self.source)}
+        if fls is not None:
+            provenance["fls_topic"] = {
+                "name": fls.name,
+                "type": _short_type(fls.msgtype),
+                "frame_id": self.fls_frame or "",
+            }
+            provenance.update(
+                {
+                    "fls_mirror": bool(options.fls_mirror),
+                    "fls_layout": options.fls_layout,
+                    "intensity_scaling": options.intensity_scaling,
+                }
+            )
+        if cloud is not None:
+            for reason, count in sorted(self.intensity_skipped.items()):
+                warnings.append(f"{cloud.name}: {reason} in {count} clouds; intensity skipped, points kept")
+            convention, reason = cloud_convention_for(
+                self.cloud_frame or "", cloud.name, requested=options.cloud_convention
+            )
+            provenance["cloud_topic"] = {
                 "name": cloud.name,
                 "type": _short_type(cloud.msgtype),
                 "frame_id": self.cloud_frame or "",
                 "convention": "FRD" if convention == "FRD" else "FLU->FRD",
-            },
-            "cloud_convention": {
+            }
+            provenance["cloud_convention"] = {
                 "frame": convention,
                 "reason": reason,
                 "other": "--cloud-frame " + ("flu" if convention == "FRD" else "frd"),
-            },
-            "fls_mirror": bool(options.fls_mirror),
-            "fls_layout": options.fls_layout,
-            "intensity_scaling": options.intensity_scaling,
-            "nonfinite_points_dropped": int(self.nonfinite_dropped),
-            "zero_points_dropped": int(self.zero_dropped),
-        }
-        provenance.update(self._initial_guess())
+            }
+            provenance["nonfinite_points_dropped"] = int(self.nonfinite_dropped)
+            provenance["zero_points_dropped"] = int(self.zero_dropped)
+        if fls is not None and cloud is not None:
+            provenance.update(self._initial_guess())
         if self.static_edges and "initial_theta" not in provenance:
             warnings.append(
                 f"/tf_static has no chain from {self.fls_frame!r} to {self.cloud_frame!r}; no initial guess"
@@ -723,7 +741,7 @@ class BagReader:
             fan=fan,
             pings=[],
             clouds=[],
-            sonar3d=Sonar3DInfo(model=f"PointCloud2 {cloud.name}"),
+            sonar3d=Sonar3DInfo(model=f"PointCloud2 {cloud.name}") if cloud is not None else Sonar3DInfo(),
             source=self.source,
             kind="bag",
             provenance=provenance,

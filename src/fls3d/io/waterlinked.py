@@ -20,6 +20,8 @@ test suite compares these points with ``wlsonar.range_image_to_xyz`` on a real r
 from __future__ import annotations
 
 import math
+from collections import deque
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -35,9 +37,15 @@ __all__ = [
     "MODEL_NAME",
     "RangeImageFrame",
     "is_sonar_recording",
+    "iter_range_images",
+    "iter_sonar_clouds",
+    "points_to_range_image",
+    "range_frame_to_cloud",
     "range_image_to_points",
     "read_range_images",
     "read_sonar_recording",
+    "sonar3d_info",
+    "write_sonar_recording",
 ]
 
 MODEL_NAME: Final = "Water Linked Sonar 3D-15"
@@ -139,14 +147,35 @@ def read_range_images(path: Path | str) -> tuple[list[RangeImageFrame], dict[str
         DatasetError: a missing file, a file that is not a recording, or a damaged packet (bad identifier, CRC
             mismatch, truncated packet); the message names the file, the packet number and its byte offset.
     """
+    counts: dict[str, int] = {}
+    frames = list(iter_range_images(path, counts=counts))
+    return frames, counts
+
+
+# A ping's signal-strength bitmap follows its range image within a few packets; waiting this many later range
+# images for it bounds the memory of a streamed recording.
+_STRENGTH_WAIT: Final = 2
+
+
+def iter_range_images(path: Path | str, *, counts: dict[str, int] | None = None) -> Iterator[RangeImageFrame]:
+    """The ``RangeImage`` packets of a recording one by one, in file order, in bounded memory.
+
+    Each is matched with its SIGNAL_STRENGTH bitmap (same sequence id and stamp) if that arrives before the next
+    :data:`_STRENGTH_WAIT` range images. ``counts`` (if given) is filled as :func:`read_range_images` describes.
+
+    Raises:
+        DatasetError: as :func:`read_range_images`.
+    """
     import wlsonar.range_image_protocol as rip
 
     source = Path(path)
     if not source.is_file():
         raise DatasetError(f"{source}: file not found")
-    range_images: list[Any] = []
+    tally = counts if counts is not None else {}
+    tally.update({"range_images": 0, "strength_images": 0, "other_bitmaps": 0, "imu_batches": 0, "unknown": 0})
+    waiting: deque[Any] = deque()
     strength: dict[tuple[int, int], NDArray[np.uint8]] = {}
-    counts = {"range_images": 0, "strength_images": 0, "other_bitmaps": 0, "imu_batches": 0, "unknown": 0}
+    index = 0
     try:
         with open(source, "rb") as handle:
             packet = 0
@@ -157,36 +186,74 @@ def read_range_images(path: Path | str) -> tuple[list[RangeImageFrame], dict[str
                 except EOFError:
                     break
                 except rip.UnknownProtobufTypeError:
-                    counts["unknown"] += 1
+                    tally["unknown"] += 1
                     packet += 1
                     continue
                 except ValueError as error:
                     what = "not a Range Image Protocol recording" if packet == 0 else "damaged or truncated"
-                    raise DatasetError(f"{source}: {what}: packet {packet} at byte {offset}: {error}") from None
+                    raise DatasetError(f"{source}: {what}: packet {packet} at byte {offset}: {error}") from error
                 packet += 1
                 if isinstance(message, rip.RangeImage):
-                    counts["range_images"] += 1
-                    range_images.append(message)
+                    tally["range_images"] += 1
+                    waiting.append(message)
+                    while len(waiting) > _STRENGTH_WAIT:
+                        yield _frame(waiting.popleft(), strength, source=source, index=index)
+                        index += 1
                 elif isinstance(message, rip.BitmapImageGreyscale8):
                     if message.type != rip.BitmapImageType.Value("SIGNAL_STRENGTH_IMAGE"):
-                        counts["other_bitmaps"] += 1
+                        tally["other_bitmaps"] += 1
                         continue
-                    counts["strength_images"] += 1
+                    tally["strength_images"] += 1
                     pixels = np.frombuffer(message.image_pixel_data, dtype=np.uint8)
                     if pixels.size == message.width * message.height and message.width and message.height:
                         key = (int(message.header.sequence_id), _stamp(message.header))
                         strength[key] = pixels.reshape(message.height, message.width)
+                        while len(strength) > 4 * _STRENGTH_WAIT:
+                            strength.pop(next(iter(strength)))
                 else:
-                    counts["imu_batches"] += 1
+                    tally["imu_batches"] += 1
+            while waiting:
+                yield _frame(waiting.popleft(), strength, source=source, index=index)
+                index += 1
     except OSError as error:
-        raise DatasetError(f"{source}: cannot read ({error.strerror or error})") from None
-    frames = [_frame(message, strength, source=source, index=i) for i, message in enumerate(range_images)]
-    return frames, counts
+        raise DatasetError(f"{source}: cannot read ({error.strerror or error})") from error
+
+
+def iter_sonar_clouds(path: Path | str) -> Iterator[Cloud]:
+    """The clouds of a recording one by one (FRD metres, intensity = log signal strength), in file order."""
+    source = Path(path)
+    for index, frame in enumerate(iter_range_images(source)):
+        yield range_frame_to_cloud(frame, source=source, index=index)
+
+
+def range_frame_to_cloud(frame: RangeImageFrame, *, source: Path, index: int) -> Cloud:
+    """The :class:`Cloud` of one range image: FRD points of its returns, intensity its log signal strength."""
+    points, pixels = range_image_to_points(frame.distances, fov_h=frame.fov_h, fov_v=frame.fov_v)
+    intensity = None
+    if frame.strength is not None:
+        intensity = frame.strength.reshape(-1)[pixels].astype(np.float32)
+    return Cloud(stamp_ns=frame.stamp_ns, points=points, intensity=intensity, source=f"{source}: range image {index}")
+
+
+def sonar3d_info(frame: RangeImageFrame) -> Sonar3DInfo:
+    """The :class:`Sonar3DInfo` of a recording, from one of its range images."""
+    height, width = frame.distances.shape
+    defaults = Sonar3DInfo()
+    return Sonar3DInfo(
+        model=MODEL_NAME,
+        hfov=frame.fov_h,
+        vfov=frame.fov_v,
+        width=int(width),
+        height=int(height),
+        range_min=min(defaults.range_min, frame.range_max / 2),
+        range_max=frame.range_max if frame.range_max > 0 else defaults.range_max,
+    )
 
 
 def _frame(
     message: Any, strength: dict[tuple[int, int], NDArray[np.uint8]], *, source: Path, index: int
 ) -> RangeImageFrame:
+    # The strength image is taken out of the table: it belongs to this ping only.
     width, height = int(message.width), int(message.height)
     values = np.asarray(message.image_pixel_data, dtype=np.float64)
     if width < 2 or height < 2 or values.size != width * height:
@@ -197,7 +264,7 @@ def _frame(
     if not (math.isfinite(scale) and scale > 0):
         raise DatasetError(f"{source}: range image {index} has an invalid pixel scale {scale}")
     key = (int(message.header.sequence_id), _stamp(message.header))
-    signal = strength.get(key)
+    signal = strength.pop(key, None)
     if signal is not None and signal.shape != (height, width):
         signal = None
     return RangeImageFrame(
@@ -245,27 +312,9 @@ def read_sonar_recording(path: Path | str, *, fan: FanGeometry | None = None) ->
                 f"{first.distances.shape[1]} x {first.distances.shape[0]} px, {math.degrees(first.fov_h):g} x "
                 f"{math.degrees(first.fov_v):g} deg"
             )
-    clouds = []
-    for index, frame in enumerate(frames):
-        points, pixels = range_image_to_points(frame.distances, fov_h=frame.fov_h, fov_v=frame.fov_v)
-        intensity = None
-        if frame.strength is not None:
-            intensity = frame.strength.reshape(-1)[pixels].astype(np.float32)
-        clouds.append(
-            Cloud(stamp_ns=frame.stamp_ns, points=points, intensity=intensity, source=f"{source}: range image {index}")
-        )
+    clouds = [range_frame_to_cloud(frame, source=source, index=index) for index, frame in enumerate(frames)]
     order = np.argsort([cloud.stamp_ns for cloud in clouds], kind="stable")
-    height, width = first.distances.shape
-    defaults = Sonar3DInfo()
-    info = Sonar3DInfo(
-        model=MODEL_NAME,
-        hfov=first.fov_h,
-        vfov=first.fov_v,
-        width=int(width),
-        height=int(height),
-        range_min=min(defaults.range_min, first.range_max / 2),
-        range_max=first.range_max if first.range_max > 0 else defaults.range_max,
-    )
+    info = sonar3d_info(first)
     provenance: dict[str, Any] = {
         "source": "waterlinked",
         "recording": str(source),
@@ -286,3 +335,92 @@ def read_sonar_recording(path: Path | str, *, fan: FanGeometry | None = None) ->
         kind="sonar",
         provenance=provenance,
     )
+
+
+def points_to_range_image(
+    points: NDArray[np.floating[Any]], *, width: int, height: int, fov_h: float, fov_v: float
+) -> NDArray[np.float64]:
+    """The inverse of :func:`range_image_to_points`: FRD points to a ``(height, width)`` range image (metres).
+
+    Each point goes to the pixel whose vendor ray is nearest in yaw and pitch; of several points in one pixel the
+    nearest is kept (the sonar reports the strongest reflection, usually the first surface). Points outside the
+    field of view are left out; pixels without a point are 0.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    distance = np.linalg.norm(p, axis=1)
+    keep = distance > 0
+    p, distance = p[keep], distance[keep]
+    yaw = np.arctan2(p[:, 1], p[:, 0])
+    pitch = np.arcsin(np.clip(-p[:, 2] / distance, -1.0, 1.0))  # the vendor's z = -d sin(pitch)
+    cols = np.rint((yaw + fov_h / 2) / fov_h * (width - 1)).astype(np.intp)
+    rows = np.rint((pitch + fov_v / 2) / fov_v * (height - 1)).astype(np.intp)
+    inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
+    flat = rows[inside] * width + cols[inside]
+    image = np.full(width * height, np.inf)
+    np.minimum.at(image, flat, distance[inside])
+    image[~np.isfinite(image)] = 0.0
+    return image.reshape(height, width)
+
+
+def write_sonar_recording(
+    clouds: Sequence[Cloud],
+    path: Path | str,
+    *,
+    info: Sonar3DInfo | None = None,
+    pixel_scale: float = 0.001,
+    speed_of_sound: float = 1500.0,
+) -> Path:
+    """Write clouds as a Water Linked ``.sonar`` recording (RIP2 ``RangeImage`` packets, ``wlsonar.pack``).
+
+    For tests and for users who want a recording in the vendor's format from another source: each cloud (FRD
+    metres) becomes a range image by :func:`points_to_range_image` (distances quantised to ``pixel_scale``
+    metres, the vendor's 16-bit pixel), stamped with the cloud's stamp, sequence ids from 0. No
+    signal-strength image is written.
+
+    Args:
+        clouds: the clouds, in the order to write.
+        path: the ``.sonar`` file to create (written atomically).
+        info: image size, field of view and range (default :class:`Sonar3DInfo` of the 3D-15: 256 x 64,
+            90 x 40 deg).
+
+    Raises:
+        DatasetError: no clouds, a distance beyond the 16-bit pixel at ``pixel_scale``, or a write failure.
+    """
+    import io
+
+    import wlsonar.range_image_protocol as rip
+
+    from fls3d.io.atomic import atomic_write_bytes
+
+    target = Path(path)
+    if not clouds:
+        raise DatasetError(f"{target}: no clouds to write")
+    sensor = info or Sonar3DInfo(model=MODEL_NAME)
+    buffer = io.BytesIO()
+    for sequence, cloud in enumerate(clouds):
+        image = points_to_range_image(
+            cloud.points, width=sensor.width, height=sensor.height, fov_h=sensor.hfov, fov_v=sensor.vfov
+        )
+        values = np.rint(image / pixel_scale).astype(np.int64).reshape(-1)
+        if values.max(initial=0) > 0xFFFF:
+            raise DatasetError(
+                f"{target}: cloud {sequence} reaches {image.max():.2f} m, beyond the 16-bit pixel at {pixel_scale} m"
+            )
+        header = rip.Header(sequence_id=sequence)
+        header.timestamp.seconds = cloud.stamp_ns // 1_000_000_000
+        header.timestamp.nanos = cloud.stamp_ns % 1_000_000_000
+        message = rip.RangeImage(
+            header=header,
+            speed_of_sound=speed_of_sound,
+            range=sensor.range_max,
+            frequency=0,
+            width=sensor.width,
+            height=sensor.height,
+            fov_horizontal=math.degrees(sensor.hfov),
+            fov_vertical=math.degrees(sensor.vfov),
+            image_pixel_scale=pixel_scale,
+            image_pixel_data=values.tolist(),
+        )
+        rip.pack(message, buffer)
+    atomic_write_bytes(target, buffer.getvalue())
+    return target
