@@ -2,7 +2,9 @@
 
 Writes a ROS 2 mcap bag with one FLS message and one PointCloud2 per frame (the fixture writer of the tests),
 then times :func:`fls3d.io.rosbag.read_bag` (bag -> in-memory Dataset) and, separately,
-:func:`fls3d.io.native.write_native` (Dataset -> native directory, PNG + PLY), for each FLS message type.
+:func:`fls3d.io.native.write_native` (Dataset -> native directory, PNG + PLY), for each FLS message type; and
+:func:`fls3d.io.extract.extract_recording`, what ``fls3d extract`` does now: read and write message by message
+(bounded memory), end to end.
 
 Usage::
 
@@ -23,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "io"))
 from _bagfixtures import write_bag
 
 from fls3d.geometry import FanGeometry
+from fls3d.io.extract import extract_recording
 from fls3d.io.native import write_native
 from fls3d.io.rosbag import read_bag
 
@@ -52,7 +55,7 @@ def main() -> None:
     )
     print(
         f"{'FLS message':<22}{'bag MB':>8}{'read_bag s':>12}{'frames/s':>10}{'write_native s':>16}{'frames/s':>10}"
-        f"{'extract frames/s':>18}"
+        f"{'read+write frames/s':>21}{'streamed extract frames/s':>27}"
     )
     with tempfile.TemporaryDirectory() as scratch:
         root = Path(scratch)
@@ -77,9 +80,13 @@ def main() -> None:
             write_s = _best_of(
                 args.repeats, lambda attempt, data=data, name=fls: write_native(data, root / f"{name}_{attempt}")
             )
+            stream_s = _best_of(
+                args.repeats, lambda attempt, bag=bag, name=fls: extract_recording(bag, root / f"{name}_s{attempt}")
+            )
             print(
                 f"{fls:<22}{size_mb:>8.1f}{read_s:>12.3f}{args.frames / read_s:>10.0f}{write_s:>16.3f}"
-                f"{args.frames / write_s:>10.0f}{args.frames / (read_s + write_s):>18.0f}"
+                f"{args.frames / write_s:>10.0f}{args.frames / (read_s + write_s):>21.0f}"
+                f"{args.frames / stream_s:>27.0f}"
             )
 
 
