@@ -214,3 +214,78 @@ def test_simulate_writes_a_sample_bag_that_calibrate_reads_directly(
     capsys.readouterr()
     assert main(["extract", str(bag), "--out", str(tmp_path / "ds")]) == 0
     assert "cloud frame: FRD" in capsys.readouterr().out
+    assert main(["info", str(bag)]) == 0
+    shown = " ".join(capsys.readouterr().out.split())
+    assert "FRD: frame id 'sonar_frame'" in shown
+
+
+OLD_IMAGE_DATA = {
+    "1.0.0": "bool is_bigendian\nuint32 dtype\nuint32 num_beams\nuint8[] data\n",
+    "0.0.1": "bool is_bigendian\nuint32 dtype\nuint8[] data\n",
+}
+
+
+@pytest.mark.parametrize("version", sorted(OLD_IMAGE_DATA))
+def test_a_ros1_bag_of_an_older_acoustic_msgs_decodes_as_recorded(tmp_path: Path, version: str) -> None:
+    # The bag embeds its own (older) SonarImageData definition: num_beams in 1.0.0, no count before.
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from fls3d.io.ros.messages import ACOUSTIC_MSGS
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    definitions = dict(ACOUSTIC_MSGS) | {"acoustic_msgs/msg/SonarImageData": OLD_IMAGE_DATA[version]}
+    types: dict[str, object] = {}
+    for name, text in definitions.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)  # type: ignore[arg-type]
+    t = store.types
+    azimuths = np.linspace(-0.5, 0.5, 8)
+    ranges = np.linspace(0.5, 5.0, 12).astype(np.float32)
+    samples = np.arange(12 * 8, dtype=np.uint8).reshape(12, 8)
+    path = tmp_path / f"old_{version}.bag"
+    with Writer(path) as writer:
+        fls = writer.add_connection("/oculus/sonar_image", "acoustic_msgs/msg/ProjectedSonarImage", typestore=store)
+        cloud = writer.add_connection("/sonar_point_cloud", "sensor_msgs/msg/PointCloud2", typestore=store)
+        for k in range(2):
+            stamp_ns = 1_000_000_000 + k * 100_000_000
+            header = t["std_msgs/msg/Header"](
+                seq=k, stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=k * 100_000_000), frame_id="oculus"
+            )
+            count = {"num_beams": 0} if version == "1.0.0" else {}
+            image = t["acoustic_msgs/msg/SonarImageData"](is_bigendian=False, dtype=0, data=samples.ravel(), **count)
+            vector = t["geometry_msgs/msg/Vector3"]
+            message = t["acoustic_msgs/msg/ProjectedSonarImage"](
+                header=header,
+                ping_info=t["acoustic_msgs/msg/PingInfo"](
+                    frequency=1.2e6,
+                    sound_speed=1500.0,
+                    tx_beamwidths=np.zeros(8, np.float32),
+                    rx_beamwidths=np.zeros(8, np.float32),
+                ),
+                beam_directions=[vector(x=0.0, y=float(-np.sin(a)), z=float(np.cos(a))) for a in azimuths],
+                ranges=ranges,
+                image=image,
+            )
+            writer.write(fls, stamp_ns, store.serialize_ros1(message, "acoustic_msgs/msg/ProjectedSonarImage"))
+            points = np.array([[2.0, 0.1, 0.3, 5.0]], dtype="<f4")
+            field = t["sensor_msgs/msg/PointField"]
+            cloud_message = t["sensor_msgs/msg/PointCloud2"](
+                header=t["std_msgs/msg/Header"](seq=k, stamp=header.stamp, frame_id="sonar_link"),
+                height=1,
+                width=1,
+                fields=[field(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate("xyz")],
+                is_bigendian=False,
+                point_step=16,
+                row_step=16,
+                data=points.view(np.uint8).ravel(),
+                is_dense=True,
+            )
+            writer.write(cloud, stamp_ns, store.serialize_ros1(cloud_message, "sensor_msgs/msg/PointCloud2"))
+    back = read_bag(path)
+    assert len(back.pings) == 2
+    assert back.provenance["fls_topic"]["type"] == "acoustic_msgs/ProjectedSonarImage"
+    np.testing.assert_array_equal(back.clouds[0].points, points[:, :3])  # sonar_link: FRD, unchanged
+    # the beam at the largest azimuth (starboard) is drawn right of the centre
+    image = back.pings[0].image
+    assert image[:, image.shape[1] // 2 + 1 :].max() > 0
