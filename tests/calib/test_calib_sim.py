@@ -15,7 +15,7 @@ reference = pytest.importorskip("fls3d.io.reference")
 
 
 def test_default_scene_from_identity_and_its_paper_snapshot(tmp_path: Path) -> None:
-    data = sim.simulate(sim.SimConfig(frames=6, seed=1))
+    data = sim.simulate(sim.SimConfig(frames=6, seed=1, world="clean"))
     assert data.truth is not None
     truth = data.truth.calibration.as_array()
     result = calibrate_dataset(data)

@@ -15,7 +15,7 @@ from fls3d.io import read_dataset, read_ply
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("evaluate")
-    assert main(["simulate", str(root / "sim"), "--frames", "5", "--seed", "3"]) == 0
+    assert main(["simulate", str(root / "sim"), "--frames", "5", "--seed", "3", "--world", "clean"]) == 0
     truth = (root / "sim" / "truth" / "calibration.toml").read_text()
     dy = float(truth.split("dy = ")[1].split("\n")[0])
     (root / "manual.toml").write_text(

@@ -13,7 +13,9 @@ from fls3d.cli.app import main
 @pytest.fixture(scope="module")
 def native_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("cli") / "native"
-    assert main(["simulate", str(out), "--frames", "4", "--seed", "11", "--time-offset", "0.05"]) == 0
+    assert (
+        main(["simulate", str(out), "--frames", "4", "--seed", "11", "--time-offset", "0.05", "--world", "clean"]) == 0
+    )
     return out
 
 
@@ -37,14 +39,17 @@ def test_info_summarises_a_native_dataset(native_dir: Path, capsys: pytest.Captu
 
 def test_same_seed_gives_the_same_files(native_dir: Path, tmp_path: Path) -> None:
     again = tmp_path / "again"
-    assert main(["simulate", str(again), "--frames", "4", "--seed", "11", "--time-offset", "0.05"]) == 0
+    assert (
+        main(["simulate", str(again), "--frames", "4", "--seed", "11", "--time-offset", "0.05", "--world", "clean"])
+        == 0
+    )
     for name in ("cloud/000003.ply", "fls/000007.png", "frames.csv", "labels.json"):
         assert (again / name).read_bytes() == (native_dir / name).read_bytes(), name
 
 
 def test_info_reads_a_paper_snapshot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "snapshot_0001"
-    assert main(["simulate", str(out), "--frames", "3", "--seed", "2", "--format", "paper"]) == 0
+    assert main(["simulate", str(out), "--frames", "3", "--seed", "2", "--format", "paper", "--world", "clean"]) == 0
     assert (out / "sonar.npy").is_file()
     assert (out / "points.npy").is_file()
     capsys.readouterr()
@@ -57,7 +62,7 @@ def test_info_reads_a_paper_snapshot(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 def test_random_theta_differs_from_the_default(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "random"
-    assert main(["simulate", str(out), "--frames", "1", "--seed", "5", "--random-theta"]) == 0
+    assert main(["simulate", str(out), "--frames", "1", "--seed", "5", "--random-theta", "--world", "clean"]) == 0
     assert "dy = -0.2645" not in (out / "truth" / "calibration.toml").read_text()
 
 

@@ -15,7 +15,7 @@ from fls3d.sim import SimConfig, simulate
 
 @pytest.fixture(scope="module")
 def data() -> Dataset:
-    return simulate(SimConfig(frames=6, seed=2))
+    return simulate(SimConfig(frames=6, seed=2, world="clean"))
 
 
 @pytest.fixture(scope="module")

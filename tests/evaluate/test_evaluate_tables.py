@@ -30,7 +30,7 @@ HIGHER_IS_BETTER_II = {"coverage": True, "iou": True, "mi": True, "hausdorff_px"
 
 @pytest.fixture(scope="module")
 def data() -> Dataset:
-    return simulate(SimConfig(frames=10, seed=5))
+    return simulate(SimConfig(frames=10, seed=5, world="clean"))
 
 
 def manual_of(truth: Calibration) -> Calibration:

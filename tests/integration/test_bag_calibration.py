@@ -21,7 +21,7 @@ from _bagfixtures import bag_path, write_dataset_bag
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Dataset, Path]:
     directory = tmp_path_factory.mktemp("bagcal")
-    data = simulate(SimConfig(seed=21, frames=6))
+    data = simulate(SimConfig(seed=21, frames=6, world="clean"))
     write_native(data, directory / "native")
     return read_dataset(directory / "native"), directory
 

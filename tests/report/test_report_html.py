@@ -16,7 +16,7 @@ from fls3d.report.html import Figure, ReportPage, Section, image_sources, render
 @pytest.fixture(scope="module")
 def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("report")
-    assert main(["simulate", str(root / "sim"), "--frames", "4", "--seed", "8"]) == 0
+    assert main(["simulate", str(root / "sim"), "--frames", "4", "--seed", "8", "--world", "clean"]) == 0
     calibration = root / "sim" / "truth" / "calibration.toml"
     args = ["report", str(root / "sim"), "-c", str(calibration), "--out", str(root / "out"), "--overlays", "3"]
     assert main([*args, "--profile-frames", "2", "--profile-px", "10"]) == 0

@@ -49,7 +49,7 @@ def test_object_points_land_on_the_bright_fls_echoes_with_the_true_theta(default
 
 def test_agreement_holds_for_a_random_theta() -> None:
     theta = random_theta(np.random.default_rng(42))
-    dataset = simulate(SimConfig(seed=42, frames=3, theta=theta, corner_labels=0))
+    dataset = simulate(SimConfig(world="clean", seed=42, frames=3, theta=theta, corner_labels=0))
     assert dataset.truth is not None
     assert dataset.truth.calibration == theta
     objects, clutter = _mask_fractions(dataset, theta)
@@ -133,7 +133,7 @@ def test_corner_labels_include_the_motion_between_cloud_and_ping(default_dataset
 def test_truth_holds_the_settings_and_poses(default_dataset: Dataset) -> None:
     truth = default_dataset.truth
     assert truth is not None
-    config = SimConfig(seed=3, frames=6)
+    config = SimConfig(world="clean", seed=3, frames=6)
     assert truth.calibration == PAPER_THETA
     assert truth.geometry_mode == "paper"
     assert truth.cloud_poses.shape == (6, 4, 4)
@@ -150,7 +150,7 @@ def test_truth_holds_the_settings_and_poses(default_dataset: Dataset) -> None:
 
 
 def test_same_seed_same_dataset_bit_for_bit() -> None:
-    config = SimConfig(seed=21, frames=2, corner_labels=1)
+    config = SimConfig(world="clean", seed=21, frames=2, corner_labels=1)
     first, second = simulate(config), simulate(config)
     for a, b in zip(first.pings, second.pings, strict=True):
         assert a.stamp_ns == b.stamp_ns
@@ -159,13 +159,13 @@ def test_same_seed_same_dataset_bit_for_bit() -> None:
         assert a.stamp_ns == b.stamp_ns
         np.testing.assert_array_equal(a.points, b.points)
         np.testing.assert_array_equal(a.labels, b.labels)  # type: ignore[arg-type]
-    other = simulate(SimConfig(seed=22, frames=2, corner_labels=1))
+    other = simulate(SimConfig(world="clean", seed=22, frames=2, corner_labels=1))
     assert not np.array_equal(first.pings[0].image, other.pings[0].image)
     assert not np.array_equal(first.clouds[0].points, other.clouds[0].points)
     # A frame depends on its own stream only: rendering ping 3 alone gives the same image, and a longer run
     # with the same seed starts with the same times and poses.
     np.testing.assert_array_equal(render_ping(plan(config), 3), first.pings[3].image)
-    longer = plan(SimConfig(seed=21, frames=5))
+    longer = plan(SimConfig(world="clean", seed=21, frames=5))
     np.testing.assert_array_equal(longer.fls_times_s[:4], plan(config).fls_times_s)
     np.testing.assert_array_equal(longer.cloud_poses[:2], plan(config).cloud_poses)
 
@@ -176,11 +176,11 @@ def test_simulate_rejects_a_non_config() -> None:
 
 
 def test_progress_is_reported_per_cloud_and_theta_can_come_from_the_seed() -> None:
-    config = SimConfig(seed=8, frames=3, corner_labels=0).with_random_theta(dy_max=0.2)
+    config = SimConfig(world="clean", seed=8, frames=3, corner_labels=0).with_random_theta(dy_max=0.2)
     assert config.theta != PAPER_THETA
     assert abs(config.theta.dy) <= 0.2
-    assert SimConfig(seed=8).with_random_theta(dy_max=0.2).theta == config.theta
-    assert SimConfig(seed=9).with_random_theta(dy_max=0.2).theta != config.theta
+    assert SimConfig(world="clean", seed=8).with_random_theta(dy_max=0.2).theta == config.theta
+    assert SimConfig(world="clean", seed=9).with_random_theta(dy_max=0.2).theta != config.theta
     done: list[int] = []
     dataset = simulate(config, on_frame=done.append)
     assert done == [1, 2, 3]

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from fls3d.geometry import Calibration
 
 __all__ = ["simulate", "tape_measured"]
@@ -19,6 +21,29 @@ class DatasetFormat(enum.StrEnum):
 
     native = "native"
     paper = "paper"
+
+
+class World(enum.StrEnum):
+    """Which simulated world: tuned to real sonar statistics, or the first, easier one."""
+
+    realistic = "realistic"
+    clean = "clean"
+
+
+class SceneKind(enum.StrEnum):
+    """What stands in front of the sonars."""
+
+    blocks = "blocks"
+    mixed = "mixed"
+    wall = "wall"
+
+
+class TrajectoryKind(enum.StrEnum):
+    """How the vehicle moves."""
+
+    drift = "drift"
+    lively = "lively"
+    static = "static"
 
 
 class GeometryMode(enum.StrEnum):
@@ -50,35 +75,75 @@ def simulate(
         DatasetFormat, typer.Option("--format", help="native (fls3d layout) or paper (the authors' snapshot).")
     ] = DatasetFormat.native,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace OUT if it exists.")] = False,
+    world: Annotated[
+        World,
+        typer.Option("--world", help="realistic: tuned to real sonar statistics (default); clean: the easy world."),
+    ] = World.realistic,
+    scene: Annotated[
+        SceneKind,
+        typer.Option("--scene", help="blocks: the paper's four cinder blocks; mixed: pipes, tyre, boulders; wall."),
+    ] = SceneKind.blocks,
+    trajectory: Annotated[
+        TrajectoryKind,
+        typer.Option("--trajectory", help="drift: slow drift (default); lively: fast motion, a time offset shows."),
+    ] = TrajectoryKind.drift,
 ) -> None:
-    """Simulate an FLS and a 3D sonar looking at cinder blocks on a seafloor, with known ground truth."""
+    """Simulate an FLS and a 3D sonar looking at a scene on (or beside) a seafloor, with known ground truth.
+
+    Besides the dataset, OUT/truth/ holds the true calibration, a tape-measured one, and (native format) one
+    PNG per ping under truth/fls_masks/ marking the pixels the objects' echo dominates (255) for scoring a
+    detector.
+    """
     import dataclasses
     import math
 
+    import numpy as np
     from rich.progress import Progress
 
     from fls3d.cli._options import parse_theta
     from fls3d.io.calibration_file import write_calibration_toml
-    from fls3d.sim import SimConfig
+    from fls3d.sim import SceneConfig, SimConfig, TrajectoryConfig
     from fls3d.sim import simulate as simulate_dataset
 
     if theta is not None and random_theta:
         raise typer.BadParameter("give either --theta or --random-theta, not both")
+    motion = {
+        TrajectoryKind.drift: TrajectoryConfig(),
+        TrajectoryKind.lively: TrajectoryConfig.lively(),
+        TrajectoryKind.static: TrajectoryConfig.static(),
+    }[trajectory]
     config = SimConfig(
-        seed=seed, frames=frames, turbidity=turbidity, time_offset_s=time_offset, geometry_mode=geometry.value
+        seed=seed,
+        frames=frames,
+        turbidity=turbidity,
+        time_offset_s=time_offset,
+        geometry_mode=geometry.value,
+        world=world.value,
+        scene=SceneConfig(kind=scene.value),
+        trajectory=motion,
     )
     if theta is not None:
         config = dataclasses.replace(config, theta=parse_theta(theta, option="--theta"))
     elif random_theta:
         config = config.with_random_theta()
 
+    masks: dict[int, np.ndarray] = {}
+
+    def keep_mask(index: int, mask: np.ndarray) -> None:
+        masks[index] = np.packbits(mask, axis=1)  # 1/8 of the memory until they are written
+
     with Progress(transient=True) as progress:
         task = progress.add_task("simulating", total=frames)
-        data = simulate_dataset(config, on_frame=lambda done: progress.update(task, completed=done))
+        data = simulate_dataset(
+            config,
+            on_frame=lambda done: progress.update(task, completed=done),
+            on_ping=keep_mask if dataset_format is DatasetFormat.native else None,
+        )
     if dataset_format is DatasetFormat.native:
         from fls3d.io.native import write_native
 
         write_native(data, out, overwrite=overwrite)
+        _write_masks(out / "truth" / "fls_masks", masks, width=config.fan.w)
     else:
         from fls3d.io.reference import write_snapshot
 
@@ -105,6 +170,22 @@ def simulate(
         f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}\n"
         f"a tape-measured 'manual' calibration for comparison -> {out / 'truth' / 'manual.toml'}"
     )
+
+
+def _write_masks(folder: Path, masks: dict[int, np.ndarray], *, width: int) -> None:
+    """One PNG per ping (NNNNNN.png, the ping's index in the FLS stream): 255 on the objects, 0 elsewhere."""
+    import cv2
+    import numpy as np
+
+    from fls3d.io.atomic import atomic_write_bytes
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for index, packed in sorted(masks.items()):
+        mask = np.unpackbits(packed, axis=1, count=width).astype(bool)
+        ok, encoded = cv2.imencode(".png", np.where(mask, np.uint8(255), np.uint8(0)))
+        if not ok:
+            raise typer.BadParameter(f"could not encode the object mask of ping {index}")
+        atomic_write_bytes(folder / f"{index:06d}.png", encoded.tobytes())
 
 
 def tape_measured(truth: Calibration, *, seed: int) -> Calibration:

@@ -36,14 +36,22 @@ __all__ = [
     "GeometryMode",
     "RigConfig",
     "SceneConfig",
+    "SceneKind",
+    "SeaCloudSettings",
+    "SeaFlsSettings",
     "SimConfig",
     "Sonar3DSettings",
     "TimingConfig",
     "TrajectoryConfig",
+    "World",
     "random_theta",
 ]
 
 GeometryMode = Literal["paper", "physical"]
+World = Literal["clean", "realistic"]
+"""``clean``: the first simulator's world, kept bit for bit; ``realistic``: tuned to measured real-sonar statistics."""
+SceneKind = Literal["blocks", "mixed", "wall"]
+"""``blocks``: the paper's four cinder blocks; ``mixed``: pipes, a tyre, boulders and blocks; ``wall``: a pier wall."""
 
 PAPER_THETA = Calibration(dy=-0.2645, psi=-0.0004, s_r=1.0294, s_alpha=1.0304)
 """The authors' published solution ``[d_y, psi, s_r, s_alpha]`` (paper, section IV-A)."""
@@ -142,6 +150,7 @@ class SceneConfig:
         floor_reflectivity: mean reflectivity of the sandy floor.
         floor_texture: relative amplitude of the floor's reflectivity pattern (ripples, patches), 0 = uniform.
         extra_boxes: other boxes, in world coordinates.
+        kind: the layout (see :data:`SceneKind`); ``blocks`` uses ``blocks``, the others have their own bodies.
     """
 
     blocks: tuple[BlockPlacement, ...] = DEFAULT_BLOCKS
@@ -150,8 +159,10 @@ class SceneConfig:
     floor_reflectivity: float = 0.05
     floor_texture: float = 0.35
     extra_boxes: tuple[BoxSpec, ...] = ()
+    kind: SceneKind = "blocks"
 
     def __post_init__(self) -> None:
+        _check(self.kind in ("blocks", "mixed", "wall"), f"scene kind must be blocks, mixed or wall, got {self.kind!r}")
         _check(
             len(self.block_size) == 3 and all(_finite(s) and s > 0 for s in self.block_size),
             f"block_size must be three positive lengths in metres, got {self.block_size}",
@@ -240,6 +251,12 @@ class TrajectoryConfig:
     def static(cls) -> TrajectoryConfig:
         """A vehicle that does not move."""
         return cls(drift_x=0.0, drift_y=0.0, drift_yaw=0.0)
+
+    @classmethod
+    def lively(cls) -> TrajectoryConfig:
+        """A vehicle that moves enough for a time offset to show: +-0.35 m surge, +-0.25 m sway and +-8 deg yaw
+        with 3-8 s periods (yaw rate up to ~15 deg/s, speed up to ~0.7 m/s), instead of the slow drift."""
+        return cls(drift_x=0.35, drift_y=0.25, drift_yaw=math.radians(8.0), period_s=(3.0, 8.0))
 
 
 @dataclass(frozen=True)
@@ -443,6 +460,151 @@ class Sonar3DSettings:
 
 
 @dataclass(frozen=True)
+class SeaFlsSettings:
+    """What the realistic world adds to the FLS image (``docs/design/sim.md``, "The realistic world").
+
+    Powers are in decibels relative to the floor's mean echo at the boresight (the display's gain point).
+
+    Attributes:
+        incidence_exponent: backscatter ~ cos(incidence) ** exponent (Lambert's law is 2; higher ends the seabed
+            band sooner).
+        object_gain_db: echo of the objects (and clutter bodies) relative to their reflectivity's, dB.
+        noise_db: water-column reverberation and receiver noise, dB, at mid range.
+        noise_slope_db: change of the noise from the apex to the far end of the display, dB.
+        display_grey_per_db: grey levels per dB of the log display.
+        display_ref_grey: grey level of the reference echo (0 dB).
+        looks: shape of the speckle's gamma law (1 = Rayleigh; the sensor's averaging makes it larger).
+        speckle_persistence: share of the speckle anchored to the world (a static scene keeps it from ping to ping).
+        speckle_cell_m: size of the world cells the persistent speckle is drawn on, metres.
+        speckle_blur_px: Gaussian blur of the speckle along ``(range bins, beams)``, one sigma.
+        texture_db: standard deviation of the long-tailed multi-scale texture (world-anchored), dB.
+        pulse_sigma_m: main lobe of the pulse response (Gaussian, one sigma), metres.
+        ringing_tail: power of the pulse response's tail relative to its peak.
+        ringing_decay_m: decay length of the tail, metres.
+        ringing_period_m: period of the tail's oscillation, metres.
+        azimuth_falloff_db: loss at the fan's edges relative to its centre (quadratic in azimuth), dB.
+        streaks: mean number of bright radial streaks in the near field per ping.
+        streak_db: brightness of a streak at the apex, dB.
+        streak_range: share of the display range the streaks reach (they fade over it).
+        suspended_clumps: mean number of suspended clumps (fish, weed) per ping.
+        suspended_db: echo of one clump's scatterer, dB.
+        particles: mean number of isolated water-column particles per ping.
+        ghost_db: the multipath ghost of the objects (a surface bounce), dB relative to the objects' echo.
+        ghost_delay_m: extra range of the ghost, metres.
+        fls_lift_m: the FLS sits this far above the 3D sonar (along its -z): a parallax that changes what each
+            sonar sees of a block but not the paper's 4-parameter model, which drops z.
+        object_mask_db: a pixel belongs to the truth mask of the objects where their mean echo exceeds the rest
+            (floor, clutter, noise) by this many dB.
+    """
+
+    incidence_exponent: float = 3.5
+    object_gain_db: float = -16.0
+    noise_db: float = -7.0
+    noise_slope_db: float = 2.0
+    display_grey_per_db: float = 7.0
+    display_ref_grey: float = 112.0
+    looks: float = 1.0
+    speckle_persistence: float = 0.6
+    speckle_cell_m: float = 0.012
+    speckle_blur_px: tuple[float, float] = (0.5, 0.0)
+    texture_db: float = 1.5
+    pulse_sigma_m: float = 0.008
+    ringing_tail: float = 0.2
+    ringing_decay_m: float = 0.12
+    ringing_period_m: float = 0.045
+    azimuth_falloff_db: float = 1.8
+    streaks: float = 10.0
+    streak_db: float = 6.0
+    streak_range: float = 0.1
+    suspended_clumps: float = 2.0
+    suspended_db: float = 2.0
+    particles: float = 15.0
+    ghost_db: float = -14.0
+    ghost_delay_m: float = 0.9
+    fls_lift_m: float = 0.1
+    object_mask_db: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "incidence_exponent",
+            "display_grey_per_db",
+            "looks",
+            "speckle_cell_m",
+            "pulse_sigma_m",
+            "ringing_decay_m",
+            "ringing_period_m",
+        ):
+            value = getattr(self, name)
+            _check(_finite(value) and value > 0, f"sea_fls {name} must be > 0, got {value}")
+        for name in ("texture_db", "ringing_tail", "azimuth_falloff_db", "streaks", "suspended_clumps", "particles"):
+            value = getattr(self, name)
+            _check(_finite(value) and value >= 0, f"sea_fls {name} must be >= 0, got {value}")
+        for name in (
+            "object_gain_db",
+            "noise_db",
+            "noise_slope_db",
+            "display_ref_grey",
+            "streak_db",
+            "suspended_db",
+            "ghost_db",
+            "ghost_delay_m",
+            "fls_lift_m",
+            "object_mask_db",
+        ):
+            _check(_finite(getattr(self, name)), f"sea_fls {name} must be finite, got {getattr(self, name)}")
+        _check(
+            _finite(self.speckle_persistence) and 0 <= self.speckle_persistence <= 1,
+            f"sea_fls speckle_persistence must lie in [0, 1], got {self.speckle_persistence}",
+        )
+        _check(
+            _finite(self.streak_range) and 0 < self.streak_range <= 1,
+            f"sea_fls streak_range must lie in (0, 1], got {self.streak_range}",
+        )
+        _check(
+            len(self.speckle_blur_px) == 2 and all(_finite(b) and b >= 0 for b in self.speckle_blur_px),
+            f"sea_fls speckle_blur_px must be two sigmas >= 0, got {self.speckle_blur_px}",
+        )
+
+
+@dataclass(frozen=True)
+class SeaCloudSettings:
+    """What the realistic world changes in the 3D-sonar cloud (``docs/design/sim.md``, "The realistic world").
+
+    Attributes:
+        range_noise_m: range noise on a smooth surface (replaces ``cloud.range_noise_a/b``), metres.
+        range_step_m: the sensor's range quantisation step, metres.
+        flicker: share of surface pixels per cloud whose return jumps to another echo along the beam.
+        flicker_extent_m: ``(min, max)`` of the jump, metres (farther or nearer, log-uniform).
+        edge_mix: share of the pixels on a range discontinuity that report a mixed range between both sides.
+        isolated: share of the detected pixels that report a spurious range (a water-column or side-lobe echo).
+        isolated_far: share of the spurious returns placed beyond the surface (the rest are in front of it).
+        dropout_fraction: share of the pixels lost (replaces ``cloud.dropout_fraction``).
+    """
+
+    range_noise_m: float = 0.005
+    range_step_m: float = 0.00076
+    flicker: float = 0.08
+    flicker_extent_m: tuple[float, float] = (0.35, 2.5)
+    edge_mix: float = 0.5
+    isolated: float = 0.06
+    isolated_far: float = 0.15
+    dropout_fraction: float = 0.08
+
+    def __post_init__(self) -> None:
+        for name in ("range_noise_m", "range_step_m"):
+            value = getattr(self, name)
+            _check(_finite(value) and value >= 0, f"sea_cloud {name} must be >= 0 metres, got {value}")
+        for name in ("flicker", "edge_mix", "isolated", "isolated_far", "dropout_fraction"):
+            value = getattr(self, name)
+            _check(_finite(value) and 0 <= value < 1, f"sea_cloud {name} must lie in [0, 1), got {value}")
+        low, high = self.flicker_extent_m
+        _check(
+            _finite(low) and _finite(high) and 0 < low <= high,
+            f"sea_cloud flicker_extent_m must be (min, max) metres with 0 < min <= max, got {self.flicker_extent_m}",
+        )
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """Everything :func:`fls3d.sim.simulate` needs; equal configs give bit-identical datasets.
 
@@ -461,6 +623,9 @@ class SimConfig:
         fls, cloud: image and point formation settings of the two sensors.
         corner_labels: number of frames that get a :class:`~fls3d.io.CornerLabel` (spread evenly).
         corner_block: index of the block whose top-face corners are labelled.
+        world: ``realistic`` (default: tuned to real-sonar statistics, ``sea_fls`` and ``sea_cloud`` apply) or
+            ``clean`` (the first simulator's world, bit for bit; ``sea_*`` are ignored).
+        sea_fls, sea_cloud: what the realistic world adds to each sensor.
     """
 
     seed: int = 0
@@ -479,8 +644,12 @@ class SimConfig:
     cloud: Sonar3DSettings = field(default_factory=Sonar3DSettings)
     corner_labels: int = 10
     corner_block: int = 0
+    world: World = "realistic"
+    sea_fls: SeaFlsSettings = field(default_factory=SeaFlsSettings)
+    sea_cloud: SeaCloudSettings = field(default_factory=SeaCloudSettings)
 
     def __post_init__(self) -> None:
+        _check(self.world in ("clean", "realistic"), f"world must be 'clean' or 'realistic', got {self.world!r}")
         _check(
             isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
             f"seed must be an int >= 0, got {self.seed!r}",
@@ -522,9 +691,9 @@ class SimConfig:
             isinstance(self.corner_labels, int) and self.corner_labels >= 0,
             f"corner_labels must be an int >= 0, got {self.corner_labels!r}",
         )
-        n_blocks = len(self.scene.blocks)
+        n_blocks = len(self.scene.blocks) if self.scene.kind == "blocks" else 2 if self.scene.kind == "mixed" else 0
         _check(
-            self.corner_labels == 0 or 0 <= self.corner_block < n_blocks,
+            self.corner_labels == 0 or n_blocks == 0 or 0 <= self.corner_block < n_blocks,
             f"corner_block must index one of the {n_blocks} blocks, got {self.corner_block}",
         )
 

@@ -160,8 +160,14 @@ def _surface_echoes(
     settings: FlsSettings,
     n_cols: int,
     n_elev: int,
+    *,
+    body_gain: NDArray[np.float64] | None = None,
+    bodies: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float64]:
-    """Splat every ray's echo over the display-range interval of its footprint: ``(n_bins, n_beams)`` power."""
+    """Splat every ray's echo over the display-range interval of its footprint: ``(n_bins, n_beams)`` power.
+
+    ``body_gain`` ``(1 + n_bodies,)`` scales each body's echo and ``bodies`` ``(1 + n_bodies,)`` keeps only the
+    echoes of the bodies marked True (both indexed by body number, the floor at 0; ``None``: all, unscaled)."""
     n_bins = fan.height
     bin_m = fan.range_max / n_bins
     d_elev = settings.elevation_span * fan.vfov / n_elev
@@ -181,6 +187,10 @@ def _surface_echoes(
         reflectivity = scene.reflectivity(hits.body[flat_hit], points)
         gain = np.maximum(shown.reshape(-1)[flat_hit], bin_m) ** settings.range_gain_exponent
         energy[flat_hit] = reflectivity * cos_inc[flat_hit] ** settings.incidence_exponent * gain
+        if body_gain is not None:
+            energy[flat_hit] *= body_gain[hits.body[flat_hit]]
+        if bodies is not None:
+            energy[flat_hit] *= bodies[hits.body[flat_hit]]
     weight = np.exp(-_LN2 * (2.0 * elevation / fan.vfov) ** 2) * d_elev
     energy = energy.reshape(n_cols, n_elev) * weight / settings.rays_per_beam
 

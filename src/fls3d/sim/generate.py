@@ -23,6 +23,7 @@ from fls3d.sim.fls import fls_ray_directions, render_fls
 from fls3d.sim.raycast import cast_rays
 from fls3d.sim.rig import FlsDisplay, fit_calibration, fls_display, sonar3d_to_fls, vehicle_to_sonar3d
 from fls3d.sim.scene import Scene, default_scene
+from fls3d.sim.sea_fls import SeaPing, render_fls_sea
 from fls3d.sim.sonar3d import render_cloud
 from fls3d.sim.trajectory import Trajectory
 
@@ -33,6 +34,7 @@ __all__ = [
     "plan",
     "render_frame_cloud",
     "render_ping",
+    "render_ping_truth",
     "simulate",
 ]
 
@@ -109,7 +111,8 @@ def plan(config: SimConfig) -> SimulationPlan:
     if not isinstance(config, SimConfig):
         raise SimulationError(f"simulate needs a SimConfig, got {type(config).__name__}")
     timing = config.timing
-    scene = default_scene(config.scene, altitude=config.rig.altitude, seed=config.seed)
+    realistic = config.world == "realistic"
+    scene = default_scene(config.scene, altitude=config.rig.altitude, seed=config.seed, realistic=realistic)
     trajectory = Trajectory.from_config(config.trajectory, _rng(config.seed, _STREAM_TRAJECTORY))
     # One stream per sensor, so that a longer run extends a shorter one with the same seed.
     cloud_times = _acquisition_times(
@@ -123,7 +126,9 @@ def plan(config: SimConfig) -> SimulationPlan:
         scene=scene,
         display=fls_display(config.theta, config.geometry_mode),
         vehicle_to_sonar3d=vehicle_to_sonar3d(config.rig),
-        sonar3d_to_fls=sonar3d_to_fls(config.theta, config.rig, config.geometry_mode),
+        sonar3d_to_fls=sonar3d_to_fls(
+            config.theta, config.rig, config.geometry_mode, lift_m=config.sea_fls.fls_lift_m if realistic else 0.0
+        ),
         cloud_times_s=cloud_times,
         fls_times_s=fls_times,
         cloud_poses=trajectory.poses(cloud_times),
@@ -131,13 +136,20 @@ def plan(config: SimConfig) -> SimulationPlan:
     )
 
 
-def simulate(config: SimConfig | None = None, *, on_frame: Callable[[int], object] | None = None) -> Dataset:
+def simulate(
+    config: SimConfig | None = None,
+    *,
+    on_frame: Callable[[int], object] | None = None,
+    on_ping: Callable[[int, NDArray[np.bool_]], object] | None = None,
+) -> Dataset:
     """Simulate both sonars.
 
     Args:
         config: the settings (default: :class:`~fls3d.sim.SimConfig` defaults, 20 clouds and 40 pings).
         on_frame: called with the number of clouds done (1, 2, ...) after each cloud and the pings of its
             period are rendered (for progress bars); its return value is ignored.
+        on_ping: called with ``(ping index, object mask)`` for every ping: the ``(H, W)`` bool truth mask of
+            the pixels the objects' echo dominates (see :func:`render_ping_truth`); its return value is ignored.
 
     Returns:
         A ``kind="memory"`` :class:`~fls3d.io.Dataset` with the FLS pings (FLS clock), the clouds (3D-sonar
@@ -146,8 +158,9 @@ def simulate(config: SimConfig | None = None, *, on_frame: Callable[[int], objec
         the generator's name and the settings as a JSON-compatible dict.
     """
     config = config or SimConfig()
-    if on_frame is not None and not callable(on_frame):
-        raise SimulationError(f"on_frame must be callable, got {type(on_frame).__name__}")
+    for name, callback in (("on_frame", on_frame), ("on_ping", on_ping)):
+        if callback is not None and not callable(callback):
+            raise SimulationError(f"{name} must be callable, got {type(callback).__name__}")
     layout = plan(config)
     cloud_stamps = layout.cloud_stamps_ns()
     fls_stamps = layout.fls_stamps_ns()
@@ -157,7 +170,13 @@ def simulate(config: SimConfig | None = None, *, on_frame: Callable[[int], objec
         # The pings of this cloud's period, so that progress is reported in step with both streams.
         last_ping = config.n_pings if k == config.frames - 1 else round((k + 1) * config.n_pings / config.frames)
         for j in range(len(pings), last_ping):
-            pings.append(FlsPing(stamp_ns=int(fls_stamps[j]), image=render_ping(layout, j), source=f"sim:fls:{j}"))
+            if on_ping is None:
+                image = render_ping(layout, j)
+            else:
+                rendered = render_ping_truth(layout, j)
+                image = rendered.image
+                on_ping(j, rendered.object_mask)
+            pings.append(FlsPing(stamp_ns=int(fls_stamps[j]), image=image, source=f"sim:fls:{j}"))
         clouds.append(render_frame_cloud(layout, k, stamp_ns=int(cloud_stamps[k])))
         if on_frame is not None:
             on_frame(k + 1)
@@ -186,6 +205,8 @@ def simulate(config: SimConfig | None = None, *, on_frame: Callable[[int], objec
 def render_ping(layout: SimulationPlan, index: int) -> NDArray[np.uint8]:
     """Render FLS ping ``index`` of a plan (its own random stream)."""
     config = layout.config
+    if config.world == "realistic":
+        return render_ping_truth(layout, index).image
     return render_fls(
         layout.scene,
         layout.fls_pose(layout.fls_poses[index]),
@@ -195,6 +216,43 @@ def render_ping(layout: SimulationPlan, index: int) -> NDArray[np.uint8]:
         turbidity=config.turbidity,
         rng=_rng(config.seed, _STREAM_FLS, index),
     )
+
+
+def render_ping_truth(layout: SimulationPlan, index: int) -> SeaPing:
+    """Render FLS ping ``index`` of a plan with its object mask (the same image as :func:`render_ping`).
+
+    The mask is True on the pixels where the objects' mean echo (the labelled bodies: not the floor, clutter,
+    the multipath ghost or the water column) exceeds everything else's. The clean world has no such split in its
+    renderer; its mask comes from the realistic renderer's physics on the same rays, so it is a close guide there.
+    """
+    config = layout.config
+    if index < 0 or index >= config.n_pings:
+        raise SimulationError(f"ping index {index} is outside 0..{config.n_pings - 1}")
+    if config.world == "realistic":
+        return render_fls_sea(
+            layout.scene,
+            layout.fls_pose(layout.fls_poses[index]),
+            fan=config.fan,
+            display=layout.display,
+            settings=config.fls,
+            sea=config.sea_fls,
+            turbidity=config.turbidity,
+            rng=_rng(config.seed, _STREAM_FLS, index),
+            world_seed=config.seed,
+        )
+    image = render_ping(layout, index)
+    sea = render_fls_sea(
+        layout.scene,
+        layout.fls_pose(layout.fls_poses[index]),
+        fan=config.fan,
+        display=layout.display,
+        settings=config.fls,
+        sea=dataclasses.replace(config.sea_fls, incidence_exponent=config.fls.incidence_exponent, object_gain_db=0.0),
+        turbidity=config.turbidity,
+        rng=_rng(config.seed, _STREAM_FLS, index),
+        world_seed=config.seed,
+    )
+    return SeaPing(image=image, object_mask=sea.object_mask)
 
 
 def render_frame_cloud(layout: SimulationPlan, index: int, *, stamp_ns: int = 0) -> Cloud:
@@ -219,7 +277,7 @@ def corner_labels(layout: SimulationPlan) -> list[CornerLabel]:
     Frames whose corners fall outside the fan are skipped.
     """
     config = layout.config
-    if config.corner_labels == 0:
+    if config.corner_labels == 0 or config.corner_block >= len(layout.scene.blocks):
         return []
     block = layout.scene.blocks[config.corner_block]
     corners_world = block.top_corners()

@@ -1,4 +1,5 @@
-"""Vectorised ray casting against the scene: ray/plane for the floor, slab test for each box, nearest hit wins.
+"""Vectorised ray casting against the scene: ray/plane for the floor, slab test for each box, quadrics for the
+cylinders and spheres, nearest hit wins.
 
 All rays of one call share an origin (a sensor), which lets each box be culled with one dot product per ray:
 only rays inside the cone that holds the box's bounding sphere go through the slab test. Occlusion between
@@ -7,6 +8,7 @@ objects is exact because every candidate hit is compared with the nearest one fo
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fls3d.sim._linalg import rows_dot
 from fls3d.sim.errors import SimulationError
-from fls3d.sim.scene import FACES_PER_BOX, Scene
+from fls3d.sim.scene import FACES_PER_BOX, SURFACES_PER_CYLINDER, Scene
 
 __all__ = ["RayHits", "cast_rays"]
 
@@ -29,15 +31,19 @@ class RayHits:
         distance: ``(N,)`` distance along the (unit) ray in metres, ``inf`` where nothing was hit.
         surface: ``(N,)`` int32 surface number (see :mod:`fls3d.sim.scene`): -1 none, 0 floor, ``1 + 6 k + f``.
         normal: ``(N, 3)`` unit world normal of the surface hit, facing the ray (zeros where nothing was hit).
+        body_index: ``(N,)`` body of each hit when the scene has cylinders or spheres (``None``: boxes only).
     """
 
     distance: NDArray[np.float64]
     surface: NDArray[np.int32]
     normal: NDArray[np.float64]
+    body_index: NDArray[np.int32] | None = None
 
     @property
     def body(self) -> NDArray[np.int32]:
-        """``(N,)`` body hit: -1 none, 0 floor, ``k + 1`` box ``k``."""
+        """``(N,)`` body hit: -1 none, 0 floor, ``k + 1`` body ``k`` (see :mod:`fls3d.sim.scene`)."""
+        if self.body_index is not None:
+            return self.body_index
         body: NDArray[np.int32] = np.where(self.surface > 0, (self.surface - 1) // FACES_PER_BOX + 1, self.surface)
         return body.astype(np.int32, copy=False)
 
@@ -81,8 +87,120 @@ def cast_rays(scene: Scene, origin: ArrayLike, directions: ArrayLike) -> RayHits
         normal[down] = (0.0, 0.0, -1.0)
 
     centres, rotations, halves = scene.box_arrays
-    if centres.shape[0] == 0:
+    if centres.shape[0] > 0:
+        _cast_boxes(o, d, centres, rotations, halves, distance, surface, normal)
+    if not scene.cylinders and not scene.spheres:
         return RayHits(distance, surface, normal)
+    first = 1 + FACES_PER_BOX * len(scene.boxes)
+    for i, cylinder in enumerate(scene.cylinders):
+        candidates = _cone_candidates(o, d, np.asarray(cylinder.center), cylinder.bounding_radius)
+        if candidates.size == 0:
+            continue
+        t, part, part_normal = _cylinder(
+            o, d[candidates], cylinder.center, cylinder.axis, cylinder.radius, cylinder.length
+        )
+        nearer = t < distance[candidates]
+        idx = candidates[nearer]
+        distance[idx] = t[nearer]
+        surface[idx] = first + SURFACES_PER_CYLINDER * i + part[nearer]
+        normal[idx] = part_normal[nearer]
+    first += SURFACES_PER_CYLINDER * len(scene.cylinders)
+    for i, sphere in enumerate(scene.spheres):
+        candidates = _cone_candidates(o, d, np.asarray(sphere.center), sphere.radius)
+        if candidates.size == 0:
+            continue
+        t, sphere_normal = _sphere(o, d[candidates], np.asarray(sphere.center), sphere.radius)
+        nearer = t < distance[candidates]
+        idx = candidates[nearer]
+        distance[idx] = t[nearer]
+        surface[idx] = first + i
+        normal[idx] = sphere_normal[nearer]
+    return RayHits(distance, surface, normal, body_index=scene.body_of_surface(surface))
+
+
+def _cone_candidates(
+    o: NDArray[np.float64], d: NDArray[np.float64], centre: NDArray[np.float64], radius: float
+) -> NDArray[np.intp]:
+    """Indices of the rays inside the cone from ``o`` that holds the sphere ``(centre, radius)``."""
+    to_centre = centre - o
+    distance = float(np.linalg.norm(to_centre))
+    if distance <= radius:
+        return np.arange(d.shape[0])
+    cos_limit = math.sqrt(1.0 - (radius / distance) ** 2)
+    return np.flatnonzero(rows_dot(d, (to_centre / distance)[None, :])[:, 0] >= cos_limit - 1e-12)
+
+
+def _sphere(
+    o: NDArray[np.float64], d: NDArray[np.float64], centre: NDArray[np.float64], radius: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Ray/sphere entry distance (inf on a miss) and outward world normal."""
+    rel = o - centre
+    b = rows_dot(d, rel[None, :])[:, 0]
+    c = float(rel @ rel) - radius * radius
+    disc = b * b - c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t = -b - root
+    hit = (disc >= 0) & (t > _EPSILON)
+    t = np.where(hit, t, np.inf)
+    points = o + d * np.where(hit, t, 0.0)[:, None]
+    sphere_normal = (points - centre) / radius
+    return t, sphere_normal
+
+
+def _cylinder(
+    o: NDArray[np.float64],
+    d: NDArray[np.float64],
+    centre: tuple[float, float, float],
+    axis: tuple[float, float, float],
+    radius: float,
+    length: float,
+) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.float64]]:
+    """Ray/capped-cylinder entry distance (inf on a miss), part (0 side, 1 + cap, 2 - cap) and world normal."""
+    a = np.asarray(axis)
+    rel = o - np.asarray(centre)
+    rel_along = float(rel @ a)
+    rel_perp = rel - rel_along * a
+    d_along = rows_dot(d, a[None, :])[:, 0]
+    d_perp = d - d_along[:, None] * a
+    qa = np.einsum("ij,ij->i", d_perp, d_perp)
+    qb = rows_dot(d_perp, rel_perp[None, :])[:, 0]
+    qc = float(rel_perp @ rel_perp) - radius * radius
+    disc = qb * qb - qa * qc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_side = (-qb - np.sqrt(np.maximum(disc, 0.0))) / qa
+    along_side = rel_along + t_side * d_along
+    side_ok = (disc >= 0) & (qa > _EPSILON) & (t_side > _EPSILON) & (np.abs(along_side) <= length / 2)
+    t_side = np.where(side_ok, t_side, np.inf)
+    half = length / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_plus = (half - rel_along) / d_along
+        t_minus = (-half - rel_along) / d_along
+    best_t = t_side
+    part = np.zeros(d.shape[0], dtype=np.int32)
+    for cap, t_cap, facing in ((1, t_plus, d_along < 0), (2, t_minus, d_along > 0)):
+        at = rel_perp + np.where(np.isfinite(t_cap), t_cap, 0.0)[:, None] * d_perp
+        ok = facing & (t_cap > _EPSILON) & (np.einsum("ij,ij->i", at, at) <= radius * radius) & (t_cap < best_t)
+        best_t = np.where(ok, t_cap, best_t)
+        part = np.where(ok, cap, part).astype(np.int32)
+    points_perp = rel_perp + np.where(np.isfinite(best_t), best_t, 0.0)[:, None] * d_perp
+    side_normal = points_perp / radius
+    cap_normal = np.where((part == 1)[:, None], a, -a)
+    cyl_normal = np.where((part == 0)[:, None], side_normal, cap_normal)
+    return best_t, part, cyl_normal
+
+
+def _cast_boxes(
+    o: NDArray[np.float64],
+    d: NDArray[np.float64],
+    centres: NDArray[np.float64],
+    rotations: NDArray[np.float64],
+    halves: NDArray[np.float64],
+    distance: NDArray[np.float64],
+    surface: NDArray[np.int32],
+    normal: NDArray[np.float64],
+) -> None:
+    """Nearest hits against the boxes, updating ``distance``, ``surface`` and ``normal`` in place."""
+    n = d.shape[0]
     to_centre = centres - o
     centre_distance = np.linalg.norm(to_centre, axis=1)
     radius = np.linalg.norm(halves, axis=1)
@@ -100,7 +218,6 @@ def cast_rays(scene: Scene, origin: ArrayLike, directions: ArrayLike) -> RayHits
         distance[idx] = t[nearer]
         surface[idx] = 1 + FACES_PER_BOX * k + face[nearer]
         normal[idx] = face_normal[nearer]
-    return RayHits(distance, surface, normal)
 
 
 def _slab(

@@ -52,15 +52,18 @@ def vehicle_to_sonar3d(rig: RigConfig) -> NDArray[np.float64]:
     return make_pose((0.0, 0.0, 0.0), pitch=-rig.tilt)
 
 
-def sonar3d_to_fls(theta: Calibration, rig: RigConfig, mode: GeometryMode) -> NDArray[np.float64]:
+def sonar3d_to_fls(
+    theta: Calibration, rig: RigConfig, mode: GeometryMode, *, lift_m: float = 0.0
+) -> NDArray[np.float64]:
     """``T_fls_sonar3d`` (4 x 4, ``p_fls = T @ p_sonar3d``).
 
-    Paper geometry: ``[Rz(psi) | (0, d_y, 0)]``, exactly the paper's in-plane transform. Physical geometry: the
-    paper's FLS origin moved by ``rig.physical_dz`` along the 3D sonar's z axis and its axes turned by
+    Paper geometry: ``[Rz(psi) | (0, d_y, lift_m)]``, the paper's in-plane transform with the FLS lifted by
+    ``lift_m`` along the 3D sonar's -z (a parallax the paper's model, which drops z, does not see). Physical
+    geometry: that FLS origin moved by ``rig.physical_dz`` along the 3D sonar's z axis and its axes turned by
     ``rig.physical_roll`` and ``rig.physical_pitch``.
     """
     c, s = math.cos(theta.psi), math.sin(theta.psi)
-    paper = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, theta.dy], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    paper = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, theta.dy], [0.0, 0.0, 1.0, lift_m], [0.0, 0.0, 0.0, 1.0]])
     if mode == "paper":
         return paper
     if mode != "physical":

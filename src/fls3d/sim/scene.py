@@ -1,15 +1,20 @@
-"""The simulated world: a floor plane and boxes (cinder blocks and others), with their acoustic reflectivity.
+"""The simulated world: a floor plane, boxes (cinder blocks and others), cylinders (pipes, pilings, a tyre) and
+spheres (boulders), each with its acoustic reflectivity.
 
 World frame: FRD-like and fixed to the ground, x along the vehicle's initial heading, y to starboard, z down;
 its origin is the 3D sonar's position at time 0, so the floor is the plane ``z = altitude``.
 
 Surfaces are numbered for the ray caster: ``-1`` no hit, ``0`` the floor, ``1 + 6 k + f`` face ``f`` of box
-``k`` (``f = 2 axis + (0 for the + face, 1 for the - face)``, the axes being the box's own x, y, z). A *body* is
-``-1``, ``0`` (floor) or ``k + 1`` (box ``k``).
+``k`` (``f = 2 axis + (0 for the + face, 1 for the - face)``, the axes being the box's own x, y, z); after the
+``B`` boxes' faces come ``1 + 6 B + 3 i + p`` for cylinder ``i`` (``p`` 0 side, 1 the + cap, 2 the - cap) and then
+``1 + 6 B + 3 C + s`` for sphere ``s``. A *body* is ``-1``, ``0`` (floor), ``k + 1`` (box ``k``),
+``B + 1 + i`` (cylinder ``i``) or ``B + C + 1 + s`` (sphere ``s``). Bodies marked ``clutter`` (a piling, a
+wall that is not the target) are drawn by both sonars but are not objects of the ground truth.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -19,12 +24,13 @@ from numpy.typing import NDArray
 
 from fls3d.geometry import rotation_rpy
 from fls3d.sim._linalg import rows_dot_vector
-from fls3d.sim.config import BoxSpec, SceneConfig
+from fls3d.sim.config import BlockPlacement, BoxSpec, SceneConfig
 from fls3d.sim.errors import SimulationError
 
-__all__ = ["Box", "Scene", "default_scene"]
+__all__ = ["Box", "Cylinder", "Scene", "Sphere", "default_scene"]
 
 FACES_PER_BOX = 6
+SURFACES_PER_CYLINDER = 3
 
 # The floor's reflectivity pattern: a few plane waves (sand ripples plus patches) drawn once per scene.
 _TEXTURE_WAVES = 6
@@ -40,6 +46,7 @@ class Box:
         yaw: heading of the box's x axis in the world, radians (boxes stay level).
         reflectivity: acoustic reflectivity of its surface.
         is_block: True for a cinder block of the field (False for other boxes).
+        clutter: True for a structure that is not an object of the ground truth (a piling, a pier).
     """
 
     center: tuple[float, float, float]
@@ -47,6 +54,7 @@ class Box:
     yaw: float = 0.0
     reflectivity: float = 1.0
     is_block: bool = True
+    clutter: bool = False
 
     def __post_init__(self) -> None:
         center = np.asarray(self.center, dtype=np.float64).reshape(-1)
@@ -91,6 +99,90 @@ class Box:
         return inside
 
 
+@dataclass(frozen=True)
+class Cylinder:
+    """A finite solid cylinder with flat caps (a pipe, a piling; a tyre lying flat is a squat one).
+
+    Attributes:
+        center: ``(x, y, z)`` of the axis' midpoint in the world, metres.
+        axis: ``(3,)`` direction of the axis in the world (normalised on construction).
+        radius: radius, metres.
+        length: length along the axis, metres.
+        reflectivity: acoustic reflectivity of its surface.
+        clutter: True for a structure that is not an object of the ground truth.
+    """
+
+    center: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    radius: float
+    length: float
+    reflectivity: float = 1.0
+    clutter: bool = False
+
+    def __post_init__(self) -> None:
+        center = np.asarray(self.center, dtype=np.float64).reshape(-1)
+        axis = np.asarray(self.axis, dtype=np.float64).reshape(-1)
+        if center.shape != (3,) or not np.all(np.isfinite(center)):
+            raise SimulationError(f"cylinder center must be 3 finite coordinates in metres, got {self.center!r}")
+        norm = float(np.linalg.norm(axis)) if axis.shape == (3,) and np.all(np.isfinite(axis)) else 0.0
+        if norm == 0.0:
+            raise SimulationError(f"cylinder axis must be a finite non-zero 3-vector, got {self.axis!r}")
+        for name in ("radius", "length"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise SimulationError(f"cylinder {name} must be > 0 metres, got {value}")
+        if not (math.isfinite(self.reflectivity) and self.reflectivity >= 0):
+            raise SimulationError(f"cylinder reflectivity must be >= 0, got {self.reflectivity}")
+        unit = axis / norm
+        object.__setattr__(self, "center", (float(center[0]), float(center[1]), float(center[2])))
+        object.__setattr__(self, "axis", (float(unit[0]), float(unit[1]), float(unit[2])))
+
+    @property
+    def bounding_radius(self) -> float:
+        """Radius of the smallest sphere around the centre that holds the cylinder, metres."""
+        return math.hypot(self.radius, self.length / 2)
+
+    def contains(self, points: NDArray[np.float64], *, margin: float = 0.0) -> NDArray[np.bool_]:
+        """``(N,)`` True where world ``points`` ``(N, 3)`` lie inside the cylinder grown by ``margin`` metres."""
+        rel = points - np.asarray(self.center)
+        along = rows_dot_vector(rel, np.asarray(self.axis))
+        radial = np.linalg.norm(rel - along[:, None] * np.asarray(self.axis), axis=1)
+        inside: NDArray[np.bool_] = (np.abs(along) <= self.length / 2 + margin) & (radial <= self.radius + margin)
+        return inside
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A sphere (a boulder; partly buried when its centre lies less than its radius above the floor).
+
+    Attributes:
+        center: ``(x, y, z)`` in the world, metres.
+        radius: metres.
+        reflectivity: acoustic reflectivity of its surface.
+        clutter: True for a body that is not an object of the ground truth.
+    """
+
+    center: tuple[float, float, float]
+    radius: float
+    reflectivity: float = 1.0
+    clutter: bool = False
+
+    def __post_init__(self) -> None:
+        center = np.asarray(self.center, dtype=np.float64).reshape(-1)
+        if center.shape != (3,) or not np.all(np.isfinite(center)):
+            raise SimulationError(f"sphere center must be 3 finite coordinates in metres, got {self.center!r}")
+        if not (math.isfinite(self.radius) and self.radius > 0):
+            raise SimulationError(f"sphere radius must be > 0 metres, got {self.radius}")
+        if not (math.isfinite(self.reflectivity) and self.reflectivity >= 0):
+            raise SimulationError(f"sphere reflectivity must be >= 0, got {self.reflectivity}")
+        object.__setattr__(self, "center", (float(center[0]), float(center[1]), float(center[2])))
+
+    def contains(self, points: NDArray[np.float64], *, margin: float = 0.0) -> NDArray[np.bool_]:
+        """``(N,)`` True where world ``points`` ``(N, 3)`` lie inside the sphere grown by ``margin`` metres."""
+        inside: NDArray[np.bool_] = np.linalg.norm(points - np.asarray(self.center), axis=1) <= self.radius + margin
+        return inside
+
+
 @dataclass(frozen=True, eq=False)
 class Scene:
     """The floor and the boxes, in the world frame (see the module docstring).
@@ -100,6 +192,8 @@ class Scene:
         floor_reflectivity: mean reflectivity of the floor.
         floor_texture: relative amplitude of the floor's reflectivity pattern.
         boxes: the boxes; the cinder blocks have ``is_block``.
+        cylinders: the cylinders (pipes, pilings, a tyre).
+        spheres: the spheres (boulders).
         texture_waves: ``(K, 4)`` plane waves of the floor pattern: wavenumbers ``kx, ky`` (rad/m), phase
             (rad), relative weight.
     """
@@ -109,6 +203,8 @@ class Scene:
     floor_texture: float = 0.0
     boxes: tuple[Box, ...] = ()
     texture_waves: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+    cylinders: tuple[Cylinder, ...] = ()
+    spheres: tuple[Sphere, ...] = ()
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.floor_z):
@@ -120,6 +216,37 @@ class Scene:
         if not all(isinstance(box, Box) for box in self.boxes):
             raise SimulationError("scene boxes must all be fls3d.sim.Box instances")
         object.__setattr__(self, "boxes", tuple(self.boxes))
+        if not all(isinstance(c, Cylinder) for c in self.cylinders):
+            raise SimulationError("scene cylinders must all be fls3d.sim.Cylinder instances")
+        if not all(isinstance(c, Sphere) for c in self.spheres):
+            raise SimulationError("scene spheres must all be fls3d.sim.Sphere instances")
+        object.__setattr__(self, "cylinders", tuple(self.cylinders))
+        object.__setattr__(self, "spheres", tuple(self.spheres))
+
+    @property
+    def bodies(self) -> tuple[Box | Cylinder | Sphere, ...]:
+        """Every body in body order: body ``k + 1`` is ``bodies[k]`` (boxes, then cylinders, then spheres)."""
+        return (*self.boxes, *self.cylinders, *self.spheres)
+
+    @cached_property
+    def clutter_bodies(self) -> NDArray[np.bool_]:
+        """``(1 + n_bodies,)`` True at the body numbers of clutter (index 0, the floor, is False)."""
+        return np.array([False, *(body.clutter for body in self.bodies)], dtype=bool)
+
+    def body_of_surface(self, surface: NDArray[np.integer]) -> NDArray[np.int32]:
+        """Body numbers ``(N,)`` of surface numbers ``(N,)`` (see the module docstring)."""
+        n_box_faces = FACES_PER_BOX * len(self.boxes)
+        n_cyl_faces = SURFACES_PER_CYLINDER * len(self.cylinders)
+        s = np.asarray(surface)
+        body = np.where(s > 0, (s - 1) // FACES_PER_BOX + 1, s)
+        on_cylinder = (s > n_box_faces) & (s <= n_box_faces + n_cyl_faces)
+        body = np.where(on_cylinder, len(self.boxes) + 1 + (s - 1 - n_box_faces) // SURFACES_PER_CYLINDER, body)
+        on_sphere = s > n_box_faces + n_cyl_faces
+        body = np.where(
+            on_sphere, len(self.boxes) + len(self.cylinders) + 1 + (s - 1 - n_box_faces - n_cyl_faces), body
+        )
+        result: NDArray[np.int32] = body.astype(np.int32, copy=False)
+        return result
 
     @property
     def blocks(self) -> tuple[Box, ...]:
@@ -138,8 +265,8 @@ class Scene:
 
     @cached_property
     def box_reflectivities(self) -> NDArray[np.float64]:
-        """``(B,)`` reflectivity of each box."""
-        return np.array([box.reflectivity for box in self.boxes], dtype=np.float64)
+        """``(n_bodies,)`` reflectivity of each body (boxes first, then cylinders and spheres)."""
+        return np.array([body.reflectivity for body in self.bodies], dtype=np.float64)
 
     def reflectivity(self, body: NDArray[np.integer], points: NDArray[np.float64]) -> NDArray[np.float64]:
         """Reflectivity ``(N,)`` of the surfaces hit: ``body`` ``(N,)`` as in the module docstring, ``points``
@@ -165,17 +292,25 @@ class Scene:
         return pattern
 
 
-def default_scene(config: SceneConfig | None = None, *, altitude: float = 0.6, seed: int = 0) -> Scene:
+def default_scene(
+    config: SceneConfig | None = None, *, altitude: float = 0.6, seed: int = 0, realistic: bool = False
+) -> Scene:
     """Build the world of a :class:`~fls3d.sim.SceneConfig`.
 
     Args:
-        config: the scene settings (default: four cinder blocks 1.75-2.8 m ahead).
-        altitude: height of the 3D sonar above the floor at time 0, metres; the floor is ``z = altitude``.
-        seed: seed of the floor's reflectivity pattern (int >= 0).
+        config: the scene settings (default: four cinder blocks 1.75-2.8 m ahead); ``config.kind`` picks the
+            layout: ``blocks`` (the paper's field), ``mixed`` (pipes, a tyre, boulders and blocks 1-5 m ahead) or
+            ``wall`` (a pier wall with protruding fenders, pipes and ledges 3-4 m ahead, no floor in view).
+        altitude: height of the 3D sonar above the floor at time 0, metres; the floor is ``z = altitude``
+            (``wall`` puts the floor 25 m down instead, out of both sonars' reach).
+        seed: seed of the floor's reflectivity pattern and, when ``realistic``, of the per-object reflectivity.
+        realistic: the realistic world: each object gets its own reflectivity (log-normal, 0.35-1.0 of
+            concrete's, drawn from the seed) and unlabelled clutter stands in the scene (a piling beside the
+            ``blocks`` and ``mixed`` fields, marked ``clutter``).
 
     Returns:
-        A :class:`Scene` with the blocks resting on the floor (in ``config.blocks`` order) followed by the
-        extra boxes.
+        A :class:`Scene`: the blocks resting on the floor (in ``config.blocks`` order for ``blocks``), then the
+        extra boxes, then the scene's cylinders and spheres.
     """
     config = config or SceneConfig()
     if not isinstance(config, SceneConfig):
@@ -184,18 +319,29 @@ def default_scene(config: SceneConfig | None = None, *, altitude: float = 0.6, s
         raise SimulationError(f"altitude must be > 0 metres, got {altitude}")
     if not (isinstance(seed, int) and seed >= 0):
         raise SimulationError(f"scene seed must be an int >= 0, got {seed!r}")
+    floor_z = WALL_FLOOR_DEPTH_M if config.kind == "wall" else altitude
     length, width, height = config.block_size
+    placements = config.blocks if config.kind == "blocks" else (MIXED_BLOCKS if config.kind == "mixed" else ())
     boxes = [
         Box(
-            center=(p.range_m * math.cos(p.azimuth), p.range_m * math.sin(p.azimuth), altitude - height / 2),
+            center=(p.range_m * math.cos(p.azimuth), p.range_m * math.sin(p.azimuth), floor_z - height / 2),
             size=(length, width, height),
             yaw=p.yaw,
             reflectivity=config.block_reflectivity,
             is_block=True,
         )
-        for p in config.blocks
+        for p in placements
     ]
-    boxes += [_extra_box(spec, altitude) for spec in config.extra_boxes]
+    boxes += [_extra_box(spec, floor_z) for spec in config.extra_boxes]
+    cylinders: list[Cylinder] = []
+    spheres: list[Sphere] = []
+    if config.kind == "mixed":
+        cylinders, spheres = _mixed_shapes(floor_z)
+    elif config.kind == "wall":
+        wall_boxes, cylinders = _wall_shapes()
+        boxes += wall_boxes
+    if realistic:
+        boxes, cylinders, spheres = _realistic_bodies(boxes, cylinders, spheres, config, floor_z, seed)
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(99,)))
     # Ripples with 0.1-0.3 m wavelength plus patches of 1-3 m, at random headings.
     wavelengths = np.concatenate(
@@ -212,12 +358,96 @@ def default_scene(config: SceneConfig | None = None, *, altitude: float = 0.6, s
         ]
     )
     return Scene(
-        floor_z=altitude,
+        floor_z=floor_z,
         floor_reflectivity=config.floor_reflectivity,
         floor_texture=config.floor_texture,
         boxes=tuple(boxes),
         texture_waves=waves,
+        cylinders=tuple(cylinders),
+        spheres=tuple(spheres),
     )
+
+
+WALL_FLOOR_DEPTH_M = 25.0
+"""Floor depth of the ``wall`` scene: beyond the 3D sonar's 15 m and the FLS's 6 m, so neither sees a floor."""
+
+MIXED_BLOCKS = (
+    BlockPlacement(2.6, math.radians(24.0), math.radians(30.0)),
+    BlockPlacement(4.3, math.radians(-14.0), math.radians(-60.0)),
+)
+"""The two cinder blocks of the ``mixed`` scene (range, bearing, yaw)."""
+
+
+def _mixed_shapes(floor_z: float) -> tuple[list[Cylinder], list[Sphere]]:
+    """Pipes lying on the floor, a tyre lying flat and boulders half buried, 1-5 m ahead."""
+
+    def lying(x: float, y: float, radius: float, length: float, yaw_deg: float) -> Cylinder:
+        yaw = math.radians(yaw_deg)
+        return Cylinder((x, y, floor_z - radius), (math.cos(yaw), math.sin(yaw), 0.0), radius, length)
+
+    cylinders = [
+        lying(2.0, -0.9, 0.10, 1.4, 25.0),
+        lying(3.6, 0.55, 0.075, 1.0, 75.0),
+        lying(4.7, -1.9, 0.15, 1.6, -10.0),
+        # A tyre lying flat: a squat cylinder of its outer radius (its hole is not modelled).
+        Cylinder((3.0, -0.15, floor_z - 0.11), (0.0, 0.0, 1.0), 0.33, 0.22),
+    ]
+    spheres = [
+        Sphere((1.35, 0.45, floor_z - 0.08), 0.2),
+        Sphere((3.9, 2.3, floor_z - 0.12), 0.32),
+        Sphere((2.4, -2.0, floor_z - 0.05), 0.25),
+    ]
+    return cylinders, spheres
+
+
+def _wall_shapes() -> tuple[list[Box], list[Cylinder]]:
+    """A pier wall 3.4-4.4 m ahead at a 15 deg slant, with fenders, a vertical pipe and a ledge on its face."""
+    yaw = math.radians(15.0)
+    along = np.array([-math.sin(yaw), math.cos(yaw), 0.0])  # the wall's length direction (mostly starboard)
+    normal = np.array([-math.cos(yaw), -math.sin(yaw), 0.0])  # its face, towards the vehicle
+    face_centre = np.array([3.8, 0.2, 0.0])
+    thickness = 0.6
+    centre = face_centre - normal * thickness / 2
+    wall = Box(center=tuple(centre), size=(thickness, 14.0, 10.0), yaw=yaw, reflectivity=0.7, is_block=False)
+    ledge_centre = face_centre + normal * 0.2 + along * 1.2 + np.array([0.0, 0.0, 0.35])
+    ledge = Box(center=tuple(ledge_centre), size=(0.4, 1.5, 0.25), yaw=yaw, reflectivity=1.0, is_block=False)
+    fenders = [
+        Cylinder(tuple(face_centre + normal * 0.22 + along * offset + np.array([0.0, 0.0, 0.1])), (0, 0, 1), 0.2, 1.2)
+        for offset in (-1.6, 0.4, 2.6)
+    ]
+    pipe = Cylinder(tuple(face_centre + normal * 0.12 + along * -0.6), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.9)
+    return [wall, ledge], [*fenders, pipe]
+
+
+def _realistic_bodies(
+    boxes: list[Box],
+    cylinders: list[Cylinder],
+    spheres: list[Sphere],
+    config: SceneConfig,
+    floor_z: float,
+    seed: int,
+) -> tuple[list[Box], list[Cylinder], list[Sphere]]:
+    """Per-object reflectivity (log-normal around 0.6 of concrete's, clipped to 0.35-1) and unlabelled clutter."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(98,)))
+    n = len(boxes) + len(cylinders) + len(spheres)
+    factors = np.clip(rng.lognormal(math.log(0.6), 0.35, n), 0.35, 1.0)
+    boxes = [
+        dataclasses.replace(b, reflectivity=b.reflectivity * float(f)) for b, f in zip(boxes, factors, strict=False)
+    ]
+    rest = factors[len(boxes) :]
+    cylinders = [
+        dataclasses.replace(c, reflectivity=c.reflectivity * float(f)) for c, f in zip(cylinders, rest, strict=False)
+    ]
+    rest = rest[len(cylinders) :]
+    spheres = [
+        dataclasses.replace(b, reflectivity=b.reflectivity * float(f)) for b, f in zip(spheres, rest, strict=False)
+    ]
+    if config.kind != "wall":
+        # A piling 4.8 m out to port: bright, tall, and not an object of the ground truth.
+        cylinders.append(
+            Cylinder((4.3, -2.5, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.3, clutter=True)
+        )
+    return boxes, cylinders, spheres
 
 
 def _extra_box(spec: BoxSpec, altitude: float) -> Box:

@@ -169,7 +169,11 @@ def render_cloud(
         settings, true_range[rows, cols]
     )
     parts_points = [centres[rows, cols] * measured[:, None]]
-    parts_labels = [np.where(body[rows, cols] > 0, PointLabel.OBJECT, PointLabel.SEAFLOOR).astype(np.uint8)]
+    hit_body = body[rows, cols]
+    surface_labels = np.where(hit_body > 0, PointLabel.OBJECT, PointLabel.SEAFLOOR)
+    # Bodies marked clutter (a piling) are real echoes but not objects of the ground truth.
+    surface_labels = np.where(scene.clutter_bodies[hit_body], PointLabel.CLUTTER, surface_labels)
+    parts_labels = [surface_labels.astype(np.uint8)]
     surface_intensity = strength[rows, cols] * (1.0 + 0.25 * noise_rng.standard_normal(rows.size))
     parts_intensity = [np.maximum(surface_intensity, 0.002)]
 
