@@ -469,10 +469,13 @@ class SeaFlsSettings:
         incidence_exponent: backscatter ~ cos(incidence) ** exponent (Lambert's law is 2; higher ends the seabed
             band sooner).
         object_gain_db: echo of the objects (and clutter bodies) relative to their reflectivity's, dB.
+        roughness_db: spread of the bodies' echo from ray to ray (rough facets, log-normal, unit mean), dB.
         noise_db: water-column reverberation and receiver noise, dB, at mid range.
         noise_slope_db: change of the noise from the apex to the far end of the display, dB.
+        near_field_db: change of the noise at the apex (blanking), fading to 0 at ``streak_range``, dB.
         display_grey_per_db: grey levels per dB of the log display.
         display_ref_grey: grey level of the reference echo (0 dB).
+        display_knee_grey: above this grey level the display compresses softly towards 254 (no saturation).
         looks: shape of the speckle's gamma law (1 = Rayleigh; the sensor's averaging makes it larger).
         speckle_persistence: share of the speckle anchored to the world (a static scene keeps it from ping to ping).
         speckle_cell_m: size of the world cells the persistent speckle is drawn on, metres.
@@ -498,16 +501,19 @@ class SeaFlsSettings:
     """
 
     incidence_exponent: float = 3.5
-    object_gain_db: float = -16.0
+    object_gain_db: float = -19.0
+    roughness_db: float = 2.0
     noise_db: float = -7.0
-    noise_slope_db: float = 2.0
-    display_grey_per_db: float = 7.0
+    noise_slope_db: float = 4.0
+    near_field_db: float = -60.0
+    display_grey_per_db: float = 7.5
     display_ref_grey: float = 112.0
-    looks: float = 1.0
-    speckle_persistence: float = 0.6
+    display_knee_grey: float = 190.0
+    looks: float = 1.5
+    speckle_persistence: float = 0.3
     speckle_cell_m: float = 0.012
     speckle_blur_px: tuple[float, float] = (0.5, 0.0)
-    texture_db: float = 1.5
+    texture_db: float = 3.0
     pulse_sigma_m: float = 0.008
     ringing_tail: float = 0.2
     ringing_decay_m: float = 0.12
@@ -517,12 +523,12 @@ class SeaFlsSettings:
     streak_db: float = 6.0
     streak_range: float = 0.1
     suspended_clumps: float = 2.0
-    suspended_db: float = 2.0
+    suspended_db: float = -2.0
     particles: float = 15.0
     ghost_db: float = -14.0
     ghost_delay_m: float = 0.9
     fls_lift_m: float = 0.1
-    object_mask_db: float = 0.0
+    object_mask_db: float = -6.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -536,14 +542,24 @@ class SeaFlsSettings:
         ):
             value = getattr(self, name)
             _check(_finite(value) and value > 0, f"sea_fls {name} must be > 0, got {value}")
-        for name in ("texture_db", "ringing_tail", "azimuth_falloff_db", "streaks", "suspended_clumps", "particles"):
+        for name in (
+            "texture_db",
+            "roughness_db",
+            "ringing_tail",
+            "azimuth_falloff_db",
+            "streaks",
+            "suspended_clumps",
+            "particles",
+        ):
             value = getattr(self, name)
             _check(_finite(value) and value >= 0, f"sea_fls {name} must be >= 0, got {value}")
         for name in (
             "object_gain_db",
             "noise_db",
             "noise_slope_db",
+            "near_field_db",
             "display_ref_grey",
+            "display_knee_grey",
             "streak_db",
             "suspended_db",
             "ghost_db",
@@ -575,26 +591,34 @@ class SeaCloudSettings:
         range_step_m: the sensor's range quantisation step, metres.
         flicker: share of surface pixels per cloud whose return jumps to another echo along the beam.
         flicker_extent_m: ``(min, max)`` of the jump, metres (farther or nearer, log-uniform).
+        flicker_patch_px: correlation length of the flickering patches, pixels.
         edge_mix: share of the pixels on a range discontinuity that report a mixed range between both sides.
         isolated: share of the detected pixels that report a spurious range (a water-column or side-lobe echo).
         isolated_far: share of the spurious returns placed beyond the surface (the rest are in front of it).
         dropout_fraction: share of the pixels lost (replaces ``cloud.dropout_fraction``).
+        empty_returns: share of the pixels without an echo that report one anyway, at a random range (noise).
     """
 
     range_noise_m: float = 0.005
     range_step_m: float = 0.00076
-    flicker: float = 0.08
+    flicker: float = 0.06
     flicker_extent_m: tuple[float, float] = (0.35, 2.5)
+    flicker_patch_px: float = 2.0
     edge_mix: float = 0.5
     isolated: float = 0.06
-    isolated_far: float = 0.15
+    isolated_far: float = 0.2
     dropout_fraction: float = 0.08
+    empty_returns: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("range_noise_m", "range_step_m"):
             value = getattr(self, name)
             _check(_finite(value) and value >= 0, f"sea_cloud {name} must be >= 0 metres, got {value}")
-        for name in ("flicker", "edge_mix", "isolated", "isolated_far", "dropout_fraction"):
+        _check(
+            _finite(self.flicker_patch_px) and self.flicker_patch_px > 0,
+            f"sea_cloud flicker_patch_px must be > 0, got {self.flicker_patch_px}",
+        )
+        for name in ("flicker", "edge_mix", "isolated", "isolated_far", "dropout_fraction", "empty_returns"):
             value = getattr(self, name)
             _check(_finite(value) and 0 <= value < 1, f"sea_cloud {name} must lie in [0, 1), got {value}")
         low, high = self.flicker_extent_m

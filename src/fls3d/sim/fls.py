@@ -162,12 +162,15 @@ def _surface_echoes(
     n_elev: int,
     *,
     body_gain: NDArray[np.float64] | None = None,
-    bodies: NDArray[np.bool_] | None = None,
+    body_channel: NDArray[np.intp] | None = None,
+    ray_gain: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """Splat every ray's echo over the display-range interval of its footprint: ``(n_bins, n_beams)`` power.
 
-    ``body_gain`` ``(1 + n_bodies,)`` scales each body's echo and ``bodies`` ``(1 + n_bodies,)`` keeps only the
-    echoes of the bodies marked True (both indexed by body number, the floor at 0; ``None``: all, unscaled)."""
+    ``body_gain`` ``(1 + n_bodies,)`` scales each body's echo; ``body_channel`` ``(1 + n_bodies,)`` sends each
+    body's echoes to its own channel, the result then being ``(n_bins, n_channels * n_beams)`` with channel
+    ``c`` in columns ``c * n_beams ...`` (both indexed by body number, the floor at 0; ``None``: one channel,
+    unscaled); ``ray_gain`` ``(n_rays,)`` scales each ray's echo (a rough surface's facets)."""
     n_bins = fan.height
     bin_m = fan.range_max / n_bins
     d_elev = settings.elevation_span * fan.vfov / n_elev
@@ -189,8 +192,8 @@ def _surface_echoes(
         energy[flat_hit] = reflectivity * cos_inc[flat_hit] ** settings.incidence_exponent * gain
         if body_gain is not None:
             energy[flat_hit] *= body_gain[hits.body[flat_hit]]
-        if bodies is not None:
-            energy[flat_hit] *= bodies[hits.body[flat_hit]]
+        if ray_gain is not None:
+            energy[flat_hit] *= ray_gain[flat_hit]
     weight = np.exp(-_LN2 * (2.0 * elevation / fan.vfov) ** 2) * d_elev
     energy = energy.reshape(n_cols, n_elev) * weight / settings.rays_per_beam
 
@@ -215,7 +218,11 @@ def _surface_echoes(
 
     keep = hit & (energy > 0) & (high > 0) & (low < fan.range_max)
     columns = np.broadcast_to(beam[:, None], hit.shape)[keep]
-    return _splat(low[keep] / bin_m, high[keep] / bin_m, energy[keep], columns, n_bins, fan.n_beams)
+    n_columns = fan.n_beams
+    if body_channel is not None:
+        columns = columns + fan.n_beams * body_channel[hits.body.reshape(n_cols, n_elev)[keep]]
+        n_columns *= int(body_channel.max()) + 1
+    return _splat(low[keep] / bin_m, high[keep] / bin_m, energy[keep], columns, n_bins, n_columns)
 
 
 def _lone_half_width(

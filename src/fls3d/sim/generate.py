@@ -258,14 +258,22 @@ def render_ping_truth(layout: SimulationPlan, index: int) -> SeaPing:
 def render_frame_cloud(layout: SimulationPlan, index: int, *, stamp_ns: int = 0) -> Cloud:
     """Render cloud ``index`` of a plan (its own random stream)."""
     config = layout.config
+    realistic = config.world == "realistic"
+    settings = config.cloud
+    if realistic:
+        sea = config.sea_cloud
+        settings = dataclasses.replace(
+            settings, range_noise_a=sea.range_noise_m, range_noise_b=0.0, dropout_fraction=sea.dropout_fraction
+        )
     return render_cloud(
         layout.scene,
         layout.sonar3d_pose(layout.cloud_poses[index]),
         info=config.sonar3d,
-        settings=config.cloud,
+        settings=settings,
         turbidity=config.turbidity,
         rng=_rng(config.seed, _STREAM_CLOUD, index),
         stamp_ns=stamp_ns,
+        sea=config.sea_cloud if realistic else None,
     )
 
 

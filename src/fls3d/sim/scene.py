@@ -445,7 +445,7 @@ def _realistic_bodies(
     if config.kind != "wall":
         # A piling 4.8 m out to port: bright, tall, and not an object of the ground truth.
         cylinders.append(
-            Cylinder((4.3, -2.5, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.3, clutter=True)
+            Cylinder((4.3, -2.5, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.15, clutter=True)
         )
     return boxes, cylinders, spheres
 

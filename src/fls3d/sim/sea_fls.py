@@ -14,8 +14,9 @@ Per ping:
 4. Multiplicative speckle with a gamma law of ``looks`` (the sensor's averaging), part of it anchored to world
    cells so that a still scene keeps its grain from ping to ping, times a multi-scale log-normal texture (also
    world-anchored): the long tail of the image's correlation.
-5. A log display, ``grey = ref_grey + grey_per_db * 10 log10(I / I_floor)``, clipped to 0-255: objects stay
-   below saturation and the deepest speckle fades clip to black, as on real images. Scan conversion as in the
+5. A log display, ``grey = ref_grey + grey_per_db * 10 log10(I / I_floor)``, compressed above a soft knee
+   (``knee + (254 - knee) tanh((grey - knee) / (254 - knee))``: strong echoes approach but do not reach
+   saturation) and clipped to 0-255: the blanked near field clips to black, as on real images. Scan conversion as in the
    clean world.
 """
 
@@ -28,13 +29,13 @@ from functools import lru_cache
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.fft import irfft, next_fast_len, rfft
 
 from fls3d.geometry import FanGeometry
 from fls3d.sim._checks import as_pose, check_render_inputs
 from fls3d.sim._linalg import rows_dot
 from fls3d.sim.config import FlsSettings, SeaFlsSettings
 from fls3d.sim.fls import (
-    _beam_kernels,
     _floor_reference,
     _surface_echoes,
     _water_column,
@@ -48,7 +49,9 @@ from fls3d.sim.scene import Scene
 __all__ = ["SeaPing", "render_fls_sea"]
 
 _LN2 = math.log(2.0)
-_WORLD_HALF_EXTENT_M = 12.0  # the world-anchored speckle and texture cover +-12 m around the world origin
+# (sigma in world cells, weight) of the texture's octaves: grain-sized to metre-sized blobs, a long tail.
+_TEXTURE_OCTAVES = ((6.0, 1.0), (16.0, 0.7))
+_WORLD_HALF_EXTENT_M = 8.0  # the world-anchored speckle and texture cover +-8 m around the world origin
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -117,38 +120,46 @@ def render_fls_sea(
         clump_rng,
         particle_rng,
         speckle_rng,
-    ) = rng.spawn(5)
+        facet_rng,
+    ) = rng.spawn(6)
 
     n_bodies = 1 + len(scene.bodies)
     gain = np.full(n_bodies, 10.0 ** (sea.object_gain_db / 10.0))
     gain[0] = 1.0
     is_object = ~scene.clutter_bodies
     is_object[0] = False
-    args = (scene, origin, world_dirs, hits, elevation, beam, fan, display, physics, n_cols, n_elev)
-    objects = _surface_echoes(*args, body_gain=gain, bodies=is_object)
-    rest = _surface_echoes(*args, body_gain=gain, bodies=~is_object)
-
-    beam_pow = _beam_kernels(n_beams, fan.hfov, settings.beam_width, settings.side_lobe_gain, 1.0)[1]
-    pulse = _pulse_response(bin_m, sea.pulse_sigma_m, sea.ringing_tail, sea.ringing_decay_m, sea.ringing_period_m)
-    objects_mean = _blur(objects, beam_pow, pulse)
-    rest_mean = _blur(rest, beam_pow, pulse)
-    rest_mean += _ghost(objects_mean, bin_m, sea)
-
-    range_axis = (np.arange(n_bins, dtype=np.float64) + 0.5) * bin_m
-    water = _water_column(
+    echoes = _surface_echoes(
         scene,
         origin,
-        rotation,
+        world_dirs,
+        hits,
+        elevation,
+        beam,
         fan,
         display,
-        dataclasses.replace(physics, particles=sea.particles),
-        turbidity,
-        reference,
-        particle_rng,
+        physics,
+        n_cols,
+        n_elev,
+        body_gain=gain,
+        body_channel=is_object.astype(np.intp),
+        ray_gain=_facets(hits.body, beam, n_elev, n_bodies, n_beams, sea, facet_rng),
     )
-    water += _suspended(scene, origin, rotation, fan, display, physics, sea, turbidity, reference, clump_rng)
-    rest_mean += _blur(water, beam_pow, pulse)
+    objects, rest = echoes[:, n_beams:], echoes[:, :n_beams]
+    range_axis = (np.arange(n_bins, dtype=np.float64) + 0.5) * bin_m
+    water_settings = dataclasses.replace(physics, particles=sea.particles)
+    rest += _water_column(scene, origin, rotation, fan, display, water_settings, turbidity, reference, particle_rng)
+    rest += _suspended(scene, origin, rotation, fan, display, physics, sea, turbidity, reference, clump_rng)
+    beam_pow = _beam_pattern(n_beams, fan.hfov, settings.beam_width, settings.side_lobe_gain)
+    pulse = _pulse_response(bin_m, sea.pulse_sigma_m, sea.ringing_tail, sea.ringing_decay_m, sea.ringing_period_m)
+    # Both channels go through the blur side by side, a zero gap wider than the beam kernel between them.
+    gap = np.zeros((n_bins, beam_pow.size))
+    blurred = _blur(np.concatenate([objects, gap, rest], axis=1), beam_pow, pulse)
+    objects_mean, rest_mean = blurred[:, :n_beams], blurred[:, n_beams + beam_pow.size :]
+    rest_mean += _ghost(objects_mean, bin_m, sea)
     noise_db = sea.noise_db + sea.noise_slope_db * (range_axis / fan.range_max - 0.5)
+    # The near field is blanked (the transmit pulse is still ringing): dark, but for the streaks.
+    blank = np.clip(1.0 - range_axis / (sea.streak_range * fan.range_max), 0.0, 1.0)
+    noise_db = noise_db + sea.near_field_db * blank
     noise = reference * 10.0 ** (noise_db / 10.0) * max(turbidity, 0.25) ** 0.5
     noise_field = noise[:, None] * (1.0 + 0.15 * noise_rng.standard_normal((1, n_beams)))
     rest_mean += np.maximum(noise_field, 0.0)
@@ -156,20 +167,29 @@ def render_fls_sea(
 
     azimuth = fan.beam_azimuths()
     falloff = 10.0 ** (-sea.azimuth_falloff_db * (azimuth / fan.half_fov) ** 2 / 10.0)
-    mean = (objects_mean + rest_mean) * falloff[None, :]
+    mean = ((objects_mean + rest_mean) * (falloff / reference)[None, :]).astype(np.float32)
 
     texture, persistent = _world_fields(world_seed, sea.speckle_cell_m, sea.looks)
     cells = _world_cells(pose, fan, display, sea.speckle_cell_m)
     fresh = speckle_rng.gamma(sea.looks, 1.0 / sea.looks, size=(n_bins, n_beams)).astype(np.float32)
-    speckle = (1.0 - sea.speckle_persistence) * fresh + sea.speckle_persistence * persistent.reshape(-1)[cells]
+    speckle: NDArray[np.float32] = (
+        np.float32(1.0 - sea.speckle_persistence) * fresh
+        + np.float32(sea.speckle_persistence) * persistent.reshape(-1)[cells]
+    )
     sigma_r, sigma_b = sea.speckle_blur_px
     if sigma_r > 0 or sigma_b > 0:
-        blurred = cv2.GaussianBlur(speckle, (0, 0), sigmaX=max(sigma_b, 1e-3), sigmaY=max(sigma_r, 1e-3))
-        speckle = np.asarray(blurred, dtype=np.float32) / np.float32(max(float(blurred.mean()), 1e-12))
-    shade = np.exp(np.float32(sea.texture_db * math.log(10.0) / 10.0) * texture.reshape(-1)[cells])
-    intensity = mean * speckle * shade
-    level_db = 10.0 * np.log10(np.maximum(intensity / reference, 1e-12))
-    grey = sea.display_ref_grey + sea.display_grey_per_db * level_db
+        smoothed = np.asarray(
+            cv2.GaussianBlur(speckle, (0, 0), sigmaX=max(sigma_b, 1e-3), sigmaY=max(sigma_r, 1e-3)), dtype=np.float32
+        )
+        speckle = smoothed / np.float32(max(float(smoothed.mean()), 1e-12))
+    # The texture is log-normal: in decibels it simply adds to the level.
+    level_db = np.float32(10.0) * np.log10(np.maximum(mean * speckle, np.float32(1e-12)))
+    level_db += np.float32(sea.texture_db) * texture.reshape(-1)[cells]
+    grey = np.float32(sea.display_ref_grey) + np.float32(sea.display_grey_per_db) * level_db
+    # A soft knee: above it the display compresses (tanh) towards 255, so that strong echoes do not saturate.
+    knee = np.float32(sea.display_knee_grey)
+    span = np.float32(254.0) - knee
+    grey = np.where(grey > knee, knee + span * np.tanh((grey - knee) / span), grey)
     polar = np.clip(np.rint(grey), 0.0, 255.0).astype(np.uint8)
     image = scan_convert(polar, fan)
 
@@ -177,6 +197,43 @@ def render_fls_sea(
     mask_polar = np.where(dominates & (objects_mean > 0), np.uint8(255), np.uint8(0))
     object_mask = scan_convert(mask_polar, fan) >= 128
     return SeaPing(image=image, object_mask=object_mask)
+
+
+def _facets(
+    body: NDArray[np.int32],
+    beam: NDArray[np.intp],
+    n_elev: int,
+    n_bodies: int,
+    n_beams: int,
+    sea: SeaFlsSettings,
+    rng: np.random.Generator,
+) -> NDArray[np.float64]:
+    """Per-ray echo gain of rough bodies: a log-normal field over (body, beam) with ``roughness_db`` standard
+    deviation (unit mean), smoothed over 1.5 beams, so that a face breaks into brighter and dimmer stretches;
+    1 on the floor (whose roughness is the world texture) and where nothing was hit."""
+    sigma = sea.roughness_db * math.log(10.0) / 10.0
+    white = rng.standard_normal((n_bodies, n_beams)).astype(np.float32)
+    smooth = np.asarray(cv2.GaussianBlur(white, (0, 0), sigmaX=1.5, sigmaY=1e-3), dtype=np.float64)
+    smooth /= max(float(smooth.std()), 1e-12)
+    field = np.exp(smooth * sigma - 0.5 * sigma * sigma)
+    ray_beam = np.repeat(beam, n_elev)
+    result: NDArray[np.float64] = np.where(body > 0, field[np.clip(body, 0, n_bodies - 1), ray_beam], 1.0)
+    return result
+
+
+@lru_cache(maxsize=8)
+def _beam_pattern(n_beams: int, hfov: float, beam_width: float, side_lobe_gain: float) -> NDArray[np.float32]:
+    """Power kernel across beams: the sinc^2 pattern to its second null (the far side lobes are below the
+    log display's noise)."""
+    step = hfov / n_beams
+    null = beam_width / 0.886
+    taps = max(1, math.ceil(2 * null / step))
+    x = np.arange(-taps, taps + 1) * step / null
+    amplitude = np.sinc(x)
+    amplitude[np.abs(x) >= 1.0] *= side_lobe_gain
+    power = amplitude**2
+    result: NDArray[np.float32] = (power / power.sum()).astype(np.float32)
+    return result
 
 
 @lru_cache(maxsize=8)
@@ -196,11 +253,17 @@ def _pulse_response(bin_m: float, sigma_m: float, tail: float, decay_m: float, p
 
 def _blur(power: NDArray[np.float64], beam_pow: NDArray[np.float32], pulse: NDArray[np.float32]) -> NDArray[np.float64]:
     """Mean power through the beam pattern (across beams) and the pulse response (along range)."""
-    # sepFilter2D correlates; flipping the range kernel makes it a convolution, so the tail trails the echo.
-    blurred = cv2.sepFilter2D(
-        power.astype(np.float32), -1, beam_pow, pulse[::-1].copy(), borderType=cv2.BORDER_CONSTANT
+    across = cv2.sepFilter2D(
+        power.astype(np.float32), -1, beam_pow, np.ones(1, dtype=np.float32), borderType=cv2.BORDER_CONSTANT
     )
-    return np.asarray(blurred, dtype=np.float64)
+    # The long ringing tail makes a direct convolution along range slow; through the FFT it costs ~10 ms.
+    n_bins = power.shape[0]
+    reach = (pulse.size - 1) // 2
+    size = next_fast_len(n_bins + pulse.size - 1, real=True)
+    spectrum = rfft(np.asarray(across, dtype=np.float32), n=size, axis=0) * rfft(pulse, n=size)[:, None]
+    full = irfft(spectrum, n=size, axis=0)
+    result: NDArray[np.float64] = np.maximum(full[reach : reach + n_bins], 0.0).astype(np.float64)
+    return result
 
 
 def _ghost(objects_mean: NDArray[np.float64], bin_m: float, sea: SeaFlsSettings) -> NDArray[np.float64]:
@@ -291,14 +354,13 @@ def _streaks(
 
 @lru_cache(maxsize=4)
 def _world_fields(seed: int, cell_m: float, looks: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """World-anchored fields over +-12 m at ``cell_m`` cells: a unit-variance multi-scale texture (octaves at
-    2, 6, 18 and 54 cells with weights 1, 0.8, 0.6, 0.45: a long-tailed correlation) and a unit-mean gamma
-    speckle of ``looks``."""
+    """World-anchored fields over +-8 m at ``cell_m`` cells: a unit-variance multi-scale texture (the octaves of
+    ``_TEXTURE_OCTAVES``: a long-tailed correlation) and a unit-mean gamma speckle of ``looks``."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(97,)))
     n = math.ceil(2 * _WORLD_HALF_EXTENT_M / cell_m)
     texture = np.zeros((n, n), dtype=np.float32)
     coarse_rng, speckle_rng = rng.spawn(2)
-    for sigma, weight in ((2.0, 1.0), (6.0, 0.8), (18.0, 0.6), (54.0, 0.45)):
+    for sigma, weight in _TEXTURE_OCTAVES:
         # Each octave is drawn on a grid coarse enough for its scale and resized: cheap at any size.
         step = max(1, int(sigma // 2))
         small = coarse_rng.standard_normal((n // step + 2, n // step + 2)).astype(np.float32)

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from fls3d.data import Cloud, PointLabel, Sonar3DInfo
 from fls3d.sim._checks import as_pose, check_render_inputs
 from fls3d.sim._linalg import rows_dot
-from fls3d.sim.config import Sonar3DSettings
+from fls3d.sim.config import SeaCloudSettings, Sonar3DSettings
 from fls3d.sim.errors import SimulationError
 from fls3d.sim.raycast import cast_rays
 from fls3d.sim.scene import Scene
@@ -135,6 +135,7 @@ def render_cloud(
     turbidity: float = 1.0,
     rng: np.random.Generator,
     stamp_ns: int = 0,
+    sea: SeaCloudSettings | None = None,
 ) -> Cloud:
     """Render one 3D-sonar cloud.
 
@@ -146,6 +147,10 @@ def render_cloud(
         turbidity: 0 = clear water (no clutter, water-column returns or dropouts), 1 = default, 3+ = very turbid.
         rng: the random stream of this cloud.
         stamp_ns: the cloud's stamp (int nanoseconds, 3D-sonar clock).
+        sea: the realistic world's range effects (mixed returns on range edges, flicker to another echo,
+            spurious isolated returns, returns from noise in pixels with no echo, range quantisation), applied
+            after the range noise; ``None``: none. Flickering, spurious and noise returns are labelled
+            ``OUTLIER``.
 
     Returns:
         A :class:`~fls3d.io.Cloud` in the 3D-sonar frame: float32 points ``(N, 3)`` and intensity ``(N,)``,
@@ -168,11 +173,26 @@ def render_cloud(
     measured = true_range[rows, cols] + noise_rng.standard_normal(rows.size) * range_sigma(
         settings, true_range[rows, cols]
     )
-    parts_points = [centres[rows, cols] * measured[:, None]]
     hit_body = body[rows, cols]
     surface_labels = np.where(hit_body > 0, PointLabel.OBJECT, PointLabel.SEAFLOOR)
     # Bodies marked clutter (a piling) are real echoes but not objects of the ground truth.
     surface_labels = np.where(scene.clutter_bodies[hit_body], PointLabel.CLUTTER, surface_labels)
+    if sea is not None:
+        sea_rng, empty_rng = rng.spawn(2)
+        measured, wrong = _sea_ranges(measured, rows, cols, info, sea, sea_rng)
+        surface_labels = np.where(wrong, PointLabel.OUTLIER, surface_labels)
+        # Pixels with no echo still report one now and then: the detector locks onto noise at a random range.
+        empty_rows, empty_cols = np.nonzero(~detected & (empty_rng.random(detected.shape) < sea.empty_returns))
+        noise_range = empty_rng.uniform(info.range_min + 0.3, min(10.0, info.range_max), empty_rows.size)
+        if sea.range_step_m > 0:
+            noise_range = np.round(noise_range / sea.range_step_m) * sea.range_step_m
+        rows = np.concatenate([rows, empty_rows])
+        cols = np.concatenate([cols, empty_cols])
+        measured = np.concatenate([measured, noise_range])
+        surface_labels = np.concatenate([surface_labels, np.full(empty_rows.size, PointLabel.OUTLIER)])
+        strength = strength.copy()
+        strength[empty_rows, empty_cols] = 0.01
+    parts_points = [centres[rows, cols] * measured[:, None]]
     parts_labels = [surface_labels.astype(np.uint8)]
     surface_intensity = strength[rows, cols] * (1.0 + 0.25 * noise_rng.standard_normal(rows.size))
     parts_intensity = [np.maximum(surface_intensity, 0.002)]
@@ -196,6 +216,92 @@ def render_cloud(
         labels=all_labels[order],
         source="sim",
     )
+
+
+def _sea_ranges(
+    measured: NDArray[np.float64],
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
+    info: Sonar3DInfo,
+    sea: SeaCloudSettings,
+    rng: np.random.Generator,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The realistic world's range effects on the detected pixels' ranges ``(N,)``.
+
+    1. Mixed returns: a pixel beside a range step (a horizontal neighbour more than 0.3 m away) reports, with
+       probability ``edge_mix``, a range between both sides (uniform weight).
+    2. Flicker: ``flicker`` of the pixels, in patches of ``flicker_patch_px``, report another echo along their
+       beam, ``flicker_extent_m`` farther (two thirds) or nearer (log-uniform, shared within a patch), drawn
+       afresh every cloud.
+    3. Spurious returns: about ``isolated`` of the pixels, in horizontal runs of 2-6 pixels sharing one range,
+       report a water-column echo in front of the surface or, for ``isolated_far`` of the runs, a late echo
+       0.5-6 m beyond it.
+    4. Every range is quantised to ``range_step_m``.
+
+    Returns the new ranges and a mask of the pixels whose range is wrong (flicker or spurious).
+    """
+    edge_rng, flicker_rng, isolated_rng = rng.spawn(3)
+    result = measured.copy()
+    image = np.full((info.height, info.width), np.nan)
+    image[rows, cols] = measured
+    left = np.full_like(image, np.nan)
+    left[:, 1:] = image[:, :-1]
+    right = np.full_like(image, np.nan)
+    right[:, :-1] = image[:, 1:]
+    with np.errstate(invalid="ignore"):
+        step_left = np.abs(left - image) > 0.3
+        step_right = np.abs(right - image) > 0.3
+    other = np.where(step_left, left, np.where(step_right, right, np.nan))[rows, cols]
+    on_edge = np.isfinite(other) & (edge_rng.random(rows.size) < sea.edge_mix)
+    weight = edge_rng.random(rows.size)
+    result = np.where(on_edge, weight * result + (1.0 - weight) * np.nan_to_num(other), result)
+
+    # Flicker comes in patches (a region switches to another echo together), so that it shows far more between
+    # clouds than between neighbours, as on the real recording.
+    low, high = sea.flicker_extent_m
+    patch_field = _smooth_field(info, sea.flicker_patch_px, flicker_rng)
+    flicker_map = (
+        patch_field > np.quantile(patch_field, 1.0 - sea.flicker) if sea.flicker > 0 else patch_field < -np.inf
+    )
+    size_field = _smooth_field(info, 2.0 * sea.flicker_patch_px, flicker_rng)
+    share = np.clip(0.5 * (1.0 + np.tanh(0.8 * size_field)), 0.0, 1.0)  # ~uniform in [0, 1]
+    size_map = np.exp(np.log(low) + share * (np.log(high) - np.log(low)))
+    sign_map = np.where(_smooth_field(info, 2.0 * sea.flicker_patch_px, flicker_rng) > 0.0, 1.0, -1.0)
+    flicker = flicker_map[rows, cols]
+    flickered = np.maximum(result + (sign_map * size_map)[rows, cols], info.range_min + 0.05)
+    result = np.where(flicker, flickered, result)
+
+    # Spurious returns come in short horizontal runs (2-6 pixels at one range: a side lobe or a multipath arc),
+    # so they stand out from the rows above and below more than from their neighbours in the row.
+    mean_run = 4.0
+    seeds = isolated_rng.random((info.height, info.width)) < sea.isolated / mean_run
+    seed_rows, seed_cols = np.nonzero(seeds)
+    lengths = isolated_rng.integers(2, 7, seed_rows.size)
+    far = isolated_rng.random(seed_rows.size) < sea.isolated_far
+    fraction = isolated_rng.random(seed_rows.size)
+    extra = isolated_rng.uniform(0.5, 6.0, seed_rows.size)
+    index = np.full((info.height, info.width), -1, dtype=np.intp)
+    index[rows, cols] = np.arange(rows.size)
+    run_of = np.full(rows.size, -1, dtype=np.intp)
+    for offset in range(6):
+        active = lengths > offset
+        r, c = seed_rows[active], seed_cols[active] + offset
+        inside = c < info.width
+        hit = index[r[inside], c[inside]]
+        run_of[hit[hit >= 0]] = np.flatnonzero(active)[inside][hit >= 0]
+    spurious = run_of >= 0
+    # A run takes the range its seed pixel (or its first pixel with an echo) gives: in front of it, or beyond.
+    base = np.full(seed_rows.size, np.nan)
+    base[run_of[spurious][::-1]] = result[spurious][::-1]
+    near_range = info.range_min + fraction * np.maximum(base - 0.4 - info.range_min, 0.0)
+    run_range = np.where(far, base + extra, near_range)
+    result = np.where(spurious, run_range[np.maximum(run_of, 0)], result)
+    result = result + np.where(spurious, isolated_rng.standard_normal(rows.size) * 0.01, 0.0)
+    result = np.clip(result, info.range_min, info.range_max)
+    if sea.range_step_m > 0:
+        result = np.round(result / sea.range_step_m) * sea.range_step_m
+    wrong: NDArray[np.bool_] = flicker | spurious
+    return result, wrong
 
 
 def _dropout_patches(

@@ -29,8 +29,9 @@ FLS (:func:`fls_statistics`, per image, then :func:`combine_fls` over images):
 
 3D sonar (:func:`cloud_statistics` over a sequence of clouds, as range images on the sensor's pixel grid):
     ``surface_noise_m`` robust std of the range second difference along rows, divided by sqrt(6), over triples
-    whose second difference is below 10 cm (smooth surfaces); ``range_step_m`` the most common non-zero range
-    difference (0.2-3 mm, 10 um bins) between horizontal neighbours; ``neighbour_jump`` share of valid
+    whose second difference is below 10 cm (smooth surfaces); ``range_step_m`` the largest step in 0.3-3 mm on
+    whose multiples the non-zero horizontal neighbour differences sit (Rayleigh concentration above 0.5);
+    ``neighbour_jump`` share of valid
     horizontal neighbour pairs differing by more than 0.5 m; ``frame_jump`` / ``frame_jump_smooth`` share of
     pixels valid in consecutive clouds whose range changes by more than 0.3 m (all / those whose 3 x 3
     neighbourhood in the earlier cloud is valid and within 5 cm of them); ``isolated`` share of valid pixels
@@ -331,6 +332,19 @@ def range_images(clouds: Sequence[Cloud], info: Sonar3DInfo) -> NDArray[np.float
     return images
 
 
+def _range_step(differences: NDArray[np.float64]) -> float:
+    """The range quantisation step: the largest step ``q`` in 0.3-3 mm (2 um grid) for which the non-zero
+    neighbour differences below 5 cm sit on multiples of ``q`` (Rayleigh concentration of ``d / q`` mod 1
+    above 0.5); NaN when none does."""
+    small = differences[(differences > 1e-5) & (differences < 0.05)][:5000]
+    if small.size < 50:
+        return float("nan")
+    steps = np.arange(0.0003, 0.003, 2e-6)
+    concentration = np.abs(np.exp(2j * np.pi * small[None, :] / steps[:, None]).mean(axis=1))
+    good = steps[concentration > 0.5]
+    return float(good.max()) if good.size else float("nan")
+
+
 def _nan_median_5x5(image: NDArray[np.float64]) -> NDArray[np.float64]:
     """Median of the valid (finite) values of each pixel's 5 x 5 neighbours (the pixel itself left out)."""
     padded = np.pad(image, 2, constant_values=np.nan)
@@ -357,9 +371,7 @@ def cloud_statistics(clouds: Sequence[Cloud], info: Sonar3DInfo) -> CloudStatist
 
     a, b = images[:, :, :-1], images[:, :, 1:]
     pairs = np.isfinite(a) & np.isfinite(b)
-    small = np.abs(a - b)[pairs]
-    counts, edges = np.histogram(small, bins=280, range=(0.0002, 0.003))
-    step = float(0.5 * (edges[np.argmax(counts)] + edges[np.argmax(counts) + 1])) if counts.sum() else float("nan")
+    step = _range_step(np.abs(a - b)[pairs])
 
     neighbour = float(np.mean(np.abs(a - b)[pairs] > 0.5))
 
