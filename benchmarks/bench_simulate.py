@@ -3,6 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_simulate.py [--frames 30] [--turbidity 1.0] [--mode paper|physical]
+        [--world realistic|clean] [--scene blocks|mixed|wall]
 
 Prints the median and mean time of a frame pair (one cloud and its ``fls_rate / sonar3d_rate`` pings, 2 by
 default) and of each component: FLS ray casting, the whole FLS ping, the scan conversion alone, 3D-sonar ray
@@ -18,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fls3d.sim import SimConfig, cast_rays, plan, simulate
+from fls3d.sim import SceneConfig, SimConfig, cast_rays, plan, simulate
 from fls3d.sim.fls import fls_ray_directions, scan_convert
 from fls3d.sim.generate import render_frame_cloud, render_ping
 from fls3d.sim.sonar3d import pixel_directions
@@ -44,12 +45,20 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=30, help="number of 3D clouds (default 30)")
     parser.add_argument("--turbidity", type=float, default=1.0)
     parser.add_argument("--mode", choices=("paper", "physical"), default="paper")
+    parser.add_argument("--world", choices=("realistic", "clean"), default="realistic")
+    parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks")
     args = parser.parse_args()
 
-    config = SimConfig(frames=args.frames, turbidity=args.turbidity, geometry_mode=args.mode)
+    config = SimConfig(
+        frames=args.frames,
+        turbidity=args.turbidity,
+        geometry_mode=args.mode,
+        world=args.world,
+        scene=SceneConfig(kind=args.scene),
+    )
     layout = plan(config)
     per_cloud = config.n_pings / config.frames
-    render_ping(layout, 0)  # warm the caches (scan map, kernels) outside the timings
+    render_ping(layout, 0)  # warm the caches (scan map, kernels, the world's speckle) outside the timings
     render_frame_cloud(layout, 0)
 
     fls_dirs, _, _ = fls_ray_directions(config.fan, layout.display, config.fls, np.random.default_rng(0))
@@ -68,7 +77,8 @@ def main() -> None:
     clouds = _times(lambda k: render_frame_cloud(layout, k), config.frames)
     pairs = [per_cloud * statistics.mean(pings) + c for c in clouds]
     print(
-        f"fls3d.sim benchmark: {config.frames} clouds, {config.n_pings} pings, {args.mode} geometry, "
+        f"fls3d.sim benchmark: {args.world} world, {args.scene} scene, {config.frames} clouds, "
+        f"{config.n_pings} pings, {args.mode} geometry, "
         f"turbidity {args.turbidity}; FLS {config.fan.n_beams} beams x {config.fan.height} px "
         f"({config.fls.elevation_rays} rays per beam), 3D {config.sonar3d.width} x {config.sonar3d.height} "
         f"({config.cloud.subrays}^2 rays per pixel)"

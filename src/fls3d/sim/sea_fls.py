@@ -171,7 +171,7 @@ def render_fls_sea(
 
     texture, persistent = _world_fields(world_seed, sea.speckle_cell_m, sea.looks)
     cells = _world_cells(pose, fan, display, sea.speckle_cell_m)
-    fresh = speckle_rng.gamma(sea.looks, 1.0 / sea.looks, size=(n_bins, n_beams)).astype(np.float32)
+    fresh = speckle_rng.standard_gamma(sea.looks, size=(n_bins, n_beams), dtype=np.float32) / np.float32(sea.looks)
     speckle: NDArray[np.float32] = (
         np.float32(1.0 - sea.speckle_persistence) * fresh
         + np.float32(sea.speckle_persistence) * persistent.reshape(-1)[cells]
