@@ -111,7 +111,7 @@ def calibration_from_pose_frd(
     try:
         calibration = Calibration(dy=float(matrix[1, 3]), psi=yaw, s_r=s_r, s_alpha=s_alpha)
     except GeometryError as error:
-        raise DatasetError(f"{where}: {error}") from None
+        raise DatasetError(f"{where}: {error}") from error
     dropped = {"dx_m": float(matrix[0, 3]), "dz_m": float(matrix[2, 3]), "roll_rad": roll, "pitch_rad": pitch}
     return calibration, dropped
 
@@ -119,8 +119,8 @@ def calibration_from_pose_frd(
 def _checked_pose(pose: ArrayLike, *, where: str) -> NDArray[np.float64]:
     try:
         matrix = np.asarray(pose, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise DatasetError(f"{where}: a pose must be a 4 x 4 matrix of numbers") from None
+    except (TypeError, ValueError) as error:
+        raise DatasetError(f"{where}: a pose must be a 4 x 4 matrix of numbers") from error
     if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
         raise DatasetError(f"{where}: a pose must be a finite 4 x 4 matrix, got shape {matrix.shape}")
     rotation = matrix[:3, :3]
@@ -459,8 +459,8 @@ def _float(text: Any, *, what: str, where: str) -> float:
         raise DatasetError(f"{where}: {what} must be a number, got {text!r}")
     try:
         value = float(text)
-    except (TypeError, ValueError):
-        raise DatasetError(f"{where}: {what} must be a number, got {text!r}") from None
+    except (TypeError, ValueError) as error:
+        raise DatasetError(f"{where}: {what} must be a number, got {text!r}") from error
     if not math.isfinite(value):
         raise DatasetError(f"{where}: {what} must be finite, got {text!r}")
     return value
@@ -495,7 +495,7 @@ def _command_tokens(text: str, program: str, *, where: str) -> list[str]:
         try:
             tokens = shlex.split(stripped, comments=True)
         except ValueError as error:
-            raise DatasetError(f"{where}: cannot split the command line ({error})") from None
+            raise DatasetError(f"{where}: cannot split the command line ({error})") from error
         if program in tokens:
             return tokens[tokens.index(program) + 1 :]
     raise DatasetError(f"{where}: no line runs {program}")
@@ -568,7 +568,7 @@ def _parse_urdf(text: str, *, where: str) -> RosTransform:
     try:
         robot = ET.fromstring(text)
     except ET.ParseError as error:
-        raise DatasetError(f"{where}: not valid XML ({error})") from None
+        raise DatasetError(f"{where}: not valid XML ({error})") from error
     joints = [joint for joint in robot.iter("joint") if joint.get("type") == "fixed"]
     if len(joints) != 1:
         raise DatasetError(f"{where}: expected exactly one fixed joint, found {len(joints)}")
@@ -614,7 +614,7 @@ def _from_mapping(document: Any, *, where: str) -> RosTransform:
     try:
         unit = rotation_to_quaternion(quaternion_to_rotation(quaternion))
     except GeometryError as error:
-        raise DatasetError(f"{where}: rotation {error}") from None
+        raise DatasetError(f"{where}: rotation {error}") from error
     return RosTransform(parent, child, (t[0], t[1], t[2]), unit, *scales)
 
 
@@ -625,7 +625,7 @@ def _parse_yaml(text: str, *, where: str) -> RosTransform:
     try:
         document = YAML(typ="safe", pure=True).load(text)
     except YAMLError as error:
-        raise DatasetError(f"{where}: not valid YAML ({error})") from None
+        raise DatasetError(f"{where}: not valid YAML ({error})") from error
     return _from_mapping(document, where=where)
 
 
@@ -633,7 +633,7 @@ def _parse_json(text: str, *, where: str) -> RosTransform:
     try:
         document = json.loads(text)
     except json.JSONDecodeError as error:
-        raise DatasetError(f"{where}: not valid JSON ({error})") from None
+        raise DatasetError(f"{where}: not valid JSON ({error})") from error
     return _from_mapping(document, where=where)
 
 
@@ -657,7 +657,7 @@ def parse_export(text: str, fmt: str, *, source: str = "export") -> RosTransform
     try:
         return EXPORT_TARGETS[fmt].parse(text, where=source)
     except GeometryError as error:
-        raise DatasetError(f"{source}: {error}") from None
+        raise DatasetError(f"{source}: {error}") from error
 
 
 # --- the export targets: one table ---------------------------------------------------------------------------

@@ -127,8 +127,8 @@ def _checked_poses(poses: Any, expected: int, *, name: str, where: str) -> NDArr
 def _checked_transform(value: Any, *, where: str) -> NDArray[np.float64]:
     try:
         array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise DatasetError(f"{where}: sonar3d_to_fls must be a 4 x 4 matrix of numbers") from None
+    except (TypeError, ValueError) as error:
+        raise DatasetError(f"{where}: sonar3d_to_fls must be a 4 x 4 matrix of numbers") from error
     if array.shape != (4, 4) or not np.all(np.isfinite(array)):
         raise DatasetError(f"{where}: sonar3d_to_fls must be a finite 4 x 4 matrix, got shape {array.shape}")
     return array
@@ -420,7 +420,7 @@ def _read_fan(document: Mapping[str, Any], *, where: str) -> FanGeometry:
             range_min=_number(table, "range_min_m", where=here, default=defaults.range_min),
         )
     except GeometryError as error:
-        raise DatasetError(f"{here}: {error}") from None
+        raise DatasetError(f"{here}: {error}") from error
 
 
 def _read_sonar3d(document: Mapping[str, Any], *, where: str) -> Sonar3DInfo:
@@ -453,8 +453,8 @@ def _member(root: Path, relative: str, *, where: str) -> Path:
 def _stamp(value: str, *, where: str, column: str) -> int:
     try:
         return int(value)
-    except ValueError:
-        raise DatasetError(f"{where}: {column} must be an integer number of nanoseconds, got {value!r}") from None
+    except ValueError as error:
+        raise DatasetError(f"{where}: {column} must be an integer number of nanoseconds, got {value!r}") from error
 
 
 def _read_frames_csv(root: Path) -> tuple[list[tuple[str, int, int]], list[tuple[str, int, int]]]:
@@ -466,7 +466,7 @@ def _read_frames_csv(root: Path) -> tuple[list[tuple[str, int, int]], list[tuple
         # utf-8-sig: a spreadsheet may have added a byte-order mark when the file was edited by hand.
         text = csv_path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as error:
-        raise DatasetError(f"{csv_path}: cannot read ({error})") from None
+        raise DatasetError(f"{csv_path}: cannot read ({error})") from error
     reader = csv.DictReader(io.StringIO(text))
     columns = reader.fieldnames or []
     missing = [column for column in FRAMES_COLUMNS if column not in columns]
@@ -492,7 +492,7 @@ def _read_frames_csv(root: Path) -> tuple[list[tuple[str, int, int]], list[tuple
             if not filled:
                 raise DatasetError(f"{where}: the row names neither an FLS image nor a cloud")
     except csv.Error as error:
-        raise DatasetError(f"{csv_path} line {reader.line_num}: malformed CSV ({error})") from None
+        raise DatasetError(f"{csv_path} line {reader.line_num}: malformed CSV ({error})") from error
     for name, stream in (("FLS", fls), ("3D-sonar", clouds)):
         for position in range(1, len(stream)):
             if stream[position][1] < stream[position - 1][1]:
@@ -510,7 +510,7 @@ def _read_ping(root: Path, name: str, stamp: int, line: int, fan: FanGeometry) -
     try:
         data = path.read_bytes()
     except OSError as error:
-        raise DatasetError(f"{path}: cannot read ({error.strerror or error})") from None
+        raise DatasetError(f"{path}: cannot read ({error.strerror or error})") from error
     return FlsPing(stamp_ns=stamp, image=decode_grey_png(data, fan, where=str(path)), source=str(path))
 
 
@@ -528,7 +528,7 @@ def _read_labels(root: Path, *, n_clouds: int, n_pings: int) -> list[Any]:
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise DatasetError(f"{path}: not valid JSON ({error})") from None
+        raise DatasetError(f"{path}: not valid JSON ({error})") from error
     if not isinstance(document, Mapping):
         raise DatasetError(f"{path}: expected an object with version, order and labels")
     if document.get("version") != 1:
@@ -550,7 +550,7 @@ def _read_truth(root: Path, document: Mapping[str, Any], *, n_clouds: int, n_pin
     try:
         calibration = Calibration(*theta)
     except GeometryError as error:
-        raise DatasetError(f"{where}: {error}") from None
+        raise DatasetError(f"{where}: {error}") from error
     poses: dict[str, NDArray[np.float64]] = {"cloud_poses": np.zeros((0, 4, 4)), "fls_poses": np.zeros((0, 4, 4))}
     poses_path = root / POSES_NPZ
     if poses_path.exists():
@@ -558,7 +558,7 @@ def _read_truth(root: Path, document: Mapping[str, Any], *, n_clouds: int, n_pin
             with np.load(poses_path, allow_pickle=False) as archive:
                 stored = {key: archive[key] for key in archive.files}
         except (OSError, ValueError, EOFError) as error:
-            raise DatasetError(f"{poses_path}: not a readable .npz of plain arrays ({error})") from None
+            raise DatasetError(f"{poses_path}: not a readable .npz of plain arrays ({error})") from error
         expected = {"cloud_poses": n_clouds, "fls_poses": n_pings}
         for key, count in expected.items():
             if key in stored:
@@ -569,7 +569,7 @@ def _read_truth(root: Path, document: Mapping[str, Any], *, n_clouds: int, n_pin
         try:
             settings = json.loads(settings_path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise DatasetError(f"{settings_path}: not valid JSON ({error})") from None
+            raise DatasetError(f"{settings_path}: not valid JSON ({error})") from error
         if not isinstance(settings, dict):
             raise DatasetError(f"{settings_path}: expected a JSON object, got {type(settings).__name__}")
     geometry_mode = _string(table, "geometry_mode", where=where, default="paper")
@@ -611,7 +611,7 @@ def read_native(path: Path | str) -> Dataset:
     try:
         document = tomllib.loads(toml_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-        raise DatasetError(f"{toml_path}: not valid TOML ({error})") from None
+        raise DatasetError(f"{toml_path}: not valid TOML ({error})") from error
     where = str(toml_path)
     version = _table(document, "format", where=where, required=True).get("version")
     if version != FORMAT_VERSION:

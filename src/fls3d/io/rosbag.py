@@ -216,7 +216,7 @@ def _open_reader(path: Path) -> AnyReader:
         hint = _REPAIR_HINTS.get(path.suffix.lower(), "")
         raise DatasetError(
             f"{path}: cannot open the bag ({_describe(error)}); is it truncated or damaged?{hint}"
-        ) from None
+        ) from error
     return reader
 
 

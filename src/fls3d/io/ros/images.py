@@ -266,7 +266,7 @@ class ProjectedFan:
                     range_min=min(near, far / 2),
                 )
             except GeometryError as error:
-                raise DatasetError(f"{where}: {error}") from None
+                raise DatasetError(f"{where}: {error}") from error
         v, u = np.mgrid[0 : fan.height, 0 : fan.w]
         r, a = fan.pixel_to_polar(u.ravel() + 0.5, v.ravel() + 0.5)
         covered = (r >= near) & (r < far) & (np.abs(a) <= half_aperture) & fan.fan_mask.ravel()
