@@ -217,6 +217,9 @@ def test_simulate_writes_a_sample_bag_that_calibrate_reads_directly(
     assert main(["info", str(bag)]) == 0
     shown = " ".join(capsys.readouterr().out.split())
     assert "FRD: frame id 'sonar_frame'" in shown
+    assert main(["info", str(bag), "--cloud-frame", "flu"]) == 0
+    shown = " ".join(capsys.readouterr().out.split())
+    assert "FLU: --cloud-frame flu given" in shown
 
 
 OLD_IMAGE_DATA = {

@@ -19,6 +19,12 @@ def info(
     max_gap: Annotated[
         float | None, typer.Option("--max-gap", help="Largest FLS <-> 3D stamp gap accepted when pairing, seconds.")
     ] = None,
+    cloud_frame: Annotated[
+        str,
+        typer.Option(
+            "--cloud-frame", help="Bags: PointCloud2 frame auto (known drivers' FRD frames, else FLU), flu or frd."
+        ),
+    ] = "auto",
 ) -> None:
     """Summarise a dataset: frames, rates, pairing gaps, point counts, and which ground truth exists."""
     import numpy as np
@@ -27,7 +33,7 @@ def info(
 
     from fls3d.io.detect import read_dataset
 
-    data = read_dataset(dataset, range_max=range_max)
+    data = read_dataset(dataset, range_max=range_max, cloud_convention=cloud_frame)
     frames = data.frames(max_gap_s=max_gap)
     console = Console()
     table = Table(title=f"{dataset}  ({data.kind})", show_header=False, title_justify="left")

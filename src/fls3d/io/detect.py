@@ -56,7 +56,13 @@ def _check_pairs(dataset: Dataset, max_gap_s: float) -> None:
     )
 
 
-def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s: float | None = None) -> Dataset:
+def read_dataset(
+    path: Path | str,
+    *,
+    range_max: float | None = None,
+    max_gap_s: float | None = None,
+    cloud_convention: str = "auto",
+) -> Dataset:
     """Read a native dataset, a paper snapshot, a ROS bag or a Water Linked recording, whichever ``path`` holds.
 
     Args:
@@ -66,6 +72,9 @@ def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s:
             options ``fls3d extract`` exposes).
         range_max: display range of the FLS images in metres. Snapshots do not store it (default 6 m); for a
             native dataset it replaces the ``dataset.toml`` value (same pixels, another scale).
+        cloud_convention: for bags, how PointCloud2 points are read: ``"auto"`` (the known drivers' FRD frames,
+            else REP-103 FLU; :func:`fls3d.io.rosbag.cloud_convention_for`), ``"flu"`` or ``"frd"``
+            (``--cloud-frame``); ignored for the other layouts, whose clouds are FRD already.
         max_gap_s: if given, require at least one cloud with an FLS ping within this many seconds, so a
             dataset whose two streams do not overlap fails here with the closest gap in the message. The
             dataset itself is returned whole: pairing is :meth:`Dataset.frames`.
@@ -83,7 +92,9 @@ def read_dataset(path: Path | str, *, range_max: float | None = None, max_gap_s:
     from fls3d.io.waterlinked import is_sonar_recording, read_sonar_recording
 
     if is_bag(path) and Path(path).exists():
-        dataset = read_bag(path, range_max=range_max)
+        if cloud_convention not in ("auto", "flu", "frd"):
+            raise DatasetError(f"cloud_convention must be 'auto', 'flu' or 'frd', got {cloud_convention!r}")
+        dataset = read_bag(path, range_max=range_max, cloud_convention=cloud_convention)  # type: ignore[arg-type]
         if max_gap_s is not None:
             _check_pairs(dataset, max_gap_s)
         return dataset
