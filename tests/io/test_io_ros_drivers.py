@@ -292,3 +292,30 @@ def test_a_ros1_bag_of_an_older_acoustic_msgs_decodes_as_recorded(tmp_path: Path
     # the beam at the largest azimuth (starboard) is drawn right of the centre
     image = back.pings[0].image
     assert image[:, image.shape[1] // 2 + 1 :].max() > 0
+
+
+@pytest.mark.parametrize("sample_type", ["uint16", "float32-db"])
+def test_16_bit_and_db_pings_give_the_same_bright_mask_by_default(tmp_path: Path, sample_type: str) -> None:
+    from fls3d.features import MaskSettings, bright_mask
+
+    fan = FanGeometry(height=150, n_beams=128)
+    rng = np.random.default_rng(5)
+    pings = []
+    for k in range(2):
+        image = np.clip(rng.gamma(2.0, 12.0, size=fan.shape), 0, 255).astype(np.uint8)  # speckled seafloor
+        image[40:55, 60 + 10 * k : 90 + 10 * k] = rng.integers(200, 231, size=(15, 30), dtype=np.uint8)  # a block
+        image[~fan.fan_mask] = 0
+        pings.append(FlsPing(stamp_ns=1_000_000_000 + k * 100_000_000, image=image))
+    cloud = Cloud(stamp_ns=1_000_000_000, points=np.ones((4, 3), dtype=np.float32))
+    data = Dataset(fan=fan, pings=pings, clouds=[cloud])
+    base = read_bag(write_driver_bag(data, tmp_path / "u8"))
+    path = write_driver_bag(data, tmp_path / sample_type, sample_type=sample_type)  # type: ignore[arg-type]
+    wide = read_bag(path)
+    by_type_max = read_bag(path, intensity_scaling="linear")
+    inside = wide.fan.fan_mask
+    settings = MaskSettings(percentile=97.0)  # a mask that holds the whole block
+    for got, want, old in zip(wide.pings, base.pings, by_type_max.pings, strict=True):
+        mine, theirs = bright_mask(got.image, wide.fan, settings), bright_mask(want.image, base.fan, settings)
+        assert (mine & theirs).sum() / (mine | theirs).sum() > 0.9
+        assert np.mean(got.image[inside] < 8) <= np.mean(want.image[inside] < 8) + 0.05  # as dark as 8-bit, no darker
+        assert np.mean(old.image[inside] < 8) > 0.9  # what the type-max / [0, 1] reading gave

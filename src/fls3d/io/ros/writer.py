@@ -36,11 +36,13 @@ __all__ = [
     "APL_FLS_FRAME",
     "BagFlavour",
     "FlsStyle",
+    "SampleType",
     "fan_to_beams",
     "write_driver_bag",
 ]
 
 BagFlavour = Literal["ros1", "sqlite3", "mcap"]
+SampleType = Literal["uint8", "uint16", "float32-db"]
 FlsStyle = Literal["projected", "legacy-projected", "image"]
 APL_FLS_FRAME: Final = "oculus"
 FLS_TOPIC: Final = "/oculus/sonar_image"
@@ -96,10 +98,28 @@ class _Writer:
         self.writer.write(self.connections[topic], stamp_ns, raw)
 
 
-def _projected(writer: _Writer, msgtype: str, ping: FlsPing, fan: FanGeometry) -> Any:
+# uint16 as the Oculus writes 16-bit pings: the signal fills only the low part of the range (255 -> 3060).
+_UINT16_GAIN: Final = 12
+# dB as simulators publish: 20 log10 of the amplitude, 0 dB at the brightest grey level.
+_DB_FLOOR: Final = -60.0
+
+
+def _samples(grey: NDArray[np.uint8], sample_type: SampleType) -> tuple[NDArray[Any], int]:
+    if sample_type == "uint8":
+        return grey, 0
+    if sample_type == "uint16":
+        return grey.astype(np.uint16) * _UINT16_GAIN, 2
+    amplitude = grey.astype(np.float64) / 255.0
+    with np.errstate(divide="ignore"):
+        decibels = np.maximum(20.0 * np.log10(amplitude), _DB_FLOOR)
+    return decibels.astype(np.float32), 8
+
+
+def _projected(writer: _Writer, msgtype: str, ping: FlsPing, fan: FanGeometry, sample_type: SampleType) -> Any:
     types = writer.store.types
     package = msgtype.split("/")[0]
-    samples, azimuths, ranges = fan_to_beams(ping.image, fan)
+    grey, azimuths, ranges = fan_to_beams(ping.image, fan)
+    samples, code = _samples(grey, sample_type)
     vector = types["geometry_msgs/msg/Vector3"]
     directions = [vector(x=0.0, y=float(-np.sin(a)), z=float(np.cos(a))) for a in azimuths]
     ping_info = types[f"{package}/msg/PingInfo"](
@@ -108,7 +128,9 @@ def _projected(writer: _Writer, msgtype: str, ping: FlsPing, fan: FanGeometry) -
         tx_beamwidths=np.full(azimuths.size, fan.vfov, dtype=np.float32),
         rx_beamwidths=np.full(azimuths.size, fan.hfov / fan.n_beams, dtype=np.float32),
     )
-    data = types[f"{package}/msg/SonarImageData"](is_bigendian=False, dtype=0, beam_count=0, data=samples.reshape(-1))
+    data = types[f"{package}/msg/SonarImageData"](
+        is_bigendian=False, dtype=code, beam_count=0, data=np.ascontiguousarray(samples).reshape(-1).view(np.uint8)
+    )
     return types[msgtype](
         header=writer.header(ping.stamp_ns, APL_FLS_FRAME),
         ping_info=ping_info,
@@ -163,6 +185,7 @@ def write_driver_bag(
     fls_style: FlsStyle = "projected",
     cloud_frame: str = "sonar_frame",
     cloud_topic: str = WATERLINKED_TOPIC,
+    sample_type: SampleType = "uint8",
     on_message: Any = None,
 ) -> Path:
     """Write ``dataset`` as a bag the way the APL Oculus driver and Water Linked's drivers record (module docstring).
@@ -174,6 +197,9 @@ def write_driver_bag(
         fls_style: ``projected`` (marine_acoustic_msgs), ``legacy-projected`` (acoustic_msgs, as the ROS 1
             driver) or ``image`` (a drawn fan, mono8).
         cloud_frame, cloud_topic: the PointCloud2 frame id and topic.
+        sample_type: ProjectedSonarImage samples: ``uint8`` (the APL driver's 8-bit mode), ``uint16`` (16-bit
+            mode: grey x 12, the low ~5 % of the range, as real Oculus 16-bit data) or ``float32-db``
+            (``20 log10(grey / 255)``, floored at -60 dB, as simulators publish).
         on_message: optional callable called with the number of messages written so far (progress).
 
     Returns:
@@ -203,7 +229,11 @@ def write_driver_bag(
     try:
         for count, (stamp, kind, item) in enumerate(_items(events), start=1):
             if kind == 0:
-                message = _image(writer, item) if fls_style == "image" else _projected(writer, msgtype, item, fan)
+                message = (
+                    _image(writer, item)
+                    if fls_style == "image"
+                    else _projected(writer, msgtype, item, fan, sample_type)
+                )
                 writer.write(fls_topic, msgtype, stamp, message)
             else:
                 writer.write(cloud_topic, CLOUD_TYPE, stamp, _cloud(writer, item, cloud_frame))
