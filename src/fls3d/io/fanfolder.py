@@ -10,7 +10,8 @@ The stamp convention (one of, checked in this order):
   cannot shift the stream.
 
 Images are fans in fls3d's layout (apex bottom centre, starboard right), all of one size; colour images are
-converted to grey, 16-bit ones keep their high byte. They carry no range scale: the caller gives the fan.
+converted to grey, 16-bit ones are scaled as 16-bit sonar samples (``percentile``,
+:mod:`fls3d.io.ros.intensity`). They carry no range scale: the caller gives the fan.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from numpy.typing import NDArray
 
 from fls3d.data import FlsPing
 from fls3d.io.errors import DatasetError
+from fls3d.io.ros.intensity import scale_intensity
 
 __all__ = ["STAMPS_CSV", "fan_folder_stamps", "is_fan_folder", "iter_fan_folder"]
 
@@ -100,7 +102,8 @@ def _grey(path: Path) -> NDArray[np.uint8]:
     if image is None:
         raise DatasetError(f"{path}: cannot decode the image")
     if image.dtype == np.uint16:
-        image = (image >> 8).astype(np.uint8)
+        # 16-bit fans as 16-bit FLS data: the same default scaling as ProjectedSonarImage (fls3d.io.ros.intensity)
+        image = scale_intensity(image, mode="percentile", where=str(path))
     if image.dtype != np.uint8:
         raise DatasetError(f"{path}: unsupported pixel type {image.dtype} (need 8 or 16 bit)")
     if image.ndim == 3:
