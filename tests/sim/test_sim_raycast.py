@@ -100,3 +100,25 @@ def test_many_boxes_equal_the_nearest_of_single_box_casts() -> None:
 def test_bad_rays_are_rejected(origin: tuple[float, ...], directions: np.ndarray) -> None:
     with pytest.raises(SimulationError):
         cast_rays(Scene(floor_z=1.0), origin, directions)
+
+
+def test_spheres_and_cylinders_are_hit_at_their_analytic_distance() -> None:
+    from fls3d.sim import Cylinder, Sphere
+
+    scene = Scene(
+        floor_z=5.0,
+        cylinders=(Cylinder((3.0, 0.0, 0.0), (0.0, 1.0, 0.0), 0.2, 2.0),),
+        spheres=(Sphere((0.0, 2.0, 0.0), 0.5),),
+    )
+    directions = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    hits = cast_rays(scene, [0.0, 0.0, 0.0], directions)
+    assert hits.distance[0] == pytest.approx(2.8)  # the pipe's side
+    assert hits.distance[1] == pytest.approx(1.5)  # the sphere's near side
+    assert np.isinf(hits.distance[2])
+    assert hits.body.tolist() == [1, 2, -1]
+    assert np.allclose(hits.normal[0], [-1.0, 0.0, 0.0])
+    assert np.allclose(hits.normal[1], [0.0, -1.0, 0.0])
+    # Along its axis the ray meets the cap.
+    cap = cast_rays(scene, [3.0, -3.0, 0.0], np.array([[0.0, 1.0, 0.0]]))
+    assert cap.distance[0] == pytest.approx(2.0)
+    assert np.allclose(cap.normal[0], [0.0, -1.0, 0.0])

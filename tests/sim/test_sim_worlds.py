@@ -4,6 +4,7 @@ scene renders with its truth, and the lively trajectory moves enough for a time 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,3 +96,50 @@ def test_the_realistic_fls_sits_above_the_3d_sonar_without_changing_theta() -> N
     assert fls_in_sonar3d[2] == pytest.approx(-lift)
     # The paper's model drops z: the in-plane part is unchanged, so theta still describes the display exactly.
     assert np.allclose(realistic.sonar3d_to_fls[:2], clean.sonar3d_to_fls[:2])
+
+
+def test_speckle_stays_put_on_a_still_scene_and_decorrelates_when_the_vehicle_moves() -> None:
+    import cv2
+
+    def correlation(trajectory: TrajectoryConfig) -> float:
+        layout = plan(SimConfig(seed=6, frames=2, trajectory=trajectory, corner_labels=0))
+        # The grain only: each ping minus its 15 x 15 local mean, over the fan beyond the near field.
+        grains = []
+        for j in (0, 1):
+            image = render_ping(layout, j).astype(np.float32)
+            grains.append(image - cv2.blur(image, (15, 15)))
+        fan = layout.config.fan
+        inside = cv2.erode(fan.fan_mask.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool)
+        inside[int(0.8 * fan.height) :] = False
+        return float(np.corrcoef(grains[0][inside], grains[1][inside])[0, 1])
+
+    still = correlation(TrajectoryConfig.static())
+    moving = correlation(TrajectoryConfig.lively())
+    assert still > moving + 0.1
+
+
+def test_the_pulse_response_rings_behind_the_echo_not_in_front() -> None:
+    from fls3d.sim.sea_fls import _pulse_response
+
+    kernel = _pulse_response(0.01, 0.008, 0.2, 0.12, 0.045)
+    centre = kernel.size // 2
+    behind, front = kernel[centre + 3 :], kernel[: centre - 2]
+    assert behind.sum() > 0.3 * kernel.sum()
+    assert front.sum() < 1e-3 * kernel.sum()
+    # It oscillates: local minima and maxima along the tail.
+    assert np.sum(np.diff(np.sign(np.diff(behind))) != 0) >= 4
+
+
+def test_cli_simulate_writes_one_object_mask_per_ping(tmp_path: Path) -> None:
+    import cv2
+
+    from fls3d.cli.app import main
+
+    out = tmp_path / "sim"
+    assert main(["simulate", str(out), "--frames", "1", "--scene", "mixed", "--trajectory", "lively"]) == 0
+    masks = sorted((out / "truth" / "fls_masks").glob("*.png"))
+    images = sorted((out / "fls").glob("*.png"))
+    assert [m.name for m in masks] == [i.name for i in images]
+    mask = cv2.imread(str(masks[0]), cv2.IMREAD_UNCHANGED)
+    assert mask.shape == cv2.imread(str(images[0]), cv2.IMREAD_UNCHANGED).shape
+    assert set(np.unique(mask).tolist()) == {0, 255}
