@@ -143,3 +143,15 @@ def test_cli_simulate_writes_one_object_mask_per_ping(tmp_path: Path) -> None:
     mask = cv2.imread(str(masks[0]), cv2.IMREAD_UNCHANGED)
     assert mask.shape == cv2.imread(str(images[0]), cv2.IMREAD_UNCHANGED).shape
     assert set(np.unique(mask).tolist()) == {0, 255}
+
+
+def test_the_realistic_world_is_deterministic_and_a_ping_alone_equals_the_same_ping_in_a_run() -> None:
+    from fls3d.sim.sea_fls import _world_fields
+
+    config = SimConfig(seed=9, frames=2, corner_labels=0)
+    first = simulate(config)
+    _world_fields.cache_clear()  # the world-anchored fields are rebuilt from the seed alone
+    second = simulate(config)
+    assert all(np.array_equal(a.image, b.image) for a, b in zip(first.pings, second.pings, strict=True))
+    assert all(np.array_equal(a.points, b.points) for a, b in zip(first.clouds, second.clouds, strict=True))
+    assert np.array_equal(render_ping(plan(config), 3), first.pings[3].image)
