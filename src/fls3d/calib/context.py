@@ -181,8 +181,12 @@ def build_frame_context(
     except FeatureError as error:
         raise CalibrationError(f"frame {index}: {error}") from error
     if settings.fls.min_area_m2 > 0:
-        whole = fls_contours(grey, fan, settings.fls, mask=mask)
-        mask = whole.filled
+        # The contours of every target, traced on the mask's bounding box only (nothing lies outside it).
+        box = Crop.around(mask, margin_px=1)
+        if box is not None:
+            whole = fls_contours(grey, fan, settings.fls, crop=box, mask=mask)
+            mask = np.zeros_like(mask)
+            mask[box.slices] = whole.filled
     ppm = fan.pixels_per_metre
     crop = Crop.around(mask, margin_px=math.ceil(settings.losses.crop_margin_m * ppm))
     if crop is None:

@@ -287,8 +287,10 @@ def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[in
     index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
     weight = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
     total = np.bincount(index, weights=weight, minlength=(height + 2) * padded_width)
-    image = total.reshape(height + 2, padded_width)[1:-1, 1:-1]
-    raster: NDArray[np.uint8] = np.minimum(image * 255.0, 255.0).astype(np.uint8)
+    # in place: no crop-sized temporaries per evaluation beyond the histogram and the result
+    np.multiply(total, 255.0, out=total)
+    np.minimum(total, 255.0, out=total)
+    raster: NDArray[np.uint8] = total.reshape(height + 2, padded_width)[1:-1, 1:-1].astype(np.uint8)
     return raster
 
 

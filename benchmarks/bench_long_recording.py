@@ -1,0 +1,215 @@
+"""Long recordings in bounded memory: peak RSS and time per stage from 300 to 9,000 clouds (issue 8, item 5).
+
+    .venv/bin/python benchmarks/bench_long_recording.py --clouds 300 1000 3000      # what a shared machine allows
+    .venv/bin/python benchmarks/bench_long_recording.py --clouds 9000 --keep         # the 30-minute dive
+
+A 30-minute dive at the 3D-15's 5 Hz is 9,000 clouds and about twice as many FLS pings. Simulating that many
+frames would take hours, so ``--base`` frames are simulated once and repeated with new stamps (the streams keep
+their own rates and the scene repeats every ``--base`` clouds). Stages, each in its own process (the ``fls3d``
+commands users run), timed and with the peak resident memory of the whole process tree (the command and its
+worker processes, sampled every 0.1 s):
+
+* ``extract``: the recording written as a native dataset one message at a time (PNG + PLY per message, then
+  ``frames.csv`` and ``dataset.toml``). This is a streaming native copy done by this script with fls3d's own
+  encoders; ``fls3d extract`` from a bag writes the same layout once its writer streams (branch ``drivers``).
+* ``calibrate``: ``fls3d calibrate DIR --jobs J --overlays 0`` (time offset given: 0);
+* ``calibrate-auto``: ``fls3d calibrate DIR --time-offset auto`` on the smallest size only (``--auto``);
+* ``denoise``: ``fls3d denoise DIR --calibration CAL``;
+* ``evaluate``: ``fls3d evaluate DIR --calibration CAL``;
+* ``report``: ``fls3d report DIR --calibration CAL``.
+
+Prints one Markdown table per size and a summary of time per cloud, which is flat when time is linear.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import psutil
+
+from fls3d.io.native import FRAMES_COLUMNS, _encode_png, read_native, write_native
+from fls3d.io.ply import encode_ply
+from fls3d.sim import SimConfig, simulate
+
+
+class PeakRss:
+    """Samples the resident memory of a process and all its descendants until stopped; keeps the peak."""
+
+    def __init__(self, pid: int, interval_s: float = 0.1) -> None:
+        self.peak = 0
+        self._pid = pid
+        self._interval = interval_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _total(self) -> int:
+        try:
+            root = psutil.Process(self._pid)
+            processes = [root, *root.children(recursive=True)]
+        except psutil.Error:
+            return 0
+        total = 0
+        for process in processes:
+            try:
+                total += process.memory_info().rss
+            except psutil.Error:
+                continue
+        return total
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.peak = max(self.peak, self._total())
+            self._stop.wait(self._interval)
+
+    def stop(self) -> int:
+        self.peak = max(self.peak, self._total())
+        self._stop.set()
+        self._thread.join()
+        return self.peak
+
+
+def _run(command: Sequence[str]) -> tuple[float, int]:
+    began = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    sampler = PeakRss(process.pid)
+    _, err = process.communicate()
+    peak = sampler.stop()
+    if process.returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed ({process.returncode}):\n{err.decode(errors='replace')[-2000:]}")
+    return time.perf_counter() - began, peak
+
+
+def _extract(base: Path, target: Path, n_clouds: int) -> None:
+    """Write an ``n_clouds`` recording repeating ``base`` with new stamps, one message at a time."""
+    source = read_native(base, lazy=True)
+    cloud_stamps, ping_stamps = source.cloud_stamps_ns, source.fls_stamps_ns
+    start = int(min(cloud_stamps[0], ping_stamps[0]))
+    period = int(max(cloud_stamps[-1], ping_stamps[-1])) - start + int(cloud_stamps[1] - cloud_stamps[0])
+    n_base, per_cloud = len(source.clouds), len(source.pings) / len(source.clouds)
+    n_pings = round(n_clouds * per_cloud)
+    if target.exists():
+        shutil.rmtree(target)
+    (target / "fls").mkdir(parents=True)
+    (target / "cloud").mkdir()
+    messages: list[tuple[int, int, int]] = []  # (stamp, 0 ping / 1 cloud, index): frames.csv order
+    for index in range(n_pings):
+        cycle, position = divmod(index, len(source.pings))
+        stamp = int(ping_stamps[position]) + cycle * period
+        (target / "fls" / f"{index:06d}.png").write_bytes(_encode_png(source.pings[position].image, where="bench"))
+        messages.append((stamp, 0, index))
+    for index in range(n_clouds):
+        cycle, position = divmod(index, n_base)
+        cloud = source.clouds[position]
+        stamp = int(cloud_stamps[position]) + cycle * period
+        (target / "cloud" / f"{index:06d}.ply").write_bytes(encode_ply(cloud))
+        messages.append((stamp, 1, index))
+    messages.sort()
+    rows = io.StringIO()
+    writer = csv.writer(rows, lineterminator="\n")
+    writer.writerow(FRAMES_COLUMNS)
+    for line, (stamp, kind, index) in enumerate(messages):
+        if kind == 0:
+            writer.writerow([line, f"fls/{index:06d}.png", stamp, "", ""])
+        else:
+            writer.writerow([line, "", "", f"cloud/{index:06d}.ply", stamp])
+    (target / "frames.csv").write_text(rows.getvalue(), encoding="utf-8")
+    shutil.copy(base / "dataset.toml", target / "dataset.toml")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--clouds", type=int, nargs="+", default=[300, 1000, 3000])
+    parser.add_argument("--base", type=int, default=60, help="simulated clouds repeated to build the recording")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--work", type=Path, default=Path("/tmp/fls3d_long_recording"))
+    parser.add_argument("--auto", action="store_true", help="also run --time-offset auto on the smallest size")
+    parser.add_argument("--keep", action="store_true", help="keep the datasets (default: removed after each size)")
+    options = parser.parse_args()
+
+    options.work.mkdir(parents=True, exist_ok=True)
+    base = options.work / f"base_{options.base}"
+    if not (base / "dataset.toml").is_file():
+        write_native(simulate(SimConfig(frames=options.base, seed=0)), base, overwrite=True)
+    fls3d = str(Path(sys.executable).with_name("fls3d"))
+    summary: list[tuple[int, dict[str, tuple[float, int]]]] = []
+    for n_clouds in sorted(options.clouds):
+        folder = options.work / f"rec_{n_clouds}"
+        stages: dict[str, tuple[float, int]] = {}
+        extract_code = (
+            "import sys; from pathlib import Path; sys.path.insert(0, 'benchmarks'); import bench_long_recording as b; "
+            f"b._extract(Path({str(base)!r}), Path({str(folder)!r}), {n_clouds})"
+        )
+        stages["extract"] = _run([sys.executable, "-c", extract_code])
+        calibration = folder / "cal" / "calibration.toml"
+        stages["calibrate"] = _run(
+            [
+                fls3d,
+                "calibrate",
+                str(folder),
+                "--out",
+                str(folder / "cal"),
+                "--jobs",
+                str(options.jobs),
+                "--overlays",
+                "0",
+            ]
+        )
+        if options.auto and n_clouds == min(options.clouds):
+            stages["calibrate-auto"] = _run(
+                [
+                    fls3d,
+                    "calibrate",
+                    str(folder),
+                    "--out",
+                    str(folder / "cal_auto"),
+                    "--jobs",
+                    str(options.jobs),
+                    "--overlays",
+                    "0",
+                    "--time-offset",
+                    "auto",
+                ]
+            )
+        stages["denoise"] = _run(
+            [fls3d, "denoise", str(folder), "--calibration", str(calibration), "--out", str(folder / "den")]
+        )
+        stages["evaluate"] = _run([fls3d, "evaluate", str(folder), "--calibration", str(calibration)])
+        stages["report"] = _run(
+            [fls3d, "report", str(folder), "--calibration", str(calibration), "--out", str(folder / "rep")]
+        )
+        print(f"\n{n_clouds} clouds ({round(n_clouds * 2)} pings approx.), --jobs {options.jobs}")
+        print("| stage | wall time | per cloud | peak RSS (process tree) |")
+        print("|---|---|---|---|")
+        for stage, (seconds, peak) in stages.items():
+            print(f"| {stage} | {seconds:.1f} s | {1e3 * seconds / n_clouds:.1f} ms | {peak / 2**20:.0f} MiB |")
+        sys.stdout.flush()
+        summary.append((n_clouds, stages))
+        if not options.keep:
+            shutil.rmtree(folder)
+    print("\ntime per cloud (ms) by size; flat rows mean time linear in the recording's length")
+    names = list(summary[0][1])
+    print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
+    print("|---|" + "---|" * len(summary))
+    for stage in names:
+        cells = [f"{1e3 * stages[stage][0] / n:.1f}" if stage in stages else "-" for n, stages in summary]
+        print(f"| {stage} | " + " | ".join(cells) + " |")
+    print("\npeak RSS (MiB) by size")
+    print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
+    print("|---|" + "---|" * len(summary))
+    for stage in names:
+        cells = [f"{stages[stage][1] / 2**20:.0f}" if stage in stages else "-" for _, stages in summary]
+        print(f"| {stage} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
