@@ -193,8 +193,9 @@ def render_fls_sea(
     polar = np.clip(np.rint(grey), 0.0, 255.0).astype(np.uint8)
     image = scan_convert(polar, fan)
 
+    # An echo 30 dB below the floor's is invisible whatever surrounds it (and the FFT's round-off lives there).
     dominates = objects_mean > rest_mean * 10.0 ** (sea.object_mask_db / 10.0)
-    mask_polar = np.where(dominates & (objects_mean > 0), np.uint8(255), np.uint8(0))
+    mask_polar = np.where(dominates & (objects_mean > 1e-3 * reference), np.uint8(255), np.uint8(0))
     object_mask = scan_convert(mask_polar, fan) >= 128
     return SeaPing(image=image, object_mask=object_mask)
 
