@@ -155,3 +155,21 @@ def test_the_realistic_world_is_deterministic_and_a_ping_alone_equals_the_same_p
     assert all(np.array_equal(a.image, b.image) for a, b in zip(first.pings, second.pings, strict=True))
     assert all(np.array_equal(a.points, b.points) for a, b in zip(first.clouds, second.clouds, strict=True))
     assert np.array_equal(render_ping(plan(config), 3), first.pings[3].image)
+
+
+def test_instance_ids_say_which_block_owns_each_mask_pixel() -> None:
+    layout = plan(SimConfig(seed=4, frames=1))
+    plain = render_ping_truth(layout, 0)
+    truth = render_ping_truth(layout, 0, instances=True)
+    assert plain.object_ids is None
+    assert truth.object_ids is not None
+    assert np.array_equal(truth.image, plain.image)
+    assert np.array_equal(truth.object_mask, plain.object_mask)
+    assert np.array_equal(truth.object_ids > 0, truth.object_mask)
+    # Each block's displayed centre is owned by that block (body k + 1 for block k).
+    centres = np.array([block.center for block in layout.scene.blocks])
+    uv = layout.display_pixels(centres, layout.fls_poses[0])
+    owners = [int(truth.object_ids[int(v), int(u)]) for u, v in uv]
+    present = [o for o in owners if o > 0]
+    assert len(present) >= 3
+    assert all(o == k + 1 for k, o in enumerate(owners) if o > 0)

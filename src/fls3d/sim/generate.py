@@ -218,8 +218,11 @@ def render_ping(layout: SimulationPlan, index: int) -> NDArray[np.uint8]:
     )
 
 
-def render_ping_truth(layout: SimulationPlan, index: int) -> SeaPing:
+def render_ping_truth(layout: SimulationPlan, index: int, *, instances: bool = False) -> SeaPing:
     """Render FLS ping ``index`` of a plan with its object mask (the same image as :func:`render_ping`).
+
+    With ``instances`` the result also says which object body owns each mask pixel (``SeaPing.object_ids``,
+    body numbers as in :mod:`fls3d.sim.scene`; ``layout.scene.bodies[id - 1]`` is the body).
 
     The mask is True on the pixels where the objects' mean echo (the labelled bodies: not the floor, clutter,
     the multipath ghost or the water column) exceeds everything else's. The clean world has no such split in its
@@ -239,6 +242,7 @@ def render_ping_truth(layout: SimulationPlan, index: int) -> SeaPing:
             turbidity=config.turbidity,
             rng=_rng(config.seed, _STREAM_FLS, index),
             world_seed=config.seed,
+            instances=instances,
         )
     image = render_ping(layout, index)
     sea = render_fls_sea(
@@ -251,8 +255,9 @@ def render_ping_truth(layout: SimulationPlan, index: int) -> SeaPing:
         turbidity=config.turbidity,
         rng=_rng(config.seed, _STREAM_FLS, index),
         world_seed=config.seed,
+        instances=instances,
     )
-    return SeaPing(image=image, object_mask=sea.object_mask)
+    return SeaPing(image=image, object_mask=sea.object_mask, object_ids=sea.object_ids)
 
 
 def render_frame_cloud(layout: SimulationPlan, index: int, *, stamp_ns: int = 0) -> Cloud:

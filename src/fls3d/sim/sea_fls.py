@@ -62,10 +62,14 @@ class SeaPing:
         image: ``(H, W)`` uint8 fan image.
         object_mask: ``(H, W)`` bool, True where the objects' mean echo dominates the pixel (the truth mask a
             detector is scored against; clutter, the ghost and the floor are not objects).
+        object_ids: ``(H, W)`` int32 body number (see :mod:`fls3d.sim.scene`) of the object whose echo is the
+            strongest in each mask pixel, 0 outside the mask; ``None`` unless asked for (it costs a channel per
+            object).
     """
 
     image: NDArray[np.uint8]
     object_mask: NDArray[np.bool_]
+    object_ids: NDArray[np.int32] | None = None
 
 
 def render_fls_sea(
@@ -79,6 +83,7 @@ def render_fls_sea(
     turbidity: float = 1.0,
     rng: np.random.Generator,
     world_seed: int = 0,
+    instances: bool = False,
 ) -> SeaPing:
     """Render one realistic FLS ping.
 
@@ -93,6 +98,7 @@ def render_fls_sea(
         turbidity: scales the particles, suspended clumps and noise (1 = default).
         rng: the random stream of this ping.
         world_seed: seed of the world-anchored speckle and texture (the scene's seed: same for every ping).
+        instances: also return which object owns each mask pixel (``SeaPing.object_ids``).
 
     Returns:
         A :class:`SeaPing` (image and object mask).
@@ -128,6 +134,9 @@ def render_fls_sea(
     gain[0] = 1.0
     is_object = ~scene.clutter_bodies
     is_object[0] = False
+    # Channel 0: floor, clutter; channel 1: the objects, or with ``instances`` one channel per object body.
+    channels = np.cumsum(is_object).astype(np.intp) * is_object if instances else is_object.astype(np.intp)
+    n_channels = int(channels.max()) + 1 if channels.size else 1
     echoes = _surface_echoes(
         scene,
         origin,
@@ -141,10 +150,13 @@ def render_fls_sea(
         n_cols,
         n_elev,
         body_gain=gain,
-        body_channel=is_object.astype(np.intp),
+        body_channel=channels,
         ray_gain=_facets(hits.body, beam, n_elev, n_bodies, n_beams, sea, facet_rng),
     )
-    objects, rest = echoes[:, n_beams:], echoes[:, :n_beams]
+    if echoes.shape[1] < n_channels * n_beams:  # no ray met an object: empty object channels
+        echoes = np.concatenate([echoes, np.zeros((n_bins, n_channels * n_beams - echoes.shape[1]))], axis=1)
+    rest = echoes[:, :n_beams]
+    per_object = [echoes[:, k * n_beams : (k + 1) * n_beams] for k in range(1, n_channels)]
     range_axis = (np.arange(n_bins, dtype=np.float64) + 0.5) * bin_m
     water_settings = dataclasses.replace(physics, particles=sea.particles)
     rest += _water_column(scene, origin, rotation, fan, display, water_settings, turbidity, reference, particle_rng)
@@ -153,8 +165,14 @@ def render_fls_sea(
     pulse = _pulse_response(bin_m, sea.pulse_sigma_m, sea.ringing_tail, sea.ringing_decay_m, sea.ringing_period_m)
     # Both channels go through the blur side by side, a zero gap wider than the beam kernel between them.
     gap = np.zeros((n_bins, beam_pow.size))
-    blurred = _blur(np.concatenate([objects, gap, rest], axis=1), beam_pow, pulse)
-    objects_mean, rest_mean = blurred[:, :n_beams], blurred[:, n_beams + beam_pow.size :]
+    pieces = [rest]
+    for piece in per_object:
+        pieces += [gap, piece]
+    blurred = _blur(np.concatenate(pieces, axis=1), beam_pow, pulse)
+    stride = n_beams + beam_pow.size
+    rest_mean = blurred[:, :n_beams]
+    object_means = [blurred[:, k * stride : k * stride + n_beams] for k in range(1, n_channels)]
+    objects_mean = np.sum(object_means, axis=0) if object_means else np.zeros_like(rest_mean)
     rest_mean += _ghost(objects_mean, bin_m, sea)
     noise_db = sea.noise_db + sea.noise_slope_db * (range_axis / fan.range_max - 0.5)
     # The near field is blanked (the transmit pulse is still ringing): dark, but for the streaks.
@@ -197,7 +215,23 @@ def render_fls_sea(
     dominates = objects_mean > rest_mean * 10.0 ** (sea.object_mask_db / 10.0)
     mask_polar = np.where(dominates & (objects_mean > 1e-3 * reference), np.uint8(255), np.uint8(0))
     object_mask = scan_convert(mask_polar, fan) >= 128
-    return SeaPing(image=image, object_mask=object_mask)
+    object_ids = None
+    if instances:
+        bodies = np.flatnonzero(is_object)  # body numbers in channel order
+        owner = np.argmax(np.stack(object_means), axis=0) if object_means else np.zeros(rest_mean.shape, np.intp)
+        owner_polar = (owner + 1).astype(np.uint8)  # every cell gets its strongest object; the mask decides
+        fixed, fraction = _nearest_maps(fan)
+        owner_image = cv2.remap(owner_polar, fixed, fraction, cv2.INTER_NEAREST, borderValue=0)
+        lookup = np.concatenate([[0], bodies]).astype(np.int32)
+        object_ids = np.where(object_mask, lookup[np.asarray(owner_image, dtype=np.intp)], 0).astype(np.int32)
+    return SeaPing(image=image, object_mask=object_mask, object_ids=object_ids)
+
+
+def _nearest_maps(fan: FanGeometry) -> tuple[NDArray[np.int16], NDArray[np.uint16]]:
+    """The scan-conversion maps of :func:`fls3d.sim.fls.scan_convert` (for a nearest-neighbour remap)."""
+    from fls3d.sim.fls import _scan_maps
+
+    return _scan_maps(fan, fan.height, fan.n_beams)
 
 
 def _facets(
