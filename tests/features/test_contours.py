@@ -38,7 +38,7 @@ def _blocks_image(fan: FanGeometry, *, seed: int = 0, value: int = 220) -> np.nd
 
 
 def test_fls_contours_find_each_block_with_its_area_at_any_fan_size() -> None:
-    settings = FlsContourSettings(mask=MaskSettings(method="gamma", gamma=0.5))
+    settings = FlsContourSettings(detector="percentile", mask=MaskSettings(method="gamma", gamma=0.5))
     for height in (200, 400):
         fan = FanGeometry(height=height)
         found = fls_contours(_blocks_image(fan), fan, settings)
@@ -52,8 +52,8 @@ def test_minimum_area_is_physical() -> None:
     fan = FanGeometry(height=300)
     image = _blocks_image(fan)
     mask_settings = MaskSettings(method="gamma", gamma=0.5, min_area_m2=0.0)
-    kept = fls_contours(image, fan, FlsContourSettings(mask=mask_settings, min_area_m2=0.05))
-    dropped = fls_contours(image, fan, FlsContourSettings(mask=mask_settings, min_area_m2=0.1))
+    kept = fls_contours(image, fan, FlsContourSettings(detector="percentile", mask=mask_settings, min_area_m2=0.05))
+    dropped = fls_contours(image, fan, FlsContourSettings(detector="percentile", mask=mask_settings, min_area_m2=0.1))
     assert len(kept) == 2
     assert dropped.empty
 
@@ -61,7 +61,7 @@ def test_minimum_area_is_physical() -> None:
 def test_crop_gives_the_same_contours_in_full_image_coordinates() -> None:
     fan = FanGeometry(height=300)
     image = _blocks_image(fan)
-    settings = FlsContourSettings(mask=MaskSettings(method="gamma", gamma=0.5))
+    settings = FlsContourSettings(detector="percentile", mask=MaskSettings(method="gamma", gamma=0.5))
     whole = fls_contours(image, fan, settings)
     crop = Crop.around(whole.filled, margin_px=5)
     assert crop is not None

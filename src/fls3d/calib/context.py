@@ -18,7 +18,16 @@ from numpy.typing import ArrayLike, NDArray
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.selection import SelectedCloud, select_points
 from fls3d.calib.settings import CalibrationSettings
-from fls3d.features import CloudContourExtractor, ContourSet, Crop, as_grey, bright_mask, fls_contours
+from fls3d.features import (
+    CloudContourExtractor,
+    ContourSet,
+    Crop,
+    TargetBackground,
+    as_grey,
+    bright_mask,
+    detect_targets,
+    fls_contours,
+)
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import FanGeometry
 
@@ -133,6 +142,7 @@ def build_frame_context(
     settings: CalibrationSettings,
     *,
     index: int = 0,
+    background: TargetBackground | None = None,
 ) -> FrameContext:
     """Build the :class:`FrameContext` of one frame.
 
@@ -142,19 +152,27 @@ def build_frame_context(
         fan: the FLS fan geometry.
         settings: calibration settings.
         index: the frame's index, kept for reporting.
+        background: a ping background of the recording for the target detector
+            (:func:`fls3d.features.ping_background`); ``None`` estimates it from this image alone.
 
     Raises:
-        FrameSkippedError: no FLS contour passes the minimum area, or too few cloud points remain after selection.
+        FrameSkippedError: the FLS detector refused the frame (its report is the message), no FLS contour
+            passes the minimum area, or too few cloud points remain after selection.
         CalibrationError: malformed image or points.
     """
     try:
         grey = as_grey(image)
         if grey.shape != fan.shape:
             raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
-        mask = bright_mask(grey, fan, settings.fls.mask)
+        if settings.fls.detector == "targets":
+            mask, report = detect_targets(grey, fan, settings.fls.targets, background=background)
+            if not report.kept:
+                raise FrameSkippedError(f"no FLS target (detector {report.reason})")
+        else:
+            mask = bright_mask(grey, fan, settings.fls.mask)
     except FeatureError as error:
         raise CalibrationError(f"frame {index}: {error}") from None
-    if settings.fls.min_area_m2 > 0:
+    if settings.fls.detector == "percentile" and settings.fls.min_area_m2 > 0:
         whole = fls_contours(grey, fan, settings.fls, mask=mask)
         mask = whole.filled
     ppm = fan.pixels_per_metre

@@ -1,4 +1,4 @@
-"""Image features shared by calibration, denoising and evaluation: the FLS bright mask and contours."""
+"""Image features shared by calibration, denoising and evaluation: the FLS target detector, masks and contours."""
 
 from fls3d.features.contours import (
     REFERENCE_PIXELS_PER_METRE,
@@ -16,6 +16,15 @@ from fls3d.features.contours import (
 )
 from fls3d.features.errors import FeatureError
 from fls3d.features.mask import WHOLE_TARGET_PERCENTILE, MaskSettings, as_grey, bright_mask, threshold_value
+from fls3d.features.targets import (
+    TargetBackground,
+    TargetPatch,
+    TargetReport,
+    TargetSettings,
+    detect_targets,
+    ping_background,
+    target_mask,
+)
 
 __all__ = [
     "REFERENCE_PIXELS_PER_METRE",
@@ -28,12 +37,19 @@ __all__ = [
     "FeatureError",
     "FlsContourSettings",
     "MaskSettings",
+    "TargetBackground",
+    "TargetPatch",
+    "TargetReport",
+    "TargetSettings",
     "as_grey",
     "bright_mask",
     "cloud_contours",
     "contours_of_mask",
+    "detect_targets",
     "fls_contours",
     "odd_kernel_px",
+    "ping_background",
     "rasterize_points",
+    "target_mask",
     "threshold_value",
 ]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -27,7 +28,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from fls3d.features.errors import FeatureError
 from fls3d.features.mask import MaskSettings, bright_mask
+from fls3d.features.targets import TargetSettings, target_mask
 from fls3d.geometry import FanGeometry
+
+Detector = Literal["targets", "percentile"]
 
 __all__ = [
     "REFERENCE_PIXELS_PER_METRE",
@@ -111,18 +115,33 @@ class FlsContourSettings:
     """How the FLS contours are made.
 
     Attributes:
-        mask: threshold settings of the bright mask (paper: ``tau = gamma * E_max``; default here: the 99.5th
-            percentile of the in-fan intensities, which survives gain changes and single saturated pixels).
+        mask: threshold settings of the ``"percentile"`` bright mask (paper: ``tau = gamma * E_max``, or a
+            percentile of the in-fan intensities).
         min_area_m2: the paper's rho, minimum contour area in square metres (0.01 m^2 = 100 px in a 600 px fan
-            of 6 m; the authors used 1000 px at their scale).
+            of 6 m; the authors used 1000 px at their scale), used with ``detector="percentile"``.
+        detector: ``"targets"`` (default: :func:`~fls3d.features.target_mask`, a background-relative detector
+            whose sizes are in resolution cells) or ``"percentile"`` (the paper's global threshold; on real sonar
+            it found a target on 0 of 99 images, docs/design/detector.md).
+        targets: settings of the ``"targets"`` detector.
     """
 
     mask: MaskSettings = field(default_factory=MaskSettings)
     min_area_m2: float = 0.01
+    detector: Detector = "targets"
+    targets: TargetSettings = field(default_factory=TargetSettings)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_area_m2) and self.min_area_m2 >= 0):
             raise FeatureError(f"FLS contour min_area_m2 must be >= 0, got {self.min_area_m2}")
+        if self.detector not in ("targets", "percentile"):
+            raise FeatureError(f"FLS detector must be 'targets' or 'percentile', got {self.detector!r}")
+
+    def min_area_px(self, fan: FanGeometry) -> float:
+        """Minimum contour area in square pixels: ``min_area_m2`` for the percentile mask; the target detector
+        has already dropped its small patches (in resolution cells), so only specks of a few pixels go."""
+        if self.detector == "targets":
+            return 4.0
+        return self.min_area_m2 * fan.pixels_per_metre**2
 
 
 @dataclass(frozen=True)
@@ -239,14 +258,21 @@ def fls_contours(
     """
     settings = settings or FlsContourSettings()
     if mask is None:
-        mask = bright_mask(image, fan, settings.mask)
+        mask = fls_mask(image, fan, settings)
     elif mask.shape != fan.shape:
         raise FeatureError(f"FLS mask has shape {mask.shape}, but the fan geometry says {fan.shape}")
     crop = crop or Crop.full(fan)
     if not crop.fits(fan.shape):
         raise FeatureError(f"crop {crop} does not fit in the fan image of shape {fan.shape}")
     window = np.ascontiguousarray(mask[crop.slices]).view(np.uint8)
-    return contours_of_mask(window, crop, min_area_px=settings.min_area_m2 * fan.pixels_per_metre**2)
+    return contours_of_mask(window, crop, min_area_px=settings.min_area_px(fan))
+
+
+def fls_mask(image: NDArray[np.generic], fan: FanGeometry, settings: FlsContourSettings) -> NDArray[np.bool_]:
+    """The ``(H, W)`` bool FLS mask ``settings.detector`` makes of ``image`` (targets or percentile)."""
+    if settings.detector == "targets":
+        return target_mask(image, fan, settings.targets)
+    return bright_mask(image, fan, settings.mask)
 
 
 def rasterize_points(u: ArrayLike, v: ArrayLike, crop: Crop, *, subpixel: bool = False) -> NDArray[np.uint8]:

@@ -1,0 +1,506 @@
+"""The FLS target detector: what stands out of the local background of a fan image.
+
+One public rule, :func:`target_mask`, serves calibration, denoising and evaluation. A global percentile fails on
+real sonar (docs/design/detector.md): real objects are only about 1.7x their background, never saturate, and
+only a fifth of their pixels beat the background's 99.5th percentile, while a bright seabed band and near-field
+streaks hold most of the bright non-object pixels. So the detector works like a CFAR (constant false-alarm rate)
+detector in the sensor's own polar grid (range bin x beam, where speckle has the same size everywhere):
+
+1. The fan image is resampled to the polar grid (``fan.height`` range bins x ``fan.n_beams`` beams) and
+   box-averaged over a few resolution cells, which shrinks speckle (std/mean 0.19 on real images) by the square
+   root of the number of independent speckle grains averaged.
+2. The background is estimated per range ring and azimuth sector: first as a separable product (the median of
+   each beam over range times the median of each ring over azimuth, which captures the beam pattern's fall-off
+   and the seabed band), then, censoring what stood out, as the median of each ring within each sector. With
+   several pings (:func:`ping_background`), the ring x sector medians are pooled over the pings.
+3. Each cell's contrast ``x = smoothed / background`` is scored against the robust spread of ``x`` in its ring
+   (``z = (x - 1) / (1.4826 MAD)``). Cells above ``seed_sigma`` seed patches that grow over cells above
+   ``grow_sigma`` (hysteresis), so a low-contrast object is kept whole once part of it clearly stands out.
+4. Gaps at the speckle scale are closed, the nearest ``near_field_fraction`` of the range is cleared (streaks),
+   and patches smaller than ``min_area_cells`` resolution cells or dimmer than ``min_contrast`` are dropped.
+5. The polar mask is mapped back to the fan pixels.
+
+An image where nothing stands out gives an empty mask. :func:`detect_targets` returns the mask with a
+:class:`TargetReport`: the patches, the share of the largest, their contrast, and why the frame was kept or
+refused.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import median_filter
+
+from fls3d.features.errors import FeatureError
+from fls3d.features.mask import as_grey
+from fls3d.geometry import FanGeometry
+
+__all__ = [
+    "TargetBackground",
+    "TargetPatch",
+    "TargetReport",
+    "TargetSettings",
+    "detect_targets",
+    "ping_background",
+    "target_mask",
+]
+
+_MAD_TO_SIGMA = 1.4826
+_MIN_SIGMA = 0.02  # floor of the robust spread of the contrast: a flat (synthetic) background is not noiseless
+
+
+@dataclass(frozen=True)
+class TargetSettings:
+    """How :func:`target_mask` finds targets. Sizes are in resolution cells (range bins x beams) of the fan.
+
+    A resolution cell is one displayed range bin (``range_max / height``) by one beam (``hfov / n_beams``), so
+    the same settings work at any range scale and image size. docs/design/detector.md gives the figure behind
+    every default.
+
+    Attributes:
+        smooth_cells: ``(range, beams)`` box averaged before thresholding; 3 x 3 cells average about 3 speckle
+            grains (real speckle half-length 1.3 x 1.6 px), cutting speckle std/mean from 0.19 to about 0.11.
+        ring_cells: range bins per ring of the sector background (the per-ring profile itself is per bin).
+        n_sectors: azimuth sectors of the background; wider than a target so that none fills a sector.
+        seed_sigma: robust standard deviations of contrast above the background that seed a patch.
+        grow_sigma: robust standard deviations a cell needs to join a seeded patch.
+        min_contrast: a patch's mean contrast (smoothed / background) must reach this; real objects average 1.7.
+        close_cells: ``(range, beams)`` of the closing that joins a patch split by speckle.
+        min_area_cells: patches with fewer resolution cells are dropped.
+        near_field_fraction: the nearest share of the range (radial streaks on real sonar: the nearest 10 %)
+            that is never a target.
+        min_patch_share: a frame is refused when its largest patch holds less than this share of the mask and
+            there are more than ``max_scattered_patches`` patches (scattered noise, not targets).
+        max_scattered_patches: see ``min_patch_share``.
+    """
+
+    smooth_cells: tuple[int, int] = (3, 3)
+    ring_cells: int = 5
+    n_sectors: int = 4
+    seed_sigma: float = 4.5
+    grow_sigma: float = 2.5
+    min_contrast: float = 1.4
+    close_cells: tuple[int, int] = (3, 3)
+    min_area_cells: int = 80
+    near_field_fraction: float = 0.1
+    min_patch_share: float = 0.1
+    max_scattered_patches: int = 30
+
+    def __post_init__(self) -> None:
+        for name in ("smooth_cells", "close_cells"):
+            value = getattr(self, name)
+            if len(value) != 2 or not all(isinstance(v, int) and v >= 1 for v in value):
+                raise FeatureError(f"target {name} must be two integers >= 1 (range, beams), got {value!r}")
+        for name in ("ring_cells", "n_sectors", "min_area_cells", "max_scattered_patches"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise FeatureError(f"target {name} must be an integer >= 1, got {value!r}")
+        if not (math.isfinite(self.seed_sigma) and math.isfinite(self.grow_sigma) and self.grow_sigma > 0):
+            raise FeatureError(f"target grow_sigma must be a positive number, got {self.grow_sigma}")
+        if not self.seed_sigma >= self.grow_sigma:
+            raise FeatureError(f"target seed_sigma ({self.seed_sigma}) must be >= grow_sigma ({self.grow_sigma})")
+        if not (math.isfinite(self.min_contrast) and self.min_contrast >= 1.0):
+            raise FeatureError(f"target min_contrast must be >= 1, got {self.min_contrast}")
+        if not 0.0 <= self.near_field_fraction < 1.0:
+            raise FeatureError(f"target near_field_fraction must lie in [0, 1), got {self.near_field_fraction}")
+        if not 0.0 <= self.min_patch_share <= 1.0:
+            raise FeatureError(f"target min_patch_share must lie in [0, 1], got {self.min_patch_share}")
+
+
+@dataclass(frozen=True)
+class TargetBackground:
+    """A background pooled over several pings (see :func:`ping_background`).
+
+    Attributes:
+        profile: ``(n_bins, n_sectors)`` float64 background of each range bin in each sector, relative to the
+            median of the smoothed image (so that a gain change between pings does not matter).
+        n_pings: how many pings it was pooled from.
+    """
+
+    profile: NDArray[np.float64]
+    n_pings: int
+
+
+@dataclass(frozen=True)
+class TargetPatch:
+    """One kept patch of the target mask.
+
+    Attributes:
+        area_cells: resolution cells (polar range bins x beams).
+        area_px: fan pixels.
+        contrast: mean smoothed intensity over the background's, inside the patch.
+        peak_sigma: highest contrast score (robust standard deviations above the background).
+        range_m: median displayed range, metres.
+        azimuth: median displayed azimuth, radians (starboard positive).
+    """
+
+    area_cells: int
+    area_px: int
+    contrast: float
+    peak_sigma: float
+    range_m: float
+    azimuth: float
+
+
+@dataclass(frozen=True)
+class TargetReport:
+    """Why :func:`detect_targets` kept or refused a frame.
+
+    Attributes:
+        kept: True when the mask is not empty and not scattered noise.
+        reason: one line a person can read ("3 patches, largest 71 % of the mask, contrast 1.8").
+        patches: the kept patches, largest first.
+        largest_share: the largest patch's share of the mask area (0 when empty).
+        contrast: area-weighted mean contrast of the kept patches (0 when empty).
+        candidates: patches seeded before the area and contrast filters.
+        background_grey: median grey level of the smoothed in-fan image.
+        noise: median robust spread of the contrast over the rings (speckle after smoothing).
+        mask_share: the mask's share of the fan's pixels.
+    """
+
+    kept: bool
+    reason: str
+    patches: tuple[TargetPatch, ...] = field(default_factory=tuple)
+    largest_share: float = 0.0
+    contrast: float = 0.0
+    candidates: int = 0
+    background_grey: float = 0.0
+    noise: float = 0.0
+    mask_share: float = 0.0
+
+    @property
+    def n_patches(self) -> int:
+        """Number of kept patches."""
+        return len(self.patches)
+
+
+def target_mask(
+    image: NDArray[np.generic],
+    fan: FanGeometry,
+    settings: TargetSettings | None = None,
+    *,
+    background: TargetBackground | None = None,
+) -> NDArray[np.bool_]:
+    """``(H, W)`` bool mask of the targets of an FLS image: what stands out of its local background.
+
+    Args:
+        image: ``(H, W)`` uint8 fan image (or ``(H, W, 3)`` BGR) of shape ``fan.shape``: apex at the bottom
+            centre, range upwards, starboard to the right, zeros outside the fan.
+        fan: its fan geometry (range bins = ``fan.height``, beams = ``fan.n_beams`` set the resolution cell).
+        settings: detector settings (defaults: :class:`TargetSettings`).
+        background: optional background pooled over several pings of the same recording
+            (:func:`ping_background`); without it each image is its own background.
+
+    Returns:
+        ``(H, W)`` bool, True on target pixels inside the fan; all False when nothing stands out. A refused
+        frame (see :func:`detect_targets`) gives an empty mask.
+    """
+    mask, _ = detect_targets(image, fan, settings, background=background)
+    return mask
+
+
+def detect_targets(
+    image: NDArray[np.generic],
+    fan: FanGeometry,
+    settings: TargetSettings | None = None,
+    *,
+    background: TargetBackground | None = None,
+) -> tuple[NDArray[np.bool_], TargetReport]:
+    """:func:`target_mask` and the :class:`TargetReport` saying why the frame was kept or refused.
+
+    Arguments as :func:`target_mask`. A refused frame returns an all-False mask.
+    """
+    settings = settings or TargetSettings()
+    if not isinstance(settings, TargetSettings):
+        raise FeatureError(f"target settings must be TargetSettings, got {type(settings).__name__}")
+    grey = as_grey(image)
+    if grey.shape != fan.shape:
+        raise FeatureError(f"FLS image has shape {grey.shape}, but the fan geometry says {fan.shape}")
+    grids = _grids(fan)
+    smoothed = _smoothed_polar(grey, grids, settings)
+    level = _level(smoothed, grids.valid)
+    empty = np.zeros(fan.shape, dtype=bool)
+    if level <= 0:
+        return empty, TargetReport(kept=False, reason="blank image: the fan holds no echo")
+    if background is not None:
+        if background.profile.shape != (fan.height, settings.n_sectors):
+            raise FeatureError(
+                f"ping background has shape {background.profile.shape}, expected ({fan.height}, "
+                f"{settings.n_sectors}) for this fan and these settings"
+            )
+        expected = _expand_sectors(background.profile, fan.n_beams) * level
+    else:
+        expected = _background(smoothed, grids, settings)
+    contrast = smoothed / np.maximum(expected, 1e-6)
+    sigma = _ring_sigma(contrast, settings)
+    score = (contrast - 1.0) / sigma[:, None]
+    score[~grids.valid] = 0.0
+    polar, patches, candidates = _patches(score, contrast, grids, fan, settings)
+    noise = float(np.median(sigma))
+    if not patches:
+        reason = (
+            "refused: nothing stands out of the background"
+            if candidates == 0
+            else f"refused: {candidates} candidate patch(es), none of {settings.min_area_cells} cells "
+            f"and contrast {settings.min_contrast:g}"
+        )
+        return empty, TargetReport(kept=False, reason=reason, candidates=candidates, background_grey=level, noise=noise)
+    mask = polar[grids.fan_rows, grids.fan_cols] & grids.fan_inside
+    total = sum(patch.area_cells for patch in patches)
+    largest_share = patches[0].area_cells / total
+    mean_contrast = sum(patch.contrast * patch.area_cells for patch in patches) / total
+    share = float(np.count_nonzero(mask)) / max(1, grids.fan_pixels)
+    if len(patches) > settings.max_scattered_patches and largest_share < settings.min_patch_share:
+        reason = (
+            f"refused: {len(patches)} scattered patches, the largest only {largest_share:.0%} of the mask "
+            f"(contrast {mean_contrast:.2f})"
+        )
+        return empty, TargetReport(
+            kept=False,
+            reason=reason,
+            patches=tuple(patches),
+            largest_share=largest_share,
+            contrast=mean_contrast,
+            candidates=candidates,
+            background_grey=level,
+            noise=noise,
+            mask_share=share,
+        )
+    reason = (
+        f"kept: {len(patches)} patch(es), largest {largest_share:.0%} of the mask, contrast {mean_contrast:.2f}, "
+        f"{share:.1%} of the fan"
+    )
+    return mask, TargetReport(
+        kept=True,
+        reason=reason,
+        patches=tuple(patches),
+        largest_share=largest_share,
+        contrast=mean_contrast,
+        candidates=candidates,
+        background_grey=level,
+        noise=noise,
+        mask_share=share,
+    )
+
+
+def ping_background(
+    images: Iterable[NDArray[np.generic]], fan: FanGeometry, settings: TargetSettings | None = None
+) -> TargetBackground:
+    """Pool the ring x sector background of several pings of one recording.
+
+    Each ping's background is estimated as in :func:`target_mask` (censoring what stands out), divided by the
+    ping's median level, and the median over the pings is kept: a target that moves across the fan from ping to
+    ping leaves it, while the static seabed band and the beam pattern stay. The background is per ring and
+    sector, never per pixel, so a target that does not move (a still sonar) is not absorbed into it.
+
+    Args:
+        images: ``(H, W)`` uint8 fan images (or BGR) of shape ``fan.shape``, at least one.
+        fan: their fan geometry.
+        settings: detector settings (the same as those the background will be used with).
+
+    Returns:
+        The pooled :class:`TargetBackground`.
+    """
+    settings = settings or TargetSettings()
+    grids = _grids(fan)
+    profiles: list[NDArray[np.float64]] = []
+    for number, image in enumerate(images):
+        grey = as_grey(image, name=f"FLS image {number}")
+        if grey.shape != fan.shape:
+            raise FeatureError(f"FLS image {number} has shape {grey.shape}, but the fan geometry says {fan.shape}")
+        smoothed = _smoothed_polar(grey, grids, settings)
+        level = _level(smoothed, grids.valid)
+        if level <= 0:
+            continue
+        expected = _background(smoothed, grids, settings)
+        profiles.append(_sector_medians(expected / level, settings.n_sectors))
+    if not profiles:
+        raise FeatureError("a ping background needs at least one FLS image with echoes")
+    return TargetBackground(profile=np.median(np.stack(profiles), axis=0), n_pings=len(profiles))
+
+
+@dataclass(frozen=True)
+class _Grids:
+    polar_map_u: NDArray[np.float32]
+    polar_map_v: NDArray[np.float32]
+    valid: NDArray[np.bool_]
+    range_m: NDArray[np.float64]
+    azimuth: NDArray[np.float64]
+    fan_rows: NDArray[np.intp]
+    fan_cols: NDArray[np.intp]
+    fan_inside: NDArray[np.bool_]
+    fan_pixels: int
+    pixels_per_cell: NDArray[np.float64]
+
+
+@lru_cache(maxsize=8)
+def _grids(fan: FanGeometry) -> _Grids:
+    bins = fan.height
+    bin_m = fan.range_max / bins
+    range_m = (np.arange(bins, dtype=np.float64) + 0.5) * bin_m
+    azimuth = fan.beam_azimuths()
+    u, v = fan.polar_to_pixel(range_m[:, None], azimuth[None, :])
+    valid = (range_m >= fan.range_min)[:, None] & np.ones((1, fan.n_beams), dtype=bool)
+    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
+    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    fan_rows = np.clip(np.floor(r / bin_m), 0, bins - 1).astype(np.intp)
+    step = fan.hfov / fan.n_beams
+    fan_cols = np.clip(np.floor((a + fan.half_fov) / step), 0, fan.n_beams - 1).astype(np.intp)
+    inside = fan.fan_mask
+    # Fan pixels per polar cell, to report areas in pixels too (a cell near the apex covers a fraction of one).
+    per_cell = np.zeros((bins, fan.n_beams))
+    np.add.at(per_cell, (fan_rows[inside], fan_cols[inside]), 1.0)
+    return _Grids(
+        polar_map_u=(u - 0.5).astype(np.float32),
+        polar_map_v=(v - 0.5).astype(np.float32),
+        valid=valid,
+        range_m=range_m,
+        azimuth=azimuth,
+        fan_rows=fan_rows,
+        fan_cols=fan_cols,
+        fan_inside=inside,
+        fan_pixels=int(np.count_nonzero(inside)),
+        pixels_per_cell=per_cell,
+    )
+
+
+def _smoothed_polar(grey: NDArray[np.uint8], grids: _Grids, settings: TargetSettings) -> NDArray[np.float64]:
+    polar = cv2.remap(
+        grey.astype(np.float32),
+        grids.polar_map_u,
+        grids.polar_map_v,
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    rows, beams = settings.smooth_cells
+    smoothed = cv2.blur(polar, (beams, rows), borderType=cv2.BORDER_REFLECT)
+    return np.asarray(smoothed, dtype=np.float64)
+
+
+def _level(smoothed: NDArray[np.float64], valid: NDArray[np.bool_]) -> float:
+    return float(np.median(smoothed[valid]))
+
+
+def _background(smoothed: NDArray[np.float64], grids: _Grids, settings: TargetSettings) -> NDArray[np.float64]:
+    """Expected smoothed intensity of every polar cell: separable first pass, then censored ring x sector."""
+    level = max(_level(smoothed, grids.valid), 1e-6)
+    near = round(settings.near_field_fraction * smoothed.shape[0])
+    # Beam profile over range (beam pattern fall-off; the near field's streaks left out), then ring profile
+    # over azimuth (seabed band).
+    beams = np.median(smoothed[near:] if near < smoothed.shape[0] else smoothed, axis=0)
+    beams = np.maximum(beams / max(float(np.median(beams)), 1e-6), 1e-3)
+    ratio = smoothed / beams[None, :]
+    rings = np.maximum(np.median(ratio, axis=1), 1e-6 * level)
+    contrast = ratio / rings[:, None]
+    sigma = _ring_sigma(contrast, settings)
+    # Censor what stands out (and its surroundings): those cells take the first-pass background before the
+    # ring x sector medians, so a target cannot lift the background under itself.
+    standing = ((contrast - 1.0) / sigma[:, None]) > settings.grow_sigma
+    standing = cv2.dilate(standing.view(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    censored = np.where(standing, rings[:, None], ratio)
+    sectors = _ring_smooth(_sector_medians(censored, settings.n_sectors), settings.ring_cells)
+    return np.maximum(_expand_sectors(sectors, smoothed.shape[1]) * beams[None, :], 1e-6)
+
+
+def _sector_medians(values: NDArray[np.float64], n_sectors: int) -> NDArray[np.float64]:
+    """``(n_bins, n_sectors)`` median of each range bin within each azimuth sector."""
+    bins, beams = values.shape
+    edges = np.linspace(0, beams, n_sectors + 1).round().astype(int)
+    result = np.empty((bins, n_sectors))
+    for sector in range(n_sectors):
+        result[:, sector] = np.median(values[:, edges[sector] : edges[sector + 1]], axis=1)
+    return result
+
+
+def _ring_smooth(profile: NDArray[np.float64], ring_cells: int) -> NDArray[np.float64]:
+    """Median of each sector's profile over ``ring_cells`` range bins (a ring), so a target does not bend it."""
+    if ring_cells <= 1:
+        return profile
+    size = ring_cells | 1
+    return np.asarray(median_filter(profile, size=(size, 1), mode="nearest"), dtype=np.float64)
+
+
+def _expand_sectors(profile: NDArray[np.float64], n_beams: int) -> NDArray[np.float64]:
+    """Linear interpolation of ``(n_bins, n_sectors)`` sector values to every beam (sector centres as knots)."""
+    n_sectors = profile.shape[1]
+    if n_sectors == 1:
+        return np.repeat(profile, n_beams, axis=1)
+    centres = (np.arange(n_sectors) + 0.5) * n_beams / n_sectors
+    beam = np.arange(n_beams) + 0.5
+    position = np.clip(np.interp(beam, centres, np.arange(n_sectors)), 0, n_sectors - 1)
+    low = np.floor(position).astype(int)
+    high = np.minimum(low + 1, n_sectors - 1)
+    weight = position - low
+    expanded: NDArray[np.float64] = profile[:, low] * (1 - weight) + profile[:, high] * weight
+    return expanded
+
+
+def _ring_sigma(contrast: NDArray[np.float64], settings: TargetSettings) -> NDArray[np.float64]:
+    """Robust spread of the contrast in each ring (pooled over ``ring_cells`` bins), at least ``_MIN_SIGMA``."""
+    per_bin = np.median(np.abs(contrast - 1.0), axis=1)
+    pooled = _ring_smooth(per_bin[:, None], settings.ring_cells)[:, 0]
+    sigma: NDArray[np.float64] = np.maximum(_MAD_TO_SIGMA * pooled, _MIN_SIGMA)
+    return sigma
+
+
+def _patches(
+    score: NDArray[np.float64],
+    contrast: NDArray[np.float64],
+    grids: _Grids,
+    fan: FanGeometry,
+    settings: TargetSettings,
+) -> tuple[NDArray[np.bool_], list[TargetPatch], int]:
+    near = round(settings.near_field_fraction * score.shape[0])
+    grow = score > settings.grow_sigma
+    grow[:near] = False
+    seed = (score > settings.seed_sigma) & grow
+    rows, beams = settings.close_cells
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (beams, rows)) if rows > 1 or beams > 1 else None
+    grown: NDArray[np.uint8] = grow.view(np.uint8)
+    if kernel is not None:
+        grown = np.asarray(cv2.morphologyEx(grown, cv2.MORPH_CLOSE, kernel), dtype=np.uint8)
+    grown[:near] = 0
+    count, found, stats, _ = cv2.connectedComponentsWithStats(np.ascontiguousarray(grown), connectivity=8)
+    labels: NDArray[np.intp] = np.asarray(found, dtype=np.intp)
+    if count <= 1:
+        return np.zeros(score.shape, dtype=bool), [], 0
+    seeded = np.zeros(count, dtype=bool)
+    seeded[np.unique(labels[seed])] = True
+    seeded[0] = False
+    candidates = int(seeded.sum())
+    areas = stats[:, cv2.CC_STAT_AREA]
+    flat = labels.reshape(-1)
+    contrast_sum = np.bincount(flat, weights=contrast.reshape(-1), minlength=count)
+    peak = np.full(count, -np.inf)
+    np.maximum.at(peak, flat, score.reshape(-1))
+    mean_contrast = contrast_sum / np.maximum(areas, 1)
+    kept = seeded & (areas >= settings.min_area_cells) & (mean_contrast >= settings.min_contrast)
+    kept[0] = False
+    polar = kept[labels]
+    patches: list[TargetPatch] = []
+    for label in np.flatnonzero(kept):
+        top, left = stats[label, cv2.CC_STAT_TOP], stats[label, cv2.CC_STAT_LEFT]
+        box = (
+            slice(top, top + stats[label, cv2.CC_STAT_HEIGHT]),
+            slice(left, left + stats[label, cv2.CC_STAT_WIDTH]),
+        )
+        local_rows, local_cols = np.nonzero(labels[box] == label)
+        where_rows, where_cols = local_rows + top, local_cols + left
+        patches.append(
+            TargetPatch(
+                area_cells=int(areas[label]),
+                area_px=round(float(grids.pixels_per_cell[where_rows, where_cols].sum())),
+                contrast=float(mean_contrast[label]),
+                peak_sigma=float(peak[label]),
+                range_m=float(np.median(grids.range_m[where_rows])),
+                azimuth=float(np.median(grids.azimuth[where_cols])),
+            )
+        )
+    patches.sort(key=lambda patch: -patch.area_cells)
+    return polar, patches, candidates
