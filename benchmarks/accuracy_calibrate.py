@@ -139,7 +139,7 @@ def snapshot(frames: int, jobs: int) -> None:
 def profile(frames: int) -> None:
     data = simulate(SimConfig(frames=frames, seed=0))
     assert data.truth is not None
-    settings = CalibrationSettings()
+    settings = SETTINGS
     truth = data.truth.calibration.as_array()
     result = calibrate_dataset(data, settings=SETTINGS, frames=slice(0, min(frames, 12)))
     contexts = []
@@ -182,13 +182,17 @@ def main() -> None:
     parser.add_argument("--only", default="default,turbidity,random,random2,physical,snapshot,profile")
     parser.add_argument("--weights", choices=("mi", "spearman"), default="mi", help="loss weights to calibrate with")
     parser.add_argument("--refine-frames", type=int, default=None, help="joint-refinement frames (0: off)")
+    parser.add_argument(
+        "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
+    )
     options = parser.parse_args()
     global SETTINGS
     weights = dataclasses.replace(SETTINGS.weights, fixed=None) if options.weights == "spearman" else SETTINGS.weights
     refine = SETTINGS.refine
     if options.refine_frames is not None:
         refine = dataclasses.replace(refine, n_frames=options.refine_frames)
-    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine)
+    fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
+    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls)
     sections = set(options.only.split(","))
     if "default" in sections:
         default(options.frames, options.jobs)
