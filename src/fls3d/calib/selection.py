@@ -1,10 +1,12 @@
-"""Which 3D-sonar points take part in the calibration: range limits and seafloor removal (theta-independent).
+"""Which 3D-sonar points take part in the calibration: range limits and optional seafloor removal.
 
 The FLS bright mask holds the targets (blocks), not the seafloor, while the 3D sonar returns the seafloor
 everywhere; left in, the floor fills the projected raster and its contour is the edge of the floor, not the
 blocks. So the floor is found by a robust plane fit (RANSAC, seeded, then least squares on the inliers) and
-points close to it are dropped. The fit is trusted only when the plane carries a good share of the points, so a
-cloud without floor (or a toy scene) keeps all its points.
+points close to it are dropped. The fit is trusted only when the plane carries a good share of the points and
+lies below the sonar, so a cloud without floor keeps all its points: on a wall, pier or ship hull (the real Water
+Linked recording: no floor plane in any cloud) the structure itself is the target, the FLS detector finds it as
+what stands out of the background, and the objective compares the two. Nothing downstream needs a floor.
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ def fit_floor_plane(
 
     Returns ``(n_x, n_y, n_z, d)`` with a unit normal pointing up (``n_z < 0`` in FRD) such that ``n . p + d`` is
     the height of ``p`` above the plane, or ``None`` if no plane within 60 degrees of horizontal holds at least
-    ``min_fraction`` of the points with at most 5 % of the points below it.
+    ``min_fraction`` of the points with at most 5 % of the points below it and the sonar (the origin) above it
+    (a flat hull bottom over the sonar is not a floor).
     """
     count = points.shape[0]
     if count < 30:
@@ -77,6 +80,8 @@ def fit_floor_plane(
     # floor below it, so planes with more than a few per cent of the points below them are not the floor.
     below = (heights < -3.0 * inlier_m).sum(axis=0)
     inliers[below > _MAX_BELOW_FRACTION * sample.shape[0]] = 0
+    # A floor lies below the sonar: a flat hull bottom or a ceiling above it is structure, not floor.
+    inliers[offsets <= inlier_m] = 0
     best = int(np.argmax(inliers))
     if inliers[best] < min_fraction * sample.shape[0]:
         return None
@@ -87,6 +92,8 @@ def fit_floor_plane(
     if abs(normal[2]) < math.cos(_MAX_FLOOR_TILT):
         return None
     d = -float(normal @ centre)
+    if d <= inlier_m:
+        return None
     return (float(normal[0]), float(normal[1]), float(normal[2]), d)
 
 

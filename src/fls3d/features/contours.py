@@ -122,13 +122,14 @@ class FlsContourSettings:
         detector: ``"targets"`` (default: :func:`~fls3d.features.target_mask`, a background-relative detector
             whose sizes are in resolution cells) or ``"percentile"`` (the paper's global threshold; on real sonar
             it found a target on 0 of 99 images, docs/design/detector.md).
-        targets: settings of the ``"targets"`` detector.
+        targets: settings of the ``"targets"`` detector; the calibration drops patches under 10 % of the largest
+            (``min_relative_area=0.1``) so that scattered clutter does not spread its crop over the whole fan.
     """
 
     mask: MaskSettings = field(default_factory=MaskSettings)
     min_area_m2: float = 0.01
     detector: Detector = "targets"
-    targets: TargetSettings = field(default_factory=TargetSettings)
+    targets: TargetSettings = field(default_factory=lambda: TargetSettings(min_relative_area=0.1))
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_area_m2) and self.min_area_m2 >= 0):

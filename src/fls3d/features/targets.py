@@ -78,6 +78,8 @@ class TargetSettings:
         min_patch_share: a frame is refused when its largest patch holds less than this share of the mask and
             there are more than ``max_scattered_patches`` patches (scattered noise, not targets).
         max_scattered_patches: see ``min_patch_share``.
+        min_relative_area: patches smaller than this share of the largest kept patch are dropped (0: none).
+            The calibration uses 0.1 so that small scattered clutter does not stretch its crop over the fan.
     """
 
     smooth_cells: tuple[int, int] = (3, 3)
@@ -91,6 +93,7 @@ class TargetSettings:
     near_field_fraction: float = 0.1
     min_patch_share: float = 0.1
     max_scattered_patches: int = 30
+    min_relative_area: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("smooth_cells", "close_cells"):
@@ -109,6 +112,8 @@ class TargetSettings:
             raise FeatureError(f"target min_contrast must be >= 1, got {self.min_contrast}")
         if not 0.0 <= self.near_field_fraction < 1.0:
             raise FeatureError(f"target near_field_fraction must lie in [0, 1), got {self.near_field_fraction}")
+        if not 0.0 <= self.min_relative_area <= 1.0:
+            raise FeatureError(f"target min_relative_area must lie in [0, 1], got {self.min_relative_area}")
         if not 0.0 <= self.min_patch_share <= 1.0:
             raise FeatureError(f"target min_patch_share must lie in [0, 1], got {self.min_patch_share}")
 
@@ -482,6 +487,8 @@ def _patches(
     mean_contrast = contrast_sum / np.maximum(areas, 1)
     kept = seeded & (areas >= settings.min_area_cells) & (mean_contrast >= settings.min_contrast)
     kept[0] = False
+    if settings.min_relative_area > 0 and kept.any():
+        kept &= areas >= settings.min_relative_area * areas[kept].max()
     polar = kept[labels]
     patches: list[TargetPatch] = []
     for label in np.flatnonzero(kept):
