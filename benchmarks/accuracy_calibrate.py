@@ -35,7 +35,7 @@ from fls3d.calib import (
 )
 from fls3d.data import Dataset
 from fls3d.geometry import project_points
-from fls3d.sim import SimConfig, simulate
+from fls3d.sim import SceneConfig, SimConfig, simulate
 
 FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])
 HEADER = "| case | d_y err [cm] | psi err [deg] | s_r err [%] | s_alpha err [%] | in 95 % interval | frames used | s |"
@@ -44,6 +44,15 @@ HEADER = "| case | d_y err [cm] | psi err [deg] | s_r err [%] | s_alpha err [%] 
 # The settings every section calibrates with; ``main`` replaces them from --weights / --refine-frames, so the
 # design notes' comparisons (Spearman weights, no joint refinement) can be rerun.
 SETTINGS = CalibrationSettings()
+# The simulated world and scene every section uses (--world, --scene).
+WORLD = "realistic"
+SCENE = "blocks"
+
+
+def _config(**options: object) -> SimConfig:
+    return SimConfig(world=WORLD, scene=SceneConfig(kind=SCENE), **options)  # type: ignore[arg-type]
+
+
 # |error| / per-frame robust spread of every random case, the evidence behind the interval's width.
 SPREAD_RATIOS: list[np.ndarray] = []
 
@@ -78,7 +87,7 @@ def _corner_error(data: Dataset, theta: np.ndarray) -> float:
 
 
 def default(frames: int, jobs: int, turbidity: float = 1.0) -> None:
-    data = simulate(SimConfig(frames=frames, seed=0, turbidity=turbidity))
+    data = simulate(_config(frames=frames, seed=0, turbidity=turbidity))
     line, _, _, corners = _row(f"default, turbidity {turbidity:g}, {frames} frames", data, jobs)
     print(HEADER + " corners [px] |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -95,7 +104,7 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     errors, inside = [], []
     SPREAD_RATIOS.clear()
     for seed in range(cases):
-        data = simulate(SimConfig(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
+        data = simulate(_config(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
         line, error, covered, _ = _row(f"seed {100 + seed}", data, jobs)
         print(line, flush=True)
         errors.append(error)
@@ -115,7 +124,7 @@ def physical(frames: int, jobs: int) -> None:
     print(HEADER + " corners [px] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for seed in (3, 8):
-        data = simulate(SimConfig(frames=frames, seed=seed, geometry_mode="physical"))
+        data = simulate(_config(frames=frames, seed=seed, geometry_mode="physical"))
         line, _, _, corners = _row(f"physical, seed {seed}, {frames} frames", data, jobs)
         print(f"{line} {corners:.3f} |", flush=True)
 
@@ -123,7 +132,7 @@ def physical(frames: int, jobs: int) -> None:
 def snapshot(frames: int, jobs: int) -> None:
     from fls3d.io.reference import read_snapshot, write_snapshot
 
-    data = simulate(SimConfig(frames=frames, seed=0))
+    data = simulate(_config(frames=frames, seed=0))
     native_line, _, _, _ = _row("in memory / native", data, jobs)
     with tempfile.TemporaryDirectory() as folder:
         path = write_snapshot(data, Path(folder) / "snapshot")
@@ -137,7 +146,7 @@ def snapshot(frames: int, jobs: int) -> None:
 
 
 def profile(frames: int) -> None:
-    data = simulate(SimConfig(frames=frames, seed=0))
+    data = simulate(_config(frames=frames, seed=0))
     assert data.truth is not None
     settings = SETTINGS
     truth = data.truth.calibration.as_array()
@@ -185,8 +194,12 @@ def main() -> None:
     parser.add_argument(
         "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
     )
+    parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
+    parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks", help="simulated scene")
     options = parser.parse_args()
-    global SETTINGS
+    global SETTINGS, WORLD, SCENE
+    WORLD, SCENE = options.world, options.scene
+    print(f"world {WORLD}, scene {SCENE}, detector {options.detector}")
     weights = dataclasses.replace(SETTINGS.weights, fixed=None) if options.weights == "spearman" else SETTINGS.weights
     refine = SETTINGS.refine
     if options.refine_frames is not None:

@@ -389,7 +389,8 @@ def _smoothed_polar(grey: NDArray[np.uint8], grids: _Grids, settings: TargetSett
 
 
 def _level(smoothed: NDArray[np.float64], valid: NDArray[np.bool_]) -> float:
-    return float(np.median(smoothed[valid]))
+    # Every other bin and beam: the box average has already correlated neighbours, and it halves the cost.
+    return float(np.median(smoothed[::2, ::2][valid[::2, ::2]]))
 
 
 def _background(smoothed: NDArray[np.float64], grids: _Grids, settings: TargetSettings) -> NDArray[np.float64]:
@@ -398,7 +399,7 @@ def _background(smoothed: NDArray[np.float64], grids: _Grids, settings: TargetSe
     near = round(settings.near_field_fraction * smoothed.shape[0])
     # Beam profile over range (beam pattern fall-off; the near field's streaks left out), then ring profile
     # over azimuth (seabed band).
-    beams = np.median(smoothed[near:] if near < smoothed.shape[0] else smoothed, axis=0)
+    beams = np.median(smoothed[near::2] if near < smoothed.shape[0] else smoothed, axis=0)
     beams = np.maximum(beams / max(float(np.median(beams)), 1e-6), 1e-3)
     ratio = smoothed / beams[None, :]
     rings = np.maximum(np.median(ratio, axis=1), 1e-6 * level)
