@@ -19,7 +19,6 @@ simulator (``clean`` / ``realistic``), ``--scene`` is the scene kind (``blocks``
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import cv2

@@ -42,9 +42,7 @@ def main() -> None:
     parser.add_argument("--variants", default="realistic,no tail,no parallax")
     args = parser.parse_args()
     settings = CalibrationSettings()
-    weights = LossWeights(
-        weights=np.full(4, 0.25), scales=np.ones(4), rho=np.full(4, np.nan), n_samples=0, fallback=True
-    )
+    weights = LossWeights.equal(LOSS_NAMES)
     print("best offset of each loss from the truth along 1-D profiles (17 steps of 0.5 cm, 0.1 deg, 0.25 %)")
     print("| scene | world | parameter | " + " | ".join(LOSS_NAMES) + " |")
     print("|---|---|---|" + "---|" * len(LOSS_NAMES))
@@ -62,7 +60,9 @@ def main() -> None:
             for parameter, step in STEPS.items():
                 offsets = step * np.arange(-8, 9)
                 curve = loss_profile(contexts, truth, weights, parameter=parameter, offsets=offsets)
-                best = [offsets[int(np.argmin(curve.losses[:, m]))] * FACTORS[parameter] for m in range(4)]
+                best = [
+                    offsets[int(np.argmin(curve.losses[:, m]))] * FACTORS[parameter] for m in range(len(LOSS_NAMES))
+                ]
                 cells = " | ".join(f"{value:+.2f} {UNITS[parameter]}" for value in best)
                 print(f"| {scene} | {name} ({len(contexts)} frames) | {parameter} | {cells} |", flush=True)
 

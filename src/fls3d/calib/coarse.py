@@ -30,9 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.context import FrameContext
+from fls3d.calib.context import CoarseMaps, FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CoarseSettings, OptimizerSettings
+from fls3d.geometry import ThetaBlock, inside_fan, project_many
 
 __all__ = ["CoarseResult", "cheap_score", "coarse_search", "refine_cheap", "theta_bounds"]
 
@@ -73,79 +74,44 @@ def _sample(values: NDArray[np.float64], count: int) -> NDArray[np.float64]:
     return values[np.linspace(0, values.shape[0] - 1, count).round().astype(np.intp)]
 
 
-@dataclass(frozen=True)
-class _ThetaBlock:
-    """A block of thetas with the distinct poses and azimuth scales factored out (see :func:`_project_many`)."""
-
-    thetas: NDArray[np.float64]
-    pose_keys: NDArray[np.float64]
-    pose_index: NDArray[np.intp]
-    angle_scale: NDArray[np.float32]
-    angle_pose: NDArray[np.intp]
-    angle_index: NDArray[np.intp]
-
-    @classmethod
-    def of(cls, thetas: NDArray[np.float64]) -> _ThetaBlock:
-        pose_keys, pose_index = np.unique(thetas[:, :2], axis=0, return_inverse=True)
-        angle_keys, angle_index = np.unique(thetas[:, [0, 1, 3]], axis=0, return_inverse=True)
-        lookup = {tuple(row): i for i, row in enumerate(pose_keys.tolist())}
-        angle_pose = np.array([lookup[tuple(row)] for row in angle_keys[:, :2].tolist()], dtype=np.intp)
-        return cls(
-            thetas=thetas,
-            pose_keys=pose_keys,
-            pose_index=pose_index.reshape(-1),
-            angle_scale=angle_keys[:, 2:3].astype(np.float32),
-            angle_pose=angle_pose,
-            angle_index=angle_index.reshape(-1),
-        )
-
-
-def _project_many(
-    x: NDArray[np.float64], y: NDArray[np.float64], block: _ThetaBlock, context: FrameContext
+def _project_block(
+    x: NDArray[np.float32], y: NDArray[np.float32], block: ThetaBlock, context: FrameContext
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]:
     """``(T, n)`` pixel coordinates and inside flags of ``n`` points under the ``T`` thetas of ``block``.
 
-    The scales do not change ``(x_f, y_f)``: ``hypot``/``arctan2`` run once per distinct ``(d_y, psi)`` and
-    ``sin``/``cos`` once per distinct ``(d_y, psi, s_alpha)``, which makes a grid over the scales nearly free.
+    The border of one pixel keeps the bilinear lookup's right and lower neighbours in the image.
     """
-    fan = context.fan
-    c = np.cos(block.pose_keys[:, 1:2]).astype(np.float32)
-    s = np.sin(block.pose_keys[:, 1:2]).astype(np.float32)
-    x32, y32 = x.astype(np.float32), y.astype(np.float32)
-    x_f = c * x32 - s * y32
-    y_f = s * x32 + c * y32 + block.pose_keys[:, 0:1].astype(np.float32)
-    radius = np.hypot(x_f, y_f)
-    angle = block.angle_scale * np.arctan2(y_f, x_f)[block.angle_pose]
-    sin_a, cos_a = np.sin(angle), np.cos(angle)
-    r_px = (block.thetas[:, 2:3] * fan.pixels_per_metre).astype(np.float32) * radius[block.pose_index]
-    u = np.float32(fan.w / 2) + r_px * sin_a[block.angle_index]
-    v = np.float32(fan.height) - r_px * cos_a[block.angle_index]
-    inside = (r_px >= fan.range_min * fan.pixels_per_metre) & (r_px < fan.height)
-    inside &= np.abs(angle[block.angle_index]) <= fan.half_fov
-    inside &= (u >= 0) & (u < fan.w - 1) & (v >= 0) & (v < fan.height - 1)
-    return u, v, inside
+    u, v, display_range, display_azimuth = project_many(x, y, block, context.fan)
+    return u, v, inside_fan(u, v, display_range, display_azimuth, context.fan, border_px=1.0)
 
 
 def _terms(
     context: FrameContext,
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    block: _ThetaBlock,
+    x: NDArray[np.float32],
+    y: NDArray[np.float32],
+    block: ThetaBlock,
     *,
     truncation_px: float,
     bilinear: bool,
     targets: bool,
 ) -> NDArray[np.float64]:
-    u, v, inside = _project_many(x, y, block, context)
+    maps = _maps(context)
+    u, v, inside = _project_block(x, y, block, context)
+    # Lookups in the maps' box; a point outside it lies farther than the truncation from every target, so it
+    # scores as on a full-image map: capped distance, no credit.
+    box = maps.crop
+    u = u - np.float32(box.col0)
+    v = v - np.float32(box.row0)
+    inside &= (u >= 0) & (u < box.width - 1) & (v >= 0) & (v < box.height - 1)
     u = np.where(inside, u, 0.0)
     v = np.where(inside, v, 0.0)
-    distance = context.distance_to_mask
+    distance = maps.distance_to_mask
     if bilinear:
         u0 = np.floor(u - 0.5)
         v0 = np.floor(v - 0.5)
         fu, fv = u - 0.5 - u0, v - 0.5 - v0
-        cols = np.clip(u0.astype(np.intp), 0, context.fan.w - 2)
-        rows = np.clip(v0.astype(np.intp), 0, context.fan.height - 2)
+        cols = np.clip(u0.astype(np.intp), 0, box.width - 2)
+        rows = np.clip(v0.astype(np.intp), 0, box.height - 2)
         top = distance[rows, cols] * (1 - fu) + distance[rows, cols + 1] * fu
         bottom = distance[rows + 1, cols] * (1 - fu) + distance[rows + 1, cols + 1] * fu
         sampled = top * (1 - fv) + bottom * fv
@@ -154,12 +120,20 @@ def _terms(
     capped = np.where(inside, np.minimum(sampled, truncation_px), truncation_px)
     result: NDArray[np.float64] = capped.mean(axis=1, dtype=np.float64) / truncation_px
     if targets:
-        result += _target_term(context, u, v, inside, truncation_px=truncation_px)
+        result += _target_term(maps, u, v, inside, truncation_px=truncation_px)
     return result
 
 
+def _maps(context: FrameContext) -> CoarseMaps:
+    if context.coarse is None:
+        raise CalibrationError(
+            f"frame {context.index}: the coarse stage needs a context built with coarse=True (build_frame_context)"
+        )
+    return context.coarse
+
+
 def _target_term(
-    context: FrameContext,
+    maps: CoarseMaps,
     u: NDArray[np.float32],
     v: NDArray[np.float32],
     inside: NDArray[np.bool_],
@@ -169,10 +143,10 @@ def _target_term(
     n_thetas = u.shape[0]
     rows = np.where(inside, v, 0.0).astype(np.intp)
     cols = np.where(inside, u, 0.0).astype(np.intp)
-    distance = context.distance_to_mask[rows, cols]
+    distance = maps.distance_to_mask[rows, cols]
     credit = np.where(inside, np.maximum(0.0, 1.0 - distance / truncation_px), 0.0)
-    n_targets = context.n_targets
-    owner = context.nearest_target[rows, cols] + n_targets * np.arange(n_thetas)[:, None]
+    n_targets = maps.n_targets
+    owner = maps.nearest_target[rows, cols] + n_targets * np.arange(n_thetas)[:, None]
     hits = np.bincount(owner.reshape(-1), weights=credit.reshape(-1), minlength=n_targets * n_thetas)
     hits = hits.reshape(n_thetas, n_targets)
     covered = np.minimum(1.0, hits / _EXPECTED_HITS)
@@ -181,7 +155,11 @@ def _target_term(
     safe = np.maximum(hits, 1e-9)
     centroid_u = sum_u.reshape(n_thetas, n_targets) / safe
     centroid_v = sum_v.reshape(n_thetas, n_targets) / safe
-    offset = np.hypot(centroid_u - context.target_centroids[:, 0], centroid_v - context.target_centroids[:, 1])
+    # the centroids are in the maps' box coordinates, the targets' in full-image pixels
+    offset = np.hypot(
+        centroid_u + maps.crop.col0 - maps.target_centroids[:, 0],
+        centroid_v + maps.crop.row0 - maps.target_centroids[:, 1],
+    )
     misplaced = np.where(hits > 0, np.minimum(offset, truncation_px) / truncation_px, 1.0)
     result: NDArray[np.float64] = 1.0 - covered.mean(axis=1) + misplaced.mean(axis=1)
     return result
@@ -210,11 +188,14 @@ def cheap_score(
     if thetas.ndim != 2 or thetas.shape[1] != 4:
         raise CalibrationError(f"thetas must be a (T, 4) array, got shape {thetas.shape}")
     total = np.zeros(thetas.shape[0])
-    samples = [(context, _sample(context.x, n_points), _sample(context.y, n_points)) for context in contexts]
+    samples = [
+        (context, _sample(context.x, n_points).astype(np.float32), _sample(context.y, n_points).astype(np.float32))
+        for context in contexts
+    ]
     largest = max((x.size for _, x, _ in samples), default=1)
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, largest))
     for start in range(0, thetas.shape[0], per_chunk):
-        block = _ThetaBlock.of(thetas[start : start + per_chunk])
+        block = ThetaBlock.of(thetas[start : start + per_chunk])
         for context, x, y in samples:
             total[start : start + per_chunk] += _terms(
                 context,
