@@ -7,7 +7,7 @@ import numpy as np
 
 from fls3d.calib import CalibrationSettings, FrameContext, build_frame_context, cheap_score
 from fls3d.data import Dataset
-from fls3d.features import bright_mask, fls_contours
+from fls3d.features import fls_contours, fls_mask
 from fls3d.geometry import ThetaBlock, inside_fan, project_many
 
 
@@ -30,7 +30,9 @@ def test_the_box_scores_exactly_as_a_full_image_map(toy_data: Dataset, toy_conte
     thetas = np.array([0.12, -0.1, 1.04, 0.96]) + rng.uniform(-1, 1, (60, 4)) * np.array([0.4, 0.3, 0.1, 0.1])
     for frame, context in zip(toy_data.frames()[:3], toy_contexts[:3], strict=True):
         grey = frame.ping.image
-        mask = fls_contours(grey, fan, settings.fls, mask=bright_mask(grey, fan, settings.fls.mask)).filled
+        mask = fls_mask(grey, fan, settings.fls)
+        if settings.fls.detector == "percentile":
+            mask = fls_contours(grey, fan, settings.fls, mask=mask).filled
         full = cv2.distanceTransform(np.where(mask, 0, 255).astype(np.uint8), cv2.DIST_L2, 5)
         x = context.x.astype(np.float32)
         y = context.y.astype(np.float32)

@@ -11,6 +11,7 @@ from fls3d.features.contours import (
     cloud_contours,
     contours_of_mask,
     fls_contours,
+    fls_mask,
     odd_kernel_px,
     rasterize_points,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "contours_of_mask",
     "detect_targets",
     "fls_contours",
+    "fls_mask",
     "odd_kernel_px",
     "ping_background",
     "rasterize_points",

@@ -44,6 +44,7 @@ __all__ = [
     "cloud_contours",
     "contours_of_mask",
     "fls_contours",
+    "fls_mask",
     "odd_kernel_px",
     "rasterize_points",
 ]
