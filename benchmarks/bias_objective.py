@@ -16,7 +16,9 @@ import math
 
 import numpy as np
 
-from fls3d.calib import LOSS_NAMES, CalibrationSettings, FrameSkippedError, build_frame_context, loss_profile
+from fls3d.calib import CalibrationSettings, FrameSkippedError, build_frame_context, loss_profile
+from fls3d.calib.registry import LOSSES, loss_names
+from fls3d.calib.terms import mi_tail
 from fls3d.calib.weights import LossWeights
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
@@ -32,6 +34,11 @@ def variant(scene: str, name: str, frames: int, seed: int) -> SimConfig:
     elif name == "no parallax":
         config = dataclasses.replace(config, sea_fls=dataclasses.replace(config.sea_fls, fls_lift_m=0.0))
     return config
+
+
+# The experimental tail-aware loss is registered for this process only (not a default loss).
+LOSSES[mi_tail.SPEC.name] = mi_tail.SPEC
+LOSS_NAMES = loss_names()
 
 
 def main() -> None:
