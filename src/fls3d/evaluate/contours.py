@@ -77,7 +77,11 @@ def evaluation_settings(percentile: float = EVALUATION_PERCENTILE) -> Calibratio
         raise EvaluationError(f"mask percentile must lie in [0, 100], got {percentile}")
     defaults = CalibrationSettings()
     mask = dataclasses.replace(defaults.fls.mask, percentile=percentile)
-    return dataclasses.replace(defaults, fls=dataclasses.replace(defaults.fls, mask=mask))
+    # Table II stays on the percentile mask: with the target detector's mask (which also keeps unlabelled bright
+    # structure) the Hausdorff distance at the true calibration came out worse than at a tape-measured one on the
+    # clean simulator (43.6 px against 39.1 px, tests/evaluate/test_evaluate_tables.py), docs/design/detector.md.
+    fls = dataclasses.replace(defaults.fls, mask=mask, detector="percentile")
+    return dataclasses.replace(defaults, fls=fls)
 
 
 @dataclass(frozen=True)
