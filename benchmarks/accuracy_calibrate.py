@@ -34,7 +34,7 @@ from fls3d.calib import (
 )
 from fls3d.data import Dataset
 from fls3d.geometry import project_points
-from fls3d.sim import SimConfig, simulate
+from fls3d.sim import SceneConfig, SimConfig, simulate
 
 FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])
 HEADER = "| case | d_y err [cm] | psi err [deg] | s_r err [%] | s_alpha err [%] | in 95 % interval | frames used | s |"
@@ -43,6 +43,15 @@ HEADER = "| case | d_y err [cm] | psi err [deg] | s_r err [%] | s_alpha err [%] 
 # The settings every section calibrates with; ``main`` replaces them from --weights / --refine-frames, so the
 # design notes' comparisons (Spearman weights, no joint refinement) can be rerun.
 SETTINGS = CalibrationSettings()
+# The simulated world and scene every section uses (--world, --scene).
+WORLD = "realistic"
+SCENE = "blocks"
+
+
+def _config(**options: object) -> SimConfig:
+    return SimConfig(world=WORLD, scene=SceneConfig(kind=SCENE), **options)  # type: ignore[arg-type]
+
+
 # |error| / per-frame robust spread of every random case, the evidence behind the interval's width.
 SPREAD_RATIOS: list[np.ndarray] = []
 
@@ -77,7 +86,7 @@ def _corner_error(data: Dataset, theta: np.ndarray) -> float:
 
 
 def default(frames: int, jobs: int, turbidity: float = 1.0) -> None:
-    data = simulate(SimConfig(frames=frames, seed=0, turbidity=turbidity))
+    data = simulate(_config(frames=frames, seed=0, turbidity=turbidity))
     line, _, _, corners = _row(f"default, turbidity {turbidity:g}, {frames} frames", data, jobs)
     print(HEADER + " corners [px] |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -94,7 +103,7 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     errors, inside = [], []
     SPREAD_RATIOS.clear()
     for seed in range(cases):
-        data = simulate(SimConfig(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
+        data = simulate(_config(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
         line, error, covered, _ = _row(f"seed {100 + seed}", data, jobs)
         print(line, flush=True)
         errors.append(error)
@@ -114,7 +123,7 @@ def physical(frames: int, jobs: int) -> None:
     print(HEADER + " corners [px] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for seed in (3, 8):
-        data = simulate(SimConfig(frames=frames, seed=seed, geometry_mode="physical"))
+        data = simulate(_config(frames=frames, seed=seed, geometry_mode="physical"))
         line, _, _, corners = _row(f"physical, seed {seed}, {frames} frames", data, jobs)
         print(f"{line} {corners:.3f} |", flush=True)
 
@@ -122,7 +131,7 @@ def physical(frames: int, jobs: int) -> None:
 def snapshot(frames: int, jobs: int) -> None:
     from fls3d.io.reference import read_snapshot, write_snapshot
 
-    data = simulate(SimConfig(frames=frames, seed=0))
+    data = simulate(_config(frames=frames, seed=0))
     native_line, _, _, _ = _row("in memory / native", data, jobs)
     with tempfile.TemporaryDirectory() as folder:
         path = write_snapshot(data, Path(folder) / "snapshot")
@@ -136,9 +145,9 @@ def snapshot(frames: int, jobs: int) -> None:
 
 
 def profile(frames: int) -> None:
-    data = simulate(SimConfig(frames=frames, seed=0))
+    data = simulate(_config(frames=frames, seed=0))
     assert data.truth is not None
-    settings = CalibrationSettings()
+    settings = SETTINGS
     truth = data.truth.calibration.as_array()
     result = calibrate_dataset(data, settings=SETTINGS, frames=slice(0, min(frames, 12)))
     contexts = []
@@ -183,13 +192,21 @@ def main() -> None:
     parser.add_argument("--only", default="default,turbidity,random,random2,physical,snapshot,profile")
     parser.add_argument("--weights", choices=("mi", "spearman"), default="mi", help="loss weights to calibrate with")
     parser.add_argument("--refine-frames", type=int, default=None, help="joint-refinement frames (0: off)")
+    parser.add_argument(
+        "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
+    )
+    parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
+    parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks", help="simulated scene")
     options = parser.parse_args()
-    global SETTINGS
+    global SETTINGS, WORLD, SCENE
+    WORLD, SCENE = options.world, options.scene
+    print(f"world {WORLD}, scene {SCENE}, detector {options.detector}")
     weights = dataclasses.replace(SETTINGS.weights, fixed=None) if options.weights == "spearman" else SETTINGS.weights
     refine = SETTINGS.refine
     if options.refine_frames is not None:
         refine = dataclasses.replace(refine, n_frames=options.refine_frames)
-    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine)
+    fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
+    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls)
     sections = set(options.only.split(","))
     if "default" in sections:
         default(options.frames, options.jobs)
