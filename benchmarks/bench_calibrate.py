@@ -2,6 +2,8 @@
 
     .venv/bin/python benchmarks/bench_calibrate.py                 # 60 frames + a 336-frame run with --jobs 2
     .venv/bin/python benchmarks/bench_calibrate.py --big-frames 0  # skip the 336-frame run
+    .venv/bin/python benchmarks/bench_calibrate.py --height 800 --big-frames 0   # the 800 x 1452 px fan
+    .venv/bin/python benchmarks/bench_calibrate.py --profile 20    # where the per-frame job's time goes
 
 Reports: the cost of building a frame context, of one loss evaluation (all four losses from one projection),
 the per-frame optimisation with one job (median wall time and evaluations per frame), the dataset-level stages,
@@ -11,13 +13,19 @@ and the end-to-end wall time of ``calibrate_dataset`` on the 336-frame dataset w
 from __future__ import annotations
 
 import argparse
+import cProfile
+import inspect
+import pstats
 import time
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from fls3d.calib import (
     CalibrationSettings,
     FrameSkippedError,
+    LossWeights,
     build_frame_context,
     calibrate_dataset,
     coarse_search,
@@ -26,6 +34,8 @@ from fls3d.calib import (
     frame_objective,
     optimize_frame,
 )
+from fls3d.data import Frame
+from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 
 
@@ -44,23 +54,35 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--big-frames", type=int, default=336)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--height", type=int, default=600, help="fan height in pixels (the width follows)")
+    parser.add_argument("--profile", type=int, default=0, help="profile this many per-frame jobs (cProfile)")
     options = parser.parse_args()
 
-    data = simulate(SimConfig(frames=options.frames, seed=0))
+    fan = FanGeometry(height=options.height)
+    data = simulate(SimConfig(frames=options.frames, seed=0, fan=fan))
     settings = CalibrationSettings()
     frames = data.frames()
     contexts = []
-    build_ms = []
+    build_ms, build_cpu_ms = [], []
     for frame in frames:
-        began = time.perf_counter()
+        began, began_cpu = time.perf_counter(), time.process_time()
         try:
-            contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
+            contexts.append(
+                build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index)
+            )
         except FrameSkippedError:
             continue
         build_ms.append(1e3 * (time.perf_counter() - began))
+        build_cpu_ms.append(1e3 * (time.process_time() - began_cpu))
     theta = np.array([0.0, 0.0, 1.0, 1.0])
+    coarse_frames = [frames[context.index] for context in contexts[:: max(1, len(contexts) // 6)][:6]]
     began = time.perf_counter()
-    coarse = coarse_search(contexts[:: max(1, len(contexts) // 6)][:6], theta, settings.coarse, settings.optimizer)
+    coarse_option = {"coarse": True} if "coarse" in inspect.signature(build_frame_context).parameters else {}
+    coarse_contexts = [
+        build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings, **coarse_option)
+        for frame in coarse_frames
+    ]
+    coarse = coarse_search(coarse_contexts, theta, settings.coarse, settings.optimizer)
     coarse_s = time.perf_counter() - began
     began = time.perf_counter()
     weights = estimate_weights(contexts[:4], coarse.theta, settings.weights)
@@ -69,11 +91,12 @@ def main() -> None:
     objective_ms = np.median(
         [_median_ms(lambda c=c: frame_objective(c, coarse.theta, weights), 20) for c in contexts[:10]]
     )
-    frame_ms, evaluations = [], []
+    frame_ms, frame_cpu_ms, evaluations = [], [], []
     for context in contexts:
-        began = time.perf_counter()
+        began, began_cpu = time.perf_counter(), time.process_time()
         estimate = optimize_frame(context, coarse.theta, weights, settings.optimizer)
         frame_ms.append(1e3 * (time.perf_counter() - began))
+        frame_cpu_ms.append(1e3 * (time.process_time() - began_cpu))
         evaluations.append(estimate.n_evaluations)
     crop = contexts[0].crop
     print(f"fan {data.fan.height} x {data.fan.w} px, {len(contexts)} frames with targets")
@@ -88,9 +111,16 @@ def main() -> None:
     )
     job_ms = np.array(build_ms[: len(frame_ms)]) + np.array(frame_ms)
     print(f"| whole per-frame job (context + Powell), 1 job | {np.median(job_ms):.1f} ms median |")
+    job_cpu_ms = np.array(build_cpu_ms[: len(frame_cpu_ms)]) + np.array(frame_cpu_ms)
+    print(
+        f"| the same in CPU time (process_time: context {np.median(build_cpu_ms):.1f} ms, Powell "
+        f"{np.median(frame_cpu_ms):.1f} ms) | {np.median(job_cpu_ms):.1f} ms median |"
+    )
     print(f"| loss evaluations per frame | {np.median(evaluations):.0f} median, {max(evaluations)} max |")
     print(f"| coarse stage (6 frames, once per dataset) | {coarse_s:.2f} s |")
     print(f"| weights (4 frames x 32 perturbations, once per dataset) | {weights_s:.2f} s |")
+    if options.profile > 0:
+        _profile(frames[: options.profile], data.fan, settings, coarse.theta, weights)
     if options.big_frames > 0:
         big = simulate(SimConfig(frames=options.big_frames, seed=1))
         began = time.perf_counter()
@@ -100,6 +130,30 @@ def main() -> None:
             f"| calibrate_dataset, {options.big_frames} frames, --jobs {options.jobs} | {total:.1f} s "
             f"({result.frames_used}/{result.frames_total} frames used) |"
         )
+
+
+def _profile(
+    frames: Sequence[Frame], fan: FanGeometry, settings: CalibrationSettings, theta: np.ndarray, weights: LossWeights
+) -> None:
+    """Where the time of the per-frame job goes: cProfile's own time of the heaviest functions."""
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for frame in frames:
+        try:
+            context = build_frame_context(frame.ping.image, frame.cloud.points, fan, settings)
+        except FrameSkippedError:
+            continue
+        optimize_frame(context, theta, weights, settings.optimizer)
+    profiler.disable()
+    stats = pstats.Stats(profiler)
+    total = sum(entry[2] for entry in stats.stats.values())  # type: ignore[attr-defined]
+    rows = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:14]  # type: ignore[attr-defined]
+    print(f"\nprofile of {len(frames)} per-frame jobs (own time, cProfile; {total:.2f} s in all)")
+    print("| function | calls per frame | own time | share |")
+    print("|---|---|---|---|")
+    for (path, line, name), (_, calls, own, _, _) in rows:
+        where = f"{Path(path).name}:{line} {name}" if line else name
+        print(f"| `{where}` | {calls / len(frames):.0f} | {own:.2f} s | {100 * own / total:.0f} % |")
 
 
 if __name__ == "__main__":

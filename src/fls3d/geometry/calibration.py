@@ -237,6 +237,26 @@ def _take(values: _FloatArray, index: NDArray[np.intp] | None) -> _FloatArray:
     return values if index is None else values[index]
 
 
+_Coefficient = Any  # a Python float (one theta: numpy keeps the points' dtype) or a (K, 1) array of that dtype
+
+
+def _coefficients(
+    block: ThetaBlock, dtype: type[np.floating[Any]]
+) -> tuple[_Coefficient, _Coefficient, _Coefficient, _Coefficient, _Coefficient]:
+    """``(cos psi, sin psi, d_y, s_alpha, s_r)`` of the block's distinct keys, shaped to broadcast against points."""
+    if block.thetas.shape[0] == 1:
+        dy, yaw, s_r, s_alpha = (float(value) for value in block.thetas[0])
+        return math.cos(yaw), math.sin(yaw), dy, s_alpha, s_r
+    yaws = block.pose_keys[:, 1:2]
+    return (
+        np.cos(yaws).astype(dtype),
+        np.sin(yaws).astype(dtype),
+        block.pose_keys[:, 0:1].astype(dtype),
+        block.angle_scale.astype(dtype),
+        block.thetas[:, 2:3].astype(dtype),
+    )
+
+
 def project_many(
     x: _FloatArray, y: _FloatArray, thetas: ThetaBlock | ArrayLike, fan: FanGeometry
 ) -> tuple[_FloatArray, _FloatArray, _FloatArray, _FloatArray]:
@@ -257,21 +277,19 @@ def project_many(
     """
     block = thetas if isinstance(thetas, ThetaBlock) else ThetaBlock.of(thetas)
     dtype: type[np.floating[Any]] = np.float32 if x.dtype == np.float32 else np.float64
-    psi = block.pose_keys[:, 1:2]
-    c: _FloatArray = np.cos(psi).astype(dtype)
-    s: _FloatArray = np.sin(psi).astype(dtype)
+    c, s, dy, scale, range_scale = _coefficients(block, dtype)
     x_f = c * x - s * y
-    y_f = s * x + c * y + block.pose_keys[:, 0:1].astype(dtype)
+    y_f = s * x + c * y + dy
     radius = np.hypot(x_f, y_f)
-    scale: _FloatArray = block.angle_scale.astype(dtype)
     angle = scale * _take(np.arctan2(y_f, x_f), block.angle_pose)
     sin_a = _take(np.sin(angle), block.angle_index)
     cos_a = _take(np.cos(angle), block.angle_index)
-    range_scale: _FloatArray = block.thetas[:, 2:3].astype(dtype)
     display_range = range_scale * _take(radius, block.pose_index)
     r_px = display_range * dtype(fan.pixels_per_metre)
     u = dtype(fan.w / 2) + r_px * sin_a
     v = dtype(fan.height) - r_px * cos_a
+    if block.thetas.shape[0] == 1:  # scalar coefficients: (n,) results, made (1, n)
+        return u[None], v[None], display_range[None], angle[None]
     return u, v, display_range, _take(angle, block.angle_index)
 
 
@@ -324,7 +342,7 @@ def project_xy(
     """
     shape = np.shape(x)
     u, v, display_range, display_azimuth = project_many(
-        np.ravel(x), np.ravel(y), np.asarray(theta, dtype=np.float64).reshape(1, 4), fan
+        np.ravel(x), np.ravel(y), ThetaBlock.of(np.asarray(theta, dtype=np.float64).reshape(1, 4)), fan
     )
     return u.reshape(shape), v.reshape(shape), display_range.reshape(shape), display_azimuth.reshape(shape)
 
