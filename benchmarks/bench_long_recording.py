@@ -149,7 +149,14 @@ def main() -> None:
             "import sys; from pathlib import Path; sys.path.insert(0, 'benchmarks'); import bench_long_recording as b; "
             f"b._extract(Path({str(base)!r}), Path({str(folder)!r}), {n_clouds})"
         )
+        print(f"\n{n_clouds} clouds, --jobs {options.jobs} (each stage as it finishes: seconds, peak RSS MiB)")
+
+        def report(stage: str, stages: dict[str, tuple[float, int]] = stages) -> None:
+            seconds, peak = stages[stage]
+            print(f"  {stage}: {seconds:.1f} s, {peak / 2**20:.0f} MiB", flush=True)
+
         stages["extract"] = _run([sys.executable, "-c", extract_code])
+        report("extract")
         calibration = folder / "cal" / "calibration.toml"
         stages["calibrate"] = _run(
             [
@@ -164,6 +171,7 @@ def main() -> None:
                 "0",
             ]
         )
+        report("calibrate")
         if options.auto and n_clouds == min(options.clouds):
             stages["calibrate-auto"] = _run(
                 [
@@ -180,13 +188,17 @@ def main() -> None:
                     "auto",
                 ]
             )
+            report("calibrate-auto")
         stages["denoise"] = _run(
             [fls3d, "denoise", str(folder), "--calibration", str(calibration), "--out", str(folder / "den")]
         )
+        report("denoise")
         stages["evaluate"] = _run([fls3d, "evaluate", str(folder), "--calibration", str(calibration)])
+        report("evaluate")
         stages["report"] = _run(
             [fls3d, "report", str(folder), "--calibration", str(calibration), "--out", str(folder / "rep")]
         )
+        report("report")
         print(f"\n{n_clouds} clouds ({round(n_clouds * 2)} pings approx.), --jobs {options.jobs}")
         print("| stage | wall time | per cloud | peak RSS (process tree) |")
         print("|---|---|---|---|")
