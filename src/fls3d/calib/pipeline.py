@@ -31,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from fls3d.calib.checks import Overlap, SetupChecks, overlap_at, run_setup_checks
 from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
 from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
@@ -39,11 +40,25 @@ from fls3d.calib.optimize import JointEstimate, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
+from fls3d.calib.verdict import Verdict, judge
 from fls3d.calib.weights import LossWeights, estimate_weights
 from fls3d.data import Dataset, Frame
 from fls3d.geometry import Calibration
 
-__all__ = ["CalibrationResult", "FrameRecord", "ProgressCallback", "calibrate_dataset", "contexts_units", "run_key"]
+__all__ = [
+    "CalibrationResult",
+    "FrameRecord",
+    "ProgressCallback",
+    "calibrate_dataset",
+    "contexts_units",
+    "frame_key",
+    "run_key",
+]
+
+_OFFSET_UNCERTAINTY_S = 0.1
+"""An estimated time offset whose 95 % uncertainty exceeds this (or twice the scan's resolution) is not applied."""
+_OVERLAP_FRAMES = 8
+"""Accepted frames the Table II overlap of the verdict is measured on."""
 
 ProgressCallback = Callable[[str, int, int], None]
 """``(stage, done, total)``, called as the calibration advances."""
@@ -87,6 +102,10 @@ class CalibrationResult:
         settings: the settings used.
         key: the run key the per-frame results carry (resume only reuses results with the same key).
         joint: the joint refinement's outcome (``None`` when switched off).
+        verdict: pass / warn / fail with the reasons (:mod:`fls3d.calib.verdict`).
+        checks: the setup checks and negative control (:mod:`fls3d.calib.checks`; ``None`` when switched off).
+        overlap: Table II coverage and IoU at the result.
+        frames_reused: per-frame results taken from ``known_results`` instead of recomputed.
     """
 
     calibration: Calibration
@@ -106,6 +125,10 @@ class CalibrationResult:
     settings: CalibrationSettings
     key: str
     joint: JointEstimate | None = None
+    verdict: Verdict | None = None
+    checks: SetupChecks | None = None
+    overlap: Overlap | None = None
+    frames_reused: int = 0
 
     @property
     def frames_used(self) -> int:
@@ -158,11 +181,32 @@ class CalibrationResult:
             "warnings": list(self.warnings),
             "settings": self.settings.to_dict(),
             "key": self.key,
+            "frames_reused": self.frames_reused,
+            "checks": None if self.checks is None else _checks_dict(self.checks),
+            "verdict": None if self.verdict is None else self.verdict.to_dict(),
         }
 
 
 def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None
+
+
+def _checks_dict(checks: SetupChecks) -> dict[str, Any]:
+    def plain(item: Any) -> Any:
+        if item is None:
+            return None
+        return {
+            name: (_finite_or_none(value) if isinstance(value, float) else value)
+            for name, value in dataclasses.asdict(item).items()
+        }
+
+    return {
+        "negative_control": plain(checks.control),
+        "mirror": plain(checks.mirror),
+        "range_scale": plain(checks.range_scale),
+        "time_offset": plain(checks.offset),
+        "seconds": checks.seconds,
+    }
 
 
 def run_key(
@@ -184,6 +228,17 @@ def run_key(
         sort_keys=True,
     )
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+def frame_key(run: str, frame: Frame) -> str:
+    """The key of one frame's result: the run key and a digest of the frame's own data (its FLS image and cloud,
+    bytes and shapes), so a resumed run recomputes exactly the frames whose data changed."""
+    digest = hashlib.sha256(run.encode())
+    for array in (np.ascontiguousarray(frame.ping.image), np.ascontiguousarray(frame.cloud.points)):
+        digest.update(str((array.dtype.str, array.shape)).encode())
+        digest.update(array.tobytes())
+    digest.update(str(frame.fls_index).encode())
+    return digest.hexdigest()[:16]
 
 
 def _spread_positions(count: int, wanted: int) -> list[int]:
@@ -244,6 +299,7 @@ def calibrate_dataset(
     known_results: Iterable[FrameResult] = (),
     on_result: Callable[[FrameResult], None] | None = None,
     on_progress: ProgressCallback | None = None,
+    checks: bool = True,
 ) -> CalibrationResult:
     """Calibrate the FLS against the 3D sonar over a dataset (see the module docstring for the stages).
 
@@ -255,10 +311,12 @@ def calibrate_dataset(
         frames: a slice of the paired frames to use (positions in cloud order).
         n_jobs: local worker processes for the per-frame stage.
         scheduler: a Dask scheduler address instead of local workers (optional ``cluster`` extra).
-        known_results: per-frame results of an earlier, interrupted run; those whose key matches this run are
-            reused instead of recomputed.
+        known_results: per-frame results of an earlier, interrupted run; those whose key (:func:`frame_key`: the
+            run key and a digest of the frame's image and cloud) matches are reused instead of recomputed.
         on_result: called with every new per-frame result, as soon as it is ready (to persist it).
         on_progress: called as ``(stage, done, total)``.
+        checks: run the setup checks and the negative control (about the coarse stage's cost again); the
+            verdict then rests on the remaining checks only.
 
     Raises:
         CalibrationError: no FLS pings or clouds, no frame with a target, invalid options.
@@ -302,6 +360,7 @@ def calibrate_dataset(
         )
         return selected, contexts, coarse, weights, coarse.theta
 
+    given_offset = offset
     selected, contexts, coarse, weights, centre = prepare(offset)
     offset_result: TimeOffsetResult | None = None
     if time_offset == "auto":
@@ -317,49 +376,80 @@ def calibrate_dataset(
                 f"(+-{offset_result.lags_s.max() - offset_result.offset_s:.2f} s); the true offset may be larger"
             )
         offset = offset_result.offset_s
-        if offset != 0.0:
+        if offset != given_offset:
             selected, contexts, coarse, weights, centre = prepare(offset)
     if weights.fallback:
         warnings.append("no loss grew away from the coarse theta: equal weights were used")
     _warn_coarse_edge(coarse, start_theta, settings, warnings)
 
-    key = run_key(settings, start_theta, coarse.theta, weights, offset)
-    known = {result.index: result for result in known_results if result.key == key}
-    jobs = [
-        FrameJob(
-            index=frame.index,
-            fls_index=frame.fls_index,
-            image=frame.ping.image,
-            points=frame.cloud.points,
-            fan=dataset.fan,
-            settings=settings,
-            start=centre,
-            weights=weights,
-            key=key,
-        )
-        for frame in selected
-        if not (frame.index in known and known[frame.index].fls_index == frame.fls_index)
-    ]
-    results: dict[int, FrameResult] = {
-        frame.index: known[frame.index]
-        for frame in selected
-        if frame.index in known and known[frame.index].fls_index == frame.fls_index
-    }
-    total = len(selected)
-    progress("frames", len(results), total)
-    for result in run_parallel(run_frame_job, jobs, n_jobs=n_jobs, scheduler=scheduler):
-        results[result.index] = result
-        if on_result is not None:
-            on_result(result)
-        progress("frames", len(results), total)
+    def solve(
+        lag: float, selected: list[Frame], coarse: CoarseResult, weights: LossWeights, centre: NDArray[np.float64]
+    ) -> tuple[str, list[FrameResult], list[FrameResult], Consolidated, int]:
+        key = run_key(settings, start_theta, coarse.theta, weights, lag)
+        frame_keys = {frame.index: frame_key(key, frame) for frame in selected}
+        known = {result.index: result for result in known_results}
+        reusable = {
+            frame.index: known[frame.index]
+            for frame in selected
+            if frame.index in known
+            and known[frame.index].fls_index == frame.fls_index
+            and known[frame.index].key == frame_keys[frame.index]
+        }
+        jobs = [
+            FrameJob(
+                index=frame.index,
+                fls_index=frame.fls_index,
+                image=frame.ping.image,
+                points=frame.cloud.points,
+                fan=dataset.fan,
+                settings=settings,
+                start=centre,
+                weights=weights,
+                key=frame_keys[frame.index],
+            )
+            for frame in selected
+            if frame.index not in reusable
+        ]
+        results: dict[int, FrameResult] = dict(reusable)
+        progress("frames", len(results), len(selected))
+        for result in run_parallel(run_frame_job, jobs, n_jobs=n_jobs, scheduler=scheduler):
+            results[result.index] = result
+            if on_result is not None:
+                on_result(result)
+            progress("frames", len(results), len(selected))
+        ordered = [results[frame.index] for frame in selected]
+        ok = [result for result in ordered if result.status == "ok" and result.theta is not None]
+        if not ok:
+            raise _no_target_error(selected, Counter(result.reason for result in ordered))
+        units = contexts_units(contexts)
+        consolidated = consolidate(np.array([result.theta for result in ok]), settings.consolidation, units=units)
+        return key, ordered, ok, consolidated, len(reusable)
 
-    ordered = [results[frame.index] for frame in selected]
-    ok = [result for result in ordered if result.status == "ok" and result.theta is not None]
-    if not ok:
-        reasons = Counter(result.reason for result in ordered)
-        raise _no_target_error(selected, reasons)
-    units = contexts_units(contexts)
-    consolidated = consolidate(np.array([result.theta for result in ok]), settings.consolidation, units=units)
+    key, ordered, ok, consolidated, n_reused = solve(offset, selected, coarse, weights, centre)
+    if offset_result is not None:
+        stamps = [dataset.clouds[context.index].stamp_ns for context in contexts]
+        order = np.argsort(stamps, kind="stable")
+        speed = target_speed([contexts[i] for i in order], [stamps[i] for i in order])
+        uncertainty = lag_uncertainty(speed, float(consolidated.spread[0]))
+        offset_result = dataclasses.replace(offset_result, uncertainty_s=uncertainty)
+        limit = max(_OFFSET_UNCERTAINTY_S, 2 * offset_result.resolution_s)
+        if uncertainty > limit and offset != given_offset:
+            warnings.append(
+                f"the time offset {offset:+.3f} s is determined to about +-{uncertainty:.2f} s only (the targets "
+                f"move through the FLS image at {100 * speed:.1f} cm/s), more than the +-{limit:.2f} s it needs to "
+                f"be trusted: it was NOT applied, the offset {given_offset:+.3f} s was kept. Record while the "
+                "vehicle moves (turns or sways) to pin it down"
+            )
+            offset = given_offset
+            selected, contexts, coarse, weights, centre = prepare(offset)
+            key, ordered, ok, consolidated, n_reused = solve(offset, selected, coarse, weights, centre)
+        elif uncertainty > limit:
+            warnings.append(
+                f"the targets move through the FLS image at only {100 * speed:.1f} cm/s, so the time offset "
+                f"{offset:+.3f} s is determined to about +-{uncertainty:.2f} s only; record while the vehicle "
+                "moves (turns or sways) to pin it down"
+            )
+    total = len(selected)
     inlier_of = {result.index: bool(flag) for result, flag in zip(ok, consolidated.inliers, strict=True)}
     reason_of = {result.index: reason for result, reason in zip(ok, consolidated.reasons, strict=True)}
     records = tuple(
@@ -372,18 +462,21 @@ def calibrate_dataset(
     )
     if consolidated.n_inliers < 5:
         warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
-    if offset_result is not None:
-        stamps = [dataset.clouds[context.index].stamp_ns for context in contexts]
-        order = np.argsort(stamps, kind="stable")
-        speed = target_speed([contexts[i] for i in order], [stamps[i] for i in order])
-        uncertainty = lag_uncertainty(speed, float(consolidated.spread[0]))
-        offset_result = dataclasses.replace(offset_result, uncertainty_s=uncertainty)
-        if uncertainty > max(0.1, 2 * offset_result.resolution_s):
-            warnings.append(
-                f"the targets move through the FLS image at only {100 * speed:.1f} cm/s, so the time offset "
-                f"{offset:+.3f} s is determined to about +-{uncertainty:.2f} s only; record while the vehicle "
-                "moves (turns or sways) to pin it down"
-            )
+    setup: SetupChecks | None = None
+    if checks:
+        progress("setup checks", 0, 1)
+        frame_of = {frame.index: frame for frame in selected}
+        coarse_contexts = contexts[: settings.coarse.n_frames]
+        setup = run_setup_checks(
+            dataset,
+            [frame_of[context.index] for context in coarse_contexts],
+            coarse_contexts,
+            start_theta,
+            coarse,
+            settings,
+            given_offset_s=None if time_offset == "auto" else offset,
+        )
+        progress("setup checks", 1, 1)
     joint: JointEstimate | None = None
     if settings.refine.n_frames > 0:
         progress("joint refinement", 0, 1)
@@ -414,6 +507,30 @@ def calibrate_dataset(
             f"(loss {loss_final:.4g} vs {loss_start:.4g}): the start may already be right, or the data may not "
             "constrain theta"
         )
+    progress("verdict", 0, 1)
+    accepted_frames = [frame for frame in selected if inlier_of.get(frame.index, False)]
+    overlap = overlap_at(
+        dataset,
+        [accepted_frames[i] for i in _spread_positions(len(accepted_frames), _OVERLAP_FRAMES)],
+        consolidated.theta,
+        settings,
+    )
+    convention = dataset.provenance.get("cloud_convention")
+    verdict = judge(
+        theta=consolidated.theta,
+        lower=lower,
+        upper=upper,
+        overlap=overlap,
+        frames_used=consolidated.n_inliers,
+        frames_estimated=len(ok),
+        loss_start=loss_start,
+        loss_final=loss_final,
+        start_is_identity=start is None or bool(np.allclose(start_theta, Calibration.identity().as_array())),
+        checks=setup,
+        range_max_m=dataset.fan.range_max,
+        cloud_convention=convention if isinstance(convention, str) else None,
+    )
+    progress("verdict", 1, 1)
     return CalibrationResult(
         calibration=Calibration.from_array(consolidated.theta),
         start=start_calibration,
@@ -432,6 +549,10 @@ def calibrate_dataset(
         settings=settings,
         key=key,
         joint=joint,
+        verdict=verdict,
+        checks=setup,
+        overlap=overlap,
+        frames_reused=n_reused,
     )
 
 

@@ -8,6 +8,7 @@ becomes a one-line message on stderr and exit code 2, never a traceback.
 from __future__ import annotations
 
 import sys
+from typing import Annotated
 
 import typer
 
@@ -23,6 +24,26 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        from fls3d import __version__
+
+        typer.echo(f"fls3d {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", is_eager=True, callback=_show_version, help="Print the version and exit."),
+    ] = False,
+) -> None:
+    """Calibrate a forward-looking sonar against a 3D sonar, and denoise 3D-sonar clouds with the FLS image."""
+
+
 app.command("simulate")(simulate.simulate)
 app.command("calibrate")(calibrate.calibrate)
 app.command("info")(info.info)
@@ -35,17 +56,22 @@ app.command("report")(report.report)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; return the exit code (0 success, 1 failure of the job, 2 bad input)."""
+    """Run the CLI; return the exit code (0 success, 1 failure of the job or a ``fail`` verdict, 2 bad input,
+    130 interrupted)."""
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)
     except Fls3dError as error:
         typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
         return 2
     except typer.Exit as done:
         return int(done.exit_code or 0)
-    except typer.Abort:
-        typer.secho("aborted", err=True)
+    except (typer.Abort, KeyboardInterrupt):
+        typer.secho("interrupted", err=True)
         return 130
+    except OSError as error:  # a file system refusal the commands did not foresee: one line, not a traceback
+        where = f"{error.filename}: " if error.filename else ""
+        typer.secho(f"error: {where}{error.strerror or error}", fg=typer.colors.RED, err=True)
+        return 2
     except typer.TyperException as error:  # usage errors: bad option values, missing arguments
         show = getattr(error, "show", None)
         if callable(show):
@@ -53,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
         return int(getattr(error, "exit_code", 2))
-    return 0
+    # typer returns the exit code of a typer.Exit (130 for an interrupt) instead of raising it in this mode
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,11 +17,8 @@ The final files are written atomically (:mod:`fls3d.io.atomic`).
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -31,6 +28,7 @@ if TYPE_CHECKING:
     from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
     from fls3d.data import Dataset
     from fls3d.geometry import Calibration
+    from fls3d.io.run import RunFolder
 
 __all__ = ["JOURNAL_NAME", "calibrate", "read_journal"]
 
@@ -39,18 +37,28 @@ JOURNAL_NAME = "frames.jsonl"
 
 def read_journal(path: Path) -> list[FrameResult]:
     """Per-frame results recorded in a journal; unreadable lines (a torn last line) are skipped."""
+    from fls3d.io.run import CALIBRATE_LAYOUT, RunFolder
+
+    return _results(RunFolder(path.parent, CALIBRATE_LAYOUT).read_journal())
+
+
+def _results(records: list[dict[str, Any]]) -> list[FrameResult]:
     from fls3d.calib import CalibrationError, FrameResult
 
-    if not path.is_file():
-        return []
     results = []
-    with open(path, encoding="utf-8") as handle:
-        for line in handle:
-            try:
-                results.append(FrameResult.from_dict(json.loads(line)))
-            except (json.JSONDecodeError, CalibrationError):
-                continue
+    for record in records:
+        try:
+            results.append(FrameResult.from_dict(record))
+        except (CalibrationError, KeyError, TypeError, ValueError):
+            continue
     return results
+
+
+def _options_key(**options: Any) -> str:
+    """A short hash of the options that shape a calibration's results (not --jobs, --scheduler, --overlays)."""
+    import hashlib
+
+    return hashlib.sha256(json.dumps(options, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def _parse_time_offset(text: str) -> float | str:
@@ -96,6 +104,16 @@ def calibrate(
             "from perturbations) or four numbers chamfer,mi,iou,coverage.",
         ),
     ] = "mi",
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace the run OUT holds (another dataset or other options).")
+    ] = False,
+    checks: Annotated[
+        bool,
+        typer.Option(
+            "--checks/--no-checks",
+            help="Setup checks and negative control (mirrored image, cloud convention, range, time offset).",
+        ),
+    ] = True,
 ) -> None:
     """Calibrate theta = (d_y, psi, s_r, s_alpha) between the FLS and the 3D sonar from a recording."""
     from rich.console import Console
@@ -105,66 +123,121 @@ def calibrate(
     from fls3d.cli._options import parse_theta
     from fls3d.data import parse_frame_slice
     from fls3d.io.detect import read_dataset
+    from fls3d.io.run import CALIBRATE_LAYOUT, RunFolder, check_output_dir, dataset_fingerprint
 
     settings = _settings_with_weights(weights)
     start = parse_theta(init, option="--init") if init is not None else None
     offset = _parse_time_offset(time_offset)
     selection = parse_frame_slice(frames) if frames is not None else None
+    check_output_dir(out)
     data = read_dataset(dataset, range_max=range_max)
     console = Console(stderr=True)
-    out.mkdir(parents=True, exist_ok=True)
-    journal_path = out / JOURNAL_NAME
-    known = read_journal(journal_path)
+    folder = RunFolder(out, CALIBRATE_LAYOUT)
+    identity = {
+        "dataset": str(dataset.resolve()),
+        "fingerprint": dataset_fingerprint(dataset),
+        "options": _options_key(
+            settings=settings.to_dict(),
+            init=None if start is None else start.as_array().tolist(),
+            time_offset=offset,
+            frames=frames,
+            range_max=range_max,
+            checks=checks,
+        ),
+    }
+    state = folder.claim(identity, overwrite=overwrite)
+    if state == "resume-changed":
+        console.print(
+            f"[yellow]note:[/yellow] the dataset's files changed since the run in {out} began: frames whose data "
+            "changed are recomputed"
+        )
+    known = _results(folder.read_journal())
+    written = 0
 
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-    ) as progress:
-        tasks: dict[str, Any] = {}
+    try:
+        with Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=console,
+            transient=True,
+        ) as progress:
+            tasks: dict[str, Any] = {}
 
-        def on_progress(stage: str, done: int, total: int) -> None:
-            if stage not in tasks:
-                tasks[stage] = progress.add_task(stage, total=max(total, 1))
-            progress.update(tasks[stage], completed=done, total=max(total, 1))
+            def on_progress(stage: str, done: int, total: int) -> None:
+                if stage not in tasks:
+                    tasks[stage] = progress.add_task(stage, total=max(total, 1))
+                progress.update(tasks[stage], completed=done, total=max(total, 1))
 
-        with open(journal_path, "a", encoding="utf-8") as journal:
+            with folder.journal() as append:
 
-            def on_result(result: FrameResult) -> None:
-                journal.write(json.dumps(result.to_dict()) + "\n")
-                journal.flush()
-                os.fsync(journal.fileno())
+                def on_result(result: FrameResult) -> None:
+                    nonlocal written
+                    append(result.to_dict())
+                    written += 1
 
-            result = calibrate_dataset(
-                data,
-                settings=settings,
-                start=start,
-                time_offset=offset,  # type: ignore[arg-type]
-                frames=selection,
-                n_jobs=jobs,
-                scheduler=scheduler,
-                known_results=known,
-                on_result=on_result,
-                on_progress=on_progress,
-            )
-    _write_outputs(out, data, result, overlays=overlays)
+                result = calibrate_dataset(
+                    data,
+                    settings=settings,
+                    start=start,
+                    time_offset=offset,  # type: ignore[arg-type]
+                    frames=selection,
+                    n_jobs=jobs,
+                    scheduler=scheduler,
+                    known_results=known,
+                    on_result=on_result,
+                    on_progress=on_progress,
+                    checks=checks,
+                )
+    except KeyboardInterrupt:
+        kept = len(known) + written
+        if kept == 0:
+            folder.discard_if_empty()
+        console.print(
+            f"interrupted: {kept} per-frame results are kept in {out / JOURNAL_NAME}; run the same command again "
+            "to resume from them"
+            if kept
+            else "interrupted before any frame was done; nothing was kept"
+        )
+        raise typer.Exit(130) from None
+    except BaseException:
+        if len(known) + written == 0:
+            folder.discard_if_empty()
+        raise
+    _write_outputs(folder, data, result, overlays=overlays)
+    folder.compact_journal([record.result.to_dict() for record in result.frames])
     _summary(console, result, out)
     if data.truth is not None:
         _truth_table(console, result, data.truth.calibration, data.truth.time_offset_s)
+    _print_verdict(console, result)
+    if result.verdict is not None and result.verdict.status == "fail":
+        raise typer.Exit(1)
 
 
-def _write_outputs(out: Path, data: Dataset, result: CalibrationResult, *, overlays: int) -> None:
+def _print_verdict(console: Any, result: CalibrationResult) -> None:
+    """The verdict, printed last: green pass, amber warn, red fail, with the reasons."""
+    verdict = result.verdict
+    if verdict is None:
+        return
+    colour = {"pass": "green", "warn": "yellow", "fail": "red"}[verdict.status]
+    console.print(f"[bold {colour}]verdict: {verdict.status.upper()}[/bold {colour}]")
+    for reason in verdict.reasons:
+        console.print(f"  [{colour}]-[/{colour}] {reason}")
+
+
+def _write_outputs(folder: RunFolder, data: Dataset, result: CalibrationResult, *, overlays: int) -> None:
+    import shutil
+
     from fls3d import __version__
-    from fls3d.io.atomic import atomic_write_text
     from fls3d.io.calibration_file import write_calibration_toml
+    from fls3d.io.run import CALIBRATION_JSON, CALIBRATION_TOML, FRAMES_CSV, OVERLAYS
 
+    out = folder.path
     document = result.to_dict()
     document["version"] = __version__
     document["dataset"] = str(data.source) if data.source is not None else ""
-    atomic_write_text(out / "calibration.json", json.dumps(document, indent=2) + "\n")
+    folder.write_json(CALIBRATION_JSON, document)
     names = ("dy", "psi", "radius_scale", "az_scale")
     extra = {
         "spread": document["spread"],
@@ -172,11 +245,17 @@ def _write_outputs(out: Path, data: Dataset, result: CalibrationResult, *, overl
         "frames": {"used": result.frames_used, "total": result.frames_total},
         "time_offset": {"seconds": result.time_offset_s, "estimated": result.time_offset is not None},
         "settings": _without_none(result.settings.to_dict()),
+        "verdict": {"status": document["verdict"]["status"], "reasons": document["verdict"]["reasons"]}
+        if document.get("verdict")
+        else {"status": "not checked", "reasons": []},
         "fls3d": {"version": __version__},
     }
-    write_calibration_toml(out / "calibration.toml", result.calibration, extra_tables=extra)
-    atomic_write_text(out / "frames.csv", _frames_csv(result))
-    _write_pictures(out / "overlays", data, result, count=overlays)
+    write_calibration_toml(out / CALIBRATION_TOML, result.calibration, extra_tables=extra)
+    header, rows = _frames_table(result)
+    folder.write_csv(FRAMES_CSV, header, rows)
+    if (out / OVERLAYS).is_dir():
+        shutil.rmtree(out / OVERLAYS)  # pictures of an earlier state of this run would be stale
+    _write_pictures(out / OVERLAYS, data, result, count=overlays)
 
 
 def _without_none(value: Any) -> Any:
@@ -187,30 +266,27 @@ def _without_none(value: Any) -> Any:
     return value
 
 
-def _frames_csv(result: CalibrationResult) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(
-        [
-            "index",
-            "fls_index",
-            "status",
-            "reason",
-            "dy_m",
-            "psi_deg",
-            "s_r",
-            "s_alpha",
-            "loss",
-            "loss_start",
-            "n_evaluations",
-            "seconds",
-        ]
-    )
+def _frames_table(result: CalibrationResult) -> tuple[list[str], list[list[Any]]]:
+    header = [
+        "index",
+        "fls_index",
+        "status",
+        "reason",
+        "dy_m",
+        "psi_deg",
+        "s_r",
+        "s_alpha",
+        "loss",
+        "loss_start",
+        "n_evaluations",
+        "seconds",
+    ]
+    rows: list[list[Any]] = []
     for record in result.frames:
         frame = record.result
         theta = frame.theta
         status = "accepted" if record.accepted else ("skipped" if frame.status == "skipped" else "rejected")
-        writer.writerow(
+        rows.append(
             [
                 frame.index,
                 frame.fls_index,
@@ -226,7 +302,7 @@ def _frames_csv(result: CalibrationResult) -> str:
                 f"{frame.seconds:.4f}",
             ]
         )
-    return buffer.getvalue()
+    return header, rows
 
 
 def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, count: int) -> None:
@@ -366,6 +442,10 @@ def _summary(console: Any, result: CalibrationResult, out: Path) -> None:
         )
     )
     console.print(f"held-out loss: start {result.loss_start:.4g} -> result {result.loss_final:.4g}")
+    console.print(
+        f"frames: {result.frames_reused} reused from an earlier run, {result.frames_total - result.frames_reused} "
+        "computed"
+    )
     for warning in result.warnings:
         console.print(f"[yellow]warning:[/yellow] {warning}")
     console.print(f"wrote {out / 'calibration.toml'}, calibration.json, frames.csv, overlays/")

@@ -1,0 +1,157 @@
+"""False-pass and false-fail rates of the calibration verdict (``fls3d.calib.verdict``) on simulated runs.
+
+Good runs: random true thetas (as ``accuracy_calibrate.py --only random``), identity start, turbidity 1 and 2.
+Broken runs (each on several seeds), the mistakes users make:
+
+* ``range8``: the fan says 8 m while the images were drawn for 6 m (``extract --range-max 8`` on a 6 m recording);
+* ``range4``: 4.5 m stated for 6 m images;
+* ``mirror``: the FLS images flipped left-right;
+* ``flu``: the clouds in the other convention (y and z negated);
+* ``unrelated``: the FLS pings of one recording with the clouds of another (other seed, other block field);
+* ``offset1s``: a true 1 s clock offset given as 0, on a lively trajectory (fast sway and yaw).
+
+For every run it prints the verdict and the figures its checks rest on, then the rates:
+
+    .venv/bin/python benchmarks/accuracy_verdict.py --frames 30 --cases 20 --broken-cases 4 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from fls3d.calib import calibrate_dataset
+from fls3d.data import Cloud, Dataset, FlsPing
+from fls3d.sim import SimConfig, simulate
+from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
+
+LIVELY = TrajectoryConfig(drift_x=0.4, drift_y=0.4, drift_yaw=math.radians(12.0), period_s=(5.0, 9.0))
+OTHER_FIELD = SceneConfig(
+    blocks=(
+        BlockPlacement(2.0, math.radians(-15.0), math.radians(60.0)),
+        BlockPlacement(3.2, math.radians(20.0), math.radians(0.0)),
+        BlockPlacement(1.6, math.radians(35.0), math.radians(-40.0)),
+    )
+)
+
+
+def wrong_range(data: Dataset, stated_m: float) -> Dataset:
+    """The same images read with a wrong display range."""
+    return dataclasses.replace(data, fan=dataclasses.replace(data.fan, range_max=stated_m), truth=None)
+
+
+def mirrored(data: Dataset) -> Dataset:
+    pings = [dataclasses.replace(ping, image=np.ascontiguousarray(ping.image[:, ::-1])) for ping in data.pings]
+    return dataclasses.replace(data, pings=pings, truth=None)
+
+
+def other_convention(data: Dataset) -> Dataset:
+    flip = np.array([1.0, -1.0, -1.0], dtype=np.float32)
+    clouds = [dataclasses.replace(cloud, points=(cloud.points * flip).astype(np.float32)) for cloud in data.clouds]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
+def unrelated(config: SimConfig) -> Dataset:
+    """FLS pings of ``config`` with the clouds of another seed and another block field (same clock)."""
+    images = simulate(config)
+    clouds_from = simulate(dataclasses.replace(config, seed=config.seed + 1000, scene=OTHER_FIELD))
+    pings: list[FlsPing] = list(images.pings)
+    clouds: list[Cloud] = list(clouds_from.clouds)
+    return dataclasses.replace(images, pings=pings, clouds=clouds, truth=None)
+
+
+BROKEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
+    "range8": lambda seed, frames: (wrong_range(simulate(SimConfig(frames=frames, seed=seed)), 8.0), 0.0),
+    "range4": lambda seed, frames: (wrong_range(simulate(SimConfig(frames=frames, seed=seed)), 4.5), 0.0),
+    "mirror": lambda seed, frames: (mirrored(simulate(SimConfig(frames=frames, seed=seed))), 0.0),
+    "flu": lambda seed, frames: (other_convention(simulate(SimConfig(frames=frames, seed=seed))), 0.0),
+    "unrelated": lambda seed, frames: (unrelated(SimConfig(frames=frames, seed=seed)), 0.0),
+    "offset1s": lambda seed, frames: (
+        simulate(SimConfig(frames=frames, seed=seed, time_offset_s=1.0, trajectory=LIVELY)),
+        0.0,
+    ),
+}
+
+FIGURES = (
+    "coverage",
+    "agree_share",
+    "control_ratio",
+    "control_motion_m",
+    "mirror_ratio",
+    "convention_ratio",
+    "range_ratio",
+    "range_s_r",
+    "offset_ratio",
+    "offset_best_s",
+)
+
+
+def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]:
+    began = time.perf_counter()
+    result = calibrate_dataset(data, time_offset=offset, n_jobs=jobs)
+    seconds = time.perf_counter() - began
+    assert result.verdict is not None
+    figures = result.verdict.figures
+    cells = []
+    for figure in FIGURES:
+        value = figures.get(figure)
+        cells.append("" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.3f}")
+    checks = result.checks.seconds if result.checks is not None else math.nan
+    reasons = "; ".join(reason.split(":")[0][:60] for reason in result.verdict.reasons)
+    row = f"| {name} | {result.verdict.status} | " + " | ".join(cells) + f" | {checks:.1f} | {seconds:.1f} | {reasons} |"
+    return row, result.verdict.status
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=30)
+    parser.add_argument("--cases", type=int, default=20, help="good runs per turbidity")
+    parser.add_argument("--broken-cases", type=int, default=4, help="seeds per broken setup")
+    parser.add_argument("--turbidities", default="1,2")
+    parser.add_argument("--only", default="good,broken")
+    parser.add_argument("--broken", default=",".join(BROKEN))
+    parser.add_argument("--jobs", type=int, default=2)
+    options = parser.parse_args()
+    header = "| case | verdict | " + " | ".join(FIGURES) + " | checks s | total s | reasons |"
+    rule = "|" + "---|" * (len(FIGURES) + 5)
+    print(header)
+    print(rule)
+    good: dict[str, int] = {}
+    if "good" in options.only:
+        for turbidity in (float(t) for t in options.turbidities.split(",")):
+            for seed in range(options.cases):
+                config = SimConfig(frames=options.frames, seed=100 + seed, turbidity=turbidity).with_random_theta()
+                row, status = _line(f"good t{turbidity:g} seed {100 + seed}", simulate(config), 0.0, options.jobs)
+                print(row, flush=True)
+                good[status] = good.get(status, 0) + 1
+    broken: dict[str, dict[str, int]] = {}
+    if "broken" in options.only:
+        for kind in options.broken.split(","):
+            for seed in range(options.broken_cases):
+                data, offset = BROKEN[kind](200 + seed, options.frames)
+                row, status = _line(f"{kind} seed {200 + seed}", data, offset, options.jobs)
+                print(row, flush=True)
+                broken.setdefault(kind, {}).setdefault(status, 0)
+                broken[kind][status] += 1
+    total_good = sum(good.values())
+    if total_good:
+        print(
+            f"\ngood runs: pass {good.get('pass', 0)}/{total_good}, warn {good.get('warn', 0)}, "
+            f"fail {good.get('fail', 0)} (false-fail rate {good.get('fail', 0) / total_good:.1%}, "
+            f"not-pass rate {(total_good - good.get('pass', 0)) / total_good:.1%})"
+        )
+    for kind, counts in broken.items():
+        n = sum(counts.values())
+        print(
+            f"broken {kind}: fail {counts.get('fail', 0)}/{n}, warn {counts.get('warn', 0)}, "
+            f"pass {counts.get('pass', 0)} (false-pass rate {counts.get('pass', 0) / n:.0%})"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,471 @@
+"""Checks of a calibration run that run within the coarse stage's budget: the negative control, the setup
+checks (mirrored image or the other cloud convention, a wrong display range, a wrong time offset) and the Table II
+overlap at the result.
+
+All of them reuse the coarse stage's machinery (:func:`~fls3d.calib.coarse.coarse_search` and its cheap score,
+vectorised over thousands of thetas) on the coarse stage's own frames, so they cost about what the coarse stage
+costs. Their outcomes are plain numbers; :mod:`fls3d.calib.verdict` turns them into a verdict with the thresholds
+documented there.
+
+* **Negative control.** The same clouds are paired with pings far away in time (the coarse frames are spread
+  over the recording; cloud ``k`` gets the ping of frame ``k + n/2``) and the coarse stage is run again from the
+  same start. The ratio ``score(true pairing) / score(shuffled)`` is well below 1 when the images and the clouds
+  show the same scene at the same time; close to 1 when they do not (different recordings, a wrong time base),
+  because then no theta makes one pairing fit better than another. When the FLS targets hardly move between
+  the paired and the shuffled pings (a vehicle that hovers), the control cannot tell, and says so
+  (``informative`` is False).
+* **Mirror.** The coarse stage on the images flipped left-right. In the paper's model (which drops z) a
+  mirrored FLS image and a cloud in the other convention (FLU read as FRD: y and z negated) are the same
+  mistake: flipping the cloud's y is flipping the image with d_y and psi negated. The cloud's z tells them
+  apart: in FRD the floor and the targets lie below the 3D sonar (z > 0); a cloud whose points lie mostly at
+  z < 0 is probably in FLU.
+* **Range scale.** The coarse stage with a wide ``s_r`` axis (0.5-2, coarser in d_y and psi): a wrong
+  ``--range-max`` scales every range by ``true / stated``, which the normal window (``s_r`` +- 0.12) cannot reach.
+  The display range that a scale implies is ``range_max / s_r``.
+* **Time offset.** With a given (not estimated) offset, a short lag scan (:func:`estimate_time_offset` on a few
+  frames) compares the given lag with the best one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.calib.coarse import CoarseResult, cheap_score, coarse_search, refine_cheap
+from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
+from fls3d.calib.losses import evaluate
+from fls3d.calib.settings import CalibrationSettings
+from fls3d.data import Dataset, Frame
+from fls3d.features import WHOLE_TARGET_PERCENTILE
+
+__all__ = [
+    "ControlResult",
+    "MirrorCheck",
+    "OffsetCheck",
+    "Overlap",
+    "RangeCheck",
+    "SetupChecks",
+    "mirror_check",
+    "negative_control",
+    "offset_check",
+    "overlap_at",
+    "range_check",
+    "run_setup_checks",
+]
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    """The negative control (module docstring).
+
+    Attributes:
+        true_score: coarse score per frame with the true pairing.
+        shuffled_score: coarse score per frame with each cloud paired with a ping far away in time.
+        ratio: ``true_score / shuffled_score`` (lower: the true pairing fits better).
+        motion_m: median distance (FLS display frame, metres) between the target centres of a frame's own ping and
+            of the ping it was shuffled with; below ``min_motion_m`` the control cannot tell.
+        informative: False when the pings are too alike for the control to say anything.
+        n_frames: frames scored.
+    """
+
+    true_score: float
+    shuffled_score: float
+    ratio: float
+    motion_m: float
+    informative: bool
+    n_frames: int
+
+
+@dataclass(frozen=True)
+class MirrorCheck:
+    """The mirrored-image alternative.
+
+    Attributes:
+        score: coarse score per frame of the images flipped left-right.
+        ratio: ``score / normal score`` (below 1: the mirrored image fits better).
+        convention_score: coarse score per frame of the clouds in the other convention (y and z negated).
+        convention_ratio: ``convention_score / normal score``.
+        median_z_m: median z of the clouds' points (3D-sonar frame, metres; FRD puts the floor at z > 0).
+    """
+
+    score: float
+    ratio: float
+    convention_score: float
+    convention_ratio: float
+    median_z_m: float
+
+
+@dataclass(frozen=True)
+class RangeCheck:
+    """The wide range-scale search.
+
+    Attributes:
+        s_r: best range scale of the wide search.
+        score: its coarse score per frame.
+        ratio: ``score / normal score``.
+        implied_range_m: the FLS display range that scale implies, ``range_max / s_r``.
+    """
+
+    s_r: float
+    score: float
+    ratio: float
+    implied_range_m: float
+
+
+@dataclass(frozen=True)
+class OffsetCheck:
+    """The short lag scan of a given time offset.
+
+    Attributes:
+        given_s: the offset the run uses.
+        best_s: the best lag of the scan.
+        given_score, best_score: cheap score per frame at the given and at the best lag (after a local refit).
+        ratio: ``best_score / given_score`` (below 1: another lag fits better).
+    """
+
+    given_s: float
+    best_s: float
+    given_score: float
+    best_score: float
+    ratio: float
+
+
+@dataclass(frozen=True)
+class SetupChecks:
+    """Everything :func:`run_setup_checks` measured (``None`` where a check could not run)."""
+
+    control: ControlResult | None
+    mirror: MirrorCheck | None
+    range_scale: RangeCheck | None
+    offset: OffsetCheck | None
+    seconds: float
+
+
+@dataclass(frozen=True)
+class Overlap:
+    """Table II overlap at a theta, mean over frames (whole-target FLS mask, as ``fls3d evaluate``).
+
+    Attributes:
+        coverage: share of the filled FLS contours covered by the filled cloud contours.
+        iou: intersection over union of the two.
+        n_frames: frames scored.
+    """
+
+    coverage: float
+    iou: float
+    n_frames: int
+
+
+_CHECK_POINTS = 100
+
+
+def _spread(count: int, wanted: int) -> list[int]:
+    if count <= wanted:
+        return list(range(count))
+    return sorted(set(np.linspace(0, count - 1, wanted).round().astype(int).tolist()))
+
+
+def _contexts(
+    pairs: Sequence[tuple[Frame, NDArray[np.generic]]], dataset: Dataset, settings: CalibrationSettings
+) -> list[FrameContext | None]:
+    built: list[FrameContext | None] = []
+    for frame, image in pairs:
+        try:
+            built.append(build_frame_context(image, frame.cloud.points, dataset.fan, settings, index=frame.index))
+        except FrameSkippedError:
+            built.append(None)
+    return built
+
+
+def _per_frame(result: CoarseResult) -> float:
+    return result.score / max(1, result.n_frames)
+
+
+def negative_control(
+    dataset: Dataset,
+    frames: Sequence[Frame],
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    normal: CoarseResult,
+    settings: CalibrationSettings,
+    *,
+    min_motion_m: float = 0.15,
+) -> ControlResult | None:
+    """Score the true pairing of ``frames`` against the same clouds paired with pings far away in time.
+
+    Args:
+        dataset: the recording (for the fan).
+        frames: the coarse stage's frames (with targets), in time order, at least 2.
+        contexts: their contexts (true pairing).
+        start: ``(4,)`` the run's start theta; the shuffled pairing is searched from it with the coarse settings.
+        normal: the run's coarse result on ``contexts`` (unused: both pairings are searched with ``settings``, so
+            that they compare like with like).
+        settings: calibration settings.
+        min_motion_m: below this median target displacement between swapped pings the control is uninformative.
+
+    Returns:
+        The control, or ``None`` with fewer than two usable frames.
+    """
+    if len(frames) < 2 or len(contexts) != len(frames):
+        return None
+    half = len(frames) // 2
+    swapped = [(frame, frames[(k + half) % len(frames)].ping.image) for k, frame in enumerate(frames)]
+    shuffled = _contexts(swapped, dataset, settings)
+    usable = [context for context in shuffled if context is not None]
+    if len(usable) < 2:
+        return None
+    shuffled_result = coarse_search(usable, start, settings.coarse, settings.optimizer)
+    normal = coarse_search(contexts, start, settings.coarse, settings.optimizer)
+    motion = float(
+        np.median(
+            [
+                math.dist(contexts[k].target_centre, contexts[(k + half) % len(frames)].target_centre)
+                for k in range(len(frames))
+            ]
+        )
+    )
+    true_score, shuffled_score = _per_frame(normal), _per_frame(shuffled_result)
+    return ControlResult(
+        true_score=true_score,
+        shuffled_score=shuffled_score,
+        ratio=true_score / shuffled_score if shuffled_score > 0 else math.inf,
+        motion_m=motion,
+        informative=motion >= min_motion_m,
+        n_frames=len(usable),
+    )
+
+
+def _base_score(contexts: Sequence[FrameContext], normal: CoarseResult, settings: CalibrationSettings) -> float:
+    """The run's coarse theta scored per frame on ``contexts`` with the checks' own point count."""
+    if not contexts:
+        return math.nan
+    score = cheap_score(
+        contexts, normal.theta[None, :], n_points=settings.coarse.n_points, truncation_m=settings.coarse.truncation_m
+    )
+    return float(score[0]) / len(contexts)
+
+
+def _alternative(
+    dataset: Dataset,
+    pairs: Sequence[tuple[Frame, NDArray[np.generic], NDArray[np.float32]]],
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    normal: CoarseResult,
+    settings: CalibrationSettings,
+) -> tuple[float, float] | None:
+    built = []
+    for frame, image, points in pairs:
+        try:
+            built.append(build_frame_context(image, points, dataset.fan, settings, index=frame.index))
+        except FrameSkippedError:
+            continue
+    if not built:
+        return None
+    score = _per_frame(coarse_search(built, start, settings.coarse, settings.optimizer))
+    base = _base_score(contexts, normal, settings)
+    return score, (score / base if base > 0 else math.inf)
+
+
+def mirror_check(
+    dataset: Dataset,
+    frames: Sequence[Frame],
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    normal: CoarseResult,
+    settings: CalibrationSettings,
+) -> MirrorCheck | None:
+    """The coarse stage on the images flipped left-right and on the clouds in the other convention (y and z
+    negated), against ``normal`` (the run's coarse theta, scored on ``contexts``, the frames' own contexts)."""
+    flip = np.array([1.0, -1.0, -1.0], dtype=np.float32)
+    image = _alternative(
+        dataset,
+        [(frame, np.ascontiguousarray(frame.ping.image[:, ::-1]), frame.cloud.points) for frame in frames],
+        contexts,
+        start,
+        normal,
+        settings,
+    )
+    cloud = _alternative(
+        dataset,
+        [(frame, frame.ping.image, (frame.cloud.points * flip).astype(np.float32)) for frame in frames],
+        contexts,
+        start,
+        normal,
+        settings,
+    )
+    if image is None or cloud is None:
+        return None
+    z = np.concatenate([np.asarray(frame.cloud.points, dtype=np.float64)[:, 2] for frame in frames])
+    return MirrorCheck(
+        score=image[0],
+        ratio=image[1],
+        convention_score=cloud[0],
+        convention_ratio=cloud[1],
+        median_z_m=float(np.median(z)) if z.size else math.nan,
+    )
+
+
+def range_check(
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    normal: CoarseResult,
+    settings: CalibrationSettings,
+    *,
+    s_r_range: tuple[float, float] = (0.5, 2.0),
+) -> RangeCheck | None:
+    """The coarse stage with a wide ``s_r`` axis (``s_r_range``, steps of 0.05)."""
+    if not contexts:
+        return None
+    low, high = s_r_range
+    centre = 0.5 * (low + high)
+    coarse = dataclasses.replace(
+        settings.coarse,
+        s_r_half_range=0.5 * (high - low),
+        s_r_step=0.05,
+    )
+    optimizer = dataclasses.replace(
+        settings.optimizer,
+        scale_min=min(low, settings.optimizer.scale_min),
+        scale_max=max(high, settings.optimizer.scale_max),
+    )
+    wide_start = np.array([start[0], start[1], centre, start[3]], dtype=np.float64)
+    result = coarse_search(contexts, wide_start, coarse, optimizer)
+    score = _per_frame(result)
+    base = _base_score(contexts, normal, settings)
+    s_r = float(result.theta[2])
+    return RangeCheck(
+        s_r=s_r,
+        score=score,
+        ratio=score / base if base > 0 else math.inf,
+        implied_range_m=contexts[0].fan.range_max / s_r,
+    )
+
+
+def offset_check(
+    dataset: Dataset,
+    theta: NDArray[np.float64],
+    settings: CalibrationSettings,
+    *,
+    given_s: float,
+    cloud_indices: Sequence[int],
+    half_range_s: float = 2.0,
+    step_s: float = 0.25,
+) -> OffsetCheck | None:
+    """A light lag scan around the given offset: ``given_s +- half_range_s`` in ``step_s`` steps, each lag's pairing of
+    ``cloud_indices`` scored with the cheap score after one local refit of ``theta`` (one level of
+    :func:`~fls3d.calib.coarse.refine_cheap`; see :mod:`fls3d.calib.timeoffset` for why the refit matters)."""
+    if not cloud_indices or not dataset.pings:
+        return None
+    wanted = {int(i) for i in cloud_indices}
+    cache: dict[tuple[int, int], FrameContext | None] = {}
+    lags = given_s + step_s * np.arange(-round(half_range_s / step_s), round(half_range_s / step_s) + 1)
+    scores = []
+    for lag in lags:
+        contexts = []
+        for frame in dataset.frames(time_offset_s=float(lag)):
+            if frame.index not in wanted:
+                continue
+            pair = (frame.index, frame.fls_index)
+            if pair not in cache:
+                cache[pair] = _contexts([(frame, frame.ping.image)], dataset, settings)[0]
+            context = cache[pair]
+            if context is not None:
+                contexts.append(context)
+        if not contexts:
+            scores.append(math.inf)
+            continue
+        _, value, _ = refine_cheap(contexts, theta, settings.coarse, settings.optimizer, levels=(1.0,))
+        scores.append(value / len(contexts))
+    values = np.array(scores)
+    if not np.isfinite(values).any():
+        return None
+    given_index = int(np.argmin(np.abs(lags - given_s)))
+    best = int(np.argmin(values))
+    given_score = float(values[given_index])
+    return OffsetCheck(
+        given_s=given_s,
+        best_s=float(lags[best]),
+        given_score=given_score,
+        best_score=float(values[best]),
+        ratio=float(values[best]) / given_score if math.isfinite(given_score) and given_score > 0 else 0.0,
+    )
+
+
+def run_setup_checks(
+    dataset: Dataset,
+    frames: Sequence[Frame],
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    coarse: CoarseResult,
+    settings: CalibrationSettings,
+    *,
+    given_offset_s: float | None,
+) -> SetupChecks:
+    """Run every check of the module docstring on the coarse stage's ``frames`` and ``contexts``.
+
+    To stay near the coarse stage's cost the checks' searches use twice the grid steps in d_y and psi, refine one
+    grid cell instead of ``n_candidates`` and use at most 100 points per frame; the mirror and convention alternatives, which differ
+    from the right setup by a factor of 4-5 in score, run on half the frames.
+
+    Args:
+        dataset: the recording.
+        frames: the frames the coarse stage used (same order as ``contexts``), in time order.
+        contexts: their contexts.
+        start: ``(4,)`` the run's start theta.
+        coarse: the run's coarse result on ``contexts``.
+        settings: calibration settings.
+        given_offset_s: the time offset when the user gave one (the lag scan runs), ``None`` when it was estimated.
+    """
+    import time
+
+    began = time.perf_counter()
+    light = dataclasses.replace(
+        settings,
+        coarse=dataclasses.replace(
+            settings.coarse,
+            n_candidates=1,
+            n_points=min(settings.coarse.n_points, _CHECK_POINTS),
+            dy_step_m=2 * settings.coarse.dy_step_m,
+            psi_step=2 * settings.coarse.psi_step,
+        ),
+    )
+    control = negative_control(dataset, frames, contexts, start, coarse, light)
+    half = _spread(len(frames), max(2, (len(frames) + 1) // 2))
+    mirror = mirror_check(dataset, [frames[i] for i in half], [contexts[i] for i in half], start, coarse, light)
+    range_scale = range_check(contexts, start, coarse, light)
+    offset = None
+    if given_offset_s is not None:
+        offset = offset_check(
+            dataset, coarse.theta, light, given_s=given_offset_s, cloud_indices=[frame.index for frame in frames]
+        )
+    return SetupChecks(
+        control=control,
+        mirror=mirror,
+        range_scale=range_scale,
+        offset=offset,
+        seconds=time.perf_counter() - began,
+    )
+
+
+def overlap_at(
+    dataset: Dataset, frames: Sequence[Frame], theta: NDArray[np.float64], settings: CalibrationSettings
+) -> Overlap:
+    """Mean Table II coverage and IoU of ``theta`` on ``frames``, with the whole-target FLS mask (the definition of
+    :mod:`fls3d.evaluate.contours`, whose percentile is :data:`fls3d.features.WHOLE_TARGET_PERCENTILE`)."""
+    mask = dataclasses.replace(settings.fls.mask, percentile=WHOLE_TARGET_PERCENTILE)
+    whole = dataclasses.replace(settings, fls=dataclasses.replace(settings.fls, mask=mask))
+    coverage, iou = [], []
+    for context in _contexts([(frame, frame.ping.image) for frame in frames], dataset, whole):
+        if context is None:
+            continue
+        losses = evaluate(context, theta).losses
+        coverage.append(1.0 - float(losses[3]))
+        iou.append(1.0 - float(losses[2]))
+    if not coverage:
+        return Overlap(coverage=math.nan, iou=math.nan, n_frames=0)
+    return Overlap(coverage=float(np.mean(coverage)), iou=float(np.mean(iou)), n_frames=len(coverage))

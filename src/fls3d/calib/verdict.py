@@ -1,0 +1,241 @@
+"""The verdict of a calibration run: ``pass``, ``warn`` or ``fail``, with the reasons.
+
+A confident wrong calibration is the worst result fls3d can give, so every run ends with a verdict that rests
+on measured checks (:mod:`fls3d.calib.checks` and the pipeline's own figures):
+
+* the Table II overlap (coverage) at the result, with the whole-target FLS mask of ``fls3d evaluate``;
+* the estimate on, or within a small margin of, a bound of the search;
+* the share of the frames with an estimate that agree with the median (the consolidation's inliers);
+* the held-out check (the result must score better than the start on frames it was not fitted on);
+* the negative control (the true pairing must fit clearly better than a shuffled one);
+* the setup checks: a mirrored image / the other cloud convention, a wrong display range, a wrong time offset.
+
+A failed check that names its fix (re-extract with ``--fls-mirror``, ``--cloud-frame``, ``--range-max``, give
+``--time-offset``) makes the verdict ``fail``: the calibration of a wrong setup is wrong, however narrow its
+interval. The thresholds live in :class:`VerdictThresholds`; each default is set from the figures measured on
+good and broken simulated runs by ``benchmarks/accuracy_verdict.py`` (see ``docs/design.md``, "Verdict", and
+``docs/benchmarks.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.calib.checks import Overlap, SetupChecks
+from fls3d.calib.errors import CalibrationError
+
+__all__ = ["VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
+
+VerdictStatus = Literal["pass", "warn", "fail"]
+VERDICT_STATUSES: tuple[VerdictStatus, ...] = ("pass", "warn", "fail")
+"""The verdicts, from best to worst."""
+
+
+@dataclass(frozen=True)
+class VerdictThresholds:
+    """Where each check turns a run into ``warn`` or ``fail`` (measured figures in ``docs/design.md``).
+
+    Attributes:
+        coverage_fail, coverage_warn: Table II coverage at the result below which the run fails / warns.
+        bound_margin: share of a parameter's bound range within which an estimate counts as on the bound.
+        agree_fail, agree_warn: share of the frames with an estimate that entered the median.
+        control_fail: negative control ratio (true / shuffled coarse score) above which the pairing does not fit
+            clearly better than a shuffled one.
+        mirror_ratio: the mirrored setup's coarse score over the normal one below which it fits clearly better.
+        range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
+        range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
+        s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
+        offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
+        offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
+    """
+
+    coverage_fail: float = 0.35
+    coverage_warn: float = 0.5
+    bound_margin: float = 0.02
+    agree_fail: float = 0.5
+    agree_warn: float = 0.7
+    control_fail: float = 0.85
+    mirror_ratio: float = 0.5
+    range_ratio: float = 0.8
+    range_min_change: float = 0.1
+    s_r_warn: float = 0.15
+    offset_ratio: float = 0.7
+    offset_min_change_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise CalibrationError(f"VerdictThresholds.{name} must be a finite number >= 0, got {value!r}")
+        if self.coverage_fail > self.coverage_warn or self.agree_fail > self.agree_warn:
+            raise CalibrationError("VerdictThresholds: each fail threshold must not exceed its warn threshold")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome of :func:`judge`.
+
+    Attributes:
+        status: ``"pass"``, ``"warn"`` or ``"fail"`` (the worst of the checks).
+        reasons: one sentence per check that did not pass, worst first; each names its fix where there is one.
+        figures: the measured value of every check (JSON-compatible; NaN becomes ``None`` in :meth:`to_dict`).
+    """
+
+    status: VerdictStatus
+    reasons: tuple[str, ...]
+    figures: dict[str, float | bool | None] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.status not in VERDICT_STATUSES:
+            raise CalibrationError(f"verdict status must be one of {VERDICT_STATUSES}, got {self.status!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"status", "reasons", "figures"}`` (plain JSON)."""
+        figures = {
+            name: (None if isinstance(value, float) and not math.isfinite(value) else value)
+            for name, value in self.figures.items()
+        }
+        return {"status": self.status, "reasons": list(self.reasons), "figures": figures}
+
+
+def judge(
+    *,
+    theta: NDArray[np.float64],
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    overlap: Overlap,
+    frames_used: int,
+    frames_estimated: int,
+    loss_start: float,
+    loss_final: float,
+    start_is_identity: bool,
+    checks: SetupChecks | None,
+    range_max_m: float,
+    cloud_convention: str | None = None,
+    thresholds: VerdictThresholds | None = None,
+) -> Verdict:
+    """Combine the checks of a run into a verdict (module docstring).
+
+    Args:
+        theta: ``(4,)`` the final theta ``[d_y m, psi rad, s_r, s_alpha]``.
+        lower, upper: ``(4,)`` the bounds of the search.
+        overlap: Table II overlap at ``theta``.
+        frames_used: frames whose estimate entered the median.
+        frames_estimated: frames with an estimate (not skipped).
+        loss_start, loss_final: mean held-out loss of the start and of the result (NaN when not measured).
+        start_is_identity: the start was identity (a user's start may already be right: then an equal held-out
+            loss is no warning sign).
+        checks: the setup checks and negative control (``None`` when switched off).
+        range_max_m: the FLS display range the run used, metres.
+        cloud_convention: the clouds' convention as the reader recorded it (``"flu"``/``"frd"``), if known.
+        thresholds: the thresholds (defaults: :class:`VerdictThresholds`).
+    """
+    limits = thresholds or VerdictThresholds()
+    fails: list[str] = []
+    warns: list[str] = []
+    figures: dict[str, float | bool | None] = {
+        "coverage": overlap.coverage,
+        "iou": overlap.iou,
+        "overlap_frames": float(overlap.n_frames),
+        "agree_share": frames_used / frames_estimated if frames_estimated else math.nan,
+    }
+    names = ("d_y", "psi", "s_r", "s_alpha")
+
+    if checks is not None and checks.mirror is not None:
+        mirror = checks.mirror
+        figures["mirror_ratio"] = mirror.ratio
+        figures["convention_ratio"] = mirror.convention_ratio
+        figures["median_z_m"] = mirror.median_z_m
+        other = "frd" if cloud_convention == "flu" else "flu" if cloud_convention == "frd" else "flu or frd"
+        found = []
+        if mirror.convention_ratio < limits.mirror_ratio:
+            found.append(
+                (
+                    mirror.convention_ratio,
+                    f"the clouds in the other convention (y and z negated) fit clearly better (coarse score ratio "
+                    f"{mirror.convention_ratio:.2f} < {limits.mirror_ratio}): re-extract with --cloud-frame {other}",
+                )
+            )
+        if mirror.ratio < limits.mirror_ratio:
+            found.append(
+                (
+                    mirror.ratio,
+                    f"the FLS image mirrored left-right fits clearly better (coarse score ratio {mirror.ratio:.2f} < "
+                    f"{limits.mirror_ratio}): starboard is drawn on the left; re-extract with --fls-mirror",
+                )
+            )
+        fails.extend(reason for _, reason in sorted(found))
+    if checks is not None and checks.range_scale is not None:
+        wide = checks.range_scale
+        figures["range_ratio"] = wide.ratio
+        figures["range_s_r"] = wide.s_r
+        far = abs(wide.s_r - float(theta[2])) > limits.range_min_change or abs(wide.s_r - 1.0) > limits.s_r_warn
+        if wide.ratio < limits.range_ratio and far:
+            fails.append(
+                f"a range scale s_r = {wide.s_r:.2f}, far from 1, fits clearly better (score ratio "
+                f"{wide.ratio:.2f}): the FLS display range is probably about {wide.implied_range_m:.1f} m, not "
+                f"{range_max_m:g} m; check --range-max (of extract or calibrate)"
+            )
+    if checks is not None and checks.offset is not None:
+        lag = checks.offset
+        figures["offset_ratio"] = lag.ratio
+        figures["offset_best_s"] = lag.best_s
+        if lag.ratio < limits.offset_ratio and abs(lag.best_s - lag.given_s) > limits.offset_min_change_s:
+            fails.append(
+                f"a time offset of about {lag.best_s:+.2f} s fits clearly better than the {lag.given_s:+.2f} s used "
+                f"(score ratio {lag.ratio:.2f}): rerun with --time-offset {lag.best_s:.2f} or --time-offset auto"
+            )
+    if checks is not None and checks.control is not None:
+        control = checks.control
+        figures["control_ratio"] = control.ratio
+        figures["control_motion_m"] = control.motion_m
+        figures["control_informative"] = control.informative
+        if control.informative and control.ratio > limits.control_fail:
+            fails.append(
+                f"negative control: the true pairing fits hardly better than clouds paired with pings far away in "
+                f"time (score ratio {control.ratio:.2f} > {limits.control_fail}): the data does not determine the "
+                "calibration. Are the FLS and the clouds from the same recording, with the right time base?"
+            )
+    if math.isfinite(overlap.coverage):
+        if overlap.coverage < limits.coverage_fail:
+            fails.append(
+                f"Table II coverage at the result is {overlap.coverage:.2f} (< {limits.coverage_fail}): the cloud "
+                "does not cover the FLS targets"
+            )
+        elif overlap.coverage < limits.coverage_warn:
+            warns.append(f"Table II coverage at the result is only {overlap.coverage:.2f} (< {limits.coverage_warn})")
+    else:
+        warns.append("no frame could be scored for the Table II overlap")
+    span = np.asarray(upper, dtype=np.float64) - np.asarray(lower, dtype=np.float64)
+    on_bound = (theta - lower <= limits.bound_margin * span) | (upper - theta <= limits.bound_margin * span)
+    for name, flag, value in zip(names, on_bound, theta, strict=True):
+        if flag:
+            shown = f"{math.degrees(value):+.1f} deg" if name == "psi" else f"{value:+.3f}"
+            fails.append(
+                f"{name} = {shown} lies on a bound of the search: the data pushed it as far as allowed, so it is "
+                "not an estimate"
+            )
+    share = figures["agree_share"]
+    if isinstance(share, float) and math.isfinite(share):
+        if share < limits.agree_fail:
+            fails.append(f"only {frames_used} of {frames_estimated} frames agree with the median ({100 * share:.0f} %)")
+        elif share < limits.agree_warn:
+            warns.append(f"only {frames_used} of {frames_estimated} frames agree with the median ({100 * share:.0f} %)")
+    if abs(float(theta[2]) - 1.0) > limits.s_r_warn:
+        warns.append(
+            f"s_r = {float(theta[2]):.3f} is far from 1: the FLS display range may be wrong (the scale implies "
+            f"{range_max_m / float(theta[2]):.1f} m against the {range_max_m:g} m used); check --range-max"
+        )
+    figures["loss_start"] = loss_start
+    figures["loss_final"] = loss_final
+    if math.isfinite(loss_start) and math.isfinite(loss_final) and loss_final >= loss_start and start_is_identity:
+        warns.append(
+            f"on held-out frames the result does not score better than the start (loss {loss_final:.4g} vs "
+            f"{loss_start:.4g})"
+        )
+    status: VerdictStatus = "fail" if fails else ("warn" if warns else "pass")
+    return Verdict(status=status, reasons=tuple(fails + warns), figures=figures)
