@@ -101,7 +101,8 @@ def calibrate(
         typer.Option(
             "--weights",
             help="Loss weights: 'mi' (mutual information alone, the default), 'spearman' (the paper's weights "
-            "from perturbations) or four numbers chamfer,mi,iou,coverage.",
+            "from perturbations), name=weight pairs of the registered losses (e.g. 'mi=1,chamfer=0.5') or four "
+            "numbers chamfer,mi,iou,coverage.",
         ),
     ] = "mi",
     overwrite: Annotated[
@@ -310,7 +311,8 @@ def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, c
 
     from fls3d.calib import FrameSkippedError, build_frame_context, evaluate
     from fls3d.io.atomic import atomic_write_bytes
-    from fls3d.report.calib_plots import estimates_png, overlay_png
+    from fls3d.report.calib_plots import estimates_png
+    from fls3d.report.overlay import draw_overlay, encode_png
 
     folder.mkdir(parents=True, exist_ok=True)
     ok = [record for record in result.frames if record.result.theta is not None]
@@ -342,53 +344,60 @@ def _write_pictures(folder: Path, data: Dataset, result: CalibrationResult, *, c
             continue
         before = evaluate(context, result.start.as_array())
         after = evaluate(context, result.calibration.as_array())
-        margin = 40
-        rows, cols = context.crop.slices
-        crop = (
-            slice(max(0, rows.start - margin), min(data.fan.height, rows.stop + margin)),
-            slice(max(0, cols.start - margin), min(data.fan.w, cols.stop + margin)),
-        )
-        png = overlay_png(
-            ping.image if ping.image.ndim == 2 else ping.image[..., 0],
+        named_before, named_after = before.by_name(), after.by_name()
+        picture = draw_overlay(
+            ping.image,
             fls_contours=context.fls.contours,
-            before=before.cloud.contours.contours,
-            after=after.cloud.contours.contours,
-            points_after=(after.u, after.v),
-            crop=crop,
-            title=(
-                f"frame {frame.index}: losses start {before.losses.round(3).tolist()} "
-                f"result {after.losses.round(3).tolist()}"
-            ),
+            start_contours=before.cloud.contours.contours,
+            cloud_contours=after.cloud.contours.contours,
+            points_uv=(after.u, after.v),
+            crop=context.crop,
+            margin_px=40,
+            min_height_px=480,
+            title=f"frame {frame.index}: "
+            + ", ".join(f"{name} {named_before[name]:.3g} -> {named_after[name]:.3g}" for name in after.names),
         )
+        png = encode_png(picture)
         atomic_write_bytes(folder / f"frame_{frame.index:06d}.png", png)
 
 
 def _settings_with_weights(text: str) -> CalibrationSettings:
-    """Calibration settings with the loss weights that ``--weights`` names."""
+    """Calibration settings with the loss weights that ``--weights`` names.
+
+    ``mi``, ``spearman``, ``name=weight,...`` (any registered loss) or four numbers for the paper's four losses.
+    """
     import dataclasses
 
-    from fls3d.calib import CalibrationError, CalibrationSettings
+    from fls3d.calib import PAPER_LOSSES, CalibrationError, CalibrationSettings
     from fls3d.calib.settings import MI_ONLY
 
     settings = CalibrationSettings()
     choice = text.strip().lower()
-    fixed: tuple[float, float, float, float] | None
+    fixed: dict[str, float] | None
     if choice == "mi":
-        fixed = MI_ONLY
+        fixed = dict(MI_ONLY)
     elif choice == "spearman":
         fixed = None
     else:
+        parts = [part.strip() for part in choice.split(",")]
         try:
-            values = tuple(float(part) for part in choice.split(","))
-        except ValueError:
-            raise typer.BadParameter(f"--weights: expected mi, spearman or 4 numbers, got {text!r}") from None
-        if len(values) != 4:
-            raise typer.BadParameter(f"--weights: expected 4 numbers chamfer,mi,iou,coverage, got {text!r}")
-        fixed = (values[0], values[1], values[2], values[3])
+            if all("=" in part for part in parts):
+                fixed = {name.strip(): float(value) for name, value in (part.split("=", 1) for part in parts)}
+            else:
+                values = [float(part) for part in parts]
+                if len(values) != len(PAPER_LOSSES):
+                    raise typer.BadParameter(
+                        f"--weights: expected name=weight pairs or 4 numbers {','.join(PAPER_LOSSES)}, got {text!r}"
+                    )
+                fixed = dict(zip(PAPER_LOSSES, values, strict=True))
+        except ValueError as error:
+            raise typer.BadParameter(
+                f"--weights: expected mi, spearman, name=weight pairs or 4 numbers, got {text!r}"
+            ) from error
     try:
         return dataclasses.replace(settings, weights=dataclasses.replace(settings.weights, fixed=fixed))
     except CalibrationError as error:
-        raise typer.BadParameter(f"--weights: {error}") from None
+        raise typer.BadParameter(f"--weights: {error}") from error
 
 
 def _truth_table(console: Any, result: CalibrationResult, truth: Calibration, true_offset_s: float) -> None:
