@@ -408,9 +408,9 @@ def run_setup_checks(
 ) -> SetupChecks:
     """Run every check of the module docstring on the coarse stage's ``frames`` and ``contexts``.
 
-    To stay near the coarse stage's cost the checks' searches use twice the grid steps in d_y and psi, refine one
-    grid cell instead of ``n_candidates`` and use at most 100 points per frame; the mirror and convention alternatives, which differ
-    from the right setup by a factor of 4-5 in score, run on half the frames.
+    To stay near the coarse stage's cost the checks' searches use twice the grid steps in d_y and psi, refine
+    one grid cell instead of ``n_candidates`` and use at most 100 points per frame; the mirror and convention
+    alternatives, which differ from the right setup by a factor of 4-5 in score, run on half the frames.
 
     Args:
         dataset: the recording.

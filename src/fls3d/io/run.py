@@ -195,7 +195,7 @@ class RunFolder:
             try:
                 self.path.mkdir(parents=True)
             except OSError as error:
-                raise RunFolderError(f"--out {self.path}: cannot be created ({error.strerror})") from None
+                raise RunFolderError(f"--out {self.path}: cannot be created ({error.strerror})") from error
             self._created = True
         self.write_json(MANIFEST, {"command": self.layout.command, **identity})
         return state
