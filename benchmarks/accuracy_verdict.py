@@ -8,7 +8,10 @@ Broken runs (each on several seeds), the mistakes users make:
 * ``mirror``: the FLS images flipped left-right;
 * ``flu``: the clouds in the other convention (y and z negated);
 * ``unrelated``: the FLS pings of one recording with the clouds of another (other seed, other block field);
-* ``offset1s``: a true 1 s clock offset given as 0, on a lively trajectory (fast sway and yaw).
+* ``offset1s``: a true 1 s clock offset given as 0, on the simulator's lively trajectory
+  (``TrajectoryConfig.lively()``: fast surge, sway and yaw).
+
+``--world`` picks the simulator's clean or realistic world.
 
 For every run it prints the verdict and the figures its checks rest on, then the rates:
 
@@ -30,7 +33,8 @@ from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
 
-LIVELY = TrajectoryConfig(drift_x=0.4, drift_y=0.4, drift_yaw=math.radians(12.0), period_s=(5.0, 9.0))
+LIVELY = TrajectoryConfig.lively()
+WORLD = "clean"
 OTHER_FIELD = SceneConfig(
     blocks=(
         BlockPlacement(2.0, math.radians(-15.0), math.radians(60.0)),
@@ -65,14 +69,18 @@ def unrelated(config: SimConfig) -> Dataset:
     return dataclasses.replace(images, pings=pings, clouds=clouds, truth=None)
 
 
+def _config(seed: int, frames: int, **changes: object) -> SimConfig:
+    return dataclasses.replace(SimConfig(frames=frames, seed=seed, world=WORLD), **changes)  # type: ignore[arg-type]
+
+
 BROKEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
-    "range8": lambda seed, frames: (wrong_range(simulate(SimConfig(frames=frames, seed=seed)), 8.0), 0.0),
-    "range4": lambda seed, frames: (wrong_range(simulate(SimConfig(frames=frames, seed=seed)), 4.5), 0.0),
-    "mirror": lambda seed, frames: (mirrored(simulate(SimConfig(frames=frames, seed=seed))), 0.0),
-    "flu": lambda seed, frames: (other_convention(simulate(SimConfig(frames=frames, seed=seed))), 0.0),
-    "unrelated": lambda seed, frames: (unrelated(SimConfig(frames=frames, seed=seed)), 0.0),
+    "range8": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 8.0), 0.0),
+    "range4": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 4.5), 0.0),
+    "mirror": lambda seed, frames: (mirrored(simulate(_config(seed, frames))), 0.0),
+    "flu": lambda seed, frames: (other_convention(simulate(_config(seed, frames))), 0.0),
+    "unrelated": lambda seed, frames: (unrelated(_config(seed, frames)), 0.0),
     "offset1s": lambda seed, frames: (
-        simulate(SimConfig(frames=frames, seed=seed, time_offset_s=1.0, trajectory=LIVELY)),
+        simulate(_config(seed, frames, time_offset_s=1.0, trajectory=LIVELY)),
         0.0,
     ),
 }
@@ -103,7 +111,9 @@ def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]
         cells.append("" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.3f}")
     checks = result.checks.seconds if result.checks is not None else math.nan
     reasons = "; ".join(reason.split(":")[0][:60] for reason in result.verdict.reasons)
-    row = f"| {name} | {result.verdict.status} | " + " | ".join(cells) + f" | {checks:.1f} | {seconds:.1f} | {reasons} |"
+    row = (
+        f"| {name} | {result.verdict.status} | " + " | ".join(cells) + f" | {checks:.1f} | {seconds:.1f} | {reasons} |"
+    )
     return row, result.verdict.status
 
 
@@ -116,7 +126,10 @@ def main() -> None:
     parser.add_argument("--only", default="good,broken")
     parser.add_argument("--broken", default=",".join(BROKEN))
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--world", choices=("clean", "realistic"), default="clean")
     options = parser.parse_args()
+    global WORLD
+    WORLD = options.world
     header = "| case | verdict | " + " | ".join(FIGURES) + " | checks s | total s | reasons |"
     rule = "|" + "---|" * (len(FIGURES) + 5)
     print(header)
@@ -125,7 +138,7 @@ def main() -> None:
     if "good" in options.only:
         for turbidity in (float(t) for t in options.turbidities.split(",")):
             for seed in range(options.cases):
-                config = SimConfig(frames=options.frames, seed=100 + seed, turbidity=turbidity).with_random_theta()
+                config = _config(100 + seed, options.frames, turbidity=turbidity).with_random_theta()
                 row, status = _line(f"good t{turbidity:g} seed {100 + seed}", simulate(config), 0.0, options.jobs)
                 print(row, flush=True)
                 good[status] = good.get(status, 0) + 1

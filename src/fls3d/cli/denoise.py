@@ -64,11 +64,14 @@ def parse_working_range(text: str) -> tuple[float, float]:
 
 
 def _run_key(settings: DenoiseSettings, theta: dict[str, float], dataset: Path, n_clouds: int, offset: float) -> str:
+    from fls3d.io.run import dataset_fingerprint
+
     payload = json.dumps(
         {
             "settings": settings.to_dict(),
             "calibration": theta,
             "dataset": str(dataset.resolve()),
+            "fingerprint": dataset_fingerprint(dataset),
             "clouds": n_clouds,
             "time_offset_s": offset,
         },
@@ -181,7 +184,9 @@ def denoise(
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
     from fls3d.io.ply import write_ply
+    from fls3d.io.run import DENOISE_LAYOUT, RunFolder, check_output_dir
 
+    check_output_dir(out)
     settings = DenoiseSettings(
         method=method.value,
         mask=MaskSettings(percentile=DEFAULT_PERCENTILE if percentile is None else percentile),
@@ -211,8 +216,10 @@ def denoise(
         raise Fls3dError(f"{dataset}: no frame to denoise ({paired} paired frames, selection {frames!r})")
 
     key = _run_key(settings, theta.to_toml_table(), dataset, len(data.clouds), offset)
-    out.mkdir(parents=True, exist_ok=True)
     _check_previous_run(out, key, overwrite=overwrite)
+    if overwrite:
+        RunFolder(out, DENOISE_LAYOUT).remove_run()  # stale clouds of a larger earlier run must not stay behind
+    out.mkdir(parents=True, exist_ok=True)
     run = {
         "key": key,
         "version": __version__,
@@ -235,34 +242,43 @@ def denoise(
         TextColumn("denoising"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, transient=True
     ) as progress:
         task = progress.add_task("denoising", total=len(jobs))
-        for index, fls_index, cloud, ping in jobs:
-            keep = None if overwrite else _done_keep(out, index, key, len(cloud))
-            if keep is None:
-                result = denoise_frame(
-                    cloud.points,
-                    image=None if ping is None else ping.image,
-                    fan=data.fan,
-                    calibration=theta,
-                    settings=settings,
+        try:
+            for index, fls_index, cloud, ping in jobs:
+                keep = None if overwrite else _done_keep(out, index, key, len(cloud))
+                if keep is None:
+                    result = denoise_frame(
+                        cloud.points,
+                        image=None if ping is None else ping.image,
+                        fan=data.fan,
+                        calibration=theta,
+                        settings=settings,
+                    )
+                    keep = result.keep
+                    kept_cloud = Cloud(
+                        stamp_ns=cloud.stamp_ns,
+                        points=np.ascontiguousarray(cloud.points[keep]),
+                        intensity=None if cloud.intensity is None else cloud.intensity[keep],
+                        labels=None if cloud.labels is None else cloud.labels[keep],
+                    )
+                    write_ply(out / "clouds" / f"{index:06d}.ply", kept_cloud)
+                    atomic_write_bytes(out / "keep" / f"{index:06d}.npy", _npy_bytes(keep))
+                    record = {"index": index, "fls_index": fls_index, "points": len(cloud), "kept": int(keep.sum())}
+                    atomic_write_text(out / "frames" / f"{index:06d}.json", json.dumps({**record, "key": key}) + "\n")
+                else:
+                    reused += 1
+                per_frame.append(
+                    {"index": index, "fls_index": fls_index, "points": len(cloud), "kept": int(keep.sum())}
                 )
-                keep = result.keep
-                kept_cloud = Cloud(
-                    stamp_ns=cloud.stamp_ns,
-                    points=np.ascontiguousarray(cloud.points[keep]),
-                    intensity=None if cloud.intensity is None else cloud.intensity[keep],
-                    labels=None if cloud.labels is None else cloud.labels[keep],
-                )
-                write_ply(out / "clouds" / f"{index:06d}.ply", kept_cloud)
-                atomic_write_bytes(out / "keep" / f"{index:06d}.npy", _npy_bytes(keep))
-                record = {"index": index, "fls_index": fls_index, "points": len(cloud), "kept": int(keep.sum())}
-                atomic_write_text(out / "frames" / f"{index:06d}.json", json.dumps({**record, "key": key}) + "\n")
-            else:
-                reused += 1
-            per_frame.append({"index": index, "fls_index": fls_index, "points": len(cloud), "kept": int(keep.sum())})
-            if cloud.labels is not None:
-                counts = counts + label_counts(keep, cloud.labels)
-                labelled += 1
-            progress.advance(task)
+                if cloud.labels is not None:
+                    counts = counts + label_counts(keep, cloud.labels)
+                    labelled += 1
+                progress.advance(task)
+        except KeyboardInterrupt:
+            console.print(
+                f"interrupted: {len(per_frame)} denoised frames are kept in {out}; run the same command again to "
+                "resume from them"
+            )
+            raise typer.Exit(130) from None
 
     summary = _summary(run, per_frame, counts if labelled else None, paired=paired, reused=reused)
     atomic_write_text(out / SUMMARY_JSON, json.dumps(summary, indent=2) + "\n")

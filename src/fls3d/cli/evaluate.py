@@ -132,6 +132,10 @@ def evaluate(
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
 
+    if out is not None:
+        from fls3d.io.run import check_output_dir
+
+        check_output_dir(out)
     if percentile is None:
         percentile = WHOLE_TARGET_PERCENTILE
 

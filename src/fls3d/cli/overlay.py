@@ -32,8 +32,10 @@ def overlay(
     from fls3d.io.atomic import atomic_write_bytes
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
+    from fls3d.io.run import check_output_dir
     from fls3d.report.overlay import render_overlay
 
+    check_output_dir(out)
     theta = read_calibration(calibration)
     data = read_dataset(dataset, range_max=range_max)
     chosen = data.frames()[parse_frame_slice(frames)]

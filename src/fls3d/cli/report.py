@@ -11,8 +11,6 @@ cloud, and the settings and version.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -38,33 +36,32 @@ def read_frames_csv(path: Path) -> tuple[list[int], NDArray[np.float64], list[bo
     import numpy as np
 
     from fls3d.errors import Fls3dError
+    from fls3d.io.run import CALIBRATE_LAYOUT, RunFolder, RunFolderError
 
     indices: list[int] = []
     estimates: list[list[float]] = []
     accepted: list[bool] = []
     statuses: dict[str, int] = {}
     try:
-        with open(path, encoding="utf-8", newline="") as handle:
-            for row in csv.DictReader(handle):
-                status = row.get("status", "")
-                statuses[status] = statuses.get(status, 0) + 1
-                if not row.get("dy_m"):
-                    continue
-                indices.append(int(row["index"]))
-                estimates.append(
-                    [float(row["dy_m"]), math.radians(float(row["psi_deg"])), float(row["s_r"]), float(row["s_alpha"])]
-                )
-                accepted.append(status == "accepted")
-    except (OSError, KeyError, ValueError) as error:
+        for row in RunFolder(path.parent, CALIBRATE_LAYOUT).read_csv(path.name):
+            status = row.get("status", "")
+            statuses[status] = statuses.get(status, 0) + 1
+            if not row.get("dy_m"):
+                continue
+            indices.append(int(row["index"]))
+            estimates.append(
+                [float(row["dy_m"]), math.radians(float(row["psi_deg"])), float(row["s_r"]), float(row["s_alpha"])]
+            )
+            accepted.append(status == "accepted")
+    except (RunFolderError, KeyError, ValueError) as error:
         raise Fls3dError(f"{path}: not a readable frames.csv of fls3d calibrate ({error})") from error
     return indices, np.asarray(estimates, dtype=np.float64).reshape(-1, 4), accepted, statuses
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+    from fls3d.io.run import CALIBRATE_LAYOUT, RunFolder
+
+    document = RunFolder(path.parent, CALIBRATE_LAYOUT).read_json(path.name)
     return document if isinstance(document, dict) else None
 
 
@@ -120,8 +117,10 @@ def report(
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
+    from fls3d.io.run import check_output_dir
     from fls3d.report import ReportOptions, build_report
 
+    check_output_dir(out)
     theta = read_calibration(calibration)
     selection = parse_frame_slice(frames) if frames is not None else None
     data = read_dataset(dataset, range_max=range_max)
@@ -196,6 +195,7 @@ def read_run_record(folder: Path) -> RunRecord | None:
     statuses: dict[str, int] = {}
     if path.is_file():
         indices, estimates, accepted, statuses = read_frames_csv(path)
+    verdict = document.get("verdict")
     return RunRecord(
         source=str(folder),
         settings=settings,
@@ -205,4 +205,5 @@ def read_run_record(folder: Path) -> RunRecord | None:
         estimates=estimates,
         accepted=accepted,
         statuses=statuses,
+        verdict=verdict if isinstance(verdict, dict) and verdict.get("status") in ("pass", "warn", "fail") else None,
     )

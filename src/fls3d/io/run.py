@@ -145,7 +145,7 @@ class RunFolder:
     def __init__(self, path: Path, layout: RunLayout) -> None:
         self.path = Path(path)
         self.layout = layout
-        self._created = False
+        self._created: Path | None = None
 
     def file(self, name: str) -> Path:
         """The path of entry ``name`` inside the folder."""
@@ -192,11 +192,14 @@ class RunFolder:
             else:
                 state = "resume" if previous.get("fingerprint") == identity.get("fingerprint") else "resume-changed"
         if not self.path.exists():
+            highest = self.path
+            while not highest.parent.exists():
+                highest = highest.parent
             try:
                 self.path.mkdir(parents=True)
             except OSError as error:
                 raise RunFolderError(f"--out {self.path}: cannot be created ({error.strerror})") from error
-            self._created = True
+            self._created = highest
         self.write_json(MANIFEST, {"command": self.layout.command, **identity})
         return state
 
@@ -221,9 +224,9 @@ class RunFolder:
                 entry.unlink()
 
     def discard_if_empty(self) -> bool:
-        """After a failed run: remove the folder if this run created it and it holds nothing but the manifest and
-        an empty journal. Returns True when removed."""
-        if not self._created or not self.path.is_dir():
+        """After a failed run: remove the folder (and the parents this run created for it) if this run created it
+        and it holds nothing but the manifest and an empty journal. Returns True when removed."""
+        if self._created is None or not self.path.is_dir():
             return False
         for entry in self.path.iterdir():
             if entry.name == MANIFEST:
@@ -233,7 +236,7 @@ class RunFolder:
             if entry.is_dir() and not any(entry.iterdir()):
                 continue
             return False
-        shutil.rmtree(self.path)
+        shutil.rmtree(self._created)
         return True
 
     def read_json(self, name: str) -> Any:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -99,6 +100,7 @@ class RunRecord:
         estimates: ``(n, 4)`` per-frame thetas ``[d_y m, psi rad, s_r, s_alpha]``.
         accepted: ``(n,)`` bool, whether each estimate entered the median.
         statuses: ``{status: frames}`` of all frames of the run.
+        verdict: the run's verdict, ``{"status": "pass" | "warn" | "fail", "reasons": [...]}``, or ``None``.
     """
 
     source: str
@@ -109,6 +111,7 @@ class RunRecord:
     estimates: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
     accepted: Sequence[bool] = ()
     statuses: Mapping[str, int] = field(default_factory=dict)
+    verdict: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -208,6 +211,8 @@ def build_report(
         verdict=summary_lines(calibration, comparison) + basin_lines,
         sections=sections,
         footer=f"fls3d {__version__}",
+        status=None if run is None or run.verdict is None else str(run.verdict.get("status")),
+        reasons=() if run is None or run.verdict is None else [str(r) for r in run.verdict.get("reasons", [])],
     )
     document = render_report(page)
     missing = [source for source in image_sources(document) if source not in pictures.images]

@@ -66,6 +66,9 @@ class ReportPage:
         subtitle: one line under it (the dataset, the calibration file).
         verdict: short lines at the top (the headline numbers).
         sections: the sections in order.
+        status: the calibration run's verdict (``"pass"``, ``"warn"``, ``"fail"``), which colours the box at the top
+            green, amber or red; ``None`` (no verdict known: a calibration file without its run) draws it grey.
+        reasons: the verdict's reasons, listed first in the box.
         footer: a last line (the version).
     """
 
@@ -74,6 +77,8 @@ class ReportPage:
     verdict: Sequence[str] = ()
     sections: Sequence[Section] = field(default_factory=tuple)
     footer: str = ""
+    status: str | None = None
+    reasons: Sequence[str] = ()
 
 
 _STYLE = """
@@ -81,7 +86,11 @@ body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; mar
        color: #1d2328; background: #fafbfc; line-height: 1.4; }
 h1 { font-size: 24px; margin-bottom: 2px; } h2 { font-size: 18px; margin-top: 30px; border-bottom: 1px solid #d0d7de; }
 .subtitle { color: #57606a; margin-top: 0; }
-.verdict { background: #eef6ee; border: 1px solid #b7dcb7; border-radius: 6px; padding: 8px 14px; }
+.verdict { background: #f0f3f6; border: 1px solid #d0d7de; border-radius: 6px; padding: 8px 14px; }
+.verdict-pass { background: #eef6ee; border-color: #b7dcb7; }
+.verdict-warn { background: #fff4d6; border-color: #e0a800; }
+.verdict-fail { background: #fde8e8; border-color: #d1242f; }
+.verdict .status { font-weight: bold; font-size: 16px; }
 .note { background: #fff8e1; border-left: 4px solid #e0a800; padding: 4px 10px; margin: 6px 0; }
 table { border-collapse: collapse; margin: 8px 0 14px 0; font-size: 14px; }
 th, td { border: 1px solid #d0d7de; padding: 4px 10px; text-align: right; }
@@ -154,8 +163,20 @@ def render_report(page: ReportPage) -> str:
     ]
     if page.subtitle:
         parts.append(f'<p class="subtitle">{html.escape(page.subtitle)}</p>')
-    if page.verdict:
-        parts.append('<div class="verdict">' + "<br>".join(html.escape(line) for line in page.verdict) + "</div>")
+    if page.verdict or page.status is not None:
+        status = page.status if page.status in ("pass", "warn", "fail") else None
+        head = (
+            f'<span class="status">verdict: {status.upper()}</span>'
+            if status is not None
+            else '<span class="status">no verdict: this calibration file comes without its fls3d calibrate run</span>'
+        )
+        reasons = "".join(f"<li>{html.escape(reason)}</li>" for reason in page.reasons)
+        parts.append(
+            f'<div class="verdict verdict-{status or "unknown"}">{head}'
+            + (f"<ul>{reasons}</ul>" if reasons else "<br>")
+            + "<br>".join(html.escape(line) for line in page.verdict)
+            + "</div>"
+        )
     parts += [_section_html(section) for section in page.sections]
     if page.footer:
         parts.append(f"<footer>{html.escape(page.footer)}</footer>")

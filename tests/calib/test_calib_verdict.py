@@ -1,0 +1,119 @@
+"""The verdict: good runs pass; every broken setup users make gets ``fail`` with the fix named, never ``pass``.
+
+Small clean-world recordings (10 clouds) and light settings keep each calibration to a few seconds; the rates
+over many random cases are measured by ``benchmarks/accuracy_verdict.py`` (docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fls3d.calib import CalibrationResult, CalibrationSettings, calibrate_dataset
+from fls3d.calib.verdict import Verdict, VerdictThresholds
+from fls3d.data import Dataset
+from fls3d.geometry import FanGeometry
+from fls3d.sim import SimConfig, simulate
+from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
+
+FRAMES = 10
+SMALL_FAN = FanGeometry(height=300, width=544)
+
+
+def _light() -> CalibrationSettings:
+    settings = CalibrationSettings()
+    return dataclasses.replace(
+        settings,
+        refine=dataclasses.replace(settings.refine, n_frames=4, max_evals=60),
+        consolidation=dataclasses.replace(settings.consolidation, held_out_frames=5, n_bootstrap=200),
+    )
+
+
+def _calibrate(data: Dataset, **options: object) -> CalibrationResult:
+    return calibrate_dataset(data, settings=_light(), **options)  # type: ignore[arg-type]
+
+
+def _verdict(result: CalibrationResult) -> Verdict:
+    assert result.verdict is not None
+    return result.verdict
+
+
+@pytest.fixture(scope="module")
+def clean() -> Dataset:
+    return simulate(SimConfig(frames=FRAMES, seed=4, world="clean", fan=SMALL_FAN))
+
+
+def test_a_good_run_passes_and_the_verdict_is_in_the_document(clean: Dataset) -> None:
+    result = _calibrate(clean)
+    verdict = _verdict(result)
+    assert verdict.status == "pass", verdict.reasons
+    document = result.to_dict()
+    assert document["verdict"]["status"] == "pass"
+    assert document["verdict"]["reasons"] == []
+    assert document["verdict"]["figures"]["coverage"] > VerdictThresholds().coverage_warn
+    assert document["checks"]["mirror"]["ratio"] > 2.0
+
+
+def test_wrong_range_fails_and_quotes_the_implied_range(clean: Dataset) -> None:
+    stated = dataclasses.replace(clean, fan=dataclasses.replace(clean.fan, range_max=8.0), truth=None)
+    verdict = _verdict(_calibrate(stated))
+    assert verdict.status == "fail"
+    text = " ".join(verdict.reasons)
+    assert "--range-max" in text
+    assert "about 6." in text or "implies 6." in text, text
+
+
+def test_a_mirrored_image_fails_and_names_fls_mirror(clean: Dataset) -> None:
+    pings = [dataclasses.replace(p, image=np.ascontiguousarray(p.image[:, ::-1])) for p in clean.pings]
+    verdict = _verdict(_calibrate(dataclasses.replace(clean, pings=pings, truth=None)))
+    assert verdict.status == "fail"
+    assert "--fls-mirror" in verdict.reasons[0]
+
+
+def test_the_other_cloud_convention_fails_and_names_cloud_frame(clean: Dataset) -> None:
+    flip = np.array([1.0, -1.0, -1.0], dtype=np.float32)
+    clouds = [dataclasses.replace(c, points=(c.points * flip).astype(np.float32)) for c in clean.clouds]
+    data = dataclasses.replace(clean, clouds=clouds, truth=None, provenance={"cloud_convention": "flu"})
+    verdict = _verdict(_calibrate(data))
+    assert verdict.status == "fail"
+    assert "--cloud-frame frd" in verdict.reasons[0]
+
+
+def test_clouds_of_another_recording_never_pass(clean: Dataset) -> None:
+    other_field = SceneConfig(
+        blocks=(
+            BlockPlacement(2.0, -0.26, 1.0),
+            BlockPlacement(3.2, 0.35, 0.0),
+            BlockPlacement(1.6, 0.6, -0.7),
+        )
+    )
+    other = simulate(SimConfig(frames=FRAMES, seed=1004, world="clean", scene=other_field, fan=SMALL_FAN))
+    verdict = _verdict(_calibrate(dataclasses.replace(clean, clouds=list(other.clouds), truth=None)))
+    assert verdict.status == "fail", verdict.reasons
+
+
+def test_a_one_second_offset_given_as_zero_fails_with_the_offset_named() -> None:
+    lively = simulate(
+        SimConfig(
+            frames=FRAMES,
+            seed=6,
+            world="clean",
+            fan=SMALL_FAN,
+            time_offset_s=1.0,
+            trajectory=TrajectoryConfig.lively(),
+        )
+    )
+    verdict = _verdict(_calibrate(lively, time_offset=0.0))
+    assert verdict.status == "fail"
+    assert any("--time-offset" in reason for reason in verdict.reasons), verdict.reasons
+
+
+def test_thresholds_are_validated() -> None:
+    from fls3d.calib import CalibrationError
+
+    with pytest.raises(CalibrationError, match="coverage_fail"):
+        VerdictThresholds(coverage_fail=float("nan"))
+    with pytest.raises(CalibrationError, match="must not exceed"):
+        VerdictThresholds(coverage_fail=0.9, coverage_warn=0.5)
