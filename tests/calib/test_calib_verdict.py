@@ -117,3 +117,17 @@ def test_thresholds_are_validated() -> None:
         VerdictThresholds(coverage_fail=float("nan"))
     with pytest.raises(CalibrationError, match="must not exceed"):
         VerdictThresholds(coverage_fail=0.9, coverage_warn=0.5)
+
+
+def test_auto_time_offset_on_a_slow_run_is_never_worse_than_keeping_zero(clean: Dataset) -> None:
+    assert clean.truth is not None
+    auto = _calibrate(clean, time_offset="auto", checks=False)
+    kept = _calibrate(clean, time_offset=0.0, checks=False)
+    assert auto.time_offset is not None
+    if auto.time_offset.uncertainty_s > 0.1:
+        assert auto.time_offset_s == 0.0, "an estimate it cannot trust must not be applied"
+        assert any("NOT applied" in warning for warning in auto.warnings)
+    truth = clean.truth.calibration.as_array()
+    error_auto = np.abs(auto.calibration.as_array() - truth)
+    error_kept = np.abs(kept.calibration.as_array() - truth)
+    assert np.all(error_auto <= error_kept + np.array([0.005, 0.002, 0.002, 0.002]))

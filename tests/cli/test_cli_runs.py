@@ -141,3 +141,28 @@ def test_sigint_exits_130_says_what_was_kept_and_the_rerun_resumes(tmp_path: Pat
     rerun = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600)
     assert rerun.returncode in (0, 1), rerun.stderr
     assert f"{kept} reused" in rerun.stderr, rerun.stderr
+
+
+def test_the_messages_users_tripped_on(
+    datasets: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    first = str(datasets[0])
+    out = tmp_path / "cal"
+    cases = [
+        (["--init", "0.1,5,1"], ["--init", "psi_DEGREES"]),
+        (["--init", "9,30,1,1"], ["--init", "psi 30 deg", "|psi| <= 45 deg"]),
+        (["--scheduler", "tcp://cluster.local"], ["--scheduler", "HOST:PORT"]),
+        (["--frames", "10:0"], ["--frames", "10:0", "leaves no frame"]),
+    ]
+    for options, messages in cases:
+        assert main(["calibrate", first, "--out", str(out), *options]) == 2
+        err = capsys.readouterr().err
+        for message in messages:
+            assert message in err, (options, err)
+        assert not out.exists(), f"{options}: a failed run must leave no folder"
+    zero = tmp_path / "zero.toml"
+    zero.write_text("[calibration_params]\ndy = 0.0\npsi = 0.0\nradius_scale = 0.0\naz_scale = 1.0\n")
+    assert main(["overlay", first, "--calibration", str(zero), "--out", str(tmp_path / "o")]) == 2
+    assert "radius_scale must be positive" in capsys.readouterr().err
+    assert main(["calibrate", "--help"]) == 0
+    assert ".sonar" in capsys.readouterr().out

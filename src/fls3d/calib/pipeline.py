@@ -283,6 +283,13 @@ def _no_target_error(frames: Sequence[Frame], reasons: Counter[str]) -> Calibrat
     )
 
 
+def _slice_text(selection: slice | None) -> str:
+    if selection is None:
+        return ":"
+    parts = ["" if value is None else str(value) for value in (selection.start, selection.stop, selection.step)]
+    return ":".join(parts[:2] if selection.step is None else parts)
+
+
 def _select(frames: list[Frame], selection: slice | None) -> list[Frame]:
     return frames if selection is None else frames[selection]
 
@@ -332,8 +339,9 @@ def calibrate_dataset(
     lower, upper = theta_bounds(settings.optimizer)
     if np.any(start_theta < lower) or np.any(start_theta > upper):
         raise CalibrationError(
-            f"the start {start_theta.tolist()} lies outside the search bounds (|dy| <= {upper[0]} m, "
-            f"|psi| <= {math.degrees(upper[1]):.0f} deg, scales in [{lower[2]}, {upper[2]}])"
+            f"the start (--init) d_y {start_theta[0]:g} m, psi {math.degrees(start_theta[1]):g} deg, s_r "
+            f"{start_theta[2]:g}, s_alpha {start_theta[3]:g} lies outside the search bounds (|d_y| <= {upper[0]:g} m, "
+            f"|psi| <= {math.degrees(upper[1]):.0f} deg, scales in [{lower[2]:g}, {upper[2]:g}])"
         )
     if not (time_offset == "auto" or (isinstance(time_offset, int | float) and math.isfinite(time_offset))):
         raise CalibrationError(f"time_offset must be a number of seconds or 'auto', got {time_offset!r}")
@@ -342,10 +350,13 @@ def calibrate_dataset(
     wanted = max(settings.coarse.n_frames, settings.weights.n_frames)
 
     def prepare(lag: float) -> tuple[list[Frame], list[FrameContext], CoarseResult, LossWeights, NDArray[np.float64]]:
-        selected = _select(dataset.frames(time_offset_s=lag), frames)
+        paired = dataset.frames(time_offset_s=lag)
+        selected = _select(paired, frames)
         if not selected:
             raise CalibrationError(
-                f"the frame selection {frames} leaves no frame (the dataset pairs {len(dataset.clouds)})"
+                f"the frame selection (--frames) {_slice_text(frames)} leaves no frame of the {len(paired)} paired "
+                "frames (START:STOP:STEP counts paired frames from 0; negative numbers count from the end; STOP must "
+                "exceed START for a positive step)"
             )
         progress("coarse", 0, 1)
         contexts, reasons = _probe_contexts(selected, dataset, settings, wanted)

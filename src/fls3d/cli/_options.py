@@ -9,7 +9,13 @@ import typer
 
 from fls3d.geometry import Calibration, GeometryError
 
-__all__ = ["MaxGapOption", "TimeOffsetOption", "parse_theta"]
+__all__ = ["DATASET_HELP", "MaxGapOption", "TimeOffsetOption", "parse_scheduler", "parse_theta"]
+
+DATASET_HELP = (
+    "Native dataset directory, paper snapshot folder, ROS 1 .bag / ROS 2 bag (folder or .mcap/.db3), or Water "
+    "Linked .sonar recording."
+)
+"""Help of every command's DATASET argument (what :func:`fls3d.io.read_dataset` opens)."""
 
 TimeOffsetOption = Annotated[
     float | None,
@@ -29,12 +35,33 @@ def parse_theta(text: str, *, option: str) -> Calibration:
     """Parse ``"dy,psi_deg,s_r,s_alpha"`` (metres, DEGREES, -, -) into a :class:`Calibration` (psi in radians)."""
     parts = [p.strip() for p in text.split(",")]
     if len(parts) != 4:
-        raise typer.BadParameter(f"expected 4 comma-separated numbers dy,psi_deg,s_r,s_alpha, got {text!r}")
+        raise typer.BadParameter(
+            f"{option}: expected 4 comma-separated numbers dy_m,psi_DEGREES,s_r,s_alpha, got {text!r}"
+        )
     try:
         dy, psi_deg, s_r, s_alpha = (float(p) for p in parts)
     except ValueError:
         raise typer.BadParameter(f"{option}: not numbers: {text!r}") from None
+    if not all(math.isfinite(value) for value in (dy, psi_deg, s_r, s_alpha)):
+        raise typer.BadParameter(f"{option}: every value must be finite, got {text!r}")
+    if s_r <= 0 or s_alpha <= 0:
+        raise typer.BadParameter(f"{option}: the scales s_r and s_alpha must be positive, got {s_r:g}, {s_alpha:g}")
     try:
         return Calibration(dy=dy, psi=math.radians(psi_deg), s_r=s_r, s_alpha=s_alpha)
     except GeometryError as error:
-        raise typer.BadParameter(f"{option}: {error}") from None
+        raise typer.BadParameter(f"{option}: {error} (psi given in degrees: {psi_deg:g})") from error
+
+
+def parse_scheduler(text: str) -> str:
+    """Check a Dask scheduler address ``tcp://HOST:PORT`` (or ``HOST:PORT``); typer.BadParameter otherwise."""
+    from urllib.parse import urlsplit
+
+    address = text.strip()
+    parsed = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        port = parsed.port
+    except ValueError:
+        port = None
+    if not parsed.hostname or port is None:
+        raise typer.BadParameter(f"--scheduler: expected tcp://HOST:PORT (with the port, e.g. 8786), got {text!r}")
+    return address

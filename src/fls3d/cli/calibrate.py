@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from fls3d.cli._options import DATASET_HELP
+
 if TYPE_CHECKING:
     from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
     from fls3d.data import Dataset
@@ -74,7 +76,7 @@ def _parse_time_offset(text: str) -> float | str:
 
 
 def calibrate(
-    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("calibration"),
     init: Annotated[
         str | None,
@@ -121,7 +123,7 @@ def calibrate(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from fls3d.calib import calibrate_dataset
-    from fls3d.cli._options import parse_theta
+    from fls3d.cli._options import parse_scheduler, parse_theta
     from fls3d.data import parse_frame_slice
     from fls3d.io.detect import read_dataset
     from fls3d.io.run import CALIBRATE_LAYOUT, RunFolder, check_output_dir, dataset_fingerprint
@@ -130,6 +132,8 @@ def calibrate(
     start = parse_theta(init, option="--init") if init is not None else None
     offset = _parse_time_offset(time_offset)
     selection = parse_frame_slice(frames) if frames is not None else None
+    if scheduler is not None:
+        scheduler = parse_scheduler(scheduler)
     check_output_dir(out)
     data = read_dataset(dataset, range_max=range_max)
     console = Console(stderr=True)

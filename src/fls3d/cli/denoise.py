@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from fls3d.cli._options import MaxGapOption, TimeOffsetOption
+from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption
 
 if TYPE_CHECKING:
     import numpy as np
@@ -127,7 +127,7 @@ def _check_previous_run(out: Path, key: str, *, overwrite: bool) -> None:
 
 
 def denoise(
-    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory (created; a rerun resumes).")],
     calibration: Annotated[
         Path | None,

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from fls3d.cli._options import MaxGapOption, TimeOffsetOption
+from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption
 
 if TYPE_CHECKING:
     from fls3d.data import CornerLabel
@@ -79,7 +79,7 @@ def read_labels_file(path: Path) -> list[CornerLabel]:
 
 
 def evaluate(
-    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     calibration: Annotated[
         Path,
         typer.Option(

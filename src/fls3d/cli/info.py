@@ -8,11 +8,13 @@ from typing import Annotated
 
 import typer
 
+from fls3d.cli._options import DATASET_HELP
+
 __all__ = ["info"]
 
 
 def info(
-    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     range_max: Annotated[
         float | None, typer.Option("--range-max", help="FLS display range in metres (snapshots: default 6).")
     ] = None,

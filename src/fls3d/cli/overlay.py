@@ -7,11 +7,13 @@ from typing import Annotated
 
 import typer
 
+from fls3d.cli._options import DATASET_HELP
+
 __all__ = ["overlay"]
 
 
 def overlay(
-    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     calibration: Annotated[
         Path, typer.Option("--calibration", "-c", help="Calibration file: TOML [calibration_params] or JSON.")
     ],

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from fls3d.cli._options import DATASET_HELP
+
 if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
@@ -66,7 +68,7 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 
 def report(
-    dataset: Annotated[Path, typer.Argument(help="Native dataset directory or paper snapshot folder.")],
+    dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     calibration: Annotated[
         Path,
         typer.Option(

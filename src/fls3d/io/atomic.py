@@ -128,7 +128,10 @@ def _check_target(target: Path, *, overwrite: bool, markers: Sequence[str]) -> N
     if not any(target.iterdir()):
         return
     if not overwrite:
-        raise DatasetError(f"{target}: directory exists and is not empty (pass overwrite=True to replace it)")
+        raise DatasetError(
+            f"{target}: directory exists and is not empty "
+            "(pass --overwrite, or overwrite=True from Python, to replace it)"
+        )
     if not _is_replaceable(target, markers):
         raise DatasetError(
             f"{target}: refusing to overwrite a directory that does not look like a dataset "

@@ -35,6 +35,8 @@ def _from_params(params: Any, *, where: str) -> Calibration:
         value = params[key]
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise DatasetError(f"{where}: {key} must be a finite number, got {value!r}")
+        if key in ("radius_scale", "az_scale") and value <= 0:
+            raise DatasetError(f"{where}: {key} must be positive (a scale of the FLS display), got {value!r}")
         values.append(float(value))
     try:
         return Calibration(*values)
