@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from toy_scene import toy_dataset
 
-from fls3d.calib import CalibrationError, FrameResult, calibrate_dataset, run_parallel
+from fls3d.calib import CalibrationError, FrameResult, calibrate_dataset, frame_key, run_parallel
 from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.geometry import Calibration, FanGeometry
 
@@ -27,7 +27,8 @@ def test_toy_calibration_from_identity_is_accurate_and_resumable(toy_data: Datas
     assert result.frames_total == 8
     assert result.frames_used >= 6
     assert len(recorded) == 8
-    assert all(r.key == result.key for r in recorded)
+    frames = {frame.index: frame for frame in toy_data.frames()}
+    assert all(r.key == frame_key(result.key, frames[r.index]) for r in recorded)
     assert result.loss_final < result.loss_start
     assert np.all(result.interval95[:, 0] <= result.calibration.as_array() + 1e-12)
     document = result.to_dict()

@@ -29,7 +29,7 @@ from fls3d.calib.parallel import (
     run_parallel,
     score_frame_job,
 )
-from fls3d.calib.pipeline import CalibrationResult, FrameRecord, calibrate_dataset, contexts_units, run_key
+from fls3d.calib.pipeline import CalibrationResult, FrameRecord, calibrate_dataset, contexts_units, frame_key, run_key
 from fls3d.calib.profile import LossProfile, loss_profile
 from fls3d.calib.registry import LOSSES, PAPER_LOSSES, loss_names, loss_spec
 from fls3d.calib.selection import SelectedCloud, fit_floor_plane, select_points
@@ -96,6 +96,7 @@ __all__ = [
     "estimate_weights",
     "evaluate",
     "fit_floor_plane",
+    "frame_key",
     "frame_objective",
     "iou_loss",
     "loss_names",
