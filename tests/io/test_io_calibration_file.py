@@ -56,7 +56,11 @@ def test_json_file_is_read(tmp_path):
         ),
         ("b.toml", "[params]\ndy = 0.0\n", r"b\.toml: no \[calibration_params\] table"),
         ("c.toml", "[calibration_params]\ndy = nan\npsi = 0\nradius_scale = 1\naz_scale = 1\n", "dy must be a finite"),
-        ("d.toml", "[calibration_params]\ndy = 0\npsi = 0\nradius_scale = -1\naz_scale = 1\n", "scales must be pos"),
+        (
+            "d.toml",
+            "[calibration_params]\ndy = 0\npsi = 0\nradius_scale = -1\naz_scale = 1\n",
+            "radius_scale must be positive",
+        ),
         ("e.toml", "[calibration_params\n", r"e\.toml: not valid TOML"),
         ("f.json", '{"params": {"dy": 0, "psi": 0, "radius_scale": 1}}', r"f\.json: params: lacks az_scale"),
         ("g.json", '{"theta": [0, 0, 1, 1]}', r"g\.json: a JSON calibration needs a \"params\" object"),
