@@ -441,7 +441,9 @@ def calibrate_dataset(
         stamps = [dataset.clouds[context.index].stamp_ns for context in contexts]
         order = np.argsort(stamps, kind="stable")
         speed = target_speed([contexts[i] for i in order], [stamps[i] for i in order])
-        uncertainty = lag_uncertainty(speed, float(consolidated.spread[0]))
+        # never below the scan's coarse step: on a lively run the motion-based figure said +-0.01 s where the
+        # estimate was 0.05 s off (docs/benchmarks.md, "Time offset (issue 11)")
+        uncertainty = max(lag_uncertainty(speed, float(consolidated.spread[0])), settings.time_offset.step_s)
         offset_result = dataclasses.replace(offset_result, uncertainty_s=uncertainty)
         limit = max(_OFFSET_UNCERTAINTY_S, 2 * offset_result.resolution_s)
         if uncertainty > limit and offset != given_offset:
