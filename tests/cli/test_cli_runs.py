@@ -166,3 +166,14 @@ def test_the_messages_users_tripped_on(
     assert "radius_scale must be positive" in capsys.readouterr().err
     assert main(["calibrate", "--help"]) == 0
     assert ".sonar" in capsys.readouterr().out
+
+
+def test_info_on_a_recording_without_fls_invents_no_fan(capsys: pytest.CaptureFixture[str]) -> None:
+    sonar = Path(__file__).resolve().parents[1] / "data" / "waterlinked"
+    recording = next(iter(sorted(sonar.glob("*.sonar"))), None)
+    if recording is None:
+        pytest.skip("no Water Linked recording in tests/data")
+    assert main(["info", str(recording)]) == 0
+    out = capsys.readouterr().out
+    assert "no FLS images" in out
+    assert "beams" not in out

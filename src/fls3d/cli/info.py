@@ -37,11 +37,14 @@ def info(
     table.add_column("value")
 
     fan = data.fan
-    table.add_row(
-        "FLS",
-        f"{len(data.pings)} pings, {fan.w} x {fan.height} px, range {fan.range_max:g} m, "
-        f"{math.degrees(fan.hfov):.0f} x {math.degrees(fan.vfov):.0f} deg, {fan.n_beams} beams",
-    )
+    if data.pings:
+        table.add_row(
+            "FLS",
+            f"{len(data.pings)} pings, {fan.w} x {fan.height} px, range {fan.range_max:g} m, "
+            f"{math.degrees(fan.hfov):.0f} x {math.degrees(fan.vfov):.0f} deg, {fan.n_beams} beams",
+        )
+    else:  # the fan geometry of a cloud-only recording is a placeholder, not something the data says
+        table.add_row("FLS", "0 pings (no FLS images in this recording)")
     table.add_row(
         "3D sonar",
         f"{len(data.clouds)} clouds, {data.sonar3d.model}, {math.degrees(data.sonar3d.hfov):.0f} x "
