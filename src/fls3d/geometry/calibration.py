@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, overload
 
 import numpy as np
@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from fls3d.geometry._validate import as_points, as_same_shape
 from fls3d.geometry.errors import GeometryError
 from fls3d.geometry.fan import FanGeometry
+from fls3d.geometry.mount import MountPose
 
 __all__ = [
     "TOML_KEYS",
@@ -52,12 +53,17 @@ class Calibration:
         psi: yaw in radians (positive turns the 3D-sonar x axis towards starboard).
         s_r: range scale (dimensionless, > 0).
         s_alpha: azimuth scale (dimensionless, > 0).
+        model: ``"paper"`` (theta alone) or ``"rigid6"`` (the full model of :mod:`fls3d.geometry.rigid6`: then
+            ``pose`` is the FLS mount, the scales are the full model's and ``dy``/``psi`` its in-plane part).
+        pose: the FLS mount for ``model="rigid6"``, ``None`` for ``"paper"``.
     """
 
     dy: float = 0.0
     psi: float = 0.0
     s_r: float = 1.0
     s_alpha: float = 1.0
+    model: str = field(default="paper", kw_only=True)
+    pose: MountPose | None = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
         values = (self.dy, self.psi, self.s_r, self.s_alpha)
@@ -68,6 +74,10 @@ class Calibration:
             object.__setattr__(self, name, float(value))
         if self.s_r <= 0 or self.s_alpha <= 0:
             raise GeometryError(f"calibration scales must be positive, got s_r={self.s_r}, s_alpha={self.s_alpha}")
+        if self.model not in ("paper", "rigid6"):
+            raise GeometryError(f"calibration model must be 'paper' or 'rigid6', got {self.model!r}")
+        if (self.model == "rigid6") != isinstance(self.pose, MountPose):
+            raise GeometryError("a 'rigid6' calibration needs a MountPose pose and a 'paper' one none")
 
     @classmethod
     def identity(cls) -> Calibration:
@@ -89,7 +99,11 @@ class Calibration:
     def project(
         self, points: ArrayLike, fan: FanGeometry, *, range_crop: tuple[float, float] | None = None
     ) -> Projection:
-        """Project 3D-sonar points into ``fan`` (see :func:`project_points`)."""
+        """Project 3D-sonar points into ``fan`` (:func:`project_points`, or the full model for ``rigid6``)."""
+        if self.model == "rigid6":
+            from fls3d.geometry.rigid6 import rigid6_from_calibration
+
+            return rigid6_from_calibration(self).project(points, fan, range_crop=range_crop)
         return project_points(points, self, fan, range_crop=range_crop)
 
     def unproject(
@@ -159,7 +173,9 @@ class Projection:
         v: row in pixels, ``(N,)`` float64.
         range_m: displayed range ``s_r * r`` in metres, ``(N,)``.
         azimuth: displayed azimuth ``s_alpha * alpha`` in radians, ``(N,)``.
-        inside: ``(N,)`` bool, True where the point lands inside the fan, the image and the range crop.
+        inside: ``(N,)`` bool, True where the point lands inside the fan, the image and the range crop (and,
+            for the full model, the vertical aperture).
+        elevation: ``(N,)`` elevation in the FLS frame (radians, positive down) for the full model, else None.
     """
 
     u: NDArray[np.float64]
@@ -167,6 +183,7 @@ class Projection:
     range_m: NDArray[np.float64]
     azimuth: NDArray[np.float64]
     inside: NDArray[np.bool_]
+    elevation: NDArray[np.float64] | None = None
 
     @property
     def uv(self) -> NDArray[np.float64]:
