@@ -1,6 +1,16 @@
 """Sensor geometry: the FLS fan, the paper's calibration model theta, the full model (rigid6), rigid transforms."""
 
-from fls3d.geometry.calibration import TOML_KEYS, TOML_TABLE, Calibration, Projection, project_points, project_xy
+from fls3d.geometry.calibration import (
+    TOML_KEYS,
+    TOML_TABLE,
+    Calibration,
+    Projection,
+    ThetaBlock,
+    inside_fan,
+    project_many,
+    project_points,
+    project_xy,
+)
 from fls3d.geometry.errors import GeometryError
 from fls3d.geometry.fan import FanGeometry
 from fls3d.geometry.mount import POSE_NAMES, MountPose
@@ -38,12 +48,15 @@ __all__ = [
     "MountPose",
     "Projection",
     "Rigid6",
+    "ThetaBlock",
     "apply",
     "calibration_from_rigid6",
     "fit_theta",
     "frd_to_flu",
+    "inside_fan",
     "invert",
     "make_pose",
+    "project_many",
     "project_points",
     "project_rigid6",
     "project_xy",

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from fls3d.geometry._validate import as_points, as_same_shape
-from fls3d.geometry.calibration import Calibration, Projection, project_points, project_xy
+from fls3d.geometry.calibration import Calibration, Projection, inside_fan, project_points, project_xy
 from fls3d.geometry.errors import GeometryError
 from fls3d.geometry.fan import FanGeometry
 from fls3d.geometry.mount import POSE_NAMES, MountPose
@@ -106,9 +106,8 @@ class Rigid6:
         xyz = as_points(points, min_columns=3)[:, :3]
         with np.errstate(invalid="ignore", over="ignore"):
             u, v, display_range, display_azimuth, elevation = project_rigid6(xyz, self.as_array(), fan)
-            inside = fan.contains_polar(display_range, display_azimuth)
+            inside = inside_fan(u, v, display_range, display_azimuth, fan)
             inside &= np.abs(elevation) <= fan.vfov / 2
-            inside &= (u >= 0) & (u < fan.w) & (v >= 0) & (v < fan.height)
         if range_crop is not None:
             low, high = as_same_shape(range_crop[0], range_crop[1], names=("range_crop min", "range_crop max"))
             if not (np.isfinite(low) and np.isfinite(high) and low < high):
