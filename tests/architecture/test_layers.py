@@ -1,6 +1,7 @@
 """Imports run one way: a lower layer never imports a higher one, and io sits beside the core.
 
-The layers, bottom to top: geometry < data < features < calib / denoise / sim < evaluate < report / segment < cli.
+The layers, bottom to top: geometry < data < features < calib / denoise / sim / fusion < evaluate < report /
+segment < cli.
 ``io`` may import only geometry and data; no core package imports io. Imports inside functions count too: a
 lazy import is still a dependency.
 """
@@ -23,6 +24,7 @@ LAYER = {
     "features": 2,
     "calib": 3,
     "denoise": 3,
+    "fusion": 3,
     "sim": 3,
     "evaluate": 4,
     "report": 5,

@@ -7,9 +7,9 @@ from typing import Annotated
 
 import typer
 
-from fls3d.geometry import Calibration, GeometryError
+from fls3d.geometry import Calibration, GeometryError, MountPose
 
-__all__ = ["MaxGapOption", "TimeOffsetOption", "parse_theta"]
+__all__ = ["MaxGapOption", "TimeOffsetOption", "parse_mount", "parse_theta"]
 
 TimeOffsetOption = Annotated[
     float | None,
@@ -36,5 +36,22 @@ def parse_theta(text: str, *, option: str) -> Calibration:
         raise typer.BadParameter(f"{option}: not numbers: {text!r}") from None
     try:
         return Calibration(dy=dy, psi=math.radians(psi_deg), s_r=s_r, s_alpha=s_alpha)
+    except GeometryError as error:
+        raise typer.BadParameter(f"{option}: {error}") from None
+
+
+def parse_mount(text: str, *, option: str) -> MountPose:
+    """Parse ``"x,y,z,roll_deg,pitch_deg,yaw_deg"`` (METRES, DEGREES) into a :class:`MountPose` (radians)."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 6:
+        raise typer.BadParameter(
+            f"{option}: expected 6 comma-separated numbers x,y,z,roll_deg,pitch_deg,yaw_deg, got {text!r}"
+        )
+    try:
+        x, y, z, roll, pitch, yaw = (float(p) for p in parts)
+    except ValueError:
+        raise typer.BadParameter(f"{option}: not numbers: {text!r}") from None
+    try:
+        return MountPose(x, y, z, math.radians(roll), math.radians(pitch), math.radians(yaw))
     except GeometryError as error:
         raise typer.BadParameter(f"{option}: {error}") from None

@@ -46,6 +46,15 @@ def simulate(
     geometry: Annotated[
         GeometryMode, typer.Option("--geometry", help="paper: exact 4-parameter model; physical: 6-DoF, slant range.")
     ] = GeometryMode.paper,
+    mount: Annotated[
+        str | None,
+        typer.Option(
+            "--mount",
+            help="Physical geometry: the FLS pose relative to the 3D sonar, x,y,z,roll_deg,pitch_deg,yaw_deg "
+            "(METRES, DEGREES; FRD, yaw-pitch-roll, positive pitch raises the nose); theta then sets only the "
+            "display scales.",
+        ),
+    ] = None,
     dataset_format: Annotated[
         DatasetFormat, typer.Option("--format", help="native (fls3d layout) or paper (the authors' snapshot).")
     ] = DatasetFormat.native,
@@ -57,7 +66,7 @@ def simulate(
 
     from rich.progress import Progress
 
-    from fls3d.cli._options import parse_theta
+    from fls3d.cli._options import parse_mount, parse_theta
     from fls3d.io.calibration_file import write_calibration_toml
     from fls3d.sim import SimConfig
     from fls3d.sim import simulate as simulate_dataset
@@ -71,6 +80,12 @@ def simulate(
         config = dataclasses.replace(config, theta=parse_theta(theta, option="--theta"))
     elif random_theta:
         config = config.with_random_theta()
+    if mount is not None:
+        if geometry is not GeometryMode.physical:
+            raise typer.BadParameter("--mount needs --geometry physical")
+        config = dataclasses.replace(
+            config, rig=dataclasses.replace(config.rig, mount=parse_mount(mount, option="--mount"))
+        )
 
     with Progress(transient=True) as progress:
         task = progress.add_task("simulating", total=frames)
@@ -85,11 +100,19 @@ def simulate(
         write_snapshot(data, out, overwrite=overwrite)
     assert data.truth is not None
     truth = data.truth
-    write_calibration_toml(
-        out / "truth" / "calibration.toml",
-        truth.calibration,
-        extra_tables={"truth": {"time_offset_s": truth.time_offset_s, "geometry_mode": truth.geometry_mode}},
-    )
+    truth_tables: dict[str, dict[str, object]] = {
+        "truth": {"time_offset_s": truth.time_offset_s, "geometry_mode": truth.geometry_mode}
+    }
+    if truth.geometry_mode == "physical":
+        from fls3d.sim.mounts import true_model
+
+        model = true_model(truth)
+        truth_tables["rigid6"] = {
+            "pose": model.pose.to_dict(),
+            "scales": {"s_r": model.s_r, "s_alpha": model.s_alpha},
+            "note": "the exact full model (pose in metres and radians); calibration_params is its best 4-parameter fit",
+        }
+    write_calibration_toml(out / "truth" / "calibration.toml", truth.calibration, extra_tables=truth_tables)
     manual = tape_measured(truth.calibration, seed=seed)
     write_calibration_toml(
         out / "truth" / "manual.toml",

@@ -94,9 +94,17 @@ class Rigid6:
         return np.concatenate([self.pose.as_array(), [self.s_r, self.s_alpha]])
 
     def project(
-        self, points: ArrayLike, fan: FanGeometry, *, range_crop: tuple[float, float] | None = None
+        self,
+        points: ArrayLike,
+        fan: FanGeometry,
+        *,
+        range_crop: tuple[float, float] | None = None,
+        aperture: float | None = None,
     ) -> Projection:
         """Project ``(N, 3)`` 3D-sonar points (FRD, metres) into ``fan``.
+
+        ``aperture`` is the half-height of the vertical aperture in radians (default ``fan.vfov / 2``, the
+        nominal -3 dB one; a sonar still hears strong echoes somewhat beyond it).
 
         Returns:
             A :class:`~fls3d.geometry.Projection` whose ``elevation`` holds each point's elevation in the FLS
@@ -104,10 +112,13 @@ class Rigid6:
             the fan, the image and ``range_crop`` (displayed range, metres). Non-finite points are never inside.
         """
         xyz = as_points(points, min_columns=3)[:, :3]
+        half_height = fan.vfov / 2 if aperture is None else float(aperture)
+        if not (math.isfinite(half_height) and 0 < half_height < math.pi / 2):
+            raise GeometryError(f"aperture must be a half-height in (0, pi/2) radians, got {aperture!r}")
         with np.errstate(invalid="ignore", over="ignore"):
             u, v, display_range, display_azimuth, elevation = project_rigid6(xyz, self.as_array(), fan)
             inside = inside_fan(u, v, display_range, display_azimuth, fan)
-            inside &= np.abs(elevation) <= fan.vfov / 2
+            inside &= np.abs(elevation) <= half_height
         if range_crop is not None:
             low, high = as_same_shape(range_crop[0], range_crop[1], names=("range_crop min", "range_crop max"))
             if not (np.isfinite(low) and np.isfinite(high) and low < high):

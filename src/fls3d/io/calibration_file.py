@@ -21,7 +21,7 @@ from fls3d.io._checks import json_compatible
 from fls3d.io.atomic import atomic_write_text
 from fls3d.io.errors import DatasetError
 
-__all__ = ["read_calibration", "write_calibration_toml"]
+__all__ = ["RIGID6_TABLE", "read_calibration", "write_calibration_toml"]
 
 
 def _from_params(params: Any, *, where: str) -> Calibration:
@@ -50,6 +50,9 @@ def read_calibration(path: Path | str) -> Calibration:
     * TOML with the authors' ``[calibration_params]`` table (other tables ignored);
     * JSON with a ``"params"`` object holding the same four keys.
 
+    A full-model calibration (``"model": "rigid6"`` with a ``"pose"`` in JSON, or a ``[rigid6]`` table in TOML)
+    comes back as a ``model="rigid6"`` :class:`Calibration`; other readers still see its theta.
+
     Args:
         path: the file.
 
@@ -75,14 +78,45 @@ def read_calibration(path: Path | str) -> Calibration:
             raise DatasetError(f"{source}: not valid JSON ({error})") from None
         if not isinstance(document, Mapping) or "params" not in document:
             raise DatasetError(f'{source}: a JSON calibration needs a "params" object')
-        return _from_params(document["params"], where=f"{source}: params")
+        theta = _from_params(document["params"], where=f"{source}: params")
+        if document.get("model", "paper") == "rigid6":
+            return _rigid6(theta, document.get("pose"), document.get("scales"), where=str(source))
+        return theta
     try:
         toml_document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise DatasetError(f"{source}: not valid TOML ({error})") from None
     if TOML_TABLE not in toml_document:
         raise DatasetError(f"{source}: no [{TOML_TABLE}] table")
-    return _from_params(toml_document[TOML_TABLE], where=f"{source}: [{TOML_TABLE}]")
+    theta = _from_params(toml_document[TOML_TABLE], where=f"{source}: [{TOML_TABLE}]")
+    if RIGID6_TABLE in toml_document:
+        table = toml_document[RIGID6_TABLE]
+        if not isinstance(table, Mapping):
+            raise DatasetError(f"{source}: [{RIGID6_TABLE}] must be a table")
+        return _rigid6(theta, table.get("pose"), table.get("scales"), where=f"{source}: [{RIGID6_TABLE}]")
+    return theta
+
+
+RIGID6_TABLE = "rigid6"
+"""TOML table of a full-model calibration: ``pose`` {x, y, z, roll, pitch, yaw} (m, rad), ``scales`` {s_r,
+s_alpha}; ``calibration.json`` holds the same as ``"model": "rigid6"``, ``"pose"`` and ``"scales"``."""
+
+
+def _rigid6(theta: Calibration, pose: Any, scales: Any, *, where: str) -> Calibration:
+    """A ``model="rigid6"`` calibration from a pose table and optional scales (default: theta's)."""
+    from fls3d.geometry import MountPose, Rigid6, calibration_from_rigid6
+
+    if not isinstance(pose, Mapping):
+        raise DatasetError(f"{where}: a rigid6 calibration needs a pose object {{x, y, z, roll, pitch, yaw}}")
+    s_r, s_alpha = theta.s_r, theta.s_alpha
+    if scales is not None:
+        if not isinstance(scales, Mapping) or not {"s_r", "s_alpha"} <= set(scales):
+            raise DatasetError(f"{where}: scales must hold s_r and s_alpha")
+        s_r, s_alpha = scales["s_r"], scales["s_alpha"]
+    try:
+        return calibration_from_rigid6(Rigid6(MountPose.from_dict(pose, source=f"{where} pose"), s_r, s_alpha))
+    except GeometryError as error:
+        raise DatasetError(f"{where}: {error}") from None
 
 
 def write_calibration_toml(

@@ -8,7 +8,9 @@ the native layout keeps stamps in ``frames.csv``.
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import plyfile
@@ -61,42 +63,68 @@ def _checked_arrays(
     return points32, intensity, labels
 
 
-def encode_ply(cloud: Cloud, *, where: str = "cloud") -> bytes:
+def encode_ply(
+    cloud: Cloud, *, where: str = "cloud", extra: Mapping[str, NDArray[np.floating[Any]]] | None = None
+) -> bytes:
     """The binary little-endian PLY bytes of ``cloud`` (see the module docstring for the fields).
 
     Args:
         cloud: points ``(N, 3)`` float (cast to float32), finite; optional ``intensity`` ``(N,)`` and ``labels``
             ``(N,)`` in [0, 255].
         where: names the cloud or file in error messages.
+        extra: more float32 per-point properties by name (e.g. ``fls_intensity`` from ``fls3d fuse``), each
+            ``(N,)`` and finite; written after the standard ones.
 
     Raises:
         DatasetError: wrong shapes or dtypes, or non-finite values (the PLY reader would drop them silently).
     """
     points, intensity, labels = _checked_arrays(cloud, where)
+    extras = _checked_extra(extra or {}, points.shape[0], where)
     fields: list[tuple[str, str]] = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
     if intensity is not None:
         fields.append(("intensity", "<f4"))
     if labels is not None:
         fields.append(("label", "u1"))
+    fields += [(name, "<f4") for name in extras]
     vertex = np.empty(points.shape[0], dtype=fields)
     vertex["x"], vertex["y"], vertex["z"] = points[:, 0], points[:, 1], points[:, 2]
     if intensity is not None:
         vertex["intensity"] = intensity
     if labels is not None:
         vertex["label"] = labels
+    for name, values in extras.items():
+        vertex[name] = values
     element = plyfile.PlyElement.describe(vertex, "vertex")
     buffer = io.BytesIO()
     plyfile.PlyData([element], text=False, byte_order="<", comments=[_COMMENT]).write(buffer)
     return buffer.getvalue()
 
 
-def write_ply(path: Path | str, cloud: Cloud) -> None:
+def write_ply(path: Path | str, cloud: Cloud, *, extra: Mapping[str, NDArray[np.floating[Any]]] | None = None) -> None:
     """Write ``cloud`` to ``path`` as binary little-endian PLY, atomically (see :func:`encode_ply`).
 
     Raises:
         DatasetError: invalid cloud or unwritable file; the message names ``path``.
     """
-    atomic_write_bytes(path, encode_ply(cloud, where=str(path)))
+    atomic_write_bytes(path, encode_ply(cloud, where=str(path), extra=extra))
+
+
+def _checked_extra(
+    extra: Mapping[str, NDArray[np.floating[Any]]], n: int, where: str
+) -> dict[str, NDArray[np.float32]]:
+    reserved = {"x", "y", "z", "intensity", "label"}
+    checked: dict[str, NDArray[np.float32]] = {}
+    for name, raw in extra.items():
+        if name in reserved or not name.isidentifier():
+            raise DatasetError(f"{where}: extra PLY property name {name!r} is reserved or not an identifier")
+        values = np.asarray(raw)
+        if values.shape != (n,) or not np.issubdtype(values.dtype, np.number):
+            raise DatasetError(f"{where}: extra property {name} must be a numeric ({n},) array, got {values.shape}")
+        values32 = values.astype(np.float32, copy=False)
+        if not np.all(np.isfinite(values32)):
+            raise DatasetError(f"{where}: extra property {name} holds non-finite values")
+        checked[name] = values32
+    return checked
 
 
 def _property_dtypes(element: plyfile.PlyElement) -> dict[str, np.dtype[np.generic]]:

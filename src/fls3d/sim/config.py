@@ -22,7 +22,7 @@ import numpy as np
 
 from fls3d.data import Sonar3DInfo
 from fls3d.errors import Fls3dError
-from fls3d.geometry import Calibration, FanGeometry
+from fls3d.geometry import Calibration, FanGeometry, MountPose
 from fls3d.sim.errors import SimulationError
 
 __all__ = [
@@ -186,6 +186,9 @@ class RigConfig:
         physical_dz: extra FLS offset along the 3D sonar's z axis (down), metres, physical geometry only.
         physical_roll: extra FLS roll, radians, physical geometry only.
         physical_pitch: extra FLS pitch (positive raises the nose), radians, physical geometry only.
+        mount: physical geometry only: the whole FLS pose relative to the 3D sonar
+            (:class:`~fls3d.geometry.MountPose`, ``fls3d simulate --mount``); when given it replaces theta's
+            ``d_y`` and ``psi`` and the three ``physical_*`` numbers, and theta gives only the display scales.
     """
 
     altitude: float = 0.6
@@ -193,6 +196,7 @@ class RigConfig:
     physical_dz: float = 0.08
     physical_roll: float = 0.0
     physical_pitch: float = math.radians(-3.0)
+    mount: MountPose | None = None
 
     def __post_init__(self) -> None:
         _check(_finite(self.altitude) and self.altitude > 0, f"rig altitude must be > 0 metres, got {self.altitude}")
@@ -206,6 +210,10 @@ class RigConfig:
             _check(
                 _finite(value) and abs(value) < math.pi / 2, f"rig {name} must lie in (-pi/2, pi/2) rad, got {value}"
             )
+        _check(
+            self.mount is None or isinstance(self.mount, MountPose),
+            f"rig mount must be a MountPose or None, got {type(self.mount).__name__}",
+        )
 
 
 @dataclass(frozen=True)
@@ -501,6 +509,10 @@ class SimConfig:
             f"geometry_mode must be 'paper' or 'physical', got {self.geometry_mode!r}",
         )
         _check(isinstance(self.theta, Calibration), f"theta must be a Calibration, got {type(self.theta).__name__}")
+        _check(
+            self.rig.mount is None or self.geometry_mode == "physical",
+            "a rig mount (--mount) needs the physical geometry (--geometry physical)",
+        )
         _check(isinstance(self.fan, FanGeometry), f"fan must be a FanGeometry, got {type(self.fan).__name__}")
         _check(
             isinstance(self.sonar3d, Sonar3DInfo), f"sonar3d must be a Sonar3DInfo, got {type(self.sonar3d).__name__}"
@@ -581,8 +593,15 @@ def random_theta(
 
 
 def _to_json(value: Any) -> Any:
+    if isinstance(value, Calibration) and value.model == "paper":  # a paper theta: its four numbers only
+        return {"dy": value.dy, "psi": value.psi, "s_r": value.s_r, "s_alpha": value.s_alpha}
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _to_json(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        # An unset optional setting (None by default) is left out: TOML has no null, and from_dict restores it.
+        return {
+            f.name: _to_json(getattr(value, f.name))
+            for f in dataclasses.fields(value)
+            if not (getattr(value, f.name) is None and f.default is None)
+        }
     if isinstance(value, tuple | list):
         return [_to_json(item) for item in value]
     if isinstance(value, np.integer):

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.data import NS_PER_S, Cloud, CornerLabel, Dataset, FlsPing, Truth
-from fls3d.geometry import Calibration, FanGeometry, apply, invert
+from fls3d.geometry import Calibration, FanGeometry, Rigid6, apply, invert, theta_in_plane
 from fls3d.sim._linalg import rows_dot
 from fls3d.sim.config import SimConfig
 from fls3d.sim.errors import SimulationError
@@ -273,4 +273,7 @@ def fit_physical_calibration(layout: SimulationPlan) -> Calibration:
     if np.count_nonzero(inside) < 8:
         raise SimulationError("physical calibration fit: fewer than 8 scene points inside the fan")
     sonar_points = apply(invert(layout.sonar3d_pose(vehicle)), world[inside])
-    return fit_calibration(sonar_points, uv[inside], fan, initial=config.theta)
+    initial = config.theta
+    if config.rig.mount is not None:  # start from the mount's in-plane part, not the unrelated nominal theta
+        initial = theta_in_plane(Rigid6(config.rig.mount, config.theta.s_r, config.theta.s_alpha))
+    return fit_calibration(sonar_points, uv[inside], fan, initial=initial)

@@ -57,8 +57,10 @@ def sonar3d_to_fls(theta: Calibration, rig: RigConfig, mode: GeometryMode) -> ND
 
     Paper geometry: ``[Rz(psi) | (0, d_y, 0)]``, exactly the paper's in-plane transform. Physical geometry: the
     paper's FLS origin moved by ``rig.physical_dz`` along the 3D sonar's z axis and its axes turned by
-    ``rig.physical_roll`` and ``rig.physical_pitch``.
+    ``rig.physical_roll`` and ``rig.physical_pitch``; or, when ``rig.mount`` is set, that mount exactly.
     """
+    if mode == "physical" and rig.mount is not None:
+        return rig.mount.sonar3d_to_fls()
     c, s = math.cos(theta.psi), math.sin(theta.psi)
     paper = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, theta.dy], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
     if mode == "paper":
