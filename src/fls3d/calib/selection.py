@@ -36,6 +36,7 @@ class SelectedCloud:
         n_range: points dropped by the range limits or as non-finite.
         floor: the fitted floor plane ``(n_x, n_y, n_z, d)`` with ``n . p + d = height above floor`` (unit
             normal pointing up, i.e. towards -z in FRD), or ``None`` when no floor was removed.
+        z: ``(N,)`` float64 z of the kept points (FRD, metres), for the full model (``fls3d.calib.rigid6``).
     """
 
     xy: NDArray[np.float64]
@@ -43,6 +44,7 @@ class SelectedCloud:
     n_floor: int
     n_range: int
     floor: tuple[float, float, float, float] | None
+    z: NDArray[np.float64] | None = None
 
 
 def fit_floor_plane(
@@ -123,5 +125,10 @@ def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_
     if xyz.shape[0] > settings.max_points:
         xyz = xyz[:: math.ceil(xyz.shape[0] / settings.max_points)]
     return SelectedCloud(
-        xy=np.ascontiguousarray(xyz[:, :2]), n_input=n_input, n_floor=n_floor, n_range=n_range, floor=floor
+        xy=np.ascontiguousarray(xyz[:, :2]),
+        n_input=n_input,
+        n_floor=n_floor,
+        n_range=n_range,
+        floor=floor,
+        z=np.ascontiguousarray(xyz[:, 2]),
     )

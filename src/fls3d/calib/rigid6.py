@@ -1,0 +1,384 @@
+"""Calibration with the full model (``fls3d calibrate --model rigid6``): refine what the data can see.
+
+Stages, after the 4-parameter calibration (:func:`~fls3d.calib.calibrate_dataset`):
+
+1. the start: :func:`~fls3d.geometry.rigid6_from_theta` of the 4-parameter theta and the measured mount
+   (``--mount``; without one its ``x``, ``z``, ``roll`` and ``pitch`` are 0);
+2. observability (:func:`observability`): the pixel Jacobian ``J`` of the selected cloud points the model images,
+   over the frames used, gives the Fisher information ``F = J^T J / (n r^2)`` of the eight parameters for a
+   pixel resolution ``r`` (``resolution_px``) of the image alignment. ``sigma_i = sqrt((F^-1)_ii)`` is the change
+   of parameter ``i`` that the other parameters cannot absorb to better than ``r`` pixels RMS. A parameter
+   whose ``sigma`` exceeds its ``visible`` threshold is not seen by the data: the worst is dropped and the rest
+   recomputed until every free parameter is seen. Unseen parameters are held at the start (the measured mount,
+   or 0) and reported as held, never estimated;
+3. refinement: bounded Powell of the mean weighted loss of the frames (the registered losses on the full-model
+   projection) over the seen parameters, in the whitened coordinates of ``F`` (a unit moves the points one pixel
+   RMS along decorrelated directions), within ``box_px`` of the start; the start is kept if nothing scores
+   better. The observability is reported at the result.
+
+Everything here is pure: contexts and arrays in, a :class:`Rigid6Result` out.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
+from fls3d.calib.errors import CalibrationError
+from fls3d.calib.lossbase import LossInputs
+from fls3d.calib.registry import loss_spec
+from fls3d.calib.settings import CalibrationSettings
+from fls3d.calib.weights import LossWeights
+from fls3d.data import Frame
+from fls3d.features import rasterize_points
+from fls3d.geometry import (
+    RIGID6_NAMES,
+    Calibration,
+    FanGeometry,
+    MountPose,
+    Rigid6,
+    inside_fan,
+    project_rigid6,
+    rigid6_from_theta,
+)
+
+__all__ = [
+    "VISIBLE_DEFAULT",
+    "Observability",
+    "Rigid6Frame",
+    "Rigid6Result",
+    "Rigid6Settings",
+    "observability",
+    "refine_rigid6",
+    "rigid6_frames",
+    "rigid6_loss",
+]
+
+VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(2.0), math.radians(2.0), math.radians(2.0), 0.02, 0.02)
+"""Per-parameter ``sigma`` above which the data is said not to see a parameter (m, m, m, rad, rad, rad, -, -):
+a number known no better than 5 cm, 2 degrees or 2 % of scale is better taken from a tape measure."""
+
+
+@dataclass(frozen=True)
+class Rigid6Settings:
+    """The full-model stage.
+
+    Attributes:
+        n_frames: frames of the joint loss, spread evenly over the recording.
+        resolution_px: pixel RMS the image alignment resolves (the ``r`` of the Fisher information).
+        visible: ``(8,)`` thresholds on ``sigma`` (:data:`VISIBLE_DEFAULT`), in :data:`RIGID6_NAMES` order.
+        box_px: half-width of the search box in whitened pixel units.
+        xtol_px: Powell's ``xtol`` in those units.
+        max_evals: cap on evaluations of the joint loss.
+        aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
+    """
+
+    n_frames: int = 6
+    resolution_px: float = 0.5
+    visible: tuple[float, ...] = VISIBLE_DEFAULT
+    box_px: float = 12.0
+    xtol_px: float = 0.05
+    max_evals: int = 400
+    aperture_factor: float = 1.5
+
+    def __post_init__(self) -> None:
+        if self.n_frames < 1:
+            raise CalibrationError(f"rigid6 n_frames must be >= 1, got {self.n_frames}")
+        if len(self.visible) != 8 or not all(math.isfinite(v) and v > 0 for v in self.visible):
+            raise CalibrationError(f"rigid6 visible needs 8 positive thresholds, got {self.visible}")
+        for name in ("resolution_px", "box_px", "xtol_px", "aperture_factor"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise CalibrationError(f"rigid6 {name} must be a positive number, got {value!r}")
+        if self.max_evals < 10:
+            raise CalibrationError(f"rigid6 max_evals must be at least 10, got {self.max_evals}")
+
+
+@dataclass(frozen=True)
+class Rigid6Frame:
+    """A frame's context and the 3D positions of its selected points.
+
+    Attributes:
+        context: the frame's :class:`~fls3d.calib.FrameContext` (crop, FLS features, loss tables).
+        points: ``(N, 3)`` float64 selected points in the 3D-sonar frame (FRD, metres).
+    """
+
+    context: FrameContext
+    points: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Observability:
+    """What the data can see of the eight parameters.
+
+    Attributes:
+        sigma: ``(8,)`` change of each parameter that the free others cannot hide beyond ``resolution_px`` RMS
+            (m, rad, -); for a held parameter, its value when it was dropped.
+        observable: ``(8,)`` bool.
+        n_points: imaged points the Jacobian was computed over.
+    """
+
+    sigma: NDArray[np.float64]
+    observable: NDArray[np.bool_]
+    n_points: int
+
+
+@dataclass(frozen=True)
+class Rigid6Result:
+    """The full-model calibration.
+
+    Attributes:
+        model: the refined model (held parameters at their start values).
+        start: the start (4-parameter theta plus mount).
+        observability: at the result.
+        held_source: where held parameters come from (``"--mount"`` or ``"0"``).
+        loss_start, loss: mean weighted loss of the frames at the start and the result.
+        n_frames: frames of the joint loss.
+        n_evaluations: loss evaluations.
+        seconds: wall time of the stage (observability and refinement, contexts excluded).
+    """
+
+    model: Rigid6
+    start: Rigid6
+    observability: Observability
+    held_source: str
+    loss_start: float
+    loss: float
+    n_frames: int
+    n_evaluations: int
+    seconds: float
+    frames: tuple[int, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """The keys ``calibration.json`` gains: ``model``, ``pose``, ``scales``, ``observable`` and ``rigid6``."""
+        observable = {name: bool(flag) for name, flag in zip(RIGID6_NAMES, self.observability.observable, strict=True)}
+        sigma = {name: float(value) for name, value in zip(RIGID6_NAMES, self.observability.sigma, strict=True)}
+        return {
+            "model": "rigid6",
+            "pose": self.model.pose.to_dict(),
+            "scales": {"s_r": self.model.s_r, "s_alpha": self.model.s_alpha},
+            "observable": observable,
+            "rigid6": {
+                "sigma": {name: (value if math.isfinite(value) else None) for name, value in sigma.items()},
+                "held": [name for name, seen in observable.items() if not seen],
+                "held_source": self.held_source,
+                "start": {**self.start.pose.to_dict(), "s_r": self.start.s_r, "s_alpha": self.start.s_alpha},
+                "loss_start": self.loss_start,
+                "loss": self.loss,
+                "n_frames": self.n_frames,
+                "frames": list(self.frames),
+                "n_evaluations": self.n_evaluations,
+                "seconds": self.seconds,
+            },
+        }
+
+
+def rigid6_frames(
+    frames: Sequence[Frame], fan: FanGeometry, settings: CalibrationSettings, *, count: int
+) -> tuple[list[Rigid6Frame], list[int]]:
+    """Contexts with 3D points of up to ``count`` frames with targets, spread evenly over ``frames``."""
+    if not frames:
+        raise CalibrationError("the full-model stage needs frames")
+    order = np.unique(np.linspace(0, len(frames) - 1, min(len(frames), 3 * count)).round().astype(int))
+    chosen: list[Rigid6Frame] = []
+    indices: list[int] = []
+    # Every third candidate first, so the frames spread over the recording; the rest fill in skipped ones.
+    for position in [*order[::3], *[p for i, p in enumerate(order) if i % 3]]:
+        if len(chosen) >= count:
+            break
+        frame = frames[int(position)]
+        try:
+            context = build_frame_context(frame.ping.image, frame.cloud.points, fan, settings, index=frame.index)
+        except FrameSkippedError:
+            continue
+        selection = context.selection
+        assert selection.z is not None
+        points = np.column_stack([selection.xy, selection.z])
+        chosen.append(Rigid6Frame(context=context, points=points))
+        indices.append(frame.index)
+    if not chosen:
+        raise CalibrationError("the full-model stage found no frame with targets")
+    return chosen, indices
+
+
+def _imaged(
+    frame: Rigid6Frame, params: NDArray[np.float64], aperture: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    fan = frame.context.fan
+    u, v, display_range, display_azimuth, elevation = project_rigid6(frame.points, params, fan)
+    inside = inside_fan(u, v, display_range, display_azimuth, fan) & (np.abs(elevation) <= aperture)
+    return u, v, inside
+
+
+def rigid6_loss(frame: Rigid6Frame, params: NDArray[np.float64], weights: LossWeights, *, aperture: float) -> float:
+    """The weighted loss of the full model ``params`` (:data:`RIGID6_NAMES` order) on one frame."""
+    context = frame.context
+    u, v, inside = _imaged(frame, params, aperture)
+    raster = rasterize_points(u[inside], v[inside], context.crop, subpixel=context.settings.losses.subpixel)
+    inputs = LossInputs(context, u[inside], v[inside], raster)
+    value = 0.0
+    for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True):
+        if weight > 0:
+            value += float(weight) * loss_spec(name).compute(inputs) / float(scale)
+    return value if math.isfinite(value) else context.settings.losses.penalty
+
+
+_STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5])
+
+
+def _information(frames: Sequence[Rigid6Frame], params: NDArray[np.float64], aperture: float) -> tuple[Any, int]:
+    """``J^T J / n`` (8 x 8, pixels^2 per squared parameter unit) over the imaged points of all frames."""
+    blocks = []
+    for frame in frames:
+        fan = frame.context.fan
+        _, _, inside = _imaged(frame, params, aperture)
+        points = frame.points[inside]
+        if points.shape[0] == 0:
+            continue
+        columns = []
+        for i, step in enumerate(_STEPS):
+            plus, minus = params.copy(), params.copy()
+            plus[i] += step
+            minus[i] -= step
+            u1, v1, *_ = project_rigid6(points, plus, fan)
+            u0, v0, *_ = project_rigid6(points, minus, fan)
+            columns.append(np.concatenate([u1 - u0, v1 - v0]) / (2 * step))
+        blocks.append(np.column_stack(columns))
+    if not blocks:
+        return np.zeros((8, 8)), 0
+    jacobian = np.vstack(blocks)
+    n_points = jacobian.shape[0] // 2
+    return jacobian.T @ jacobian / n_points, n_points
+
+
+def observability(
+    frames: Sequence[Rigid6Frame],
+    params: NDArray[np.float64],
+    *,
+    resolution_px: float = 0.5,
+    visible: Sequence[float] = VISIBLE_DEFAULT,
+    aperture: float,
+) -> Observability:
+    """Which of the eight parameters the frames' imaged points constrain (module docstring, stage 2).
+
+    Args:
+        frames: the frames with their selected 3D points.
+        params: ``(8,)`` the model at which to linearise.
+        resolution_px: the pixel RMS the alignment resolves.
+        visible: ``(8,)`` thresholds on ``sigma`` (m, rad, -).
+        aperture: half-height of the vertical aperture counted as imaged, radians.
+    """
+    information, n_points = _information(frames, np.asarray(params, dtype=np.float64), aperture)
+    thresholds = np.asarray(visible, dtype=np.float64)
+    sigma = np.full(8, np.inf)
+    free = np.ones(8, dtype=bool)
+    while n_points > 0 and free.any():
+        index = np.flatnonzero(free)
+        sub = information[np.ix_(index, index)]
+        scale = np.sqrt(np.maximum(np.diag(sub), 1e-300))
+        normalised = sub / np.outer(scale, scale)
+        eigenvalues, vectors = np.linalg.eigh(normalised)
+        inverse_diag = (vectors**2 / np.maximum(eigenvalues, 1e-12)) @ np.ones(len(index))
+        sigma[index] = resolution_px * np.sqrt(inverse_diag) / scale
+        ratio = sigma[index] / thresholds[index]
+        worst = int(np.argmax(ratio))
+        if ratio[worst] <= 1.0:
+            break
+        free[index[worst]] = False
+    observable = free & np.isfinite(sigma) & (n_points > 0)
+    return Observability(sigma=sigma, observable=observable, n_points=n_points)
+
+
+def refine_rigid6(
+    frames: Sequence[Rigid6Frame],
+    theta: Calibration,
+    weights: LossWeights,
+    *,
+    mount: MountPose | None = None,
+    settings: Rigid6Settings | None = None,
+    frame_indices: Sequence[int] = (),
+) -> Rigid6Result:
+    """The full-model stage from a 4-parameter ``theta`` (module docstring).
+
+    Args:
+        frames: frames with targets and their 3D points (:func:`rigid6_frames`).
+        theta: the 4-parameter calibration.
+        weights: loss weights and scales (those of the 4-parameter run).
+        mount: the measured mount: its ``x``, ``z``, ``roll`` and ``pitch`` start (and hold, when unseen) the
+            parameters theta cannot see; ``None`` holds them at 0.
+        settings: stage settings.
+        frame_indices: the frames' indices, recorded in the result.
+    """
+    settings = settings or Rigid6Settings()
+    if not frames:
+        raise CalibrationError("the full-model stage needs at least one frame with targets")
+    began = time.perf_counter()
+    fan = frames[0].context.fan
+    aperture = settings.aperture_factor * fan.vfov / 2
+    start = rigid6_from_theta(theta, mount)
+    start_params = start.as_array()
+    seen = observability(
+        frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
+    )
+    free = np.flatnonzero(seen.observable)
+    evaluations = 0
+
+    def mean_loss(params: NDArray[np.float64]) -> float:
+        nonlocal evaluations
+        evaluations += 1
+        return float(np.mean([rigid6_loss(frame, params, weights, aperture=aperture) for frame in frames]))
+
+    loss_start = mean_loss(start_params)
+    params = start_params
+    loss = loss_start
+    if free.size:
+        information, _ = _information(frames, start_params, aperture)
+        sub = information[np.ix_(free, free)]
+        eigenvalues, vectors = np.linalg.eigh(sub)
+        basis = vectors / np.sqrt(np.maximum(eigenvalues, 1e-12))  # z -> parameter change, 1 px RMS per unit
+        box = np.full(free.size, settings.box_px)
+        lower = np.array([-2.0, -2.0, -2.0, -math.pi / 4, -math.radians(60), -math.pi / 4, 0.5, 0.5])
+        upper = np.array([2.0, 2.0, 2.0, math.pi / 4, math.radians(60), math.pi / 4, 2.0, 2.0])
+
+        def to_params(z: NDArray[np.float64]) -> NDArray[np.float64]:
+            candidate = start_params.copy()
+            candidate[free] += basis @ np.clip(z, -box, box)
+            return np.clip(candidate, lower, upper)
+
+        def objective(z: NDArray[np.float64]) -> float:
+            return mean_loss(to_params(z))
+
+        result = minimize(
+            objective,
+            np.zeros(free.size),
+            method="Powell",
+            bounds=list(zip(-box, box, strict=True)),
+            options={"xtol": settings.xtol_px, "ftol": 1e-7, "maxfev": settings.max_evals},
+        )
+        if float(result.fun) < loss_start:
+            params, loss = to_params(np.asarray(result.x, dtype=np.float64)), float(result.fun)
+    final = observability(
+        frames, params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
+    )
+    # Report as observable only what was estimated: a parameter held at the start stays held.
+    reported = Observability(sigma=final.sigma, observable=final.observable & seen.observable, n_points=final.n_points)
+    return Rigid6Result(
+        model=Rigid6.from_array(params),
+        start=start,
+        observability=reported,
+        held_source="--mount" if mount is not None else "0",
+        loss_start=loss_start,
+        loss=loss,
+        n_frames=len(frames),
+        n_evaluations=evaluations,
+        seconds=time.perf_counter() - began,
+        frames=tuple(frame_indices),
+    )
