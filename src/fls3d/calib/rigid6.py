@@ -60,6 +60,7 @@ __all__ = [
     "refine_rigid6",
     "rigid6_frames",
     "rigid6_loss",
+    "rigid6_start",
 ]
 
 VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(2.0), math.radians(2.0), math.radians(2.0), 0.02, 0.02)
@@ -156,6 +157,11 @@ class Rigid6Result:
     n_evaluations: int
     seconds: float
     frames: tuple[int, ...] = field(default=())
+
+    @property
+    def held(self) -> tuple[str, ...]:
+        """Names of the parameters held at the start (not seen by the data)."""
+        return tuple(name for name, seen in zip(RIGID6_NAMES, self.observability.observable, strict=True) if not seen)
 
     def to_dict(self) -> dict[str, Any]:
         """The keys ``calibration.json`` gains: ``model``, ``pose``, ``scales``, ``observable`` and ``rigid6``."""
@@ -297,33 +303,42 @@ def observability(
     return Observability(sigma=sigma, observable=observable, n_points=n_points)
 
 
+def rigid6_start(theta: Calibration, measured: MountPose | None = None) -> Rigid6:
+    """The start of the stage: theta's yaw, lateral offset and scales; ``measured`` (a full FLS pose built from
+    theta and a tape-measured mount, e.g. by ``fls3d.io.mount.full_pose_frd``) when given, else
+    :func:`~fls3d.geometry.rigid6_from_theta` (x, z, roll, pitch at 0)."""
+    if measured is None:
+        return rigid6_from_theta(theta)
+    return Rigid6(pose=measured, s_r=theta.s_r, s_alpha=theta.s_alpha)
+
+
 def refine_rigid6(
     frames: Sequence[Rigid6Frame],
-    theta: Calibration,
+    start: Rigid6,
     weights: LossWeights,
     *,
-    mount: MountPose | None = None,
+    held_source: str = "0",
     settings: Rigid6Settings | None = None,
     frame_indices: Sequence[int] = (),
 ) -> Rigid6Result:
-    """The full-model stage from a 4-parameter ``theta`` (module docstring).
+    """The full-model stage from ``start`` (module docstring).
 
     Args:
         frames: frames with targets and their 3D points (:func:`rigid6_frames`).
-        theta: the 4-parameter calibration.
+        start: the start (:func:`rigid6_start`); parameters the data cannot see stay at its values.
         weights: loss weights and scales (those of the 4-parameter run).
-        mount: the measured mount: its ``x``, ``z``, ``roll`` and ``pitch`` start (and hold, when unseen) the
-            parameters theta cannot see; ``None`` holds them at 0.
+        held_source: where the start's unseen values come from (``"--mount ..."`` or ``"0"``), for the report.
         settings: stage settings.
         frame_indices: the frames' indices, recorded in the result.
     """
     settings = settings or Rigid6Settings()
     if not frames:
         raise CalibrationError("the full-model stage needs at least one frame with targets")
+    if not isinstance(start, Rigid6):
+        raise CalibrationError(f"the full-model stage starts from a Rigid6, got {type(start).__name__}")
     began = time.perf_counter()
     fan = frames[0].context.fan
     aperture = settings.aperture_factor * fan.vfov / 2
-    start = rigid6_from_theta(theta, mount)
     start_params = start.as_array()
     seen = observability(
         frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
@@ -374,7 +389,7 @@ def refine_rigid6(
         model=Rigid6.from_array(params),
         start=start,
         observability=reported,
-        held_source="--mount" if mount is not None else "0",
+        held_source=held_source,
         loss_start=loss_start,
         loss=loss,
         n_frames=len(frames),

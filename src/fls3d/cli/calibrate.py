@@ -29,6 +29,7 @@ import typer
 
 if TYPE_CHECKING:
     from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
+    from fls3d.calib.rigid6 import Rigid6Result
     from fls3d.data import Dataset
     from fls3d.geometry import Calibration
 
@@ -97,6 +98,22 @@ def calibrate(
             "numbers chamfer,mi,iou,coverage.",
         ),
     ] = "mi",
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            help="paper (theta, the default) or rigid6 (then refine the full 6-DoF mount with slant range: what the "
+            "data can see is estimated, the rest held at --mount or 0 and reported as held).",
+        ),
+    ] = "paper",
+    mount: Annotated[
+        str | None,
+        typer.Option(
+            "--mount",
+            help="With --model rigid6: the measured x_m,z_m,roll_deg,pitch_deg of the 3D sonar in the FLS frame "
+            "(FRD; as fls3d export --mount) or a YAML / URDF snippet file; the start and the held values.",
+        ),
+    ] = None,
 ) -> None:
     """Calibrate theta = (d_y, psi, s_r, s_alpha) between the FLS and the 3D sonar from a recording."""
     from rich.console import Console
@@ -107,6 +124,10 @@ def calibrate(
     from fls3d.data import parse_frame_slice
     from fls3d.io.detect import read_dataset
 
+    if model not in ("paper", "rigid6"):
+        raise typer.BadParameter(f"--model must be paper or rigid6, got {model!r}")
+    if mount is not None and model != "rigid6":
+        raise typer.BadParameter("--mount is used by --model rigid6 (for export, give it to fls3d export --mount)")
     settings = _settings_with_weights(weights)
     start = parse_theta(init, option="--init") if init is not None else None
     offset = _parse_time_offset(time_offset)
@@ -151,18 +172,89 @@ def calibrate(
                 on_result=on_result,
                 on_progress=on_progress,
             )
-    _write_outputs(out, data, result, overlays=overlays)
+    full = _rigid6_stage(data, result, mount, selection) if model == "rigid6" else None
+    _write_outputs(out, data, result, overlays=overlays, rigid6=full)
     _summary(console, result, out)
+    if full is not None:
+        _rigid6_summary(console, full, data)
     if data.truth is not None:
         _truth_table(console, result, data.truth.calibration, data.truth.time_offset_s)
 
 
-def _write_outputs(out: Path, data: Dataset, result: CalibrationResult, *, overlays: int) -> None:
+def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, selection: slice | None) -> Rigid6Result:
+    """The full-model stage after the 4-parameter result (``fls3d.calib.rigid6``)."""
+    from fls3d.calib.rigid6 import Rigid6Settings, refine_rigid6, rigid6_frames, rigid6_start
+    from fls3d.geometry import MountPose
+    from fls3d.io.mount import full_pose_frd, parse_mount
+
+    measured = parse_mount(mount) if mount is not None else None
+    pose = MountPose.from_sonar3d_to_fls(full_pose_frd(result.calibration, measured)) if measured else None
+    stage = Rigid6Settings()
+    frames = data.frames(time_offset_s=result.time_offset_s)
+    if selection is not None:
+        frames = frames[selection]
+    chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=stage.n_frames)
+    return refine_rigid6(
+        chosen,
+        rigid6_start(result.calibration, pose),
+        result.weights,
+        held_source=measured.source if measured is not None else "assumed 0",
+        settings=stage,
+        frame_indices=indices,
+    )
+
+
+def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
+    import math
+
+    from rich.table import Table
+
+    from fls3d.geometry import RIGID6_NAMES
+
+    table = Table(title="full model (rigid6): FLS pose in the 3D-sonar frame")
+    table.add_column("parameter")
+    table.add_column("value")
+    table.add_column("sigma")
+    table.add_column("status")
+    truth = None
+    if data.truth is not None and data.truth.geometry_mode == "physical":
+        from fls3d.sim.mounts import true_model
+
+        truth = true_model(data.truth).as_array()
+        table.add_column("truth")
+    values = full.model.as_array()
+    for i, name in enumerate(RIGID6_NAMES):
+        angle = name in ("roll", "pitch", "yaw")
+        shown = math.degrees(values[i]) if angle else values[i]
+        unit = " deg" if angle else (" m" if name in ("x", "y", "z") else "")
+        sigma = full.observability.sigma[i]
+        sigma_shown = math.degrees(sigma) if angle else sigma
+        row = [
+            name,
+            f"{shown:+.4f}{unit}",
+            f"{sigma_shown:.4f}" if math.isfinite(sigma) else "-",
+            "estimated" if full.observability.observable[i] else f"HELD ({full.held_source})",
+        ]
+        if truth is not None:
+            row.append(f"{(math.degrees(truth[i]) if angle else truth[i]):+.4f}")
+        table.add_row(*row)
+    console.print(table)
+    console.print(
+        f"full-model stage: {full.n_frames} frames, {full.n_evaluations} evaluations, {full.seconds:.2f} s; "
+        f"loss {full.loss_start:.4g} -> {full.loss:.4g}"
+    )
+
+
+def _write_outputs(
+    out: Path, data: Dataset, result: CalibrationResult, *, overlays: int, rigid6: Rigid6Result | None = None
+) -> None:
     from fls3d import __version__
     from fls3d.io.atomic import atomic_write_text
     from fls3d.io.calibration_file import write_calibration_toml
 
     document = result.to_dict()
+    if rigid6 is not None:
+        document.update(rigid6.to_dict())
     document["version"] = __version__
     document["dataset"] = str(data.source) if data.source is not None else ""
     atomic_write_text(out / "calibration.json", json.dumps(document, indent=2) + "\n")
@@ -175,6 +267,13 @@ def _write_outputs(out: Path, data: Dataset, result: CalibrationResult, *, overl
         "settings": _without_none(result.settings.to_dict()),
         "fls3d": {"version": __version__},
     }
+    if rigid6 is not None:
+        extra["rigid6"] = {
+            "pose": rigid6.model.pose.to_dict(),
+            "scales": {"s_r": rigid6.model.s_r, "s_alpha": rigid6.model.s_alpha},
+            "held": list(rigid6.held),
+            "held_source": rigid6.held_source,
+        }
     write_calibration_toml(out / "calibration.toml", result.calibration, extra_tables=extra)
     atomic_write_text(out / "frames.csv", _frames_csv(result))
     _write_pictures(out / "overlays", data, result, count=overlays)

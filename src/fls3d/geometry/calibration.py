@@ -59,6 +59,8 @@ class Calibration:
         model: ``"paper"`` (theta alone) or ``"rigid6"`` (the full model of :mod:`fls3d.geometry.rigid6`: then
             ``pose`` is the FLS mount, the scales are the full model's and ``dy``/``psi`` its in-plane part).
         pose: the FLS mount for ``model="rigid6"``, ``None`` for ``"paper"``.
+        held: for ``rigid6``, the names of the full model's parameters the data could not see, held at a
+            measured mount or at 0 rather than estimated (:data:`~fls3d.geometry.RIGID6_NAMES`).
     """
 
     dy: float = 0.0
@@ -67,6 +69,7 @@ class Calibration:
     s_alpha: float = 1.0
     model: str = field(default="paper", kw_only=True)
     pose: MountPose | None = field(default=None, kw_only=True)
+    held: tuple[str, ...] = field(default=(), kw_only=True)
 
     def __post_init__(self) -> None:
         values = (self.dy, self.psi, self.s_r, self.s_alpha)
@@ -81,6 +84,9 @@ class Calibration:
             raise GeometryError(f"calibration model must be 'paper' or 'rigid6', got {self.model!r}")
         if (self.model == "rigid6") != isinstance(self.pose, MountPose):
             raise GeometryError("a 'rigid6' calibration needs a MountPose pose and a 'paper' one none")
+        object.__setattr__(self, "held", tuple(str(name) for name in self.held))
+        if self.held and self.model != "rigid6":
+            raise GeometryError("only a 'rigid6' calibration has held parameters")
 
     @classmethod
     def identity(cls) -> Calibration:

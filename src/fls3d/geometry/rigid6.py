@@ -24,6 +24,7 @@ Conversions: :func:`rigid6_from_theta` (a full pose from a 4-parameter theta plu
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -240,11 +241,21 @@ def fit_theta(
     return fitted, np.hypot(paper.u - target_u, paper.v - target_v)
 
 
-def calibration_from_rigid6(model: Rigid6) -> Calibration:
-    """A ``model="rigid6"`` :class:`~fls3d.geometry.Calibration`: its theta fields hold :func:`theta_in_plane`."""
+def calibration_from_rigid6(model: Rigid6, *, held: Sequence[str] = ()) -> Calibration:
+    """A ``model="rigid6"`` :class:`~fls3d.geometry.Calibration`: its theta fields hold :func:`theta_in_plane`;
+    ``held`` names the parameters that were held rather than estimated."""
+    unknown = sorted(set(held) - set(RIGID6_NAMES))
+    if unknown:
+        raise GeometryError(f"held names unknown rigid6 parameters: {', '.join(unknown)}")
     plane = theta_in_plane(model)
     return Calibration(
-        dy=plane.dy, psi=plane.psi, s_r=model.s_r, s_alpha=model.s_alpha, model="rigid6", pose=model.pose
+        dy=plane.dy,
+        psi=plane.psi,
+        s_r=model.s_r,
+        s_alpha=model.s_alpha,
+        model="rigid6",
+        pose=model.pose,
+        held=tuple(name for name in RIGID6_NAMES if name in set(held)),
     )
 
 

@@ -80,7 +80,9 @@ def read_calibration(path: Path | str) -> Calibration:
             raise DatasetError(f'{source}: a JSON calibration needs a "params" object')
         theta = _from_params(document["params"], where=f"{source}: params")
         if document.get("model", "paper") == "rigid6":
-            return _rigid6(theta, document.get("pose"), document.get("scales"), where=str(source))
+            observable = document.get("observable")
+            held = [name for name, seen in observable.items() if not seen] if isinstance(observable, Mapping) else []
+            return _rigid6(theta, document.get("pose"), document.get("scales"), held, where=str(source))
         return theta
     try:
         toml_document = tomllib.loads(text)
@@ -93,16 +95,18 @@ def read_calibration(path: Path | str) -> Calibration:
         table = toml_document[RIGID6_TABLE]
         if not isinstance(table, Mapping):
             raise DatasetError(f"{source}: [{RIGID6_TABLE}] must be a table")
-        return _rigid6(theta, table.get("pose"), table.get("scales"), where=f"{source}: [{RIGID6_TABLE}]")
+        held = table.get("held", [])
+        return _rigid6(theta, table.get("pose"), table.get("scales"), held, where=f"{source}: [{RIGID6_TABLE}]")
     return theta
 
 
 RIGID6_TABLE = "rigid6"
 """TOML table of a full-model calibration: ``pose`` {x, y, z, roll, pitch, yaw} (m, rad), ``scales`` {s_r,
-s_alpha}; ``calibration.json`` holds the same as ``"model": "rigid6"``, ``"pose"`` and ``"scales"``."""
+s_alpha}, ``held`` (names not estimated); ``calibration.json`` holds the same as ``"model": "rigid6"``,
+``"pose"``, ``"scales"`` and ``"observable"`` {name: bool}."""
 
 
-def _rigid6(theta: Calibration, pose: Any, scales: Any, *, where: str) -> Calibration:
+def _rigid6(theta: Calibration, pose: Any, scales: Any, held: Any, *, where: str) -> Calibration:
     """A ``model="rigid6"`` calibration from a pose table and optional scales (default: theta's)."""
     from fls3d.geometry import MountPose, Rigid6, calibration_from_rigid6
 
@@ -114,7 +118,10 @@ def _rigid6(theta: Calibration, pose: Any, scales: Any, *, where: str) -> Calibr
             raise DatasetError(f"{where}: scales must hold s_r and s_alpha")
         s_r, s_alpha = scales["s_r"], scales["s_alpha"]
     try:
-        return calibration_from_rigid6(Rigid6(MountPose.from_dict(pose, source=f"{where} pose"), s_r, s_alpha))
+        if not isinstance(held, list | tuple) or not all(isinstance(name, str) for name in held):
+            raise DatasetError(f"{where}: held must be a list of parameter names")
+        model = Rigid6(MountPose.from_dict(pose, source=f"{where} pose"), s_r, s_alpha)
+        return calibration_from_rigid6(model, held=held)
     except GeometryError as error:
         raise DatasetError(f"{where}: {error}") from None
 

@@ -265,7 +265,11 @@ def ros_transform(
     _check_frame(child, role="child")
     if parent == child:
         raise DatasetError(f"parent and child frame ids must differ, both are {parent!r}")
-    pose = frd_to_flu(full_pose_frd(calibration, mount))
+    if calibration.model == "rigid6" and calibration.pose is not None:  # the full model carries the whole pose
+        pose = frd_to_flu(calibration.pose.sonar3d_to_fls())
+        mount = None
+    else:
+        pose = frd_to_flu(full_pose_frd(calibration, mount))
     translation = (float(pose[0, 3]) + 0.0, float(pose[1, 3]) + 0.0, float(pose[2, 3]) + 0.0)
     return RosTransform(
         parent=parent,
@@ -297,10 +301,25 @@ def _header_lines(transform: RosTransform, calibration: Calibration, *, what: st
         "Units: metres and radians; rotations roll, pitch, yaw about fixed X, Y, Z (R = Rz(yaw) Ry(pitch) Rx(roll)).",
         f"Paper's theta (FRD): dy = {_num(calibration.dy)} m, psi = {_num(calibration.psi)} rad "
         f"({math.degrees(calibration.psi):.4f} deg).",
-        _fields_line(transform.measured),
+        _fields_line(transform.measured) if calibration.model != "rigid6" else _rigid6_fields_line(calibration),
         f"Note: {_SCALES_NOTE}.",
         f"fls3d projection: radius_scale={_num(calibration.s_r)} az_scale={_num(calibration.s_alpha)}",
     ]
+
+
+def _rigid6_fields_line(calibration: Calibration) -> str:
+    from fls3d.geometry import RIGID6_NAMES
+
+    held = [name for name in RIGID6_NAMES if name in calibration.held]
+    estimated = [name for name in RIGID6_NAMES if name not in calibration.held]
+    assert calibration.pose is not None
+    pose = calibration.pose
+    return (
+        "Fields: the full model (fls3d calibrate --model rigid6; FLS pose in the 3D-sonar FRD frame x "
+        f"{_num(pose.x)} m, y {_num(pose.y)} m, z {_num(pose.z)} m, roll {_num(pose.roll)}, pitch {_num(pose.pitch)}, "
+        f"yaw {_num(pose.yaw)} rad): ESTIMATED {', '.join(estimated) or 'none'}; HELD (the data could not see them, "
+        f"kept at the measured mount or 0) {', '.join(held) or 'none'}."
+    )
 
 
 def _fields_line(mount: Mount | None) -> str:
