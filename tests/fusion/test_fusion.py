@@ -96,7 +96,7 @@ def test_truth_records_the_full_pose_and_reads_back_as_rigid6(physical: Path) ->
 def test_fuse_writes_coloured_clouds_elevation_maps_and_pictures(physical: Path, tmp_path: Path) -> None:
     out = tmp_path / "fused"
     calibration = physical / "truth" / "calibration.toml"
-    assert main(["fuse", str(physical), "--calibration", str(calibration), "--out", str(out)]) == 0
+    assert main(["fuse", str(physical), "--calibration", str(calibration), "--out", str(out), "--pictures", "1"]) == 0
     clouds = sorted((out / "clouds").glob("*.ply"))
     assert len(clouds) == 2
     vertex = plyfile.PlyData.read(str(clouds[0]))["vertex"]

@@ -1,0 +1,132 @@
+"""The full-model stage: observability from the Fisher information, held parameters, refinement, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fls3d.calib import CalibrationSettings, LossWeights
+from fls3d.calib.rigid6 import (
+    Rigid6Frame,
+    Rigid6Settings,
+    observability,
+    refine_rigid6,
+    rigid6_frames,
+    rigid6_loss,
+    rigid6_start,
+)
+from fls3d.cli.app import main
+from fls3d.geometry import RIGID6_NAMES, MountPose, Rigid6
+from fls3d.io.calibration_file import read_calibration
+from fls3d.io.export import EXPORT_TARGETS, export_calibration, parse_export
+from fls3d.sim import SimConfig, simulate
+from fls3d.sim.mounts import true_model
+
+MOUNT = MountPose(x=0.05, y=-0.25, z=0.15, roll=math.radians(2.0), pitch=math.radians(6.0), yaw=math.radians(3.0))
+APERTURE = 1.5 * math.radians(20.0) / 2
+
+
+@pytest.fixture(scope="module")
+def scene() -> tuple[list[Rigid6Frame], Rigid6]:
+    config = SimConfig(frames=3, seed=2, geometry_mode="physical")
+    config = dataclasses.replace(config, rig=dataclasses.replace(config.rig, mount=MOUNT))
+    data = simulate(config)
+    assert data.truth is not None
+    frames, _ = rigid6_frames(data.frames(), data.fan, CalibrationSettings(), count=3)
+    return frames, true_model(data.truth)
+
+
+def test_the_blocks_show_the_in_plane_parameters_and_hide_roll_and_pitch(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    frames, truth = scene
+    seen = observability(frames, truth.as_array(), aperture=APERTURE)
+    flags = dict(zip(RIGID6_NAMES, seen.observable.tolist(), strict=True))
+    assert all(flags[name] for name in ("y", "yaw", "s_r", "s_alpha"))
+    # Pitch moves a pixel only through the points' small elevations: far beyond 2 degrees at 0.5 px.
+    assert not flags["pitch"]
+    assert seen.sigma[RIGID6_NAMES.index("pitch")] > math.radians(2.0)
+    assert seen.n_points > 100
+
+
+def test_points_in_the_fls_plane_show_nothing_of_height_roll_and_pitch(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    frames, truth = scene
+    fan = frames[0].context.fan
+    # Points at zero elevation: slant range and azimuth do not change to first order with z, roll or pitch.
+    ranges, bearings = np.meshgrid(np.linspace(1.5, 4.5, 20), np.linspace(-0.6, 0.6, 20))
+    u, v = fan.polar_to_pixel(ranges.ravel(), bearings.ravel())
+    plane = truth.unproject(u, v, 0.0, fan)
+    seen = observability([dataclasses.replace(frames[0], points=plane)], truth.as_array(), aperture=APERTURE)
+    flags = dict(zip(RIGID6_NAMES, seen.observable.tolist(), strict=True))
+    assert [name for name, flag in flags.items() if not flag] == ["z", "roll", "pitch"]
+
+
+def test_refinement_moves_seen_parameters_towards_the_truth_and_keeps_held_ones(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    frames, truth = scene
+    start_pose = dataclasses.replace(truth.pose, y=truth.pose.y + 0.04, z=0.0, roll=0.0, pitch=0.0)
+    start = Rigid6(start_pose, truth.s_r, truth.s_alpha)
+    weights = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
+    result = refine_rigid6(frames, start, weights, settings=Rigid6Settings(max_evals=150))
+    assert result.loss <= result.loss_start
+    assert abs(result.model.pose.y - truth.pose.y) < 0.5 * abs(start.pose.y - truth.pose.y)
+    for name in result.held:
+        assert getattr(result.model.pose, name) == getattr(start.pose, name)
+    assert {"z", "roll", "pitch"} >= set(result.held) - {"x"}
+    document = result.to_dict()
+    assert document["model"] == "rigid6"
+    assert set(document["observable"]) == set(RIGID6_NAMES)
+    assert rigid6_loss(frames[0], result.model.as_array(), weights, aperture=APERTURE) < 0
+
+
+def test_the_start_without_a_mount_is_theta_in_the_plane() -> None:
+    from fls3d.geometry import Calibration, rigid6_from_theta
+
+    theta = Calibration(0.2, 0.05, 1.01, 0.99)
+    assert rigid6_start(theta) == rigid6_from_theta(theta)
+    measured = MountPose(x=0.1, z=0.2)
+    assert rigid6_start(theta, measured).pose == measured
+
+
+@pytest.mark.parametrize("fmt", sorted(EXPORT_TARGETS))
+def test_export_of_a_full_model_round_trips(fmt: str) -> None:
+    from fls3d.geometry import calibration_from_rigid6, frd_to_flu
+
+    calibration = calibration_from_rigid6(Rigid6(MOUNT, 1.02, 0.97), held=("roll", "pitch"))
+    text = export_calibration(calibration, fmt)
+    assert "HELD" in text
+    assert "roll, pitch" in text
+    back = parse_export(text, fmt)
+    pose = MountPose.from_sonar3d_to_fls(frd_to_flu(back.matrix))
+    np.testing.assert_allclose(pose.as_array(), MOUNT.as_array(), atol=1e-9)
+    assert back.radius_scale == pytest.approx(1.02)
+
+
+def test_calibrate_model_rigid6_writes_the_full_pose(tmp_path: Path) -> None:
+    data = tmp_path / "physical"
+    mount = "0.05,-0.25,0.15,2,6,3"
+    assert main(["simulate", str(data), "-n", "2", "--seed", "4", "--geometry", "physical", "--mount", mount]) == 0
+    out = tmp_path / "cal"
+    args = ["calibrate", str(data), "--out", str(out), "--model", "rigid6", "--overlays", "0"]
+    assert main([*args, "--mount", "0.0,-0.15,0,-6"]) == 0
+    document = json.loads((out / "calibration.json").read_text())
+    assert document["model"] == "rigid6"
+    assert set(document["pose"]) == {"x", "y", "z", "roll", "pitch", "yaw"}
+    assert set(document["observable"]) == set(RIGID6_NAMES)
+    assert document["rigid6"]["held_source"].startswith("measured")
+    calibration = read_calibration(out / "calibration.json")
+    assert calibration.model == "rigid6"
+    assert set(calibration.held) == set(document["rigid6"]["held"])
+    toml_calibration = read_calibration(out / "calibration.toml")
+    assert toml_calibration.pose == calibration.pose
+    export = tmp_path / "tf.json"
+    assert main(["export", str(out / "calibration.json"), "--to", "json", "--out", str(export)]) == 0
+    assert "ESTIMATED" in export.read_text()
