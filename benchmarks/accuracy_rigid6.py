@@ -1,0 +1,355 @@
+"""The full model (issue 13) on the simulator's physical geometry: calibration, export, fusion.
+
+Usage (prints markdown for docs/benchmarks.md):
+
+    .venv/bin/python benchmarks/accuracy_rigid6.py --cases 20 --frames 16 --jobs 2
+
+Per case: a random mount (:func:`fls3d.sim.mounts.random_mount`: pitch up to 15 deg, height up to 0.3 m, roll up to
+5 deg, lateral 0.3 m, yaw 5 deg, forward 0.1 m) and a scene with extra boxes of varied heights
+(:func:`fls3d.sim.mounts.varied_height_boxes`); the 4-parameter calibration from identity
+(:func:`fls3d.calib.calibrate_dataset`), then the full-model stage (:func:`fls3d.calib.rigid6.refine_rigid6`,
+no measured mount: unseen parameters held at 0).
+
+Measured:
+
+* reprojection error of the object points (labelled OBJECT, inside the FLS aperture) against the true full
+  projection, pixels: the estimated 4-parameter theta, the best 4-parameter fit to the truth (the floor of the
+  paper's model, :func:`fls3d.geometry.fit_theta`) and the full model;
+* the error of every estimated parameter, and which were held;
+* the export round trip of the full transform (every format: largest pose difference);
+* fusion: the 3D point given to each FLS object pixel (:func:`fls3d.fusion.elevation_map`, estimated model),
+  its elevation seen from the true FLS against the elevation of the box surface the true FLS rays of that
+  pixel meet at its range (ray cast in the simulator's scene at the ping's pose), as a distance in metres
+  (``range x elevation error``);
+* per-point FLS intensity against the binary FLS mask for telling object points from everything else (ROC AUC;
+  the mask's AUC is its balanced accuracy);
+* the time of the full-model stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.calib import calibrate_dataset
+from fls3d.calib.rigid6 import refine_rigid6, rigid6_frames, rigid6_start
+from fls3d.calib.settings import CalibrationSettings
+from fls3d.data import Dataset, PointLabel
+from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
+from fls3d.fusion import elevation_map, sample_fls
+from fls3d.geometry import (
+    RIGID6_NAMES,
+    MountPose,
+    Rigid6,
+    calibration_from_rigid6,
+    fit_theta,
+    frd_to_flu,
+    project_points,
+)
+from fls3d.io.export import EXPORT_TARGETS, export_calibration, parse_export
+from fls3d.sim import SimConfig, simulate
+from fls3d.sim.generate import SimulationPlan, plan
+from fls3d.sim.mounts import random_mount, true_model, varied_height_boxes
+from fls3d.sim.raycast import cast_rays
+
+APERTURE_FACTOR = 1.5
+
+
+def _object_points(data: Dataset, truth: Rigid6, step: int = 2) -> NDArray[np.float64]:
+    chunks = []
+    for frame in data.frames()[::step]:
+        cloud = frame.cloud
+        assert cloud.labels is not None
+        chunks.append(np.asarray(cloud.points[cloud.labels == PointLabel.OBJECT], dtype=np.float64))
+    points = np.concatenate(chunks)
+    projection = truth.project(points, data.fan, aperture=APERTURE_FACTOR * data.fan.vfov / 2)
+    result: NDArray[np.float64] = points[projection.inside]
+    return result
+
+
+def _pixel_error(points: NDArray[np.float64], truth: Rigid6, estimate: object, data: Dataset) -> NDArray[np.float64]:
+    true_projection = truth.project(points, data.fan)
+    if isinstance(estimate, Rigid6):
+        other = estimate.project(points, data.fan)
+    else:
+        other = project_points(points, estimate, data.fan)  # type: ignore[arg-type]
+    return np.asarray(np.hypot(other.u - true_projection.u, other.v - true_projection.v))
+
+
+def _export_round_trip(model: Rigid6) -> float:
+    calibration = calibration_from_rigid6(model, held=("roll",))
+    worst = 0.0
+    for fmt in EXPORT_TARGETS:
+        back = parse_export(export_calibration(calibration, fmt), fmt)
+        pose = MountPose.from_sonar3d_to_fls(frd_to_flu(back.matrix))
+        worst = max(worst, float(np.max(np.abs(pose.as_array() - model.pose.as_array()))))
+    return worst
+
+
+def _true_elevation(
+    layout: SimulationPlan, fls_index: int, truth: Rigid6, rows: NDArray[np.intp], cols: NDArray[np.intp]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per pixel: the elevation of the box surfaces the true FLS rays of that range and azimuth meet (NaN where
+    none), and the slant range."""
+    fan = layout.config.fan
+    display_range, display_azimuth = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    slant = display_range / truth.s_r
+    azimuth = display_azimuth / truth.s_alpha
+    span = 1.6 * fan.vfov / 2
+    elevations = np.linspace(-span, span, 241)
+    cos_e = np.cos(elevations)[None, :]
+    directions = np.stack(
+        [
+            cos_e * np.cos(azimuth)[:, None],
+            cos_e * np.sin(azimuth)[:, None],
+            np.broadcast_to(np.sin(elevations)[None, :], (azimuth.size, elevations.size)),
+        ],
+        axis=-1,
+    ).reshape(-1, 3)
+    pose = layout.fls_pose(layout.fls_poses[fls_index])
+    hits = cast_rays(layout.scene, pose[:3, 3], directions @ pose[:3, :3].T)
+    distance = hits.distance.reshape(azimuth.size, elevations.size)
+    on_box = (hits.body > 0).reshape(azimuth.size, elevations.size)
+    bin_m = fan.range_max / fan.height / truth.s_r
+    match = on_box & (np.abs(distance - slant[:, None]) <= bin_m)
+    with np.errstate(invalid="ignore"):
+        weights = match.astype(np.float64)
+        count = weights.sum(axis=1)
+        mean = (weights * elevations[None, :]).sum(axis=1) / np.where(count > 0, count, 1)
+    return np.where(count > 0, mean, np.nan), slant
+
+
+def _auc(scores: NDArray[np.float64], positive: NDArray[np.bool_]) -> float:
+    from scipy.stats import rankdata
+
+    n_pos = int(np.count_nonzero(positive))
+    n_neg = positive.size - n_pos
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    ranks = rankdata(scores)
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+
+
+def run_case(index: int, *, frames: int, jobs: int) -> dict[str, object]:
+    rng = np.random.default_rng([index, 13])
+    mount = random_mount(rng)
+    boxes = varied_height_boxes(rng)
+    config = SimConfig(seed=index, frames=frames, geometry_mode="physical")
+    config = dataclasses.replace(
+        config,
+        rig=dataclasses.replace(config.rig, mount=mount),
+        scene=dataclasses.replace(config.scene, extra_boxes=boxes),
+    )
+    data = simulate(config)
+    assert data.truth is not None
+    truth = true_model(data.truth)
+    began = time.perf_counter()
+    result = calibrate_dataset(data, n_jobs=jobs)
+    seconds_4p = time.perf_counter() - began
+    theta = result.calibration
+    all_frames = data.frames(time_offset_s=result.time_offset_s)
+    began = time.perf_counter()
+    chosen, indices = rigid6_frames(all_frames, data.fan, CalibrationSettings(), count=6)
+    seconds_contexts = time.perf_counter() - began
+    full = refine_rigid6(chosen, rigid6_start(theta), result.weights, frame_indices=indices)
+
+    objects = _object_points(data, truth)
+    best_theta, _ = fit_theta(truth, objects, data.fan, initial=theta)
+    errors = {
+        "4p": _pixel_error(objects, truth, theta, data).mean(),
+        "best4p": _pixel_error(objects, truth, best_theta, data).mean(),
+        "rigid6": _pixel_error(objects, truth, full.model, data).mean(),
+    }
+    difference = full.model.as_array() - truth.as_array()
+    observable = full.observability.observable
+
+    # Fusion and intensity on every 4th frame, with the estimated full model.
+    layout = plan(config)
+    fusion_errors = []
+    confident = []
+    auc_intensity, auc_mask = [], []
+    for frame in all_frames[::4]:
+        image = frame.ping.image
+        points = np.asarray(frame.cloud.points, dtype=np.float64)
+        fused = elevation_map(image, points, full.model, data.fan)
+        rows, cols = np.nonzero(fused.estimated)
+        true_e, slant = _true_elevation(layout, frame.fls_index, truth, rows, cols)
+        on_object = np.isfinite(true_e)
+        # The fused 3D point of each pixel, seen from the true FLS: its elevation there against the true one.
+        seen = truth.project(fused.points[rows, cols].astype(np.float64), data.fan).elevation
+        assert seen is not None
+        fusion_errors.append(slant[on_object] * np.abs(seen[on_object] - true_e[on_object]))
+        confident.append(fused.confidence[rows, cols][on_object] >= 0.5)
+        samples = sample_fls(image, points, full.model, data.fan)
+        inside = samples.inside
+        labels = frame.cloud.labels
+        assert labels is not None
+        positive = labels[inside] == PointLabel.OBJECT
+        auc_intensity.append(_auc(samples.intensity[inside].astype(np.float64), positive))
+        mask = bright_mask(image, data.fan, MaskSettings(percentile=WHOLE_TARGET_PERCENTILE))
+        import cv2
+
+        grown = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        on_mask = grown[np.floor(samples.v[inside]).astype(int), np.floor(samples.u[inside]).astype(int)]
+        tpr = float(np.mean(on_mask[positive])) if positive.any() else float("nan")
+        fpr = float(np.mean(on_mask[~positive])) if (~positive).any() else float("nan")
+        auc_mask.append((tpr + 1 - fpr) / 2)
+    fusion = np.concatenate(fusion_errors) if fusion_errors else np.zeros(0)
+    return {
+        "confident": np.concatenate(confident) if confident else np.zeros(0, dtype=bool),
+        "case": index,
+        "mount": mount,
+        "errors": errors,
+        "difference": difference,
+        "observable": observable,
+        "sigma": full.observability.sigma,
+        "export": _export_round_trip(full.model),
+        "fusion": fusion,
+        "auc_intensity": float(np.nanmean(auc_intensity)),
+        "auc_mask": float(np.nanmean(auc_mask)),
+        "seconds_4p": seconds_4p,
+        "seconds_rigid6": full.seconds,
+        "seconds_contexts": seconds_contexts,
+        "n_frames_stage": full.n_frames,
+        "n_frames": len(all_frames),
+        "evaluations": full.n_evaluations,
+    }
+
+
+def _fmt_mount(mount: MountPose) -> str:
+    return (
+        f"{mount.x * 100:+.0f},{mount.y * 100:+.0f},{mount.z * 100:+.0f} cm; "
+        f"{math.degrees(mount.roll):+.1f},{math.degrees(mount.pitch):+.1f},{math.degrees(mount.yaw):+.1f} deg"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=20)
+    parser.add_argument("--frames", type=int, default=16)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--first", type=int, default=0)
+    args = parser.parse_args()
+    rows = []
+    print(
+        "| case | mount (x,y,z; roll,pitch,yaw) | 4p est. px | best 4p px | rigid6 px | held | "
+        "observable errors (cm / deg / %) | fusion median / p95 cm | AUC intensity / mask | stage s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for index in range(args.first, args.first + args.cases):
+        row = run_case(index, frames=args.frames, jobs=args.jobs)
+        rows.append(row)
+        errors = row["errors"]
+        assert isinstance(errors, dict)
+        difference = np.asarray(row["difference"])
+        observable = np.asarray(row["observable"])
+        held = [name for name, seen in zip(RIGID6_NAMES, observable, strict=True) if not seen]
+        shown = []
+        for i, name in enumerate(RIGID6_NAMES):
+            if not observable[i]:
+                continue
+            value = difference[i]
+            if name in ("x", "y", "z"):
+                shown.append(f"{name} {value * 100:+.1f}")
+            elif name in ("roll", "pitch", "yaw"):
+                shown.append(f"{name} {math.degrees(value):+.2f}")
+            else:
+                shown.append(f"{name} {value * 100:+.2f}")
+        fusion = np.asarray(row["fusion"])
+        fusion_text = (
+            f"{np.median(fusion) * 100:.1f} / {np.percentile(fusion, 95) * 100:.1f} (n={fusion.size})"
+            if fusion.size
+            else "-"
+        )
+        mount = row["mount"]
+        assert isinstance(mount, MountPose)
+        print(
+            f"| {index} | {_fmt_mount(mount)} | {errors['4p']:.2f} | {errors['best4p']:.2f} | "
+            f"{errors['rigid6']:.2f} | {','.join(held) or '-'} | {'; '.join(shown)} | {fusion_text} | "
+            f"{row['auc_intensity']:.3f} / {row['auc_mask']:.3f} | {row['seconds_rigid6']:.1f} |",
+            flush=True,
+        )
+    _summary(rows)
+
+
+def _summary(rows: list[dict[str, object]]) -> None:
+    four = np.array([r["errors"]["4p"] for r in rows])  # type: ignore[index]
+    best = np.array([r["errors"]["best4p"] for r in rows])  # type: ignore[index]
+    full = np.array([r["errors"]["rigid6"] for r in rows])  # type: ignore[index]
+    hard = four >= 0.8
+    print()
+    print(
+        f"cases: {len(rows)}; mean object-point error: 4p estimate {four.mean():.2f} px, best 4p fit "
+        f"{best.mean():.2f} px, rigid6 {full.mean():.2f} px"
+    )
+    if hard.any():
+        print(
+            f"cases where the 4p estimate leaves >= 0.8 px: {int(hard.sum())}; there rigid6 mean "
+            f"{full[hard].mean():.2f} px, <= 0.5 px in {int(np.sum(full[hard] <= 0.5))}"
+        )
+    hard_best = best >= 0.8
+    if hard_best.any():
+        print(
+            f"cases where the best 4p fit leaves >= 0.8 px: {int(hard_best.sum())}; there rigid6 mean "
+            f"{full[hard_best].mean():.2f} px, <= 0.5 px in {int(np.sum(full[hard_best] <= 0.5))}"
+        )
+    limits = {
+        "x": 0.01,
+        "y": 0.01,
+        "z": 0.01,
+        "roll": math.radians(0.3),
+        "pitch": math.radians(0.3),
+        "yaw": math.radians(0.3),
+        "s_r": 0.003,
+        "s_alpha": 0.003,
+    }
+    for i, name in enumerate(RIGID6_NAMES):
+        seen = [abs(float(np.asarray(r["difference"])[i])) for r in rows if np.asarray(r["observable"])[i]]
+        held = sum(1 for r in rows if not np.asarray(r["observable"])[i])
+        if seen:
+            within = sum(value <= limits[name] for value in seen)
+            scale = 100 if name in ("x", "y", "z", "s_r", "s_alpha") else 180 / math.pi
+            print(
+                f"{name}: estimated in {len(seen)}, held in {held}; |error| median {np.median(seen) * scale:.2f}, "
+                f"max {max(seen) * scale:.2f} ({'cm' if name in ('x', 'y', 'z') else 'deg' if scale != 100 else '%'})"
+                f"; within tolerance in {within} of {len(seen)}"
+            )
+        else:
+            print(f"{name}: held in all {held} cases")
+    fusion = np.concatenate([np.asarray(r["fusion"]) for r in rows])
+    sure = np.concatenate([np.asarray(r["confident"]) for r in rows])
+    if sure.any():
+        print(
+            f"fusion, confidence >= 0.5 ({sure.mean() * 100:.0f} % of the object pixels): median "
+            f"{np.median(fusion[sure]) * 100:.2f} cm, p95 {np.percentile(fusion[sure], 95) * 100:.2f} cm, "
+            f"within 2 cm {np.mean(fusion[sure] <= 0.02) * 100:.0f} %"
+        )
+    if fusion.size:
+        print(
+            f"fusion: object pixels {fusion.size}; elevation error as distance median {np.median(fusion) * 100:.2f} "
+            f"cm, mean {fusion.mean() * 100:.2f} cm, p95 {np.percentile(fusion, 95) * 100:.2f} cm, within 2 cm "
+            f"{np.mean(fusion <= 0.02) * 100:.0f} %"
+        )
+    print(
+        f"AUC object vs rest: FLS intensity {np.nanmean([r['auc_intensity'] for r in rows]):.3f}, binary mask "
+        f"{np.nanmean([r['auc_mask'] for r in rows]):.3f}"
+    )
+    print(f"export round trip: largest pose difference {max(float(r['export']) for r in rows):.2e} (m or rad)")  # type: ignore[arg-type]
+    stage = np.array([r["seconds_rigid6"] for r in rows], dtype=float)
+    contexts = np.array([r["seconds_contexts"] for r in rows], dtype=float)
+    n_frames = np.array([r["n_frames"] for r in rows], dtype=float)
+    four_s = np.array([r["seconds_4p"] for r in rows], dtype=float)
+    print(
+        f"time: full-model stage {stage.mean():.2f} s + contexts {contexts.mean():.2f} s per run, i.e. "
+        f"{((stage + contexts) / n_frames).mean() * 1000:.0f} ms per frame of the recording "
+        f"({n_frames.mean():.0f} frames); the 4-parameter calibration {four_s.mean():.1f} s"
+    )
+
+
+if __name__ == "__main__":
+    main()

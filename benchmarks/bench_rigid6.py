@@ -1,0 +1,69 @@
+"""Speed of the full model: one loss evaluation on a frame (full-model projection against the paper's) and the
+whole full-model stage of ``fls3d calibrate --model rigid6``.
+
+Usage:
+
+    .venv/bin/python benchmarks/bench_rigid6.py --frames 60 --repeat 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from fls3d.calib import CalibrationSettings, LossWeights
+from fls3d.calib.losses import weighted_loss
+from fls3d.calib.rigid6 import refine_rigid6, rigid6_frames, rigid6_loss, rigid6_start
+from fls3d.geometry import MountPose
+from fls3d.sim import SimConfig, simulate
+from fls3d.sim.mounts import true_model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("--repeat", type=int, default=200)
+    args = parser.parse_args()
+    mount = MountPose(0.05, -0.25, 0.15, math.radians(2.0), math.radians(8.0), math.radians(3.0))
+    config = SimConfig(seed=1, frames=args.frames, geometry_mode="physical")
+    config = dataclasses.replace(config, rig=dataclasses.replace(config.rig, mount=mount))
+    data = simulate(config)
+    assert data.truth is not None
+    truth = true_model(data.truth)
+    frames = data.frames()
+    began = time.perf_counter()
+    chosen, indices = rigid6_frames(frames, data.fan, CalibrationSettings(), count=6)
+    contexts_s = time.perf_counter() - began
+    weights = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
+    frame = chosen[0]
+    params = truth.as_array()
+    theta = data.truth.calibration.as_array()
+    aperture = 1.5 * data.fan.vfov / 2
+    for name, call in (
+        ("paper loss (4 parameters)", lambda: weighted_loss(frame.context, theta, weights)),
+        ("full-model loss (8 parameters)", lambda: rigid6_loss(frame, params, weights, aperture=aperture)),
+    ):
+        call()
+        began = time.perf_counter()
+        for _ in range(args.repeat):
+            call()
+        print(
+            f"{name}: {(time.perf_counter() - began) / args.repeat * 1000:.2f} ms per evaluation on one frame "
+            f"({frame.points.shape[0]} points)"
+        )
+    start = rigid6_start(data.truth.calibration)
+    result = refine_rigid6(chosen, start, weights, frame_indices=indices)
+    total = result.seconds + contexts_s
+    print(
+        f"full-model stage: {result.n_frames} frames, {result.n_evaluations} evaluations, {result.seconds:.2f} s "
+        f"+ {contexts_s:.2f} s contexts = {total:.2f} s, {total / len(frames) * 1000:.0f} ms per frame of a "
+        f"{len(frames)}-frame recording"
+    )
+
+
+if __name__ == "__main__":
+    main()
