@@ -33,7 +33,7 @@ APERTURE = 1.5 * math.radians(20.0) / 2
 
 @pytest.fixture(scope="module")
 def scene() -> tuple[list[Rigid6Frame], Rigid6]:
-    config = SimConfig(frames=3, seed=2, geometry_mode="physical")
+    config = SimConfig(frames=3, seed=2, geometry_mode="physical", world="clean")
     config = dataclasses.replace(config, rig=dataclasses.replace(config.rig, mount=MOUNT))
     data = simulate(config)
     assert data.truth is not None
@@ -113,7 +113,25 @@ def test_export_of_a_full_model_round_trips(fmt: str) -> None:
 def test_calibrate_model_rigid6_writes_the_full_pose(tmp_path: Path) -> None:
     data = tmp_path / "physical"
     mount = "0.05,-0.25,0.15,2,6,3"
-    assert main(["simulate", str(data), "-n", "2", "--seed", "4", "--geometry", "physical", "--mount", mount]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                str(data),
+                "-n",
+                "2",
+                "--seed",
+                "4",
+                "--geometry",
+                "physical",
+                "--mount",
+                mount,
+                "--world",
+                "clean",
+            ]
+        )
+        == 0
+    )
     out = tmp_path / "cal"
     args = ["calibrate", str(data), "--out", str(out), "--model", "rigid6", "--overlays", "0"]
     assert main([*args, "--mount", "0.0,-0.15,0,-6"]) == 0

@@ -77,7 +77,7 @@ def test_elevation_map_recovers_the_elevation_of_a_surface_and_its_height() -> N
 @pytest.fixture(scope="module")
 def physical(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("fuse") / "physical"
-    args = ["simulate", str(out), "--frames", "2", "--seed", "5", "--geometry", "physical"]
+    args = ["simulate", str(out), "--frames", "2", "--seed", "5", "--geometry", "physical", "--world", "clean"]
     assert main([*args, "--mount", "0.05,-0.25,0.12,2,-4,3"]) == 0
     return out
 
