@@ -2,7 +2,7 @@
 
 Usage (prints markdown for docs/benchmarks.md):
 
-    .venv/bin/python benchmarks/accuracy_rigid6.py --cases 20 --frames 16 --jobs 2
+    .venv/bin/python benchmarks/accuracy_rigid6.py --cases 20 --frames 12 --jobs 2 [--world clean]
 
 Per case: a random mount (:func:`fls3d.sim.mounts.random_mount`: pitch up to 15 deg, height up to 0.3 m, roll up to
 5 deg, lateral 0.3 m, yaw 5 deg, forward 0.1 m) and a scene with extra boxes of varied heights
@@ -135,11 +135,11 @@ def _auc(scores: NDArray[np.float64], positive: NDArray[np.bool_]) -> float:
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def run_case(index: int, *, frames: int, jobs: int) -> dict[str, object]:
+def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") -> dict[str, object]:
     rng = np.random.default_rng([index, 13])
     mount = random_mount(rng)
     boxes = varied_height_boxes(rng)
-    config = SimConfig(seed=index, frames=frames, geometry_mode="physical")
+    config = SimConfig(seed=index, frames=frames, geometry_mode="physical", world=world)  # type: ignore[arg-type]
     config = dataclasses.replace(
         config,
         rig=dataclasses.replace(config.rig, mount=mount),
@@ -234,6 +234,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--first", type=int, default=0)
+    parser.add_argument("--world", choices=("realistic", "clean"), default="realistic")
     args = parser.parse_args()
     rows = []
     print(
@@ -242,7 +243,7 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for index in range(args.first, args.first + args.cases):
-        row = run_case(index, frames=args.frames, jobs=args.jobs)
+        row = run_case(index, frames=args.frames, jobs=args.jobs, world=args.world)
         rows.append(row)
         errors = row["errors"]
         assert isinstance(errors, dict)
