@@ -37,7 +37,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.calib import calibrate_dataset
-from fls3d.calib.rigid6 import refine_rigid6, rigid6_frames, rigid6_start
+from fls3d.calib.rigid6 import (
+    Rigid6Settings,
+    alignment_resolution_px,
+    refine_rigid6,
+    rigid6_frames,
+    rigid6_start,
+)
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.data import Dataset, PointLabel
 from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
@@ -156,7 +162,8 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
     began = time.perf_counter()
     chosen, indices = rigid6_frames(all_frames, data.fan, CalibrationSettings(), count=6)
     seconds_contexts = time.perf_counter() - began
-    full = refine_rigid6(chosen, rigid6_start(theta), result.weights, frame_indices=indices)
+    stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
+    full = refine_rigid6(chosen, rigid6_start(theta), result.weights, settings=stage, frame_indices=indices)
 
     objects = _object_points(data, truth)
     best_theta, _ = fit_theta(truth, objects, data.fan, initial=theta)
@@ -218,6 +225,7 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
         "n_frames_stage": full.n_frames,
         "n_frames": len(all_frames),
         "evaluations": full.n_evaluations,
+        "resolution": full.resolution_px,
     }
 
 
@@ -234,15 +242,17 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--first", type=int, default=0)
+    parser.add_argument("--only", type=str, default="", help="comma-separated case numbers instead of a range")
     parser.add_argument("--world", choices=("realistic", "clean"), default="realistic")
     args = parser.parse_args()
     rows = []
     print(
         "| case | mount (x,y,z; roll,pitch,yaw) | 4p est. px | best 4p px | rigid6 px | held | "
-        "observable errors (cm / deg / %) | fusion median / p95 cm | AUC intensity / mask | stage s |"
+        "observable errors (cm / deg / %) | fusion median / p95 cm | AUC intensity / mask | stage s | resolution px |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for index in range(args.first, args.first + args.cases):
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    cases = [int(c) for c in args.only.split(",")] if args.only else range(args.first, args.first + args.cases)
+    for index in cases:
         row = run_case(index, frames=args.frames, jobs=args.jobs, world=args.world)
         rows.append(row)
         errors = row["errors"]
@@ -272,7 +282,8 @@ def main() -> None:
         print(
             f"| {index} | {_fmt_mount(mount)} | {errors['4p']:.2f} | {errors['best4p']:.2f} | "
             f"{errors['rigid6']:.2f} | {','.join(held) or '-'} | {'; '.join(shown)} | {fusion_text} | "
-            f"{row['auc_intensity']:.3f} / {row['auc_mask']:.3f} | {row['seconds_rigid6']:.1f} |",
+            f"{row['auc_intensity']:.3f} / {row['auc_mask']:.3f} | {row['seconds_rigid6']:.1f} | "
+            f"{row['resolution']:.2f} |",
             flush=True,
         )
     _summary(rows)

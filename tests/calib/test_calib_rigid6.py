@@ -148,3 +148,18 @@ def test_calibrate_model_rigid6_writes_the_full_pose(tmp_path: Path) -> None:
     export = tmp_path / "tf.json"
     assert main(["export", str(out / "calibration.json"), "--to", "json", "--out", str(export)]) == 0
     assert "ESTIMATED" in export.read_text()
+
+
+def test_a_noisy_alignment_reads_the_information_coarser_and_holds_more(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    from fls3d.calib.rigid6 import alignment_resolution_px
+
+    frames, truth = scene
+    assert alignment_resolution_px(np.zeros(4), frames) == 0.5
+    noisy = alignment_resolution_px(np.array([0.03, 0.01, 0.01, 0.01]), frames)
+    assert noisy > 3.0  # 3 cm of lateral disagreement alone is 4 px at 133 px/m
+    sharp = observability(frames, truth.as_array(), aperture=APERTURE, resolution_px=0.5)
+    coarse = observability(frames, truth.as_array(), aperture=APERTURE, resolution_px=noisy)
+    assert coarse.observable.sum() < sharp.observable.sum()
+    assert not (coarse.observable & ~sharp.observable).any()

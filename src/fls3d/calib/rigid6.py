@@ -56,6 +56,7 @@ __all__ = [
     "Rigid6Frame",
     "Rigid6Result",
     "Rigid6Settings",
+    "alignment_resolution_px",
     "observability",
     "refine_rigid6",
     "rigid6_frames",
@@ -145,6 +146,8 @@ class Rigid6Result:
         n_frames: frames of the joint loss.
         n_evaluations: loss evaluations.
         seconds: wall time of the stage (observability and refinement, contexts excluded).
+        frames: the frames' indices.
+        resolution_px: the alignment resolution the observability was read at.
     """
 
     model: Rigid6
@@ -157,6 +160,7 @@ class Rigid6Result:
     n_evaluations: int
     seconds: float
     frames: tuple[int, ...] = field(default=())
+    resolution_px: float = 0.5
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -183,6 +187,7 @@ class Rigid6Result:
                 "frames": list(self.frames),
                 "n_evaluations": self.n_evaluations,
                 "seconds": self.seconds,
+                "resolution_px": self.resolution_px,
             },
         }
 
@@ -303,6 +308,26 @@ def observability(
     return Observability(sigma=sigma, observable=observable, n_points=n_points)
 
 
+def alignment_resolution_px(
+    spread: NDArray[np.float64], frames: Sequence[Rigid6Frame], *, floor_px: float = 0.5
+) -> float:
+    """The pixel RMS the data resolves, from the 4-parameter run: its per-frame spread of theta (``(4,)`` robust
+    standard deviations, m, rad, -, -) in the frames' pixel units, never below ``floor_px``.
+
+    The frames disagree by this much about where the targets lie, so the Fisher information must not be read at
+    a finer resolution: a bad or noisy 4-parameter alignment then holds more parameters instead of estimating
+    them wrongly (a roll "seen" at 0.5 px was off by 17 deg in the realistic world when the frames disagreed by
+    several pixels).
+    """
+    values = np.asarray(spread, dtype=np.float64).reshape(-1)
+    if values.shape != (4,) or not frames:
+        return floor_px
+    units = np.median(np.array([frame.context.pixel_units() for frame in frames]), axis=0)
+    pixels = np.abs(values) / units
+    resolution = float(np.sqrt(np.sum(pixels[np.isfinite(pixels)] ** 2)))
+    return max(floor_px, resolution) if math.isfinite(resolution) else floor_px
+
+
 def rigid6_start(theta: Calibration, measured: MountPose | None = None) -> Rigid6:
     """The start of the stage: theta's yaw, lateral offset and scales; ``measured`` (a full FLS pose built from
     theta and a tape-measured mount, e.g. by ``fls3d.io.mount.full_pose_frd``) when given, else
@@ -396,4 +421,5 @@ def refine_rigid6(
         n_evaluations=evaluations,
         seconds=time.perf_counter() - began,
         frames=tuple(frame_indices),
+        resolution_px=settings.resolution_px,
     )

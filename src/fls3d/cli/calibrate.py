@@ -244,7 +244,15 @@ def calibrate(
 
 def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, selection: slice | None) -> Rigid6Result:
     """The full-model stage after the 4-parameter result (``fls3d.calib.rigid6``)."""
-    from fls3d.calib.rigid6 import Rigid6Settings, refine_rigid6, rigid6_frames, rigid6_start
+    import dataclasses
+
+    from fls3d.calib.rigid6 import (
+        Rigid6Settings,
+        alignment_resolution_px,
+        refine_rigid6,
+        rigid6_frames,
+        rigid6_start,
+    )
     from fls3d.geometry import MountPose
     from fls3d.io.mount import full_pose_frd, parse_mount
 
@@ -255,6 +263,7 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
     if selection is not None:
         frames = frames[selection]
     chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=stage.n_frames)
+    stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
     return refine_rigid6(
         chosen,
         rigid6_start(result.calibration, pose),
@@ -301,7 +310,8 @@ def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
         table.add_row(*row)
     console.print(table)
     console.print(
-        f"full-model stage: {full.n_frames} frames, {full.n_evaluations} evaluations, {full.seconds:.2f} s; "
+        f"full-model stage: {full.n_frames} frames, {full.n_evaluations} evaluations, {full.seconds:.2f} s, "
+        f"observability read at {full.resolution_px:.2f} px (the 4-parameter frames' spread); "
         f"loss {full.loss_start:.4g} -> {full.loss:.4g}"
     )
 
