@@ -50,6 +50,7 @@ from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
 from fls3d.fusion import elevation_map, sample_fls
 from fls3d.geometry import (
     RIGID6_NAMES,
+    GeometryError,
     MountPose,
     Rigid6,
     calibration_from_rigid6,
@@ -166,12 +167,19 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
     full = refine_rigid6(chosen, rigid6_start(theta), result.weights, settings=stage, frame_indices=indices)
 
     objects = _object_points(data, truth)
-    best_theta, _ = fit_theta(truth, objects, data.fan, initial=theta)
-    errors = {
-        "4p": _pixel_error(objects, truth, theta, data).mean(),
-        "best4p": _pixel_error(objects, truth, best_theta, data).mean(),
-        "rigid6": _pixel_error(objects, truth, full.model, data).mean(),
-    }
+    if objects.shape[0] >= 4:
+        try:  # the best fit uses the points inside the nominal aperture; there may be none
+            best_theta, _ = fit_theta(truth, objects, data.fan, initial=theta)
+            best = float(_pixel_error(objects, truth, best_theta, data).mean())
+        except GeometryError:
+            best = math.nan
+        errors = {
+            "4p": _pixel_error(objects, truth, theta, data).mean(),
+            "best4p": best,
+            "rigid6": _pixel_error(objects, truth, full.model, data).mean(),
+        }
+    else:  # the mount looks past every object: nothing to score
+        errors = {"4p": math.nan, "best4p": math.nan, "rigid6": math.nan}
     difference = full.model.as_array() - truth.as_array()
     observable = full.observability.observable
 
@@ -180,9 +188,17 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
     fusion_errors = []
     confident = []
     auc_intensity, auc_mask = [], []
+    fusion_true_model, confident_true_model = [], []
     for frame in all_frames[::4]:
         image = frame.ping.image
         points = np.asarray(frame.cloud.points, dtype=np.float64)
+        # The fusion method's own accuracy: the same, with the true full model.
+        exact = elevation_map(image, points, truth, data.fan)
+        rows, cols = np.nonzero(exact.estimated)
+        true_e, slant = _true_elevation(layout, frame.fls_index, truth, rows, cols)
+        on_object = np.isfinite(true_e)
+        fusion_true_model.append(slant[on_object] * np.abs(exact.elevation[rows, cols][on_object] - true_e[on_object]))
+        confident_true_model.append(exact.confidence[rows, cols][on_object] >= 0.5)
         fused = elevation_map(image, points, full.model, data.fan)
         rows, cols = np.nonzero(fused.estimated)
         true_e, slant = _true_elevation(layout, frame.fls_index, truth, rows, cols)
@@ -208,6 +224,8 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
         auc_mask.append((tpr + 1 - fpr) / 2)
     fusion = np.concatenate(fusion_errors) if fusion_errors else np.zeros(0)
     return {
+        "fusion_true_model": np.concatenate(fusion_true_model) if fusion_true_model else np.zeros(0),
+        "confident_true_model": np.concatenate(confident_true_model) if confident_true_model else np.zeros(0, bool),
         "confident": np.concatenate(confident) if confident else np.zeros(0, dtype=bool),
         "case": index,
         "mount": mount,
@@ -293,6 +311,9 @@ def _summary(rows: list[dict[str, object]]) -> None:
     four = np.array([r["errors"]["4p"] for r in rows])  # type: ignore[index]
     best = np.array([r["errors"]["best4p"] for r in rows])  # type: ignore[index]
     full = np.array([r["errors"]["rigid6"] for r in rows])  # type: ignore[index]
+    scored = np.isfinite(four)
+    four, best, full = four[scored], best[scored], full[scored]
+    best = np.where(np.isfinite(best), best, 0.0)  # no best fit where no point is inside the nominal aperture
     hard = four >= 0.8
     print()
     print(
@@ -340,6 +361,15 @@ def _summary(rows: list[dict[str, object]]) -> None:
             f"fusion, confidence >= 0.5 ({sure.mean() * 100:.0f} % of the object pixels): median "
             f"{np.median(fusion[sure]) * 100:.2f} cm, p95 {np.percentile(fusion[sure], 95) * 100:.2f} cm, "
             f"within 2 cm {np.mean(fusion[sure] <= 0.02) * 100:.0f} %"
+        )
+    exact = np.concatenate([np.asarray(r["fusion_true_model"]) for r in rows])
+    exact_sure = np.concatenate([np.asarray(r["confident_true_model"]) for r in rows])
+    if exact.size:
+        print(
+            f"fusion with the TRUE model: object pixels {exact.size}; median {np.median(exact) * 100:.2f} cm, "
+            f"within 2 cm {np.mean(exact <= 0.02) * 100:.0f} %; confidence >= 0.5 ({exact_sure.mean() * 100:.0f} "
+            f"%): median {np.median(exact[exact_sure]) * 100:.2f} cm, within 2 cm "
+            f"{np.mean(exact[exact_sure] <= 0.02) * 100:.0f} %"
         )
     if fusion.size:
         print(

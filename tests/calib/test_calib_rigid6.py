@@ -163,3 +163,12 @@ def test_a_noisy_alignment_reads_the_information_coarser_and_holds_more(
     coarse = observability(frames, truth.as_array(), aperture=APERTURE, resolution_px=noisy)
     assert coarse.observable.sum() < sharp.observable.sum()
     assert not (coarse.observable & ~sharp.observable).any()
+
+
+def test_a_failed_start_holds_everything(scene: tuple[list[Rigid6Frame], Rigid6]) -> None:
+    frames, truth = scene
+    weights = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
+    result = refine_rigid6(frames, truth, weights, estimate=False)
+    assert result.held == RIGID6_NAMES
+    assert result.model == truth
+    assert result.n_evaluations == 1

@@ -345,6 +345,7 @@ def refine_rigid6(
     held_source: str = "0",
     settings: Rigid6Settings | None = None,
     frame_indices: Sequence[int] = (),
+    estimate: bool = True,
 ) -> Rigid6Result:
     """The full-model stage from ``start`` (module docstring).
 
@@ -355,6 +356,8 @@ def refine_rigid6(
         held_source: where the start's unseen values come from (``"--mount ..."`` or ``"0"``), for the report.
         settings: stage settings.
         frame_indices: the frames' indices, recorded in the result.
+        estimate: False holds every parameter at the start (the 4-parameter result failed its checks: refining
+            from it would only dress a wrong answer in more numbers).
     """
     settings = settings or Rigid6Settings()
     if not frames:
@@ -368,6 +371,8 @@ def refine_rigid6(
     seen = observability(
         frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
     )
+    if not estimate:
+        seen = Observability(sigma=seen.sigma, observable=np.zeros(8, dtype=bool), n_points=seen.n_points)
     free = np.flatnonzero(seen.observable)
     evaluations = 0
 

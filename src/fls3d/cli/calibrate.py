@@ -264,13 +264,16 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
         frames = frames[selection]
     chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=stage.n_frames)
     stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
+    failed = result.verdict is not None and result.verdict.status == "fail"
     return refine_rigid6(
         chosen,
         rigid6_start(result.calibration, pose),
         result.weights,
-        held_source=measured.source if measured is not None else "assumed 0",
+        held_source=("4-parameter result failed its checks; " if failed else "")
+        + (measured.source if measured is not None else "assumed 0"),
         settings=stage,
         frame_indices=indices,
+        estimate=not failed,
     )
 
 
