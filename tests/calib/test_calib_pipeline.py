@@ -27,8 +27,9 @@ def test_toy_calibration_from_identity_is_accurate_and_resumable(toy_data: Datas
     assert result.frames_total == 8
     assert result.frames_used >= 6
     assert len(recorded) == 8
-    frames = {frame.index: frame for frame in toy_data.frames()}
-    assert all(r.key == frame_key(result.key, frames[r.index]) for r in recorded)
+    # Each frame's result carries the run key digested with the frame's own data (resume per frame).
+    keys = {frame.index: frame_key(result.key, frame) for frame in toy_data.frames()}
+    assert all(r.key == keys[r.index] for r in recorded)
     assert result.loss_final < result.loss_start
     assert np.all(result.interval95[:, 0] <= result.calibration.as_array() + 1e-12)
     document = result.to_dict()

@@ -176,7 +176,9 @@ def _contexts(
     built: list[FrameContext | None] = []
     for frame, image in pairs:
         try:
-            built.append(build_frame_context(image, frame.cloud.points, dataset.fan, settings, index=frame.index))
+            built.append(
+                build_frame_context(image, frame.cloud.points, dataset.fan, settings, index=frame.index, coarse=True)
+            )
         except FrameSkippedError:
             built.append(None)
     return built
@@ -261,7 +263,7 @@ def _alternative(
     built = []
     for frame, image, points in pairs:
         try:
-            built.append(build_frame_context(image, points, dataset.fan, settings, index=frame.index))
+            built.append(build_frame_context(image, points, dataset.fan, settings, index=frame.index, coarse=True))
         except FrameSkippedError:
             continue
     if not built:

@@ -7,9 +7,9 @@ from typing import Annotated
 
 import typer
 
-from fls3d.geometry import Calibration, GeometryError
+from fls3d.geometry import Calibration, GeometryError, MountPose
 
-__all__ = ["DATASET_HELP", "MaxGapOption", "TimeOffsetOption", "parse_scheduler", "parse_theta"]
+__all__ = ["DATASET_HELP", "MaxGapOption", "TimeOffsetOption", "parse_mount", "parse_scheduler", "parse_theta"]
 
 DATASET_HELP = (
     "Native dataset directory, paper snapshot folder, ROS 1 .bag / ROS 2 bag (folder or .mcap/.db3), or Water "
@@ -65,3 +65,20 @@ def parse_scheduler(text: str) -> str:
     if not parsed.hostname or port is None:
         raise typer.BadParameter(f"--scheduler: expected tcp://HOST:PORT (with the port, e.g. 8786), got {text!r}")
     return address
+
+
+def parse_mount(text: str, *, option: str) -> MountPose:
+    """Parse ``"x,y,z,roll_deg,pitch_deg,yaw_deg"`` (METRES, DEGREES) into a :class:`MountPose` (radians)."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 6:
+        raise typer.BadParameter(
+            f"{option}: expected 6 comma-separated numbers x,y,z,roll_deg,pitch_deg,yaw_deg, got {text!r}"
+        )
+    try:
+        x, y, z, roll, pitch, yaw = (float(p) for p in parts)
+    except ValueError:
+        raise typer.BadParameter(f"{option}: not numbers: {text!r}") from None
+    try:
+        return MountPose(x, y, z, math.radians(roll), math.radians(pitch), math.radians(yaw))
+    except GeometryError as error:
+        raise typer.BadParameter(f"{option}: {error}") from error

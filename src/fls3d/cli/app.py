@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from fls3d.cli import calibrate, denoise, evaluate, export, extract, info, overlay, report, simulate, targets
+from fls3d.cli import calibrate, denoise, evaluate, export, extract, fuse, info, overlay, report, simulate, targets
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -54,6 +54,7 @@ app.command("denoise")(denoise.denoise)
 app.command("evaluate")(evaluate.evaluate)
 app.command("report")(report.report)
 app.command("targets")(targets.targets)
+app.command("fuse")(fuse.fuse)
 
 
 def main(argv: list[str] | None = None) -> int:

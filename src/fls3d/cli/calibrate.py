@@ -28,6 +28,7 @@ from fls3d.cli._options import DATASET_HELP
 
 if TYPE_CHECKING:
     from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
+    from fls3d.calib.rigid6 import Rigid6Result
     from fls3d.data import Dataset
     from fls3d.geometry import Calibration
     from fls3d.io.run import RunFolder
@@ -107,6 +108,22 @@ def calibrate(
             "numbers chamfer,mi,iou,coverage.",
         ),
     ] = "mi",
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            help="paper (theta, the default) or rigid6 (then refine the full 6-DoF mount with slant range: what the "
+            "data can see is estimated, the rest held at --mount or 0 and reported as held).",
+        ),
+    ] = "paper",
+    mount: Annotated[
+        str | None,
+        typer.Option(
+            "--mount",
+            help="With --model rigid6: the measured x_m,z_m,roll_deg,pitch_deg of the 3D sonar in the FLS frame "
+            "(FRD; as fls3d export --mount) or a YAML / URDF snippet file; the start and the held values.",
+        ),
+    ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace the run OUT holds (another dataset or other options).")
     ] = False,
@@ -128,6 +145,10 @@ def calibrate(
     from fls3d.io.detect import read_dataset
     from fls3d.io.run import CALIBRATE_LAYOUT, RunFolder, check_output_dir, dataset_fingerprint
 
+    if model not in ("paper", "rigid6"):
+        raise typer.BadParameter(f"--model must be paper or rigid6, got {model!r}")
+    if mount is not None and model != "rigid6":
+        raise typer.BadParameter("--mount is used by --model rigid6 (for export, give it to fls3d export --mount)")
     settings = _settings_with_weights(weights)
     start = parse_theta(init, option="--init") if init is not None else None
     offset = _parse_time_offset(time_offset)
@@ -148,6 +169,8 @@ def calibrate(
             frames=frames,
             range_max=range_max,
             checks=checks,
+            model=model,
+            mount=mount,
         ),
     }
     state = folder.claim(identity, overwrite=overwrite)
@@ -210,14 +233,94 @@ def calibrate(
         if len(known) + written == 0:
             folder.discard_if_empty()
         raise
-    _write_outputs(folder, data, result, overlays=overlays)
+    full = _rigid6_stage(data, result, mount, selection) if model == "rigid6" else None
+    _write_outputs(folder, data, result, overlays=overlays, rigid6=full)
     folder.compact_journal([record.result.to_dict() for record in result.frames])
     _summary(console, result, out)
+    if full is not None:
+        _rigid6_summary(console, full, data)
     if data.truth is not None:
         _truth_table(console, result, data.truth.calibration, data.truth.time_offset_s)
     _print_verdict(console, result)
     if result.verdict is not None and result.verdict.status == "fail":
         raise typer.Exit(1)
+
+
+def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, selection: slice | None) -> Rigid6Result:
+    """The full-model stage after the 4-parameter result (``fls3d.calib.rigid6``)."""
+    import dataclasses
+
+    from fls3d.calib.rigid6 import (
+        Rigid6Settings,
+        alignment_resolution_px,
+        refine_rigid6,
+        rigid6_frames,
+        rigid6_start,
+    )
+    from fls3d.geometry import MountPose
+    from fls3d.io.mount import full_pose_frd, parse_mount
+
+    measured = parse_mount(mount) if mount is not None else None
+    pose = MountPose.from_sonar3d_to_fls(full_pose_frd(result.calibration, measured)) if measured else None
+    stage = Rigid6Settings()
+    frames = data.frames(time_offset_s=result.time_offset_s)
+    if selection is not None:
+        frames = frames[selection]
+    chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=stage.n_frames)
+    stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
+    failed = result.verdict is not None and result.verdict.status == "fail"
+    return refine_rigid6(
+        chosen,
+        rigid6_start(result.calibration, pose),
+        result.weights,
+        held_source=("4-parameter result failed its checks; " if failed else "")
+        + (measured.source if measured is not None else "assumed 0"),
+        settings=stage,
+        frame_indices=indices,
+        estimate=not failed,
+    )
+
+
+def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
+    import math
+
+    from rich.table import Table
+
+    from fls3d.geometry import RIGID6_NAMES
+
+    table = Table(title="full model (rigid6): FLS pose in the 3D-sonar frame")
+    table.add_column("parameter")
+    table.add_column("value")
+    table.add_column("sigma")
+    table.add_column("status")
+    truth = None
+    if data.truth is not None and data.truth.geometry_mode == "physical":
+        from fls3d.sim.mounts import true_model
+
+        truth = true_model(data.truth).as_array()
+        table.add_column("truth")
+    values = full.model.as_array()
+    for i, name in enumerate(RIGID6_NAMES):
+        angle = name in ("roll", "pitch", "yaw")
+        shown = math.degrees(values[i]) if angle else values[i]
+        unit = " deg" if angle else (" m" if name in ("x", "y", "z") else "")
+        sigma = full.observability.sigma[i]
+        sigma_shown = math.degrees(sigma) if angle else sigma
+        row = [
+            name,
+            f"{shown:+.4f}{unit}",
+            f"{sigma_shown:.4f}" if math.isfinite(sigma) else "-",
+            "estimated" if full.observability.observable[i] else f"HELD ({full.held_source})",
+        ]
+        if truth is not None:
+            row.append(f"{(math.degrees(truth[i]) if angle else truth[i]):+.4f}")
+        table.add_row(*row)
+    console.print(table)
+    console.print(
+        f"full-model stage: {full.n_frames} frames, {full.n_evaluations} evaluations, {full.seconds:.2f} s, "
+        f"observability read at {full.resolution_px:.2f} px (the 4-parameter frames' spread); "
+        f"loss {full.loss_start:.4g} -> {full.loss:.4g}"
+    )
 
 
 def _print_verdict(console: Any, result: CalibrationResult) -> None:
@@ -231,7 +334,9 @@ def _print_verdict(console: Any, result: CalibrationResult) -> None:
         console.print(f"  [{colour}]-[/{colour}] {reason}")
 
 
-def _write_outputs(folder: RunFolder, data: Dataset, result: CalibrationResult, *, overlays: int) -> None:
+def _write_outputs(
+    folder: RunFolder, data: Dataset, result: CalibrationResult, *, overlays: int, rigid6: Rigid6Result | None = None
+) -> None:
     import shutil
 
     from fls3d import __version__
@@ -240,6 +345,8 @@ def _write_outputs(folder: RunFolder, data: Dataset, result: CalibrationResult, 
 
     out = folder.path
     document = result.to_dict()
+    if rigid6 is not None:
+        document.update(rigid6.to_dict())
     document["version"] = __version__
     document["dataset"] = str(data.source) if data.source is not None else ""
     folder.write_json(CALIBRATION_JSON, document)
@@ -255,6 +362,13 @@ def _write_outputs(folder: RunFolder, data: Dataset, result: CalibrationResult, 
         else {"status": "not checked", "reasons": []},
         "fls3d": {"version": __version__},
     }
+    if rigid6 is not None:
+        extra["rigid6"] = {
+            "pose": rigid6.model.pose.to_dict(),
+            "scales": {"s_r": rigid6.model.s_r, "s_alpha": rigid6.model.s_alpha},
+            "held": list(rigid6.held),
+            "held_source": rigid6.held_source,
+        }
     write_calibration_toml(out / CALIBRATION_TOML, result.calibration, extra_tables=extra)
     header, rows = _frames_table(result)
     folder.write_csv(FRAMES_CSV, header, rows)

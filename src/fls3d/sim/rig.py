@@ -60,8 +60,11 @@ def sonar3d_to_fls(
     Paper geometry: ``[Rz(psi) | (0, d_y, lift_m)]``, the paper's in-plane transform with the FLS lifted by
     ``lift_m`` along the 3D sonar's -z (a parallax the paper's model, which drops z, does not see). Physical
     geometry: that FLS origin moved by ``rig.physical_dz`` along the 3D sonar's z axis and its axes turned by
-    ``rig.physical_roll`` and ``rig.physical_pitch``.
+    ``rig.physical_roll`` and ``rig.physical_pitch``; or, when ``rig.mount`` is set, that mount exactly (the
+    lift is then part of the mount).
     """
+    if mode == "physical" and rig.mount is not None:
+        return rig.mount.sonar3d_to_fls()
     c, s = math.cos(theta.psi), math.sin(theta.psi)
     paper = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, theta.dy], [0.0, 0.0, 1.0, lift_m], [0.0, 0.0, 0.0, 1.0]])
     if mode == "paper":
