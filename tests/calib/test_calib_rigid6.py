@@ -134,12 +134,15 @@ def test_calibrate_model_rigid6_writes_the_full_pose(tmp_path: Path) -> None:
     )
     out = tmp_path / "cal"
     args = ["calibrate", str(data), "--out", str(out), "--model", "rigid6", "--overlays", "0"]
-    assert main([*args, "--mount", "0.0,-0.15,0,-6"]) == 0
+    # Two frames of a slow drift: the negative control may rightly fail the verdict (exit 1); the full pose is
+    # written either way, and the exit code follows the verdict.
+    code = main([*args, "--mount", "0.0,-0.15,0,-6"])
     document = json.loads((out / "calibration.json").read_text())
+    assert code == (1 if document["verdict"]["status"] == "fail" else 0)
     assert document["model"] == "rigid6"
     assert set(document["pose"]) == {"x", "y", "z", "roll", "pitch", "yaw"}
     assert set(document["observable"]) == set(RIGID6_NAMES)
-    assert document["rigid6"]["held_source"].startswith("measured")
+    assert "measured (--mount 0.0,-0.15,0,-6)" in document["rigid6"]["held_source"]
     calibration = read_calibration(out / "calibration.json")
     assert calibration.model == "rigid6"
     assert set(calibration.held) == set(document["rigid6"]["held"])
