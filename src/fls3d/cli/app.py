@@ -11,7 +11,7 @@ import sys
 
 import typer
 
-from fls3d.cli import calibrate, denoise, evaluate, export, extract, info, overlay, report, simulate
+from fls3d.cli import calibrate, denoise, evaluate, export, extract, info, overlay, report, segment, simulate
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -32,6 +32,7 @@ app.command("export")(export.export)
 app.command("denoise")(denoise.denoise)
 app.command("evaluate")(evaluate.evaluate)
 app.command("report")(report.report)
+app.add_typer(segment.app, name="segment")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,374 @@
+"""Training and inference of :class:`~fls3d.segment.pointnet.PointNetSeg`: deterministic on the CPU, resumable.
+
+Training: class-weighted cross-entropy (weights inverse to the class frequencies of the training split, so the
+few block points weigh as much as the many others), Adam, fixed seeds, ``torch.use_deterministic_algorithms``
+and a fixed thread count, a validation split with early stopping on its loss; the model kept is the one of the
+best validation epoch. Each epoch resamples ``n_points`` points per cloud from ``SeedSequence(seed, epoch)``, so
+a run resumed from its checkpoint after epoch ``e`` continues exactly as the uninterrupted run would.
+
+Nothing here touches a file: :func:`to_bytes` and :func:`from_bytes` turn state dicts into bytes and back
+(``torch.load(weights_only=True)``, so a model file can never run code), and the caller writes them.
+
+Inference (:func:`predict`) splits a cloud into random chunks of about ``n_points`` points, the density the
+network was trained at, and segments each chunk on its own.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import pickle
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from torch import Tensor, nn
+
+from fls3d.segment.errors import SegmentError
+from fls3d.segment.metrics import binary_scores
+from fls3d.segment.pointnet import PointNetConfig, PointNetSeg, orthogonality_loss
+
+__all__ = [
+    "INPUT_OFFSET",
+    "INPUT_SCALE",
+    "EpochRecord",
+    "TrainResult",
+    "TrainSettings",
+    "configure_determinism",
+    "from_bytes",
+    "model_from_state",
+    "predict",
+    "to_bytes",
+    "train_pointnet",
+]
+
+INPUT_OFFSET = (3.0, 0.0, 0.0)
+"""Subtracted from sensor-frame points (metres) before the network: the middle of the 6 m working range."""
+INPUT_SCALE = 3.0
+"""Sensor-frame points are divided by this (metres) after the offset, so the working range maps to about [-1, 1]."""
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """How :func:`train_pointnet` trains.
+
+    Attributes:
+        epochs: the most epochs to run.
+        batch_size: clouds per Adam step.
+        learning_rate: Adam's step size.
+        n_points: points sampled per cloud and epoch (with repetition when a cloud has fewer).
+        val_fraction: share of the clouds held out for validation (at least one cloud).
+        patience: stop after this many epochs without a lower validation loss.
+        seed: seeds the initial weights, the split and every epoch's sampling.
+        threads: torch CPU threads (results are reproducible for a given thread count).
+        orthogonality_weight: weight of the feature-transform regulariser (the paper's 0.001).
+    """
+
+    epochs: int = 20
+    batch_size: int = 16
+    learning_rate: float = 1e-3
+    n_points: int = 1024
+    val_fraction: float = 0.15
+    patience: int = 4
+    seed: int = 0
+    threads: int = 2
+    orthogonality_weight: float = 0.001
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "n_points", "patience", "threads"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise SegmentError(f"{name} must be an integer >= 1, got {value!r}")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise SegmentError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if not 0.0 < self.val_fraction < 1.0:
+            raise SegmentError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible settings."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EpochRecord:
+    """Losses and validation scores after one epoch (``epoch`` counts from 1)."""
+
+    epoch: int
+    train_loss: float
+    val_loss: float
+    val_dice: float
+    val_iou: float
+
+    def to_dict(self) -> dict[str, float]:
+        """JSON-compatible record."""
+        return {key: float(value) for key, value in asdict(self).items()}
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_pointnet` returns.
+
+    Attributes:
+        model: the network of the best validation epoch, in eval mode.
+        history: one record per epoch run (resumed epochs included).
+        best_epoch: the epoch whose weights ``model`` holds.
+        stopped_early: True when the patience ran out before ``epochs``.
+        state: the resumable training state (see :func:`train_pointnet`'s ``resume``).
+    """
+
+    model: PointNetSeg
+    history: list[EpochRecord]
+    best_epoch: int
+    stopped_early: bool
+    state: dict[str, Any]
+
+
+def configure_determinism(threads: int) -> None:
+    """Deterministic kernels and a fixed CPU thread count (global torch settings)."""
+    torch.use_deterministic_algorithms(True)
+    torch.set_num_threads(threads)
+
+
+def _normalise(points: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+    shifted = (np.asarray(points, dtype=np.float32) - np.asarray(INPUT_OFFSET, dtype=np.float32)) / INPUT_SCALE
+    return np.ascontiguousarray(shifted, dtype=np.float32)
+
+
+def _check_clouds(clouds: Sequence[tuple[NDArray[np.floating[Any]], NDArray[np.integer[Any]]]]) -> None:
+    if len(clouds) < 2:
+        raise SegmentError(f"training needs at least 2 clouds (one for validation), got {len(clouds)}")
+    for i, (points, labels) in enumerate(clouds):
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
+            raise SegmentError(f"training cloud {i}: points must be a non-empty (N, 3) array, got {points.shape}")
+        if labels.shape != (points.shape[0],):
+            raise SegmentError(f"training cloud {i}: labels must be ({points.shape[0]},), got {labels.shape}")
+        if not np.isfinite(points).all():
+            raise SegmentError(f"training cloud {i}: points must be finite")
+
+
+def _sample(
+    clouds: Sequence[tuple[NDArray[np.floating[Any]], NDArray[np.integer[Any]]]],
+    indices: Sequence[int],
+    n_points: int,
+    rng: np.random.Generator,
+) -> tuple[Tensor, Tensor]:
+    batch_points = np.empty((len(indices), 3, n_points), dtype=np.float32)
+    batch_labels = np.empty((len(indices), n_points), dtype=np.int64)
+    for row, index in enumerate(indices):
+        points, labels = clouds[index]
+        count = points.shape[0]
+        chosen = rng.choice(count, size=n_points, replace=count < n_points)
+        batch_points[row] = _normalise(points[chosen]).T
+        batch_labels[row] = labels[chosen]
+    return torch.from_numpy(batch_points), torch.from_numpy(batch_labels)
+
+
+def _rng(seed: int, *key: int) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=key)))
+
+
+def train_pointnet(
+    clouds: Sequence[tuple[ArrayLike, ArrayLike]],
+    *,
+    config: PointNetConfig | None = None,
+    settings: TrainSettings | None = None,
+    resume: dict[str, Any] | None = None,
+    on_epoch: Callable[[EpochRecord, dict[str, Any]], None] | None = None,
+    on_step: Callable[[int, int], None] | None = None,
+) -> TrainResult:
+    """Train a PointNet segmentation network on labelled clouds.
+
+    Args:
+        clouds: ``(points, labels)`` pairs: ``(N, 3)`` sensor-frame points (FRD, metres) and ``(N,)`` labels
+            (1 block, 0 anything else).
+        config: the architecture (default :class:`PointNetConfig`: the light variant).
+        settings: the training settings.
+        resume: a ``state`` from an earlier run with the same clouds, config and settings (after loading with
+            :func:`from_bytes`); training continues after its last finished epoch.
+        on_epoch: called after every epoch with its record and the resumable state (to save a checkpoint).
+        on_step: called after every Adam step with ``(steps done, total steps)`` of the whole run.
+
+    Returns:
+        The best model, the history and the final state.
+    """
+    config = config or PointNetConfig()
+    settings = settings or TrainSettings()
+    data = [
+        (np.asarray(points, dtype=np.float32), np.asarray(labels).astype(np.int64, copy=False))
+        for points, labels in clouds
+    ]
+    _check_clouds(data)
+    if any(((labels < 0) | (labels >= config.n_classes)).any() for _, labels in data):
+        raise SegmentError(f"training labels must lie in 0..{config.n_classes - 1}")
+    configure_determinism(settings.threads)
+    torch.manual_seed(settings.seed)
+    model = PointNetSeg(config)
+    optimiser = torch.optim.Adam(model.parameters(), lr=settings.learning_rate)
+
+    order = _rng(settings.seed, 0).permutation(len(data))
+    n_val = max(1, round(settings.val_fraction * len(data)))
+    val_idx, train_idx = order[:n_val].tolist(), order[n_val:].tolist()
+    if not train_idx:
+        raise SegmentError(f"no training cloud left after holding out {n_val} for validation")
+    counts = np.bincount(np.concatenate([data[i][1] for i in train_idx]), minlength=config.n_classes)
+    weights = counts.sum() / (config.n_classes * np.maximum(counts, 1))
+    criterion = nn.CrossEntropyLoss(weight=torch.tensor(weights, dtype=torch.float32))
+    val_points, val_labels = _sample(data, val_idx, settings.n_points, _rng(settings.seed, 1))
+
+    history: list[EpochRecord] = []
+    best_loss, best_epoch, bad_epochs, start = math.inf, 0, 0, 0
+    best_model = {key: value.clone() for key, value in model.state_dict().items()}
+    if resume is not None:
+        try:
+            model.load_state_dict(resume["model"])
+            optimiser.load_state_dict(resume["optimizer"])
+            best_model = resume["best_model"]
+            best_loss, best_epoch = float(resume["best_loss"]), int(resume["best_epoch"])
+            bad_epochs, start = int(resume["bad_epochs"]), int(resume["epoch"])
+            history = [EpochRecord(**record) for record in resume["history"]]
+        except (KeyError, TypeError, RuntimeError, ValueError) as error:
+            raise SegmentError(f"the checkpoint does not match this model or run: {error}") from None
+
+    steps_per_epoch = math.ceil(len(train_idx) / settings.batch_size)
+    total_steps = steps_per_epoch * settings.epochs
+    stopped_early = bad_epochs >= settings.patience
+    for epoch in range(start, settings.epochs):
+        if stopped_early:
+            break
+        rng = _rng(settings.seed, 2, epoch)
+        shuffled = rng.permutation(train_idx).tolist()
+        model.train()
+        losses = []
+        for step in range(steps_per_epoch):
+            batch = shuffled[step * settings.batch_size : (step + 1) * settings.batch_size]
+            if len(batch) < 2:  # BatchNorm needs two clouds; fold a lone last cloud into the previous step
+                continue
+            points, labels = _sample(data, batch, settings.n_points, rng)
+            logits, transform = model(points)
+            loss = criterion(logits, labels)
+            if transform is not None:
+                loss = loss + settings.orthogonality_weight * orthogonality_loss(transform)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(float(loss.detach()))
+            if on_step is not None:
+                on_step(epoch * steps_per_epoch + step + 1, total_steps)
+        model.eval()
+        with torch.inference_mode():
+            logits, _ = model(val_points)
+            val_loss = float(criterion(logits, val_labels))
+            predicted = logits.argmax(dim=1).numpy()
+        scores = binary_scores(predicted.ravel(), val_labels.numpy().ravel())
+        record = EpochRecord(
+            epoch=epoch + 1,
+            train_loss=float(np.mean(losses)) if losses else math.nan,
+            val_loss=val_loss,
+            val_dice=scores.dice,
+            val_iou=scores.iou,
+        )
+        history.append(record)
+        if val_loss < best_loss:
+            best_loss, best_epoch, bad_epochs = val_loss, epoch + 1, 0
+            best_model = {key: value.clone() for key, value in model.state_dict().items()}
+        else:
+            bad_epochs += 1
+        stopped_early = bad_epochs >= settings.patience
+        state = {
+            "model": model.state_dict(),
+            "optimizer": optimiser.state_dict(),
+            "best_model": best_model,
+            "best_loss": best_loss,
+            "best_epoch": best_epoch,
+            "bad_epochs": bad_epochs,
+            "epoch": epoch + 1,
+            "history": [r.to_dict() for r in history],
+        }
+        if on_epoch is not None:
+            on_epoch(record, state)
+    final = PointNetSeg(config)
+    final.load_state_dict(best_model)
+    final.eval()
+    state = {
+        "model": model.state_dict(),
+        "optimizer": optimiser.state_dict(),
+        "best_model": best_model,
+        "best_loss": best_loss,
+        "best_epoch": best_epoch,
+        "bad_epochs": bad_epochs,
+        "epoch": history[-1].epoch if history else start,
+        "history": [r.to_dict() for r in history],
+    }
+    return TrainResult(model=final, history=history, best_epoch=best_epoch, stopped_early=stopped_early, state=state)
+
+
+def predict(
+    model: PointNetSeg, points: ArrayLike, *, n_points: int = 1024, seed: int = 0
+) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    """Segment one cloud.
+
+    Args:
+        model: a trained network.
+        points: ``(N, 3)`` sensor-frame points (FRD, metres); may be empty.
+        n_points: chunk size (the training ``n_points``): the cloud is split into ``ceil(N / n_points)`` random
+            chunks of nearly equal size, each padded by repeating its own points (which leaves the max-pool
+            unchanged) and segmented on its own.
+        seed: seeds the split into chunks.
+
+    Returns:
+        ``(N,)`` uint8 predicted labels (1 block) and ``(N,)`` float32 block probabilities, in input order.
+    """
+    array = np.asarray(points, dtype=np.float32)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise SegmentError(f"points must be an (N, 3) array in metres, got shape {array.shape}")
+    if not np.isfinite(array).all():
+        raise SegmentError("points must be finite (drop NaN and infinite points first)")
+    count = array.shape[0]
+    if count == 0:
+        return np.zeros(0, dtype=np.uint8), np.zeros(0, dtype=np.float32)
+    n_chunks = math.ceil(count / n_points)
+    order = _rng(seed, 3).permutation(count)
+    chunks = np.array_split(order, n_chunks)
+    size = max(len(chunk) for chunk in chunks)
+    padded = np.stack([np.resize(chunk, size) for chunk in chunks])
+    batch = torch.from_numpy(np.ascontiguousarray(_normalise(array[padded]).transpose(0, 2, 1)))
+    model.eval()
+    with torch.inference_mode():
+        logits, _ = model(batch)
+        probability = torch.softmax(logits, dim=1)[:, 1, :].numpy()
+    block = np.zeros(count, dtype=np.float32)
+    for row, chunk in enumerate(chunks):
+        block[chunk] = probability[row, : len(chunk)]
+    return (block >= 0.5).astype(np.uint8), block
+
+
+def to_bytes(state: dict[str, Any]) -> bytes:
+    """A state dict (tensors, numbers, lists, dicts) as ``torch.save`` bytes."""
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    return buffer.getvalue()
+
+
+def from_bytes(data: bytes, *, source: str = "model file") -> dict[str, Any]:
+    """Inverse of :func:`to_bytes`, with ``weights_only=True``: a file holding code is refused, never run."""
+    try:
+        state = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as error:
+        raise SegmentError(f"{source}: not a torch state dict fls3d can load safely ({error})") from None
+    if not isinstance(state, dict):
+        raise SegmentError(f"{source}: expected a state dict, got {type(state).__name__}")
+    return state
+
+
+def model_from_state(config: PointNetConfig, weights: dict[str, Any], *, source: str = "model file") -> PointNetSeg:
+    """A network of ``config`` holding ``weights`` (a state dict from :func:`from_bytes`), in eval mode."""
+    model = PointNetSeg(config)
+    try:
+        model.load_state_dict(weights)
+    except (RuntimeError, TypeError, KeyError) as error:
+        raise SegmentError(f"{source}: the weights do not fit the architecture in model.json ({error})") from None
+    model.eval()
+    return model
