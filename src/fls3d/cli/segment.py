@@ -456,6 +456,8 @@ def sweep(
     seed: Annotated[int, typer.Option("--seed", help="Simulator seed (held out: not the training seed).")] = 1000,
     working_range: Annotated[str, typer.Option("--working-range", help=WORKING_RANGE_HELP)] = "0:6",
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
+    world: Annotated[str, typer.Option("--world", help="Simulator world: realistic (default) or clean.")] = "realistic",
+    scene: Annotated[str, typer.Option("--scene", help="Simulator scene: blocks (default), mixed or wall.")] = "blocks",
 ) -> None:
     """Dice of raw, SOR and FLS-filtered inputs against the simulator's turbidity."""
     from rich.console import Console
@@ -463,7 +465,7 @@ def sweep(
     from fls3d.cli.denoise import parse_working_range
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.segment.plots import sweep_png
-    from fls3d.sim import SimConfig
+    from fls3d.sim import SceneConfig, SimConfig
     from fls3d.sim import simulate as simulate_dataset
 
     values = _parse_levels(levels)
@@ -476,7 +478,9 @@ def sweep(
     results: list[dict[str, Any]] = []
     model_key = document.get("run_key")
     for level in values:
-        config = SimConfig(seed=seed, frames=frames, turbidity=level)
+        config = SimConfig(
+            seed=seed, frames=frames, turbidity=level, world=world, scene=SceneConfig(kind=scene)  # type: ignore[arg-type]
+        )
         key = _run_key({"sim": config.to_dict(), "model": model_key, "range": list(limits), "baseline": baseline})
         path = out / "levels" / f"turbidity_{level:g}.json"
         if path.is_file():

@@ -1,0 +1,85 @@
+"""The whole segmentation experiment (issue 12, paper Table III): train, evaluate on held-out recordings, sweep.
+
+Runs the CLI exactly as a user would and times every stage:
+
+1. ``fls3d segment train`` on seeded synthetic clouds;
+2. ``fls3d simulate`` of held-out recordings in the realistic world (other seeds than any test, the paper's
+   ``blocks`` scene and the ``mixed`` scene with its other block positions and other objects), then
+   ``fls3d segment evaluate`` on each under the simulator's true calibration;
+3. ``fls3d segment sweep`` over turbidity.
+
+Usage::
+
+    .venv/bin/python benchmarks/segment_experiment.py --out /tmp/segment_experiment [--tnets] [--clouds 300]
+
+Writes ``OUT/timings.json`` and leaves every command's output under OUT (model/, eval_*/, sweep/).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+
+from fls3d.cli.app import main
+
+
+def _run(argv: list[str], timings: dict[str, float], name: str) -> None:
+    started = time.perf_counter()
+    code = main(argv)
+    timings[name] = round(time.perf_counter() - started, 1)
+    print(f"[{name}] {' '.join(argv)} -> exit {code} in {timings[name]} s", flush=True)
+    if code != 0:
+        raise SystemExit(f"{name} failed with exit code {code}")
+
+
+def run(arguments: argparse.Namespace) -> None:
+    out: Path = arguments.out
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    started = time.perf_counter()
+    model = out / "model"
+    if arguments.model is None:
+        train = ["segment", "train", "--out", str(model), "--clouds", str(arguments.clouds)]
+        train += ["--epochs", str(arguments.epochs), "--width", str(arguments.width), "--seed", "0"]
+        if arguments.tnets:
+            train.append("--tnets")
+        _run(train, timings, "train")
+    else:
+        model = arguments.model
+    for scene, seed in (("blocks", 501), ("mixed", 502)):
+        dataset = out / f"sim_{scene}"
+        if dataset.exists():
+            shutil.rmtree(dataset)
+        simulate = ["simulate", str(dataset), "--frames", str(arguments.frames), "--seed", str(seed)]
+        _run([*simulate, "--world", "realistic", "--scene", scene], timings, f"simulate_{scene}")
+        evaluate = ["segment", "evaluate", str(dataset), "--model", str(model)]
+        evaluate += ["--calibration", str(dataset / "truth" / "calibration.toml"), "--out", str(out / f"eval_{scene}")]
+        _run(evaluate, timings, f"evaluate_{scene}")
+    if not arguments.skip_sweep:
+        sweep = ["segment", "sweep", "--model", str(model), "--out", str(out / "sweep"), "--levels", arguments.levels]
+        _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", "1000"], timings, "sweep")
+    timings["total"] = round(time.perf_counter() - started, 1)
+    (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
+    print(json.dumps(timings, indent=2))
+
+
+def parse() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--model", type=Path, default=None, help="evaluate this model instead of training one")
+    parser.add_argument("--clouds", type=int, default=300)
+    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--width", type=float, default=1.0)
+    parser.add_argument("--tnets", action="store_true")
+    parser.add_argument("--frames", type=int, default=20, help="clouds per held-out recording")
+    parser.add_argument("--levels", default="0,0.5,1,2,3")
+    parser.add_argument("--sweep-frames", type=int, default=10)
+    parser.add_argument("--skip-sweep", action="store_true")
+    return parser.parse_args()
+
+
+if __name__ == "__main__":
+    run(parse())

@@ -1,0 +1,131 @@
+"""``fls3d segment train | evaluate | sweep`` end to end on a tiny network and a small simulated recording."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+
+from fls3d.cli.app import main
+
+TINY = ["--clouds", "10", "--width", "0.125", "--global-features", "16", "--points", "128", "--batch-size", "4"]
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("segment")
+    assert main(["simulate", str(root / "sim"), "--frames", "2", "--seed", "4", "--world", "realistic"]) == 0
+    assert main(["segment", "train", "--out", str(root / "model"), *TINY, "--epochs", "2", "--threads", "1"]) == 0
+    return root
+
+
+def test_train_writes_the_model_and_a_rerun_resumes(workspace: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = workspace / "model"
+    document = json.loads((model / "model.json").read_text())
+    assert document["epochs_done"] == 2
+    assert [record["epoch"] for record in document["history"]] == [1, 2]
+    assert (model / "model.pt").is_file()
+    assert (model / "checkpoint.pt").is_file()
+    capsys.readouterr()
+    # Same settings, more epochs: a different run, refused without --overwrite.
+    code = main(["segment", "train", "--out", str(model), *TINY, "--epochs", "3", "--threads", "1"])
+    assert code == 2
+    assert "other settings" in capsys.readouterr().err
+    # Same settings: resumes after epoch 2 and runs nothing more.
+    assert main(["segment", "train", "--out", str(model), *TINY, "--epochs", "2", "--threads", "1"]) == 0
+    assert "best epoch" in capsys.readouterr().out
+    assert json.loads((model / "model.json").read_text())["history"] == document["history"]
+
+
+def test_evaluate_writes_table_metrics_and_pictures(workspace: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = workspace / "evaluation"
+    sim = workspace / "sim"
+    code = main(
+        [
+            *["segment", "evaluate", str(sim), "--model", str(workspace / "model")],
+            *["--calibration", str(sim / "truth" / "calibration.toml"), "--out", str(out)],
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "FLS-filtered" in printed
+    assert "raw < SOR < FLS" in printed
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["frames"] == 2
+    assert set(metrics["scores"]) == {"pointnet", "baseline"}
+    assert set(metrics["scores"]["pointnet"]) == {"raw", "sor", "fls"}
+    raw = metrics["scores"]["baseline"]["raw"]
+    assert raw["tp"] + raw["fn"] > 0  # the recording's blocks are labelled
+    for name in ("table.md", "confusion_pointnet.png", "confusion_baseline.png", "segmentation.png"):
+        assert (out / name).read_bytes()[:4] in (b"\x89PNG", b"## S")
+
+
+def test_evaluate_with_labelcloud_boxes(workspace: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    labels = workspace / "labels"
+    labels.mkdir()
+    # One box over the whole working range: every point of frame 0 is "object".
+    box = {
+        "name": "block",
+        "centroid": {"x": 3.0, "y": 0.0, "z": 0.0},
+        "dimensions": {"length": 6.0, "width": 12.0, "height": 12.0},
+        "rotations": {"x": 0, "y": 0, "z": 0},
+    }
+    (labels / "000000.json").write_text(json.dumps({"folder": "cloud", "filename": "000000.ply", "objects": [box]}))
+    sim = workspace / "sim"
+    out = workspace / "evaluation_labelcloud"
+    code = main(
+        [
+            *["segment", "evaluate", str(sim), "--model", str(workspace / "model"), "--no-baseline"],
+            *["--calibration", str(sim / "truth" / "calibration.toml"), "--labels", str(labels), "--out", str(out)],
+        ]
+    )
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["frames"] == 1
+    assert metrics["labels"].startswith("labelCloud")
+    raw = metrics["scores"]["pointnet"]["raw"]
+    assert raw["fp"] == 0  # nothing is background under that box
+    assert raw["tn"] == 0
+    capsys.readouterr()
+    (labels / "000000.json").write_text("{not json")
+    assert (
+        main(
+            [
+                *["segment", "evaluate", str(sim), "--model", str(workspace / "model")],
+                *["--calibration", str(sim / "truth" / "calibration.toml"), "--labels", str(labels)],
+            ]
+        )
+        == 2
+    )
+    assert "000000.json: not JSON" in capsys.readouterr().err
+
+
+def test_sweep_writes_the_table_plot_and_verdict(workspace: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = workspace / "sweep"
+    argv = ["segment", "sweep", "--model", str(workspace / "model"), "--out", str(out)]
+    argv += ["--levels", "0,2", "--frames", "1", "--no-baseline"]
+    assert main(argv) == 0
+    table = (out / "sweep.md").read_text()
+    assert "| 0 | pointnet |" in table
+    assert "| 2 | pointnet |" in table
+    assert "turbidity" in table
+    assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(json.loads((out / "sweep.json").read_text())["levels"]) == 2
+    capsys.readouterr()
+    assert main(argv) == 0  # a rerun reuses both levels
+    assert capsys.readouterr().out.count("reused") == 2
+
+
+def test_a_missing_model_is_a_clear_error(workspace: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sim = workspace / "sim"
+    code = main(
+        [
+            *["segment", "evaluate", str(sim), "--model", str(workspace / "nowhere")],
+            *["--calibration", str(sim / "truth" / "calibration.toml")],
+        ]
+    )
+    assert code == 2
+    assert "model.pt: missing" in capsys.readouterr().err
