@@ -40,6 +40,8 @@ class BaselineSettings:
         ransac_iterations: plane hypotheses per RANSAC fit.
         floor_tolerance: a point within this distance of the plane supports it.
         min_floor_fraction: a plane needs this share of the points to count as the floor.
+        below_penalty: a RANSAC plane scores its supporting points minus this many per point lying more than
+            three tolerances below it (the floor has nothing under it).
         max_floor_tilt: the floor's normal lies within this angle of the sensor's z (down) axis (the sonar is
             tilted down by some 10-30 deg in practice).
         floor_clearance: points lower than this above the floor are floor.
@@ -54,6 +56,7 @@ class BaselineSettings:
     ransac_iterations: int = 200
     floor_tolerance: float = 0.03
     min_floor_fraction: float = 0.15
+    below_penalty: float = 2.0
     max_floor_tilt: float = math.radians(45.0)
     floor_clearance: float = 0.04
     cluster_radius: float = 0.06
@@ -94,11 +97,15 @@ def _ransac(points: NDArray[np.float64], settings: BaselineSettings, rng: np.ran
     if normals.shape[0] == 0:
         return None
     offsets = np.einsum("ij,ij->i", normals, a)
-    best, best_count = -1, -1
+    best, best_score = -1, -math.inf
     for i in range(normals.shape[0]):
-        support = int(np.count_nonzero(np.abs(points @ normals[i] - offsets[i]) <= settings.floor_tolerance))
-        if support > best_count:
-            best, best_count = i, support
+        distance = points @ normals[i] - offsets[i]  # positive below the plane (the normal points down)
+        support = int(np.count_nonzero(np.abs(distance) <= settings.floor_tolerance))
+        # Nothing echoes from under the substrate: a plane with points well below it is not the floor.
+        below = int(np.count_nonzero(distance > 3 * settings.floor_tolerance))
+        score = support - settings.below_penalty * below
+        if score > best_score:
+            best, best_score = i, score
     inliers = np.abs(points @ normals[best] - offsets[best]) <= settings.floor_tolerance
     # Refine on the inliers by least squares (SVD of the centred inliers).
     support_points = points[inliers]
