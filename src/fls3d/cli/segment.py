@@ -479,7 +479,11 @@ def sweep(
     model_key = document.get("run_key")
     for level in values:
         config = SimConfig(
-            seed=seed, frames=frames, turbidity=level, world=world, scene=SceneConfig(kind=scene)  # type: ignore[arg-type]
+            seed=seed,
+            frames=frames,
+            turbidity=level,
+            world=world,
+            scene=SceneConfig(kind=scene),  # type: ignore[arg-type]
         )
         key = _run_key({"sim": config.to_dict(), "model": model_key, "range": list(limits), "baseline": baseline})
         path = out / "levels" / f"turbidity_{level:g}.json"
