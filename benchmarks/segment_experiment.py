@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -26,11 +27,19 @@ from pathlib import Path
 from fls3d.cli.app import main
 
 
+def _cpu_s() -> float:
+    times = os.times()
+    return times.user + times.system
+
+
 def _run(argv: list[str], timings: dict[str, float], name: str) -> None:
-    started = time.perf_counter()
+    # Wall time, and this process's CPU time (user + system): on a shared machine the wall time depends on the
+    # others' load, while the CPU time over the 2 cores bounds what an idle machine needs.
+    started, cpu = time.perf_counter(), _cpu_s()
     code = main(argv)
     timings[name] = round(time.perf_counter() - started, 1)
-    print(f"[{name}] {' '.join(argv)} -> exit {code} in {timings[name]} s", flush=True)
+    timings[f"{name}_cpu"] = round(_cpu_s() - cpu, 1)
+    print(f"[{name}] {' '.join(argv)} -> exit {code} in {timings[name]} s ({timings[name + '_cpu']} s CPU)", flush=True)
     if code != 0:
         raise SystemExit(f"{name} failed with exit code {code}")
 
@@ -62,6 +71,7 @@ def run(arguments: argparse.Namespace) -> None:
         sweep = ["segment", "sweep", "--model", str(model), "--out", str(out / "sweep"), "--levels", arguments.levels]
         _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", "1000"], timings, "sweep")
     timings["total"] = round(time.perf_counter() - started, 1)
+    timings["total_cpu"] = round(sum(v for k, v in timings.items() if k.endswith("_cpu")), 1)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(timings, indent=2))
 
