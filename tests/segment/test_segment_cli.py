@@ -55,7 +55,7 @@ def test_evaluate_writes_table_metrics_and_pictures(workspace: Path, capsys: pyt
     assert "raw < SOR < FLS" in printed
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 2
-    assert set(metrics["scores"]) == {"pointnet", "baseline"}
+    assert set(metrics["scores"]) == {"pointnet", "baseline", "all-object"}
     assert set(metrics["scores"]["pointnet"]) == {"raw", "sor", "fls"}
     raw = metrics["scores"]["baseline"]["raw"]
     assert raw["tp"] + raw["fn"] > 0  # the recording's blocks are labelled

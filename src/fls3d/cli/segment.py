@@ -48,6 +48,8 @@ app = typer.Typer(
 MODEL_WEIGHTS = "model.pt"
 MODEL_JSON = "model.json"
 CHECKPOINT = "checkpoint.pt"
+REFERENCE = "all-object"
+"""The reference row of every table: every point labelled object."""
 WORKING_RANGE_HELP = "Crop every input to the displayed range MIN:MAX METRES (the FLS working range)."
 
 
@@ -217,14 +219,23 @@ def _segmenters(model: PointNetSeg | None, document: dict[str, Any], *, baseline
         segmenters["pointnet"] = lambda points: predict(model, points, n_points=chunk)[0]
     if baseline:
         segmenters["baseline"] = segment_baseline
+    # What labelling every point "object" scores: on a well-filtered cloud it is already high, so a segmenter
+    # is only worth what it adds above this row.
+    segmenters[REFERENCE] = _all_object
     return segmenters
+
+
+def _all_object(points: NDArray[np.float32]) -> NDArray[np.uint8]:
+    import numpy as np
+
+    return np.ones(points.shape[0], dtype=np.uint8)
 
 
 def _table_markdown(table: SegmentationTable, *, title: str) -> str:
     from fls3d.segment import INPUTS
 
     names = {"raw": "No filter (raw, cropped)", "sor": "SOR", "fls": "FLS-filtered"}
-    lines = [f"## {title}", "", f"{table.frames} frames; Dice and IoU of the block class, pooled over points.", ""]
+    lines = [f"## {title}", "", f"{table.frames} frames; Dice and IoU of the object class, pooled over points.", ""]
     lines += [
         "| segmenter | input | Dice | IoU | Dice end-to-end | frame Dice median [p10, p90] | points kept |",
         "|---|---|---|---|---|---|---|",
@@ -248,7 +259,8 @@ def _table_markdown(table: SegmentationTable, *, title: str) -> str:
     lines += [
         "",
         "Dice/IoU: over the points of each input (the paper's protocol). End-to-end: over the raw crop, points a "
-        "filter removed counted as not block.",
+        f"filter removed counted as not object. {REFERENCE}: every point labelled object (what a segmenter must "
+        "beat).",
     ]
     return "\n".join(lines) + "\n"
 
@@ -286,6 +298,8 @@ def _write_pictures(out: Path, table: SegmentationTable, kept: list[Any], *, tit
 
     written = []
     for segmenter, row in table.scores.items():
+        if segmenter == REFERENCE:
+            continue
         path = out / f"confusion_{segmenter}.png"
         atomic_write_bytes(path, confusion_png(row, title=f"{title}: {segmenter}"))
         written.append(path)
@@ -418,9 +432,10 @@ def evaluate(
     )
     console = Console()
     markdown = _table_markdown(table, title=f"Segmentation of {dataset}")
-    console.print(markdown)
+    console.print(markdown, markup=False, highlight=False)
     for segmenter in table.scores:
-        console.print(_verdict(table, segmenter))
+        if segmenter != REFERENCE:
+            console.print(_verdict(table, segmenter))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "table.md", markdown)
@@ -482,7 +497,7 @@ def sweep(
             seed=seed,
             frames=frames,
             turbidity=level,
-            world=world,
+            world=world,  # type: ignore[arg-type]
             scene=SceneConfig(kind=scene),  # type: ignore[arg-type]
         )
         key = _run_key({"sim": config.to_dict(), "model": model_key, "range": list(limits), "baseline": baseline})
@@ -532,7 +547,7 @@ def sweep(
             )
     verdicts = []
     for segmenter, rows in dice.items():
-        if "fls" in rows and "sor" in rows and len(results) >= 2:
+        if segmenter != REFERENCE and "fls" in rows and "sor" in rows and len(results) >= 2:
             gap = [f - s for f, s in zip(rows["fls"], rows["sor"], strict=True)]
             turbid = [r["turbidity"] for r in results]
             slope = _slope(turbid, gap)
@@ -545,7 +560,7 @@ def sweep(
     atomic_write_text(out / "sweep.md", markdown)
     atomic_write_text(out / "sweep.json", json.dumps({"levels": results, "verdicts": verdicts}, indent=2) + "\n")
     atomic_write_bytes(out / "sweep.png", sweep_png([r["turbidity"] for r in results], dice))
-    console.print(markdown)
+    console.print(markdown, markup=False, highlight=False)
     console.print(f"wrote {out / 'sweep.md'}, {out / 'sweep.json'}, {out / 'sweep.png'}")
 
 
