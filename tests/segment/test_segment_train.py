@@ -81,7 +81,7 @@ class _Payload:
 
 def test_a_file_holding_code_is_refused() -> None:
     buffer = io.BytesIO()
-    pickle.dump({"model": _Payload()}, buffer)
+    pickle.dump({"model": _Payload()}, buffer, protocol=2)
     with pytest.raises(SegmentError, match="can load safely"):
         from_bytes(buffer.getvalue(), source="evil.pt")
     with pytest.raises(SegmentError, match="do not fit"):
