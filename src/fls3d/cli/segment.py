@@ -553,8 +553,8 @@ def sweep(
             slope = _slope(turbid, gap)
             verdicts.append(
                 f"{segmenter}: FLS - SOR goes from {gap[0]:+.3f} at turbidity {turbid[0]:g} to {gap[-1]:+.3f} at "
-                f"{turbid[-1]:g} (least-squares slope {slope:+.3f} per unit turbidity): the FLS advantage "
-                f"{_trend(slope)} with turbidity"
+                f"{turbid[-1]:g} (least-squares slope {slope:+.3f} per unit turbidity): the FLS advantage over SOR "
+                f"{_trend(slope)} with turbidity" + ("; FLS stays behind SOR at every level" if max(gap) < 0 else "")
             )
     markdown = "\n".join([*lines, "", *verdicts]) + "\n"
     atomic_write_text(out / "sweep.md", markdown)

@@ -93,6 +93,6 @@ def sweep_png(levels: Sequence[float], dice: Mapping[str, Mapping[str, Sequence[
         ax.set_xlabel("turbidity (simulator scale: 0 clear, 1 default)")
         ax.set_ylim(0.0, 1.0)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("Dice of the block class")
+    axes[0].set_ylabel("Dice of the object class")
     axes[0].legend(fontsize=8)
     return _png(figure)
