@@ -12,7 +12,20 @@ from typing import Annotated
 
 import typer
 
-from fls3d.cli import calibrate, denoise, evaluate, export, extract, fuse, info, overlay, report, simulate, targets
+from fls3d.cli import (
+    calibrate,
+    denoise,
+    evaluate,
+    export,
+    extract,
+    fuse,
+    info,
+    overlay,
+    report,
+    segment,
+    simulate,
+    targets,
+)
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -55,6 +68,7 @@ app.command("evaluate")(evaluate.evaluate)
 app.command("report")(report.report)
 app.command("targets")(targets.targets)
 app.command("fuse")(fuse.fuse)
+app.add_typer(segment.app, name="segment")
 
 
 def main(argv: list[str] | None = None) -> int:
