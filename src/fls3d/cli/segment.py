@@ -340,13 +340,13 @@ def _evaluate_dataset(
         frames = frames[selection]
     if not frames:
         raise Fls3dError(f"{data.source}: no paired frame to evaluate")
-    if labels_dir is None and any(frame.cloud.labels is None for frame in frames):
+    if labels_dir is None and any(data.clouds[int(i)].labels is None for i in frames.cloud_index):
         raise Fls3dError(
             f"{data.source}: the clouds carry no per-point labels (real data); give --labels DIR with labelCloud "
             "JSON files named after the clouds (NNNNNN.json)"
         )
     if labels_dir is not None:
-        frames = [frame for frame in frames if (labels_dir / f"{frame.index:06d}.json").is_file()]
+        frames = frames.where([(labels_dir / f"{cloud:06d}.json").is_file() for cloud in frames.cloud_index.tolist()])
         if not frames:
             raise Fls3dError(f"{labels_dir}: no labelCloud file NNNNNN.json matches a frame of {data.source}")
 
