@@ -3,6 +3,7 @@ scaling, FLS frame axes from the beams, unusable intensity fields, (0, 0, 0) poi
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -209,8 +210,12 @@ def test_simulate_writes_a_sample_bag_that_calibrate_reads_directly(
     assert back.provenance["fls_topic"]["type"] == "marine_acoustic_msgs/ProjectedSonarImage"
     assert back.provenance["cloud_topic"]["frame_id"] == "sonar_frame"
     assert len(back.clouds) == 3
-    assert main(["calibrate", str(bag), "--out", str(tmp_path / "cal"), "--overlays", "0"]) == 0
+    # Three realistic frames are too few for a verdict to pass: calibrate reads the bag and writes its result, and
+    # its exit code follows the verdict (1 on fail).
+    code = main(["calibrate", str(bag), "--out", str(tmp_path / "cal"), "--overlays", "0"])
     assert (tmp_path / "cal" / "calibration.toml").is_file()
+    status = json.loads((tmp_path / "cal" / "calibration.json").read_text())["verdict"]["status"]
+    assert code == (1 if status == "fail" else 0)
     capsys.readouterr()
     assert main(["extract", str(bag), "--out", str(tmp_path / "ds")]) == 0
     assert "cloud frame: FRD" in capsys.readouterr().out

@@ -56,6 +56,7 @@ __all__ = [
     "overlap_at",
     "range_check",
     "run_setup_checks",
+    "setup_check_settings",
 ]
 
 
@@ -363,15 +364,15 @@ def offset_check(
     :func:`~fls3d.calib.coarse.refine_cheap`; see :mod:`fls3d.calib.timeoffset` for why the refit matters)."""
     if not cloud_indices or not dataset.pings:
         return None
-    wanted = {int(i) for i in cloud_indices}
+    wanted = sorted({int(i) for i in cloud_indices})
     cache: dict[tuple[int, int], FrameContext | None] = {}
     lags = given_s + step_s * np.arange(-round(half_range_s / step_s), round(half_range_s / step_s) + 1)
     scores = []
     for lag in lags:
         contexts = []
-        for frame in dataset.frames(time_offset_s=float(lag)):
-            if frame.index not in wanted:
-                continue
+        # only the wanted clouds' frames are built (a lazily read recording is never read whole per lag)
+        paired = dataset.frames(time_offset_s=float(lag)).frames_of_clouds(wanted)
+        for frame in paired:
             pair = (frame.index, frame.fls_index)
             if pair not in cache:
                 cache[pair] = _contexts([(frame, frame.ping.image)], dataset, settings)[0]
@@ -396,6 +397,18 @@ def offset_check(
         best_score=float(values[best]),
         ratio=float(values[best]) / given_score if math.isfinite(given_score) and given_score > 0 else 0.0,
     )
+
+
+def setup_check_settings(settings: CalibrationSettings) -> CalibrationSettings:
+    """The settings the setup checks build their contexts with: the run's, with the FLS percentile mask.
+
+    The checks compare coarse scores of alternative setups, and their thresholds were measured with the percentile
+    mask: on the clean simulator a good run's mirror and convention ratios were 4.4 with it and only 1.5 and 1.0
+    with the background-relative target detector, whose mask keeps unlabelled structure that fits a mirrored
+    image almost as well (a mirrored run scored 0.22 against 0.67; docs/design.md, "Verdicts").
+    """
+    fls = dataclasses.replace(settings.fls, detector="percentile")
+    return dataclasses.replace(settings, fls=fls)
 
 
 def run_setup_checks(

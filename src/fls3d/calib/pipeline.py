@@ -31,7 +31,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.checks import Overlap, SetupChecks, overlap_at, run_setup_checks
+from fls3d.calib.checks import Overlap, SetupChecks, overlap_at, run_setup_checks, setup_check_settings
 from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
 from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
@@ -504,14 +504,15 @@ def calibrate_dataset(
             selected[position_in_selected[context.index]] for context in contexts[: settings.coarse.n_frames]
         ]
         frame_of = {frame.index: frame for frame in coarse_frames}
-        coarse_contexts, _ = _probe_contexts(coarse_frames, dataset, settings, len(coarse_frames), coarse=True)
+        checks_settings = setup_check_settings(settings)
+        coarse_contexts, _ = _probe_contexts(coarse_frames, dataset, checks_settings, len(coarse_frames), coarse=True)
         setup = run_setup_checks(
             dataset,
             [frame_of[context.index] for context in coarse_contexts],
             coarse_contexts,
             start_theta,
             coarse,
-            settings,
+            checks_settings,
             given_offset_s=None if time_offset == "auto" else offset,
         )
         progress("setup checks", 1, 1)
