@@ -1,7 +1,7 @@
 """Where each loss has its optimum on 1-D profiles through the truth, and which physics moves it.
 
 For the realistic world (every scene) and variants with the pulse's ringing tail or the FLS/3D-sonar parallax
-(``fls_lift_m``) switched off, the four losses are profiled through the true theta along each parameter over the
+(``fls_lift_m``) switched off, and the clean world (``--variants clean``), the four losses are profiled through the true theta along each parameter over the
 same frames; the table gives each loss's best offset from the truth (0 = unbiased at this step size). This is
 the check of issue 10, item 4 ("the truth sits at the loss optimum").
 
@@ -28,7 +28,8 @@ UNITS = {"dy": "cm", "psi": "deg", "s_r": "%", "s_alpha": "%"}
 
 
 def variant(scene: str, name: str, frames: int, seed: int) -> SimConfig:
-    config = SimConfig(frames=frames, seed=seed, world="realistic", scene=SceneConfig(kind=scene))
+    world = "clean" if name == "clean" else "realistic"
+    config = SimConfig(frames=frames, seed=seed, world=world, scene=SceneConfig(kind=scene))
     if name == "no tail":
         config = dataclasses.replace(config, sea_fls=dataclasses.replace(config.sea_fls, ringing_tail=0.0))
     elif name == "no parallax":

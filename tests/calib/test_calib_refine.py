@@ -33,7 +33,7 @@ def test_weighted_loss_equals_the_full_combination(
     loss_weights = LossWeights(PAPER_LOSSES, w, scales, np.full(4, np.nan), n_samples=0)
     for step in (0.0, 0.01, 0.03):
         theta = toy_truth.as_array() + np.array([step, -step / 4, step / 2, -step / 3])
-        full = combined_loss(loss_vector(context, theta), w, scales, penalty=1e3)
+        full = combined_loss(loss_vector(context, theta)[: len(PAPER_LOSSES)], w, scales, penalty=1e3)
         assert weighted_loss(context, theta, loss_weights) == pytest.approx(full, rel=1e-12, abs=1e-12)
 
 

@@ -40,7 +40,8 @@ def toy_registered(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_the_paper_losses_are_registered_in_order() -> None:
-    assert loss_names() == PAPER_LOSSES
+    assert loss_names()[: len(PAPER_LOSSES)] == PAPER_LOSSES
+    assert loss_names()[len(PAPER_LOSSES) :] == ("leading_edge",)
 
 
 @pytest.mark.usefixtures("toy_registered")

@@ -96,6 +96,8 @@ class FrameContext:
         target_spread_m: RMS distance of the target pixels from that centre, metres (at least 0.1).
         target_azimuth_spread: RMS azimuth of the target pixels about their mean azimuth, radians (>= 0.1).
         coarse: the coarse stage's maps, only when built with ``coarse=True`` (``None`` otherwise).
+        fls_image: ``crop.shape`` uint8 grey FLS image on the crop (the leading-edge loss reads its rising
+            edges); ``None`` only for contexts built by hand.
     """
 
     index: int
@@ -119,6 +121,7 @@ class FrameContext:
     target_spread_m: float
     target_azimuth_spread: float
     coarse: CoarseMaps | None = None
+    fls_image: NDArray[np.uint8] | None = None
 
     def without_coarse(self) -> FrameContext:
         """This context without the coarse stage's maps (what the per-frame losses need)."""
@@ -268,6 +271,7 @@ def build_frame_context(
         target_spread_m=max(0.1, spread),
         target_azimuth_spread=max(0.1, azimuth_spread),
         coarse=maps,
+        fls_image=np.ascontiguousarray(grey[crop.slices]),
     )
 
 

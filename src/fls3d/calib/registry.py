@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.lossbase import LossSpec
-from fls3d.calib.terms import chamfer, coverage, iou, mi
+from fls3d.calib.terms import chamfer, coverage, iou, leading_edge, mi
 
 __all__ = ["LOSSES", "PAPER_LOSSES", "check_loss_weights", "loss_names", "loss_spec"]
 
@@ -24,6 +24,7 @@ LOSSES: dict[str, LossSpec] = {
         mi.SPEC,
         iou.SPEC,
         coverage.SPEC,
+        leading_edge.SPEC,
     )
 }
 """Every loss, by name, in vector order."""
