@@ -51,16 +51,16 @@ def test_a_toy_loss_is_evaluated_weighted_and_changes_the_objective(
     context = toy_contexts[0]
     theta = toy_truth.as_array()
     evaluation = evaluate(context, theta)
-    assert evaluation.names == (*PAPER_LOSSES, "toy_range")
-    assert evaluation.losses.shape == (5,)
+    assert evaluation.names == (*PAPER_LOSSES, "leading_edge", "toy_range")
+    assert evaluation.losses.shape == (6,)
     expected = np.mean(context.fan.height - evaluation.v) / context.fan.pixels_per_metre
     assert evaluation.by_name()["toy_range"] == pytest.approx(expected)
 
-    # weights sized by the registry, the toy weighted: a fifth loss with weight must count (no MI-only shortcut)
+    # weights sized by the registry, the toy weighted: a loss past the paper's four with weight must count (no MI-only shortcut)
     weights = estimate_weights([context], theta, WeightSettings(n_perturbations=6, fixed={"mi": 1.0, "toy_range": 1.0}))
     assert weights.names == evaluation.names
-    np.testing.assert_allclose(weights.weights, [0, 0.5, 0, 0, 0.5])
-    mi_only = dataclasses.replace(weights, weights=np.array([0, 1.0, 0, 0, 0]))
+    np.testing.assert_allclose(weights.weights, [0, 0.5, 0, 0, 0, 0.5])
+    mi_only = dataclasses.replace(weights, weights=np.array([0, 1.0, 0, 0, 0, 0]))
     with_toy = frame_objective(context, theta, weights)
     without = frame_objective(context, theta, mi_only)
     assert with_toy != pytest.approx(without)
