@@ -1,9 +1,9 @@
 """Where each loss has its optimum on 1-D profiles through the truth, and which physics moves it.
 
 For the realistic world (every scene) and variants with the pulse's ringing tail or the FLS/3D-sonar parallax
-(``fls_lift_m``) switched off, and the clean world (``--variants clean``), the four losses are profiled through the true theta along each parameter over the
-same frames; the table gives each loss's best offset from the truth (0 = unbiased at this step size). This is
-the check of issue 10, item 4 ("the truth sits at the loss optimum").
+(``fls_lift_m``) switched off, and the clean world (``--variants clean``), the losses are profiled through the
+true theta along each parameter over the same frames; the table gives each loss's best offset from the truth
+(0 = unbiased at this step size). This is the check of issue 10, item 4 ("the truth sits at the loss optimum").
 
     .venv/bin/python benchmarks/bias_objective.py --frames 10 --scenes blocks,wall,mixed
 """

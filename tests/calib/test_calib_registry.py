@@ -56,7 +56,8 @@ def test_a_toy_loss_is_evaluated_weighted_and_changes_the_objective(
     expected = np.mean(context.fan.height - evaluation.v) / context.fan.pixels_per_metre
     assert evaluation.by_name()["toy_range"] == pytest.approx(expected)
 
-    # weights sized by the registry, the toy weighted: a loss past the paper's four with weight must count (no MI-only shortcut)
+    # weights sized by the registry, the toy weighted: a loss past the paper's four with weight must count
+    # (no MI-only shortcut)
     weights = estimate_weights([context], theta, WeightSettings(n_perturbations=6, fixed={"mi": 1.0, "toy_range": 1.0}))
     assert weights.names == evaluation.names
     np.testing.assert_allclose(weights.weights, [0, 0.5, 0, 0, 0, 0.5])
