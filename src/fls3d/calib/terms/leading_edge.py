@@ -13,7 +13,10 @@ crop) are sorted by range; a *leading edge* is the first of them and every one t
 distances between each edge and the nearest edge of the other side in the same beam,
 ``mean_e min(|r_e - r_c|, t) + mean_c min(|r_c - r_e|, t)`` with ``t = TRUNCATION_M``: an edge with no partner
 in its beam (a beam the other side does not cover) costs ``t``, which is the azimuth term that constrains
-``psi``, ``s_alpha`` and ``d_y``.
+``psi``, ``s_alpha`` and ``d_y``. A beam hears the nearest surface anywhere in its footprint, so each cloud point
+counts in the bins across the beam width ``FOOTPRINT_DEG``; the FLS edges are moved to the echo's half-rise
+(:func:`rising_edges`). Measured (docs/benchmarks.md, "A leading-edge loss"): not yet unbiased in every scene, so
+it is registered with weight 0 by default.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BEAM_DEG",
+    "FOOTPRINT_DEG",
     "FREE_OFFSET",
     "GAP_M",
     "RISING",
@@ -51,6 +55,10 @@ GAP_M = 0.08
 TRUNCATION_M = 0.1
 """Cap of every edge-to-edge range distance, metres (the cost of an edge without a partner in its beam)."""
 
+FOOTPRINT_DEG = 1.0
+"""The FLS beam's horizontal width (-3 dB), degrees: each cloud point is counted across it (a property of the
+sensor: 1 deg for the Oculus M750d at 750 kHz, the simulator's ``beam_width``); 0 counts a point at its own
+azimuth only."""
 FREE_OFFSET = False
 """Remove a constant range offset between FLS and cloud edges per frame (see :func:`leading_edge_loss`)."""
 RISING = True
@@ -189,6 +197,11 @@ def _compute(inputs: LossInputs) -> float:
         & (inputs.v < crop.row0 + crop.height)
     )
     range_m, azimuth = context.fan.pixel_to_polar(inputs.u[inside], inputs.v[inside])
+    if FOOTPRINT_DEG > 0:
+        # a beam hears every surface in its footprint: each point counts in the bins across the beam width
+        spread = math.radians(FOOTPRINT_DEG) * np.linspace(-0.5, 0.5, 5)
+        range_m = np.tile(range_m, spread.size)
+        azimuth = (azimuth[None, :] + spread[:, None]).ravel()
     cloud = leading_edges(range_m, azimuth, beam=math.radians(BEAM_DEG), gap_m=GAP_M)
     return leading_edge_loss(_fls_edges(context), cloud, truncation_m=TRUNCATION_M, free_offset=FREE_OFFSET)
 
