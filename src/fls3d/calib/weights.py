@@ -27,7 +27,7 @@ from scipy.stats import spearmanr
 from fls3d.calib.context import FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import loss_vector
-from fls3d.calib.registry import loss_names
+from fls3d.calib.registry import PAPER_LOSSES, loss_names
 from fls3d.calib.settings import N_PARAMETERS, WeightSettings
 
 __all__ = ["LossWeights", "estimate_weights"]
@@ -151,7 +151,10 @@ def estimate_weights(
     if settings.fixed is not None:
         fixed = np.array([settings.fixed.get(name, 0.0) for name in names], dtype=np.float64)
         return LossWeights(names, fixed / fixed.sum(), scales, rho, int(distance.size))
-    positive = np.where(np.isfinite(rho), np.maximum(rho, 0.0), 0.0)
+    # The paper's Spearman weighting covers its four losses; later registry entries (e.g. the experimental
+    # leading-edge loss) are measured and reported but weigh in only when named in fixed weights.
+    paper = np.array([name in PAPER_LOSSES for name in names])
+    positive = np.where(np.isfinite(rho) & paper, np.maximum(rho, 0.0), 0.0)
     if positive.sum() <= 0:
-        return LossWeights(names, np.full(n_losses, 1.0 / n_losses), scales, rho, int(distance.size), fallback=True)
+        return LossWeights(names, paper / paper.sum(), scales, rho, int(distance.size), fallback=True)
     return LossWeights(names, positive / positive.sum(), scales, rho, int(distance.size))
