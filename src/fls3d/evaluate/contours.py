@@ -34,7 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -101,6 +101,27 @@ class FrameContexts:
     n_frames: int
 
 
+def _frame_contexts(
+    dataset: Dataset,
+    frames: Sequence[Frame],
+    settings: CalibrationSettings,
+    reasons: Counter[str],
+    on_progress: Callable[[int, int], object] | None,
+) -> Iterator[tuple[Frame, FrameContext]]:
+    """Each frame with a target and its context, one at a time; skipped frames are counted in ``reasons``."""
+    for done, frame in enumerate(frames, 1):
+        try:
+            context = build_frame_context(
+                frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index
+            )
+        except FrameSkippedError as skipped:
+            reasons[str(skipped)] += 1
+        else:
+            yield frame, context
+        if on_progress is not None:
+            on_progress(done, len(frames))
+
+
 def build_contexts(
     dataset: Dataset,
     frames: Sequence[Frame],
@@ -121,18 +142,9 @@ def build_contexts(
     contexts: list[FrameContext] = []
     used: list[Frame] = []
     reasons: Counter[str] = Counter()
-    for done, frame in enumerate(frames, 1):
-        try:
-            context = build_frame_context(
-                frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index
-            )
-        except FrameSkippedError as skipped:
-            reasons[str(skipped)] += 1
-        else:
-            contexts.append(context)
-            used.append(frame)
-        if on_progress is not None:
-            on_progress(done, len(frames))
+    for frame, context in _frame_contexts(dataset, frames, settings, reasons, on_progress):
+        contexts.append(context)
+        used.append(frame)
     return FrameContexts(contexts=tuple(contexts), frames=tuple(used), skipped=dict(reasons), n_frames=len(frames))
 
 
@@ -280,18 +292,9 @@ def stream_contours(
     settings = settings or evaluation_settings()
     scored: dict[str, list[ContourFrame]] = {name: [] for name, _ in calibrations}
     reasons: Counter[str] = Counter()
-    for done, frame in enumerate(frames, 1):
-        try:
-            context = build_frame_context(
-                frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index
-            )
-        except FrameSkippedError as skipped:
-            reasons[str(skipped)] += 1
-        else:
-            for name, calibration in calibrations:
-                scored[name].append(score_context(context, calibration))
-        if on_progress is not None:
-            on_progress(done, len(frames))
+    for _, context in _frame_contexts(dataset, frames, settings, reasons, on_progress):
+        for name, calibration in calibrations:
+            scored[name].append(score_context(context, calibration))
     return StreamedContours(
         results={name: ContourResult(frames=tuple(values)) for name, values in scored.items()},
         skipped=dict(reasons),

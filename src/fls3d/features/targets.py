@@ -261,28 +261,19 @@ def detect_targets(
     largest_share = patches[0].area_cells / total
     mean_contrast = sum(patch.contrast * patch.area_cells for patch in patches) / total
     share = float(np.count_nonzero(mask)) / max(1, grids.fan_pixels)
-    if len(patches) > settings.max_scattered_patches and largest_share < settings.min_patch_share:
+    scattered = len(patches) > settings.max_scattered_patches and largest_share < settings.min_patch_share
+    if scattered:
         reason = (
             f"refused: {len(patches)} scattered patches, the largest only {largest_share:.0%} of the mask "
             f"(contrast {mean_contrast:.2f})"
         )
-        return empty, TargetReport(
-            kept=False,
-            reason=reason,
-            patches=tuple(patches),
-            largest_share=largest_share,
-            contrast=mean_contrast,
-            candidates=candidates,
-            background_grey=level,
-            noise=noise,
-            mask_share=share,
+    else:
+        reason = (
+            f"kept: {len(patches)} patch(es), largest {largest_share:.0%} of the mask, contrast {mean_contrast:.2f}, "
+            f"{share:.1%} of the fan"
         )
-    reason = (
-        f"kept: {len(patches)} patch(es), largest {largest_share:.0%} of the mask, contrast {mean_contrast:.2f}, "
-        f"{share:.1%} of the fan"
-    )
-    return mask, TargetReport(
-        kept=True,
+    return empty if scattered else mask, TargetReport(
+        kept=not scattered,
         reason=reason,
         patches=tuple(patches),
         largest_share=largest_share,
