@@ -472,15 +472,17 @@ def overlap_at(
 ) -> Overlap:
     """Mean Table II coverage and IoU of ``theta`` on ``frames``, with the whole-target FLS mask (the definition of
     :mod:`fls3d.evaluate.contours`, whose percentile is :data:`fls3d.features.WHOLE_TARGET_PERCENTILE`)."""
+    # Table II's definition (fls3d.evaluate.contours.evaluation_settings): the percentile mask, whatever detector
+    # the run used, so that the thresholds measured on it keep their meaning.
     mask = dataclasses.replace(settings.fls.mask, percentile=WHOLE_TARGET_PERCENTILE)
-    whole = dataclasses.replace(settings, fls=dataclasses.replace(settings.fls, mask=mask))
+    whole = dataclasses.replace(settings, fls=dataclasses.replace(settings.fls, mask=mask, detector="percentile"))
     coverage, iou = [], []
     for context in _contexts([(frame, frame.ping.image) for frame in frames], dataset, whole):
         if context is None:
             continue
-        losses = evaluate(context, theta).losses
-        coverage.append(1.0 - float(losses[3]))
-        iou.append(1.0 - float(losses[2]))
+        losses = evaluate(context, theta).by_name()
+        coverage.append(1.0 - float(losses["coverage"]))
+        iou.append(1.0 - float(losses["iou"]))
     if not coverage:
         return Overlap(coverage=math.nan, iou=math.nan, n_frames=0)
     return Overlap(coverage=float(np.mean(coverage)), iou=float(np.mean(iou)), n_frames=len(coverage))

@@ -44,8 +44,10 @@ class VerdictThresholds:
         coverage_fail, coverage_warn: Table II coverage at the result below which the run fails / warns.
         bound_margin: share of a parameter's bound range within which an estimate counts as on the bound.
         agree_fail, agree_warn: share of the frames with an estimate that entered the median.
-        control_fail: negative control ratio (true / shuffled coarse score) above which the pairing does not fit
-            clearly better than a shuffled one.
+        control_warn, control_fail: negative control ratio (true / shuffled coarse score) above which the
+            pairing does not fit clearly better than a shuffled one (warn), or fits worse (fail). In the realistic
+            world good runs reached 0.85-1.01 and broken ones 0.99-1.03, so the control alone cannot fail a run
+            there; the coverage check separates them.
         mirror_ratio: the mirrored setup's coarse score over the normal one below which it fits clearly better.
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
@@ -54,12 +56,13 @@ class VerdictThresholds:
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
     """
 
-    coverage_fail: float = 0.35
-    coverage_warn: float = 0.5
+    coverage_fail: float = 0.25
+    coverage_warn: float = 0.3
     bound_margin: float = 0.02
     agree_fail: float = 0.5
     agree_warn: float = 0.7
-    control_fail: float = 0.85
+    control_warn: float = 0.85
+    control_fail: float = 1.05
     mirror_ratio: float = 0.5
     range_ratio: float = 0.8
     range_min_change: float = 0.1
@@ -194,10 +197,10 @@ def judge(
         figures["control_ratio"] = control.ratio
         figures["control_motion_m"] = control.motion_m
         figures["control_informative"] = control.informative
-        if control.informative and control.ratio > limits.control_fail:
-            fails.append(
+        if control.informative and control.ratio > limits.control_warn:
+            (fails if control.ratio > limits.control_fail else warns).append(
                 f"negative control: the true pairing fits hardly better than clouds paired with pings far away in "
-                f"time (score ratio {control.ratio:.2f} > {limits.control_fail}): the data does not determine the "
+                f"time (score ratio {control.ratio:.2f} > {limits.control_warn}): the data may not determine the "
                 "calibration. Are the FLS and the clouds from the same recording, with the right time base?"
             )
     if math.isfinite(overlap.coverage):
