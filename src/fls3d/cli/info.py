@@ -49,7 +49,7 @@ def info(
             f"{len(data.pings)} pings, {fan.w} x {fan.height} px, range {fan.range_max:g} m, "
             f"{math.degrees(fan.hfov):.0f} x {math.degrees(fan.vfov):.0f} deg, {fan.n_beams} beams",
         )
-    else:  # the fan geometry of a cloud-only recording is a placeholder, not something the data says
+    else:  # the fan geometry of a cloud-only recording is a default, not something the data says
         table.add_row("FLS", "0 pings (no FLS images in this recording)")
     table.add_row(
         "3D sonar",
