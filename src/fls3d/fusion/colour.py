@@ -89,7 +89,7 @@ def sample_fls(
     try:
         grey = as_grey(image)
     except FeatureError as error:
-        raise FusionError(str(error)) from None
+        raise FusionError(str(error)) from error
     if grey.shape != fan.shape:
         raise FusionError(f"FLS image has shape {grey.shape}, the fan says {fan.shape}")
     xyz = np.asarray(points)

@@ -140,7 +140,7 @@ def elevation_map(
         if targets is None:
             targets = bright_mask(grey, fan, MaskSettings(percentile=settings.target_percentile))
     except FeatureError as error:
-        raise FusionError(str(error)) from None
+        raise FusionError(str(error)) from error
     targets = np.asarray(targets, dtype=bool)
     if targets.shape != fan.shape:
         raise FusionError(f"target mask has shape {targets.shape}, the fan says {fan.shape}")

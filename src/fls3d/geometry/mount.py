@@ -77,7 +77,7 @@ class MountPose:
         try:
             return cls(*(table[name] for name in POSE_NAMES))
         except GeometryError as error:
-            raise GeometryError(f"{source}: {error}") from None
+            raise GeometryError(f"{source}: {error}") from error
 
     def matrix(self) -> NDArray[np.float64]:
         """``T_sonar3d_fls`` (4 x 4): ``p_sonar3d = R p_fls + t``."""

@@ -138,8 +138,8 @@ def z_order_swap(corners: NDArray[np.float64]) -> NDArray[np.float64]:
 def _corner_array(value: Any, columns: int, *, where: str, name: str) -> NDArray[np.float64]:
     try:
         array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise DatasetError(f"{where}: {name} must be a 4 x {columns} list of numbers") from None
+    except (TypeError, ValueError) as error:
+        raise DatasetError(f"{where}: {name} must be a 4 x {columns} list of numbers") from error
     if array.shape != (4, columns):
         raise DatasetError(f"{where}: {name} must be a 4 x {columns} list of numbers, got shape {array.shape}")
     if not np.all(np.isfinite(array)):

@@ -65,7 +65,7 @@ def write_file_synced(path: Path | str, data: bytes) -> None:
             handle.flush()
             os.fsync(handle.fileno())
     except OSError as error:
-        raise DatasetError(f"{target}: cannot write ({error.strerror or error})") from None
+        raise DatasetError(f"{target}: cannot write ({error.strerror or error})") from error
 
 
 def atomic_write_bytes(path: Path | str, data: bytes, *, make_parents: bool = False) -> None:
@@ -87,13 +87,13 @@ def atomic_write_bytes(path: Path | str, data: bytes, *, make_parents: bool = Fa
         try:
             directory.mkdir(parents=True, exist_ok=True)
         except OSError as error:
-            raise DatasetError(f"{target}: cannot create {directory} ({error.strerror or error})") from None
+            raise DatasetError(f"{target}: cannot create {directory} ({error.strerror or error})") from error
     if not directory.is_dir():
         raise DatasetError(f"{target}: cannot write, the directory {directory} does not exist")
     try:
         descriptor, temporary_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
     except OSError as error:
-        raise DatasetError(f"{target}: cannot write ({error.strerror or error})") from None
+        raise DatasetError(f"{target}: cannot write ({error.strerror or error})") from error
     temporary = Path(temporary_name)
     try:
         with os.fdopen(descriptor, "wb") as handle:
@@ -106,7 +106,7 @@ def atomic_write_bytes(path: Path | str, data: bytes, *, make_parents: bool = Fa
         with contextlib.suppress(OSError):
             temporary.unlink()
         if isinstance(error, OSError):
-            raise DatasetError(f"{target}: cannot write ({error.strerror or error})") from None
+            raise DatasetError(f"{target}: cannot write ({error.strerror or error})") from error
         raise
     _fsync_directory(directory)
 
@@ -166,7 +166,7 @@ def atomic_directory(
         target.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f"{target.name}.partial-", dir=target.parent))
     except OSError as error:
-        raise DatasetError(f"{target}: cannot create the directory ({error.strerror or error})") from None
+        raise DatasetError(f"{target}: cannot create the directory ({error.strerror or error})") from error
     try:
         yield staging
         _commit(staging, target, overwrite=overwrite, markers=markers)
@@ -197,5 +197,5 @@ def _commit(staging: Path, target: Path, *, overwrite: bool, markers: Sequence[s
     except OSError as error:
         raise DatasetError(
             f"{target}: cannot move the finished dataset into place ({error.strerror or error})"
-        ) from None
+        ) from error
     _fsync_directory(target.parent)

@@ -41,7 +41,7 @@ def _from_params(params: Any, *, where: str) -> Calibration:
     try:
         return Calibration(*values)
     except GeometryError as error:
-        raise DatasetError(f"{where}: {error}") from None
+        raise DatasetError(f"{where}: {error}") from error
 
 
 def read_calibration(path: Path | str) -> Calibration:
@@ -72,12 +72,12 @@ def read_calibration(path: Path | str) -> Calibration:
     try:
         text = source.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as error:
-        raise DatasetError(f"{source}: cannot read ({error})") from None
+        raise DatasetError(f"{source}: cannot read ({error})") from error
     if source.suffix.lower() == ".json" or text.lstrip().startswith("{"):
         try:
             document = json.loads(text)
         except json.JSONDecodeError as error:
-            raise DatasetError(f"{source}: not valid JSON ({error})") from None
+            raise DatasetError(f"{source}: not valid JSON ({error})") from error
         if not isinstance(document, Mapping) or "params" not in document:
             raise DatasetError(f'{source}: a JSON calibration needs a "params" object')
         theta = _from_params(document["params"], where=f"{source}: params")
@@ -89,7 +89,7 @@ def read_calibration(path: Path | str) -> Calibration:
     try:
         toml_document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise DatasetError(f"{source}: not valid TOML ({error})") from None
+        raise DatasetError(f"{source}: not valid TOML ({error})") from error
     if TOML_TABLE not in toml_document:
         raise DatasetError(f"{source}: no [{TOML_TABLE}] table")
     theta = _from_params(toml_document[TOML_TABLE], where=f"{source}: [{TOML_TABLE}]")
@@ -125,7 +125,7 @@ def _rigid6(theta: Calibration, pose: Any, scales: Any, held: Any, *, where: str
         model = Rigid6(MountPose.from_dict(pose, source=f"{where} pose"), s_r, s_alpha)
         return calibration_from_rigid6(model, held=held)
     except GeometryError as error:
-        raise DatasetError(f"{where}: {error}") from None
+        raise DatasetError(f"{where}: {error}") from error
 
 
 def write_calibration_toml(

@@ -112,7 +112,7 @@ def read_dataset(
             try:
                 fan = dataset.fan.with_range_max(range_max)
             except GeometryError as error:
-                raise DatasetError(f"{dataset.source}: {error}") from None
+                raise DatasetError(f"{dataset.source}: {error}") from error
             dataset = replace(dataset, fan=fan)
     if max_gap_s is not None:
         _check_pairs(dataset, max_gap_s)

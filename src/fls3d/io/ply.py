@@ -179,7 +179,7 @@ def read_ply(path: Path | str, *, stamp_ns: int = 0) -> Cloud:
     except DatasetError:
         raise
     except (plyfile.PlyParseError, ValueError, TypeError, KeyError, IndexError, OSError, EOFError) as error:
-        raise DatasetError(f"{source}: not a readable PLY file ({error})") from None
+        raise DatasetError(f"{source}: not a readable PLY file ({error})") from error
     finite = np.all(np.isfinite(points), axis=1)
     if intensity is not None:
         finite &= np.isfinite(intensity)

@@ -125,7 +125,7 @@ def _read_correspondences(root: Path, *, n_clouds: int, n_pings: int) -> list[Co
     try:
         entries = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise DatasetError(f"{path}: not valid JSON ({error})") from None
+        raise DatasetError(f"{path}: not valid JSON ({error})") from error
     labels = corner_labels_from_json(entries, where=str(path), z_order=True)
     check_corner_labels(labels, n_clouds=n_clouds, n_pings=n_pings, where=str(path))
     return labels
@@ -162,7 +162,7 @@ def read_snapshot(path: Path | str, *, range_max: float = DEFAULT_RANGE_MAX, hfo
     try:
         fan = FanGeometry(height=height, width=width, range_max=float(range_max), hfov=float(hfov))
     except GeometryError as error:
-        raise DatasetError(f"{root}: {error}") from None
+        raise DatasetError(f"{root}: {error}") from error
     fls_stamps = _read_times(sonar_times_path, len(images), what="FLS images", counted_in=SONAR_NPY)
     pings = [
         FlsPing(stamp_ns=stamp, image=image, source=f"{sonar_path}[{k}]")

@@ -272,7 +272,7 @@ class RunFolder:
             with open(path, encoding="utf-8", newline="") as handle:
                 return list(csv.DictReader(handle))
         except (OSError, UnicodeDecodeError, csv.Error) as error:
-            raise RunFolderError(f"{path}: not a readable table ({error})") from None
+            raise RunFolderError(f"{path}: not a readable table ({error})") from error
 
     def read_journal(self) -> list[dict[str, Any]]:
         """The journal's records; unreadable lines (a torn last line) are skipped."""

@@ -51,8 +51,8 @@ class RestrictedUnpickler(pickle.Unpickler):
         """Resolve ``module.name`` from :data:`ALLOWED_GLOBALS`, or raise :class:`RefusedGlobalError`."""
         try:
             return ALLOWED_GLOBALS[(module, name)]
-        except KeyError:
-            raise RefusedGlobalError(module, name) from None
+        except KeyError as error:
+            raise RefusedGlobalError(module, name) from error
 
     def persistent_load(self, pid: Any) -> Any:
         """Persistent ids are never legitimate in a ``.npy`` file."""
@@ -67,7 +67,7 @@ def _read_header(handle: BinaryIO, source: Path) -> tuple[tuple[int, ...], bool,
         if version == (2, 0):
             return np.lib.format.read_array_header_2_0(handle)
     except (ValueError, OSError, EOFError, SyntaxError) as error:
-        raise DatasetError(f"{source}: not a valid .npy file ({error})") from None
+        raise DatasetError(f"{source}: not a valid .npy file ({error})") from error
     raise DatasetError(f"{source}: unsupported .npy format version {version[0]}.{version[1]} (expected 1.0 or 2.0)")
 
 
@@ -78,7 +78,7 @@ def _unpickle_object_array(handle: BinaryIO, source: Path, shape: tuple[int, ...
         raise DatasetError(
             f"{source}: refused to unpickle the global {error.qualified_name} "
             "(only numpy arrays of numbers may be stored in an object array)"
-        ) from None
+        ) from error
     except (
         pickle.UnpicklingError,
         EOFError,
@@ -126,11 +126,11 @@ def load_npy(path: Path | str, *, allow_object: bool = False) -> NDArray[Any]:
                     raise DatasetError(f"{source}: structured dtypes with object fields are not accepted ({dtype})")
                 return _unpickle_object_array(handle, source, tuple(shape))
     except OSError as error:
-        raise DatasetError(f"{source}: cannot read ({error.strerror or error})") from None
+        raise DatasetError(f"{source}: cannot read ({error.strerror or error})") from error
     try:
         array: NDArray[Any] = np.load(source, allow_pickle=False)
     except (ValueError, OSError, EOFError) as error:
-        raise DatasetError(f"{source}: cannot load the array ({error})") from None
+        raise DatasetError(f"{source}: cannot load the array ({error})") from error
     return array
 
 

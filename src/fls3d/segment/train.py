@@ -230,7 +230,7 @@ def train_pointnet(
             bad_epochs, start = int(resume["bad_epochs"]), int(resume["epoch"])
             history = [EpochRecord(**record) for record in resume["history"]]
         except (KeyError, TypeError, RuntimeError, ValueError) as error:
-            raise SegmentError(f"the checkpoint does not match this model or run: {error}") from None
+            raise SegmentError(f"the checkpoint does not match this model or run: {error}") from error
 
     steps_per_epoch = math.ceil(len(train_idx) / settings.batch_size)
     total_steps = steps_per_epoch * settings.epochs
@@ -357,7 +357,7 @@ def from_bytes(data: bytes, *, source: str = "model file") -> dict[str, Any]:
     try:
         state = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
     except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as error:
-        raise SegmentError(f"{source}: not a torch state dict fls3d can load safely ({error})") from None
+        raise SegmentError(f"{source}: not a torch state dict fls3d can load safely ({error})") from error
     if not isinstance(state, dict):
         raise SegmentError(f"{source}: expected a state dict, got {type(state).__name__}")
     return state
@@ -369,6 +369,6 @@ def model_from_state(config: PointNetConfig, weights: dict[str, Any], *, source:
     try:
         model.load_state_dict(weights)
     except (RuntimeError, TypeError, KeyError) as error:
-        raise SegmentError(f"{source}: the weights do not fit the architecture in model.json ({error})") from None
+        raise SegmentError(f"{source}: the weights do not fit the architecture in model.json ({error})") from error
     model.eval()
     return model

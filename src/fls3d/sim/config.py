@@ -862,6 +862,6 @@ def _dataclass_from_json(cls: type, value: Any, path: str) -> Any:
     try:
         return cls(**kwargs)
     except SimulationError as error:
-        raise SimulationError(f"{path}: {error}") from None
+        raise SimulationError(f"{path}: {error}") from error
     except Fls3dError as error:
-        raise SimulationError(f"{path}: {error}") from None
+        raise SimulationError(f"{path}: {error}") from error
