@@ -241,6 +241,25 @@ def frame_key(run: str, frame: Frame) -> str:
     return digest.hexdigest()[:16]
 
 
+def _bridge(
+    contexts: Sequence[FrameContext],
+    coarse_theta: NDArray[np.float64],
+    weights: LossWeights,
+    settings: CalibrationSettings,
+) -> NDArray[np.float64]:
+    """The per-frame start: a joint search of the weighted loss on the coarse stage's frames from its theta.
+
+    The cheap score's optimum is not the objective's: in the realistic world (the seabed band and clutter in the
+    FLS mask, echo tails behind the targets) it lay 6-15 cm, 1-4 deg and 1-3 % off the truth, outside the
+    per-frame search box (``OptimizerSettings.box_px``), so every frame ended on the box's edge. The joint loss
+    of a few frames is smooth enough for a wide box (``settings.bridge``; docs/design/calib.md).
+    """
+    if settings.bridge.n_frames == 0 or not contexts:
+        return coarse_theta
+    chosen = [contexts[i] for i in _spread_positions(len(contexts), settings.bridge.n_frames)]
+    return refine_jointly(chosen, coarse_theta, weights, settings.bridge, settings.optimizer).theta
+
+
 def _spread_positions(count: int, wanted: int) -> list[int]:
     if count <= wanted:
         return list(range(count))
@@ -377,7 +396,7 @@ def calibrate_dataset(
             coarse.theta,
             settings.weights,
         )
-        return selected, contexts, coarse, weights, coarse.theta
+        return selected, contexts, coarse, weights, _bridge(contexts, coarse.theta, weights, settings)
 
     given_offset = offset
     selected, contexts, coarse, weights, centre = prepare(offset)

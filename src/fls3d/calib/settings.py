@@ -375,6 +375,9 @@ class CalibrationSettings:
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
     consolidation: ConsolidationSettings = field(default_factory=ConsolidationSettings)
     refine: RefineSettings = field(default_factory=RefineSettings)
+    bridge: RefineSettings = field(
+        default_factory=lambda: RefineSettings(n_frames=6, box_px=24.0, xtol_px=0.3, max_evals=150)
+    )
     time_offset: TimeOffsetSettings = field(default_factory=TimeOffsetSettings)
 
     def to_dict(self) -> dict[str, Any]:
