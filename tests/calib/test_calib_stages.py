@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -62,7 +63,9 @@ def test_powell_improves_the_loss_and_stays_near_the_truth(
     context = toy_contexts[1]
     weights = estimate_weights(toy_contexts[:2], toy_truth.as_array(), WeightSettings(n_perturbations=12))
     start = toy_truth.as_array() + context.search_basis() @ np.array([2.0, -2.0, 2.0, 1.0])
-    estimate = optimize_frame(context, start, weights, settings.optimizer)
+    # from this start exactly (the default jitters each frame's start; tests/calib/test_calib_start.py)
+    optimizer = dataclasses.replace(settings.optimizer, start_jitter_px=0.0)
+    estimate = optimize_frame(context, start, weights, optimizer)
     assert estimate.loss <= estimate.loss_start
     assert estimate.loss == pytest.approx(frame_objective(context, estimate.theta, weights))
     assert 10 <= estimate.n_evaluations <= settings.optimizer.max_evals + 10

@@ -16,7 +16,12 @@ distance ``t``:
   inside the targets, this one has a sharp minimum; it keeps the grid from sliding along the ``d_y``/``psi``
   valley (a yaw about the sonar that a sideways shift undoes).
 
-Both terms are gathers from per-frame images, evaluated for many thetas at once: a 4-D grid (coarse in
+* (``CoarseSettings.brightness_weight`` times) one minus the mean brightness credit of the points: the rank of
+  the smoothed FLS grey among the fan's pixels, ``max(0, 2 rank - 1)^2``. It reads the image, not the detector's
+  mask, so the seabed band, texture patches and echo tails that the mask keeps in the realistic world, and the
+  structure it drops, weigh less.
+
+All terms are gathers from per-frame images, evaluated for many thetas at once: a 4-D grid (coarse in
 ``s_alpha``), then three levels of finer 4-D grids (5 values per parameter)
 around the best distinct cells.
 """
@@ -94,9 +99,12 @@ def _terms(
     truncation_px: float,
     bilinear: bool,
     targets: bool,
+    brightness_weight: float = 0.0,
 ) -> NDArray[np.float64]:
     maps = _maps(context)
     u, v, inside = _project_block(x, y, block, context)
+    if brightness_weight > 0:
+        whole_u, whole_v, whole_inside = u.astype(np.intp), v.astype(np.intp), inside.copy()
     # Lookups in the maps' box; a point outside it lies farther than the truncation from every target, so it
     # scores as on a full-image map: capped distance, no credit.
     box = maps.crop
@@ -121,6 +129,13 @@ def _terms(
     result: NDArray[np.float64] = capped.mean(axis=1, dtype=np.float64) / truncation_px
     if targets:
         result += _target_term(maps, u, v, inside, truncation_px=truncation_px)
+    if brightness_weight > 0 and maps.brightness is not None:
+        # the whole fan's map, in full-image pixels (``inside_fan`` kept the points a pixel inside the image)
+        lit = maps.brightness[
+            np.clip(whole_v, 0, maps.brightness.shape[0] - 1), np.clip(whole_u, 0, maps.brightness.shape[1] - 1)
+        ]
+        credit = np.where(whole_inside, lit, 0).mean(axis=1, dtype=np.float64) / 255.0
+        result += brightness_weight * (1.0 - credit)
     return result
 
 
@@ -173,6 +188,7 @@ def cheap_score(
     truncation_m: float,
     targets: bool = True,
     bilinear: bool = True,
+    brightness_weight: float = 0.0,
 ) -> NDArray[np.float64]:
     """The cheap score (module docstring) of ``(T, 4)`` thetas, summed over ``contexts``; returns ``(T,)``.
 
@@ -205,6 +221,7 @@ def cheap_score(
                 truncation_px=truncation_m * context.fan.pixels_per_metre,
                 bilinear=bilinear,
                 targets=targets,
+                brightness_weight=brightness_weight,
             )
     return total
 
@@ -232,7 +249,13 @@ def refine_cheap(
     evaluated = 0
     for level in levels:
         local = np.clip(theta + offsets * (level * steps), lower, upper)
-        scores = cheap_score(contexts, local, n_points=settings.n_points, truncation_m=settings.truncation_m)
+        scores = cheap_score(
+            contexts,
+            local,
+            n_points=settings.n_points,
+            truncation_m=settings.truncation_m,
+            brightness_weight=settings.brightness_weight,
+        )
         evaluated += local.shape[0]
         best = int(np.argmin(scores))
         theta, score = local[best], float(scores[best])
@@ -269,9 +292,14 @@ def coarse_search(
     ]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
     n_points, truncation = settings.n_points, settings.truncation_m
-    mask_only = cheap_score(contexts, grid, n_points=n_points, truncation_m=truncation, targets=False, bilinear=False)
+    lit = settings.brightness_weight
+    mask_only = cheap_score(
+        contexts, grid, n_points=n_points, truncation_m=truncation, targets=False, bilinear=False, brightness_weight=lit
+    )
     shortlist = grid[np.argsort(mask_only, kind="stable")[: 4 * settings.n_candidates]]
-    full = cheap_score(contexts, shortlist, n_points=n_points, truncation_m=truncation, bilinear=False)
+    full = cheap_score(
+        contexts, shortlist, n_points=n_points, truncation_m=truncation, bilinear=False, brightness_weight=lit
+    )
     steps = np.array([settings.dy_step_m, settings.psi_step, settings.s_r_step, settings.s_alpha_step])
     chosen: list[NDArray[np.float64]] = []
     for index in np.argsort(full, kind="stable"):
@@ -283,7 +311,9 @@ def coarse_search(
     n_grid = int(grid.shape[0] + shortlist.shape[0])
     best_theta, best_score = (
         start,
-        float(cheap_score(contexts, start[None, :], n_points=n_points, truncation_m=truncation)[0]),
+        float(
+            cheap_score(contexts, start[None, :], n_points=n_points, truncation_m=truncation, brightness_weight=lit)[0]
+        ),
     )
     start_score = best_score
     for candidate in chosen:

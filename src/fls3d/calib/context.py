@@ -60,6 +60,10 @@ class CoarseMaps:
             of the mask), in ``[0, n_targets)``.
         n_targets: number of FLS targets (blobs) in the whole image.
         target_centroids: ``(n_targets, 2)`` float64 centroid ``(u, v)`` of each FLS target, full-image pixels.
+        brightness: ``fan.shape`` uint8 brightness credit (255 = 1) of every pixel of the whole fan: the fan-wide
+            rank of the smoothed FLS grey, ``max(0, 2 rank - 1)^2`` (the median pixel 0, the brightest 1); ``None``
+            for maps built by hand. It does not depend on the detector's mask, so it holds bright structure the detector
+            took for background (a wall spanning the fan reads as a seabed band).
     """
 
     crop: Crop
@@ -67,6 +71,7 @@ class CoarseMaps:
     nearest_target: NDArray[np.int32]
     n_targets: int
     target_centroids: NDArray[np.float64]
+    brightness: NDArray[np.uint8] | None = None
 
 
 @dataclass(frozen=True)
@@ -247,7 +252,7 @@ def build_frame_context(
     centre = (float(np.mean(target_x)), float(np.mean(target_y)))
     spread = float(np.sqrt(np.mean((target_x - centre[0]) ** 2 + (target_y - centre[1]) ** 2)))
     azimuth_spread = float(np.sqrt(np.mean((target_azimuth - np.mean(target_azimuth)) ** 2)))
-    maps = _coarse_maps(mask, target_rows, target_cols, settings, ppm) if coarse else None
+    maps = _coarse_maps(mask, target_rows, target_cols, settings, ppm, grey=grey, fan=fan) if coarse else None
 
     return FrameContext(
         index=index,
@@ -281,9 +286,19 @@ def _coarse_maps(
     target_cols: NDArray[np.intp],
     settings: CalibrationSettings,
     ppm: float,
+    *,
+    grey: NDArray[np.uint8],
+    fan: FanGeometry,
 ) -> CoarseMaps:
     box = Crop.around(mask, margin_px=math.ceil(settings.coarse.truncation_m * ppm) + 2)
     assert box is not None  # the caller found targets in this mask
+    sigma = max(0.5, settings.coarse.brightness_blur_m * ppm)
+    smooth = np.asarray(cv2.GaussianBlur(grey, (0, 0), sigmaX=sigma), dtype=np.uint8)
+    counts_grey = np.bincount(smooth[fan.fan_mask], minlength=256).astype(np.float64)
+    rank = (np.cumsum(counts_grey) - 0.5 * counts_grey) / max(1.0, counts_grey.sum())  # mid-rank of each grey level
+    credit = (np.maximum(0.0, 2.0 * rank - 1.0) ** 2).astype(np.float32)
+    # the whole fan, not the mask's box: the bright structure the mask missed is what this map is for
+    brightness = np.where(fan.fan_mask, np.rint(255.0 * credit[smooth]), 0.0).astype(np.uint8)
     outside = np.where(mask[box.slices], 0, 255).astype(np.uint8)
     distance, labels = cv2.distanceTransformWithLabels(outside, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_CCOMP)
     n_targets = int(labels.max())
@@ -302,4 +317,5 @@ def _coarse_maps(
         nearest_target=np.asarray(labels - 1, dtype=np.int32),
         n_targets=n_blobs,
         target_centroids=centroids,
+        brightness=brightness,
     )

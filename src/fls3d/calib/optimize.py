@@ -24,6 +24,8 @@ from fls3d.calib.losses import loss_vector, weighted_loss
 from fls3d.calib.settings import N_PARAMETERS, OptimizerSettings, RefineSettings
 from fls3d.calib.weights import LossWeights
 
+_JITTER_SEED = 0x5EED
+
 __all__ = ["FrameEstimate", "JointEstimate", "frame_objective", "optimize_frame", "refine_jointly"]
 
 
@@ -84,9 +86,15 @@ def optimize_frame(
         return frame_objective(context, theta, weights)
 
     loss_start = objective(np.zeros(4))
+    z_first, loss_first = np.zeros(4), loss_start
+    if settings.start_jitter_px > 0:
+        # seeded by the frame alone, so a frame's result does not depend on which other frames ran or in what order
+        jitter = np.random.default_rng([_JITTER_SEED, max(0, context.index)]).uniform(-1.0, 1.0, N_PARAMETERS)
+        z_first = settings.start_jitter_px * jitter
+        loss_first = objective(z_first)
     result = minimize(
         objective,
-        np.zeros(4),
+        z_first,
         method="Powell",
         bounds=list(zip(z_low, z_high, strict=True)),
         options={
@@ -98,8 +106,8 @@ def optimize_frame(
     )
     z = np.clip(np.asarray(result.x, dtype=np.float64), z_low, z_high)
     loss = float(result.fun)
-    if loss_start <= loss:
-        z, loss = np.zeros(4), loss_start
+    if loss_first <= loss:
+        z, loss = z_first, loss_first
     theta = np.clip(start + basis @ z, lower, upper)
     return FrameEstimate(
         theta=theta,

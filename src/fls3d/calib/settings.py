@@ -190,6 +190,12 @@ class CoarseSettings:
         n_points: cloud points per frame in the score (deterministic subsample).
         truncation_m: distances are capped at this many metres.
         n_candidates: best grid cells refined locally.
+        brightness_weight: weight of the brightness term (``1 -`` the mean brightness credit of the projected
+            points, :attr:`fls3d.calib.context.CoarseMaps.brightness`), which needs no detector mask; 0 switches
+            it off. In the realistic world the mask terms alone put the coarse optimum 6-15 cm, 1-3 deg and
+            1-3 % off the truth (the seabed band, texture patches and echo tails in the mask); with weight 3 it
+            came within 0.1-7 cm, 0.1-1.8 deg, 0.4-1.3 % (docs/design/calib.md).
+        brightness_blur_m: Gaussian smoothing of the FLS grey before its brightness rank, one sigma, metres.
     """
 
     n_frames: int = 6
@@ -204,6 +210,8 @@ class CoarseSettings:
     n_points: int = 160
     truncation_m: float = 0.3
     n_candidates: int = 4
+    brightness_weight: float = 3.0
+    brightness_blur_m: float = 0.03
 
     def __post_init__(self) -> None:
         _positive(
@@ -234,6 +242,12 @@ class OptimizerSettings:
         dy_max_m: |d_y| bound of the whole problem, metres.
         psi_max: |psi| bound of the whole problem, radians.
         scale_min, scale_max: bounds of s_r and s_alpha.
+        start_jitter_px: each frame's Powell starts this far (uniform in every search coordinate, pixel units,
+            seeded by the frame's index) from the common start. From one common start Powell stopped near it on
+            most frames (the loss is rugged at the 0.1-px scale), so the frames' spread measured the optimiser's
+            step, not how well a frame pins theta down, and the interval was too narrow; from jittered starts
+            the spread shows how wide each frame's basin is (docs/design/calib.md). 0 starts every frame at the
+            common start.
     """
 
     box_px: float = 4.0
@@ -244,8 +258,13 @@ class OptimizerSettings:
     psi_max: float = math.radians(45.0)
     scale_min: float = 0.7
     scale_max: float = 1.4
+    start_jitter_px: float = 2.0
 
     def __post_init__(self) -> None:
+        if not 0 <= self.start_jitter_px <= self.box_px:
+            raise CalibrationError(
+                f"start_jitter_px must lie in [0, box_px = {self.box_px}], got {self.start_jitter_px}"
+            )
         _positive(
             "OptimizerSettings",
             box_px=self.box_px,
