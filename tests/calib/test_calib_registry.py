@@ -41,7 +41,7 @@ def toy_registered(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_the_paper_losses_are_registered_in_order() -> None:
     assert loss_names()[: len(PAPER_LOSSES)] == PAPER_LOSSES
-    assert loss_names()[len(PAPER_LOSSES) :] == ("leading_edge",)
+    assert loss_names()[len(PAPER_LOSSES) :] == ("leading_edge", "mi_psf")
 
 
 @pytest.mark.usefixtures("toy_registered")
@@ -51,8 +51,8 @@ def test_a_toy_loss_is_evaluated_weighted_and_changes_the_objective(
     context = toy_contexts[0]
     theta = toy_truth.as_array()
     evaluation = evaluate(context, theta)
-    assert evaluation.names == (*PAPER_LOSSES, "leading_edge", "toy_range")
-    assert evaluation.losses.shape == (6,)
+    assert evaluation.names == (*PAPER_LOSSES, "leading_edge", "mi_psf", "toy_range")
+    assert evaluation.losses.shape == (7,)
     expected = np.mean(context.fan.height - evaluation.v) / context.fan.pixels_per_metre
     assert evaluation.by_name()["toy_range"] == pytest.approx(expected)
 
@@ -60,8 +60,8 @@ def test_a_toy_loss_is_evaluated_weighted_and_changes_the_objective(
     # (no MI-only shortcut)
     weights = estimate_weights([context], theta, WeightSettings(n_perturbations=6, fixed={"mi": 1.0, "toy_range": 1.0}))
     assert weights.names == evaluation.names
-    np.testing.assert_allclose(weights.weights, [0, 0.5, 0, 0, 0, 0.5])
-    mi_only = dataclasses.replace(weights, weights=np.array([0, 1.0, 0, 0, 0, 0]))
+    np.testing.assert_allclose(weights.weights, [0, 0.5, 0, 0, 0, 0, 0.5])
+    mi_only = dataclasses.replace(weights, weights=np.array([0, 1.0, 0, 0, 0, 0, 0]))
     with_toy = frame_objective(context, theta, weights)
     without = frame_objective(context, theta, mi_only)
     assert with_toy != pytest.approx(without)

@@ -41,7 +41,7 @@ def test_jittered_starts_are_deterministic_per_frame_and_inside_the_box(
     toy_contexts: list[FrameContext], toy_truth: Calibration
 ) -> None:
     weights = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), 0)
-    plain = OptimizerSettings(max_evals=12)
+    plain = OptimizerSettings(max_evals=12, start_jitter_px=0.0)
     jittered = dataclasses.replace(plain, start_jitter_px=2.0)
     start = toy_truth.as_array()
     context = toy_contexts[1]

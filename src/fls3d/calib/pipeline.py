@@ -11,7 +11,7 @@ Stages:
    ``known_results`` of an interrupted run that carry the same run key;
 7. robust consolidation (:func:`~fls3d.calib.consolidate.consolidate`);
 8. joint refinement from the median on frames spread over the recording
-   (:func:`~fls3d.calib.optimize.refine_jointly`); the interval moves with it;
+   (:func:`~fls3d.calib.optimize.refine_jointly`); the interval spans the median's and its own;
 9. held-out check: frames scored at the start and at the median of the *other* folds' estimates (the joint
    refinement is fitted on frames that may be held out, so it is judged by its own loss, ``joint``); a warning
    when the result does not score better than the start.
@@ -239,6 +239,45 @@ def frame_key(run: str, frame: Frame) -> str:
         digest.update(array.tobytes())
     digest.update(str(frame.fls_index).encode())
     return digest.hexdigest()[:16]
+
+
+def _joint_interval(interval: NDArray[np.float64], shift: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The 95 % interval after the joint refinement moved the estimate by ``shift`` from the frames' median.
+
+    The union of the median's interval and the same interval moved with the estimate: the two estimators read
+    the same frames, so how far they disagree is a measured share of the error that the frames' spread does not
+    show (a bias common to every frame moves the joint optimum and the median differently); shifting the
+    interval alone left the truth outside it whenever the median had been the closer one.
+    """
+    moved = interval + shift[:, None]
+    return np.stack([np.minimum(interval[:, 0], moved[:, 0]), np.maximum(interval[:, 1], moved[:, 1])], axis=1)
+
+
+def _image_formation_interval(
+    contexts: Sequence[FrameContext],
+    theta: NDArray[np.float64],
+    interval: NDArray[np.float64],
+    weights: LossWeights,
+    settings: CalibrationSettings,
+) -> NDArray[np.float64]:
+    """``interval`` widened by how far the joint optimum moves under the other image-formation model.
+
+    The pulse's ringing tail is a property of the sensor the recording does not reveal (the mutual information
+    cannot fit it, docs/design/calib.md), and it moves the optimum of the objective the same way on every frame,
+    so no spread over frames shows it. The joint optimum is therefore also found with the other model (``mi_psf``,
+    the cloud drawn with the tail of ``LossSettings.psf_tail_power``, when the objective is ``mi``; ``mi`` when it
+    is ``mi_psf``), from ``theta``, and the interval becomes the union of itself and itself moved by that
+    difference: a measured sensitivity to the unknown tail, not a factor.
+    """
+    check = settings.psf_check
+    if check.n_frames == 0 or not contexts:
+        return interval
+    weighted = {name for name, weight in zip(weights.names, weights.weights, strict=True) if weight > 0}
+    other = "mi" if "mi_psf" in weighted else "mi_psf"
+    alternative = LossWeights((other,), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
+    chosen = [contexts[i] for i in _spread_positions(len(contexts), check.n_frames)]
+    moved = refine_jointly(chosen, theta, alternative, check, settings.optimizer).theta
+    return _joint_interval(interval, moved - theta)
 
 
 def _bridge(
@@ -542,9 +581,9 @@ def calibrate_dataset(
         refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames)
         joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
         shift = joint.theta - consolidated.theta
-        consolidated = dataclasses.replace(
-            consolidated, theta=joint.theta, interval95=consolidated.interval95 + shift[:, None]
-        )
+        interval = _joint_interval(consolidated.interval95, shift)
+        interval = _image_formation_interval(refine_contexts, joint.theta, interval, weights, settings)
+        consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
         progress("joint refinement", 1, 1)
 
     loss_start, loss_final, n_held = _held_out(

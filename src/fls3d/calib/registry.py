@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.lossbase import LossSpec
-from fls3d.calib.terms import chamfer, coverage, iou, leading_edge, mi
+from fls3d.calib.terms import chamfer, coverage, iou, leading_edge, mi, mi_psf
 
 __all__ = ["LOSSES", "PAPER_LOSSES", "check_loss_weights", "loss_names", "loss_spec"]
 
@@ -25,6 +25,7 @@ LOSSES: dict[str, LossSpec] = {
         iou.SPEC,
         coverage.SPEC,
         leading_edge.SPEC,
+        mi_psf.SPEC,
     )
 }
 """Every loss, by name, in vector order."""

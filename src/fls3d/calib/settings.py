@@ -111,6 +111,12 @@ class LossSettings:
         subpixel: splat the projected points bilinearly into the raster (see
             :func:`fls3d.features.rasterize_points`) instead of the paper's one pixel per point; this makes the
             losses move with sub-pixel changes of theta instead of in pixel steps.
+        psf_tail_power: power of the pulse's ringing tail relative to the echo peak, for ``mi_psf``
+            (:mod:`fls3d.calib.terms.mi_psf`): a sensor setting. It cannot be fitted by the mutual information
+            itself (that grows with the power whatever the sensor's tail, measured: docs/design/calib.md).
+        psf_tail_decay_m: decay length of that tail, metres (a sensor property; the power absorbs most of a
+            mismatch).
+        psf_tail_step_m, psf_tail_steps: the tail is drawn as this many copies of the cloud this far apart.
     """
 
     crop_margin_m: float = 0.4
@@ -119,6 +125,10 @@ class LossSettings:
     mi_stride: int = 2
     penalty: float = 1.0e3
     subpixel: bool = True
+    psf_tail_power: float = 0.2
+    psf_tail_decay_m: float = 0.1
+    psf_tail_step_m: float = 0.02
+    psf_tail_steps: int = 8
 
     def __post_init__(self) -> None:
         _positive(
@@ -131,6 +141,11 @@ class LossSettings:
             raise CalibrationError(f"mi_bins must lie in [2, 256], got {self.mi_bins}")
         if self.mi_stride < 1:
             raise CalibrationError(f"mi_stride must be at least 1, got {self.mi_stride}")
+        if not 0 <= self.psf_tail_power < float("inf"):
+            raise CalibrationError(f"psf_tail_power must be a finite number >= 0, got {self.psf_tail_power}")
+        _positive("LossSettings", psf_tail_decay_m=self.psf_tail_decay_m, psf_tail_step_m=self.psf_tail_step_m)
+        if self.psf_tail_steps < 1:
+            raise CalibrationError(f"psf_tail_steps must be at least 1, got {self.psf_tail_steps}")
 
 
 MI_ONLY: Mapping[str, float] = MappingProxyType({"mi": 1.0})
@@ -383,7 +398,12 @@ class RefineSettings:
 
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """Everything that shapes a calibration; JSON-compatible through :meth:`to_dict`."""
+    """Everything that shapes a calibration; JSON-compatible through :meth:`to_dict`.
+
+    ``bridge`` is the joint search from the coarse theta that gives every frame its start, ``psf_check`` the joint
+    search under the other image-formation model that widens the interval (``n_frames = 0`` switches either off;
+    :mod:`fls3d.calib.pipeline`, docs/design/calib.md).
+    """
 
     fls: FlsContourSettings = field(default_factory=FlsContourSettings)
     cloud_contours: CloudContourSettings = field(default_factory=CloudContourSettings)
@@ -396,6 +416,9 @@ class CalibrationSettings:
     refine: RefineSettings = field(default_factory=RefineSettings)
     bridge: RefineSettings = field(
         default_factory=lambda: RefineSettings(n_frames=6, box_px=24.0, xtol_px=0.3, max_evals=150)
+    )
+    psf_check: RefineSettings = field(
+        default_factory=lambda: RefineSettings(n_frames=6, box_px=8.0, xtol_px=0.1, max_evals=100)
     )
     time_offset: TimeOffsetSettings = field(default_factory=TimeOffsetSettings)
 
