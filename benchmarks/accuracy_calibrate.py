@@ -93,6 +93,9 @@ def default(frames: int, jobs: int, turbidity: float = 1.0) -> None:
     print(line + f" {corners:.3f} |")
 
 
+FIRST_SEED = 100  # --first-seed: the random cases are seeds FIRST_SEED, FIRST_SEED + 1, ...
+
+
 def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     print(
         "\nrandom true thetas (|d_y| <= 0.5 m, |psi| <= 15 deg, scales 0.9-1.1), identity start, "
@@ -102,9 +105,9 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     print("|---|---|---|---|---|---|---|---|")
     errors, inside = [], []
     SPREAD_RATIOS.clear()
-    for seed in range(cases):
-        data = simulate(_config(frames=frames, seed=100 + seed, turbidity=turbidity).with_random_theta())
-        line, error, covered, _ = _row(f"seed {100 + seed}", data, jobs)
+    for seed in range(FIRST_SEED, FIRST_SEED + cases):
+        data = simulate(_config(frames=frames, seed=seed, turbidity=turbidity).with_random_theta())
+        line, error, covered, _ = _row(f"seed {seed}", data, jobs)
         print(line, flush=True)
         errors.append(error)
         inside.append(covered)
@@ -197,9 +200,10 @@ def main() -> None:
     )
     parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
     parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks", help="simulated scene")
+    parser.add_argument("--first-seed", type=int, default=100, help="seed of the first random case")
     options = parser.parse_args()
-    global SETTINGS, WORLD, SCENE
-    WORLD, SCENE = options.world, options.scene
+    global SETTINGS, WORLD, SCENE, FIRST_SEED
+    WORLD, SCENE, FIRST_SEED = options.world, options.scene, options.first_seed
     print(f"world {WORLD}, scene {SCENE}, detector {options.detector}")
     weights = dataclasses.replace(SETTINGS.weights, fixed=None) if options.weights == "spearman" else SETTINGS.weights
     refine = SETTINGS.refine
