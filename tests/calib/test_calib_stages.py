@@ -44,7 +44,7 @@ def test_weights_are_normalised_deterministic_and_positive_for_growing_losses(
     fixed = estimate_weights(
         toy_contexts[:1], toy_truth.as_array(), WeightSettings(n_perturbations=6, fixed={"chamfer": 1, "coverage": 1})
     )
-    np.testing.assert_allclose(fixed.weights, [0.5, 0, 0, 0.5, 0])
+    np.testing.assert_allclose(fixed.weights, [0.5, 0, 0, 0.5, 0, 0])
     assert LossWeights.from_dict(first.to_dict()).weights.tolist() == first.weights.tolist()
 
 
