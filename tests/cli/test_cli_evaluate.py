@@ -129,7 +129,23 @@ def test_a_missing_labels_file_is_a_clean_error(workspace: Path, capsys: pytest.
         ]
     )
     assert code == 2
-    assert "labels file not found" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "labels file not found" in err
+    assert "Traceback" not in err  # the cause is kept, the message stays one line
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_labels_file_error_keeps_its_cause(tmp_path: Path) -> None:
+    from fls3d.cli.evaluate import read_labels_file
+    from fls3d.io.errors import DatasetError
+
+    with pytest.raises(DatasetError, match="labels file not found") as missing:
+        read_labels_file(tmp_path / "none.json")
+    assert isinstance(missing.value.__cause__, FileNotFoundError)
+    (tmp_path / "bad.json").write_text("{not json", encoding="utf-8")
+    with pytest.raises(DatasetError, match="not a readable JSON labels file") as broken:
+        read_labels_file(tmp_path / "bad.json")
+    assert isinstance(broken.value.__cause__, json.JSONDecodeError)
 
 
 def test_denoise_writes_keep_masks_and_clouds_and_resumes(workspace: Path, capsys: pytest.CaptureFixture[str]) -> None:

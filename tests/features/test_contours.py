@@ -126,3 +126,34 @@ def test_bad_input_raises_feature_errors() -> None:
     with pytest.raises(FeatureError, match="crop"):
         fls_contours(np.zeros(fan.shape, np.uint8), fan, crop=Crop(0, 0, 1000, 10))
     assert not math.isnan(fan.pixels_per_metre)
+
+
+def _splat_whole_histogram(u: np.ndarray, v: np.ndarray, crop: Crop) -> np.ndarray:
+    """The former sub-pixel raster: one bincount over the whole padded crop, scaled and saturated everywhere."""
+    height, width = crop.shape
+    cols, rows = u - crop.col0 - 0.5, v - crop.row0 - 0.5
+    keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
+    cols, rows = cols[keep], rows[keep]
+    col0, row0 = np.floor(cols), np.floor(rows)
+    fc, fr = cols - col0, rows - row0
+    padded_width = width + 2
+    flat = (row0.astype(np.intp) + 1) * padded_width + col0.astype(np.intp) + 1
+    index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
+    weight = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
+    total = np.bincount(index, weights=weight, minlength=(height + 2) * padded_width) * 255.0
+    return np.minimum(total, 255.0).reshape(height + 2, padded_width)[1:-1, 1:-1].astype(np.uint8)
+
+
+def test_subpixel_raster_is_bit_identical_to_the_whole_histogram_form() -> None:
+    rng = np.random.default_rng(11)
+    crop = Crop(row0=20, col0=35, height=90, width=130)
+    for count in (0, 1, 50, 4000):
+        # points inside, on the edges and outside the crop; many share a pixel (saturation)
+        u = rng.uniform(crop.col0 - 5, crop.col0 + crop.width + 5, count)
+        v = rng.uniform(crop.row0 - 5, crop.row0 + crop.height + 5, count)
+        u[: count // 4] = np.round(u[: count // 4])  # exactly on pixel corners
+        for _ in range(2):  # the reused buffer is left zeroed between calls
+            raster = rasterize_points(u, v, crop, subpixel=True)
+            np.testing.assert_array_equal(raster, _splat_whole_histogram(u, v, crop))
+            assert raster.flags.c_contiguous
+            assert raster.shape == crop.shape

@@ -11,10 +11,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.selection import SelectedCloud, select_points
@@ -79,8 +81,6 @@ class FrameContext:
         settings: the calibration settings it was built with.
         crop: the box around the FLS targets where the losses are computed.
         fls: the FLS contours (C_{k,E}) over ``crop``, full-image pixel coordinates.
-        fls_distance: ``crop.shape`` float32 exact Euclidean distance in pixels from every crop pixel to the
-            nearest FLS contour pixel (built once per frame; a lookup replaces a KD-tree query per evaluation).
         fls_query_points: ``(q,)`` FLS contour points (at most ``_MAX_QUERY_POINTS``, spread evenly over all
             contours) whose nearest cloud contour point is looked up in each evaluation.
         fls_area_px: filled FLS area in the crop, square pixels.
@@ -105,7 +105,6 @@ class FrameContext:
     settings: CalibrationSettings
     crop: Crop
     fls: ContourSet
-    fls_distance: NDArray[np.float32]
     fls_query_points: NDArray[np.float64]
     fls_area_px: int
     mi_flat: NDArray[np.intp]
@@ -122,6 +121,22 @@ class FrameContext:
     target_azimuth_spread: float
     coarse: CoarseMaps | None = None
     fls_image: NDArray[np.uint8] | None = None
+
+    @cached_property
+    def fls_distance(self) -> NDArray[np.float32]:
+        """``crop.shape`` float32 exact Euclidean distance in pixels from every crop pixel to the nearest FLS
+        contour pixel, built on first use (overlays and diagnostics; the Chamfer loss queries :attr:`fls_tree`,
+        which gives the same distances without the ~10 ms transform of a realistic crop per frame)."""
+        contour_image = np.full(self.crop.shape, 255, dtype=np.uint8)
+        local = self.fls.points.astype(np.intp) - np.array([self.crop.col0, self.crop.row0])
+        contour_image[local[:, 1], local[:, 0]] = 0
+        distance = cv2.distanceTransform(contour_image, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        return np.asarray(distance, dtype=np.float32)
+
+    @cached_property
+    def fls_tree(self) -> cKDTree:
+        """KD-tree of all FLS contour points ``(u, v)`` (full-image pixels), built on first use."""
+        return cKDTree(self.fls.points)
 
     def without_coarse(self) -> FrameContext:
         """This context without the coarse stage's maps (what the per-frame losses need)."""
@@ -234,10 +249,6 @@ def build_frame_context(
     levels = (np.arange(256, dtype=np.intp) * bins) // 256
     mi_fls = levels[np.ascontiguousarray(grey[crop.slices]).reshape(-1)[mi_flat]] * bins
 
-    contour_image = np.full(crop.shape, 255, dtype=np.uint8)
-    local = fls.points.astype(np.intp) - np.array([crop.col0, crop.row0])
-    contour_image[local[:, 1], local[:, 0]] = 0
-    fls_distance = cv2.distanceTransform(contour_image, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float32)
     query_order = np.unique(np.linspace(0, fls.points.shape[0] - 1, _MAX_QUERY_POINTS).round().astype(np.intp))
 
     target_rows, target_cols = np.nonzero(mask)
@@ -255,7 +266,6 @@ def build_frame_context(
         settings=settings,
         crop=crop,
         fls=fls,
-        fls_distance=fls_distance,
         fls_query_points=fls.points[query_order],
         fls_area_px=int(np.count_nonzero(fls.filled)),
         mi_flat=mi_flat,

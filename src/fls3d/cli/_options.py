@@ -40,8 +40,8 @@ def parse_theta(text: str, *, option: str) -> Calibration:
         )
     try:
         dy, psi_deg, s_r, s_alpha = (float(p) for p in parts)
-    except ValueError:
-        raise typer.BadParameter(f"{option}: not numbers: {text!r}") from None
+    except ValueError as error:
+        raise typer.BadParameter(f"{option}: not numbers: {text!r}") from error
     if not all(math.isfinite(value) for value in (dy, psi_deg, s_r, s_alpha)):
         raise typer.BadParameter(f"{option}: every value must be finite, got {text!r}")
     if s_r <= 0 or s_alpha <= 0:
@@ -76,8 +76,8 @@ def parse_mount(text: str, *, option: str) -> MountPose:
         )
     try:
         x, y, z, roll, pitch, yaw = (float(p) for p in parts)
-    except ValueError:
-        raise typer.BadParameter(f"{option}: not numbers: {text!r}") from None
+    except ValueError as error:
+        raise typer.BadParameter(f"{option}: not numbers: {text!r}") from error
     try:
         return MountPose(x, y, z, math.radians(roll), math.radians(pitch), math.radians(yaw))
     except GeometryError as error:

@@ -69,8 +69,8 @@ def _parse_time_offset(text: str) -> float | str:
         return "auto"
     try:
         value = float(text)
-    except ValueError:
-        raise typer.BadParameter(f"--time-offset must be 'auto' or a number of seconds, got {text!r}") from None
+    except ValueError as error:
+        raise typer.BadParameter(f"--time-offset must be 'auto' or a number of seconds, got {text!r}") from error
     if not math.isfinite(value):
         raise typer.BadParameter(f"--time-offset must be finite, got {text!r}")
     return value

@@ -58,8 +58,8 @@ def parse_working_range(text: str) -> tuple[float, float]:
     parts = text.replace(",", ":").split(":")
     try:
         low, high = (float(part) for part in parts)
-    except ValueError:
-        raise typer.BadParameter(f"--working-range must be MIN:MAX metres, e.g. 0.5:6, got {text!r}") from None
+    except ValueError as error:
+        raise typer.BadParameter(f"--working-range must be MIN:MAX metres, e.g. 0.5:6, got {text!r}") from error
     if not (math.isfinite(low) and math.isfinite(high) and 0 <= low < high):
         raise typer.BadParameter(f"--working-range needs 0 <= MIN < MAX metres, got {text!r}")
     return low, high

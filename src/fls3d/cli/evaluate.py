@@ -64,10 +64,10 @@ def read_labels_file(path: Path) -> list[CornerLabel]:
 
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: labels file not found") from None
+    except FileNotFoundError as error:
+        raise DatasetError(f"{path}: labels file not found") from error
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise DatasetError(f"{path}: not a readable JSON labels file ({error})") from None
+        raise DatasetError(f"{path}: not a readable JSON labels file ({error})") from error
     if isinstance(document, list):
         return corner_labels_from_json(document, where=str(path), z_order=True)
     if not isinstance(document, dict) or "labels" not in document:

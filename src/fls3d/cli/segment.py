@@ -203,7 +203,7 @@ def load_model(model_dir: Path) -> tuple[PointNetSeg, dict[str, Any]]:
         document = json.loads(json_path.read_text(encoding="utf-8"))
         config = PointNetConfig.from_dict(document["architecture"])
     except (ValueError, KeyError, TypeError) as error:
-        raise Fls3dError(f"{json_path}: not an fls3d PointNet description ({error})") from None
+        raise Fls3dError(f"{json_path}: not an fls3d PointNet description ({error})") from error
     weights = from_bytes(weights_path.read_bytes(), source=str(weights_path))
     return model_from_state(config, weights, source=str(weights_path)), document
 
@@ -285,9 +285,9 @@ def _labelcloud_truth(labels_dir: Path, index: int, points: NDArray[np.float32],
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
     except OSError as error:
-        raise Fls3dError(f"{path}: cannot read ({error.strerror})") from None
+        raise Fls3dError(f"{path}: cannot read ({error.strerror})") from error
     except ValueError as error:
-        raise Fls3dError(f"{path}: not JSON ({error})") from None
+        raise Fls3dError(f"{path}: not JSON ({error})") from error
     boxes = parse_labelcloud(document, source=str(path), rotations="radians" if rotations == "radians" else "degrees")
     return labels_from_boxes(points, boxes)
 
@@ -455,8 +455,8 @@ def evaluate(
 def _parse_levels(text: str) -> list[float]:
     try:
         levels = [float(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise typer.BadParameter(f"--levels must be comma-separated numbers, got {text!r}") from None
+    except ValueError as error:
+        raise typer.BadParameter(f"--levels must be comma-separated numbers, got {text!r}") from error
     if not levels or any(not math.isfinite(v) or v < 0 for v in levels):
         raise typer.BadParameter(f"--levels must be turbidities >= 0, got {text!r}")
     return levels

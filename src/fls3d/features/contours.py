@@ -19,6 +19,7 @@ contour coordinates are always returned in full-image pixels ``(u, v)`` (column,
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -301,6 +302,24 @@ def rasterize_points(u: ArrayLike, v: ArrayLike, crop: Crop, *, subpixel: bool =
     return raster
 
 
+_BUFFERS = threading.local()
+
+
+def _splat_buffer(size: int) -> NDArray[np.float64]:
+    """A zeroed float64 buffer of ``size`` values for this thread (callers leave it zeroed)."""
+    buffers: dict[int, NDArray[np.float64]] | None = getattr(_BUFFERS, "by_size", None)
+    if buffers is None:
+        buffers = {}
+        _BUFFERS.by_size = buffers
+    buffer = buffers.get(size)
+    if buffer is None:
+        if len(buffers) >= 8:  # crops of many sizes (one per frame): keep a few, not one per size ever seen
+            buffers.clear()
+        buffer = np.zeros(size, dtype=np.float64)
+        buffers[size] = buffer
+    return buffer
+
+
 def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[int, int]) -> NDArray[np.uint8]:
     height, width = shape
     keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
@@ -314,11 +333,20 @@ def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[in
     flat = row0i * padded_width + col0i
     index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
     weight = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
-    total = np.bincount(index, weights=weight, minlength=(height + 2) * padded_width)
-    # in place: no crop-sized temporaries per evaluation beyond the histogram and the result
-    np.multiply(total, 255.0, out=total)
-    np.minimum(total, 255.0, out=total)
-    raster: NDArray[np.uint8] = total.reshape(height + 2, padded_width)[1:-1, 1:-1].astype(np.uint8)
+    size = (height + 2) * padded_width
+    # The weights are summed into a reused zeroed buffer at the touched pixels only (about 1 % of a crop; a
+    # bincount over the whole padded crop spent most of its time clearing it) and the buffer is cleared again
+    # there. np.add.at adds in input order from 0, as bincount does, and the scaling and saturation are the same
+    # float operations, so the raster is bit-identical to the whole-histogram form (tests/features/test_contours.py).
+    total = _splat_buffer(size)
+    try:
+        np.add.at(total, index, weight)
+        values = np.minimum(total[index] * 255.0, 255.0).astype(np.uint8)
+    finally:
+        total[index] = 0.0
+    padded = np.zeros((height + 2) * padded_width, dtype=np.uint8)
+    padded[index] = values
+    raster: NDArray[np.uint8] = np.ascontiguousarray(padded.reshape(height + 2, padded_width)[1:-1, 1:-1])
     return raster
 
 

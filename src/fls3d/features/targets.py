@@ -241,7 +241,7 @@ def detect_targets(
             )
         expected = _expand_sectors(background.profile, fan.n_beams) * level
     else:
-        expected = _background(smoothed, grids, settings)
+        expected = _background(smoothed, grids, settings, level=level)
     contrast = smoothed / np.maximum(expected, 1e-6)
     sigma = _ring_sigma(contrast, settings)
     score = (contrast - 1.0) / sigma[:, None]
@@ -256,7 +256,8 @@ def detect_targets(
             f"and contrast {settings.min_contrast:g}"
         )
         return empty, TargetReport(kept=False, reason=reason, candidates=candidates, background_grey=level, noise=noise)
-    mask = polar[grids.fan_rows, grids.fan_cols] & grids.fan_inside
+    # one flat gather (np.take) instead of a two-index fancy lookup: the same cells, a quarter of the time
+    mask = np.take(polar.reshape(-1), grids.fan_flat) & grids.fan_inside
     total = sum(patch.area_cells for patch in patches)
     largest_share = patches[0].area_cells / total
     mean_contrast = sum(patch.contrast * patch.area_cells for patch in patches) / total
@@ -314,7 +315,7 @@ def ping_background(
         level = _level(smoothed, grids.valid)
         if level <= 0:
             continue
-        expected = _background(smoothed, grids, settings)
+        expected = _background(smoothed, grids, settings, level=level)
         profiles.append(_sector_medians(expected / level, settings.n_sectors))
     if not profiles:
         raise FeatureError("a ping background needs at least one FLS image with echoes")
@@ -330,6 +331,7 @@ class _Grids:
     azimuth: NDArray[np.float64]
     fan_rows: NDArray[np.intp]
     fan_cols: NDArray[np.intp]
+    fan_flat: NDArray[np.intp]
     fan_inside: NDArray[np.bool_]
     fan_pixels: int
     pixels_per_cell: NDArray[np.float64]
@@ -360,6 +362,7 @@ def _grids(fan: FanGeometry) -> _Grids:
         azimuth=azimuth,
         fan_rows=fan_rows,
         fan_cols=fan_cols,
+        fan_flat=fan_rows * fan.n_beams + fan_cols,
         fan_inside=inside,
         fan_pixels=int(np.count_nonzero(inside)),
         pixels_per_cell=per_cell,
@@ -384,13 +387,20 @@ def _level(smoothed: NDArray[np.float64], valid: NDArray[np.bool_]) -> float:
     return float(np.median(smoothed[::2, ::2][valid[::2, ::2]]))
 
 
-def _background(smoothed: NDArray[np.float64], grids: _Grids, settings: TargetSettings) -> NDArray[np.float64]:
-    """Expected smoothed intensity of every polar cell: separable first pass, then censored ring x sector."""
-    level = max(_level(smoothed, grids.valid), 1e-6)
+def _background(
+    smoothed: NDArray[np.float64], grids: _Grids, settings: TargetSettings, *, level: float
+) -> NDArray[np.float64]:
+    """Expected smoothed intensity of every polar cell: separable first pass, then censored ring x sector.
+
+    ``level`` is :func:`_level` of ``smoothed`` (the caller has it already).
+    """
+    level = max(level, 1e-6)
     near = round(settings.near_field_fraction * smoothed.shape[0])
     # Beam profile over range (beam pattern fall-off; the near field's streaks left out), then ring profile
     # over azimuth (seabed band).
-    beams = np.median(smoothed[near::2] if near < smoothed.shape[0] else smoothed, axis=0)
+    # the median of each beam over range, on a contiguous copy of the transposed rows (the same values; a median
+    # along the strided axis 0 is slower)
+    beams = np.median(np.ascontiguousarray((smoothed[near::2] if near < smoothed.shape[0] else smoothed).T), axis=1)
     beams = np.maximum(beams / max(float(np.median(beams)), 1e-6), 1e-3)
     ratio = smoothed / beams[None, :]
     rings = np.maximum(np.median(ratio, axis=1), 1e-6 * level)
@@ -434,7 +444,12 @@ def _expand_sectors(profile: NDArray[np.float64], n_beams: int) -> NDArray[np.fl
     low = np.floor(position).astype(int)
     high = np.minimum(low + 1, n_sectors - 1)
     weight = position - low
-    expanded: NDArray[np.float64] = profile[:, low] * (1 - weight) + profile[:, high] * weight
+    # the same products and sum as ``profile[:, low] * (1 - weight) + profile[:, high] * weight``, in place
+    expanded: NDArray[np.float64] = np.take(profile, low, axis=1)
+    expanded *= 1 - weight
+    upper = np.take(profile, high, axis=1)
+    upper *= weight
+    expanded += upper
     return expanded
 
 
@@ -474,8 +489,6 @@ def _patches(
     areas = stats[:, cv2.CC_STAT_AREA]
     flat = labels.reshape(-1)
     contrast_sum = np.bincount(flat, weights=contrast.reshape(-1), minlength=count)
-    peak = np.full(count, -np.inf)
-    np.maximum.at(peak, flat, score.reshape(-1))
     mean_contrast = contrast_sum / np.maximum(areas, 1)
     kept = seeded & (areas >= settings.min_area_cells) & (mean_contrast >= settings.min_contrast)
     kept[0] = False
@@ -489,14 +502,16 @@ def _patches(
             slice(top, top + stats[label, cv2.CC_STAT_HEIGHT]),
             slice(left, left + stats[label, cv2.CC_STAT_WIDTH]),
         )
-        local_rows, local_cols = np.nonzero(labels[box] == label)
+        inside = labels[box] == label
+        local_rows, local_cols = np.nonzero(inside)
         where_rows, where_cols = local_rows + top, local_cols + left
+        peak = float(score[box][inside].max())  # per kept patch, not np.maximum.at over every cell
         patches.append(
             TargetPatch(
                 area_cells=int(areas[label]),
                 area_px=round(float(grids.pixels_per_cell[where_rows, where_cols].sum())),
                 contrast=float(mean_contrast[label]),
-                peak_sigma=float(peak[label]),
+                peak_sigma=peak,
                 range_m=float(np.median(grids.range_m[where_rows])),
                 azimuth=float(np.median(grids.azimuth[where_cols])),
             )

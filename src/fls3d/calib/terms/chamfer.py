@@ -1,11 +1,13 @@
 """``chamfer``: the symmetric truncated Chamfer distance between FLS and cloud contours, metres (paper III.C).
 
 ``mean_a min(d(a, C_P), t) + mean_b min(d(b, C_E), t)``, capped at ``t`` (``chamfer_truncation_m``) so a stray
-clutter contour adds a bounded amount. The distances to the FLS contour come from its exact Euclidean distance
-map, built once per frame (a lookup per point: ~10 us against ~230 us for a KD-tree query of ~800 points); the
-distances to the cloud contour from a KD-tree of the cloud contour points, queried with at most 256 FLS contour
-points spread evenly over all contours. The FLS -> cloud half runs over *all* FLS targets jointly: aligning the
-cloud on a subset of the targets leaves the others far from any cloud contour.
+clutter contour adds a bounded amount. The distances to the FLS contour come from a KD-tree of all FLS contour
+points, built once per frame on first use (:attr:`FrameContext.fls_tree`; the exact Euclidean distance map of the
+crop it replaced cost ~10 ms a frame in the realistic world, where the crop spans most of the fan, and gives the
+same distances to float32 rounding); the distances to the cloud contour from a KD-tree of the cloud contour
+points, queried with at most 256 FLS contour points spread evenly over all contours. The FLS -> cloud half runs
+over *all* FLS targets jointly: aligning the cloud on a subset of the targets leaves the others far from any
+cloud contour.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from fls3d.calib.lossbase import LossInputs, LossSpec
 
-__all__ = ["SPEC", "chamfer_loss"]
+__all__ = ["SPEC", "chamfer_loss", "chamfer_loss_tree"]
 
 
 def chamfer_loss(
@@ -48,14 +50,33 @@ def chamfer_loss(
     return float(to_fls + np.minimum(to_cloud, truncation_px).mean())
 
 
+def chamfer_loss_tree(
+    fls_tree: cKDTree,
+    fls_points: NDArray[np.float64],
+    cloud_points: NDArray[np.float64],
+    *,
+    truncation_px: float,
+) -> float:
+    """:func:`chamfer_loss` with the cloud -> FLS distances from a KD-tree of all FLS contour points.
+
+    The distance map of :func:`chamfer_loss` holds the exact Euclidean distance from each pixel to the nearest
+    FLS contour pixel (in float32); the tree query gives the same distance in float64, so the two agree to float32
+    rounding (tests/calib/test_speed_paths.py) without a distance transform of the crop for every frame.
+    """
+    if cloud_points.shape[0] == 0 or fls_points.shape[0] == 0:
+        return 2.0 * truncation_px
+    to_fls, _ = fls_tree.query(cloud_points, distance_upper_bound=truncation_px)
+    to_cloud, _ = cKDTree(cloud_points).query(fls_points, distance_upper_bound=truncation_px)
+    return float(np.minimum(to_fls, truncation_px).mean() + np.minimum(to_cloud, truncation_px).mean())
+
+
 def _compute(inputs: LossInputs) -> float:
     context = inputs.context
     ppm = context.fan.pixels_per_metre
-    chamfer_px = chamfer_loss(
-        context.fls_distance,
+    chamfer_px = chamfer_loss_tree(
+        context.fls_tree,
         context.fls_query_points,
         inputs.cloud.contours.points,
-        origin=(context.crop.col0, context.crop.row0),
         truncation_px=context.settings.losses.chamfer_truncation_m * ppm,
     )
     return chamfer_px / ppm
