@@ -15,12 +15,15 @@ from __future__ import annotations
 import argparse
 import cProfile
 import inspect
+import os
 import pstats
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import psutil
 
 from fls3d.calib import (
     CalibrationSettings,
@@ -123,13 +126,45 @@ def main() -> None:
         _profile(frames[: options.profile], data.fan, settings, coarse.theta, weights)
     if options.big_frames > 0:
         big = simulate(SimConfig(frames=options.big_frames, seed=1))
+        stages: dict[str, float] = {}
         began = time.perf_counter()
-        result = calibrate_dataset(big, n_jobs=options.jobs)
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if done == 0 and stage not in stages:
+                stages[stage] = time.perf_counter()
+
+        cpu_began = _tree_cpu_s()
+        result = calibrate_dataset(big, n_jobs=options.jobs, on_progress=on_progress)
         total = time.perf_counter() - began
+        cpu = _tree_cpu_s(cpu_began)
         print(
-            f"| calibrate_dataset, {options.big_frames} frames, --jobs {options.jobs} | {total:.1f} s "
-            f"({result.frames_used}/{result.frames_total} frames used) |"
+            f"| calibrate_dataset, {options.big_frames} frames, --jobs {options.jobs} | {total:.1f} s wall, "
+            f"{cpu:.1f} s CPU of the process and its workers ({result.frames_used}/{result.frames_total} frames "
+            f"used, load {os.getloadavg()[0]:.1f}) |"
         )
+        ends = [*list(stages.values())[1:], began + total]
+        print("\nstages of that run (wall time from the first progress call of each stage to the next)")
+        print("| stage | wall s |")
+        print("|---|---|")
+        first = next(iter(stages.values()), began)
+        print(f"| before the first stage (pairing) | {first - began:.2f} |")
+        for (stage, start), end in zip(stages.items(), ends, strict=True):
+            print(f"| {stage} | {end - start:.2f} |")
+
+
+def _tree_cpu_s(since: dict[int, float] | None = None) -> Any:
+    """CPU seconds of this process and its (worker) children: a snapshot by pid, or the seconds ``since`` one."""
+    me = psutil.Process()
+    snapshot: dict[int, float] = {}
+    for process in [me, *me.children(recursive=True)]:
+        try:
+            times = process.cpu_times()
+        except psutil.Error:
+            continue
+        snapshot[process.pid] = times.user + times.system
+    if since is None:
+        return snapshot
+    return sum(value - since.get(pid, 0.0) for pid, value in snapshot.items())
 
 
 def _profile(

@@ -26,6 +26,9 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
+import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -78,15 +81,36 @@ class PeakRss:
         return self.peak
 
 
-def _run(command: Sequence[str]) -> tuple[float, int]:
-    began = time.perf_counter()
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _run(command: Sequence[str], *, accept: Sequence[int] = (0,)) -> tuple[float, int, float]:
+    """``(wall s, peak RSS bytes of the process tree, CPU s of the process tree)`` of one stage.
+
+    The CPU time counts the command and every descendant it waited for (its worker processes), so on a shared
+    machine it says what the stage costs when the wall time is inflated by other work. ``accept``: the exit codes
+    that count as done (``calibrate`` exits 1 when its verdict is "fail", after writing its result).
+    """
+    began, cpu_began = time.perf_counter(), _children_cpu_s()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     sampler = PeakRss(process.pid)
     _, err = process.communicate()
     peak = sampler.stop()
-    if process.returncode != 0:
+    if process.returncode not in accept:
         raise SystemExit(f"{' '.join(command)} failed ({process.returncode}):\n{err.decode(errors='replace')[-2000:]}")
-    return time.perf_counter() - began, peak
+    return time.perf_counter() - began, peak, _children_cpu_s() - cpu_began
+
+
+def _verdict(out: Path) -> str:
+    """The verdict ``calibrate`` wrote into ``out/calibration.json`` (the benchmark measures cost, not accuracy)."""
+    try:
+        document = json.loads((out / "calibration.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"{out}: calibrate wrote no readable calibration.json ({error})") from error
+    verdict = document.get("verdict") or {}
+    return str(verdict.get("status", "none"))
 
 
 def _extract(base: Path, target: Path, n_clouds: int) -> None:
@@ -141,19 +165,23 @@ def main() -> None:
     if not (base / "dataset.toml").is_file():
         write_native(simulate(SimConfig(frames=options.base, seed=0)), base, overwrite=True)
     fls3d = str(Path(sys.executable).with_name("fls3d"))
-    summary: list[tuple[int, dict[str, tuple[float, int]]]] = []
+    summary: list[tuple[int, dict[str, tuple[float, int, float]]]] = []
     for n_clouds in sorted(options.clouds):
         folder = options.work / f"rec_{n_clouds}"
-        stages: dict[str, tuple[float, int]] = {}
+        stages: dict[str, tuple[float, int, float]] = {}
         extract_code = (
             "import sys; from pathlib import Path; sys.path.insert(0, 'benchmarks'); import bench_long_recording as b; "
             f"b._extract(Path({str(base)!r}), Path({str(folder)!r}), {n_clouds})"
         )
         print(f"\n{n_clouds} clouds, --jobs {options.jobs} (each stage as it finishes: seconds, peak RSS MiB)")
 
-        def report(stage: str, stages: dict[str, tuple[float, int]] = stages) -> None:
-            seconds, peak = stages[stage]
-            print(f"  {stage}: {seconds:.1f} s, {peak / 2**20:.0f} MiB", flush=True)
+        def report(stage: str, stages: dict[str, tuple[float, int, float]] = stages) -> None:
+            seconds, peak, cpu = stages[stage]
+            load = os.getloadavg()[0]
+            print(
+                f"  {stage}: {seconds:.1f} s wall, {cpu:.1f} s CPU, {peak / 2**20:.0f} MiB (load {load:.1f})",
+                flush=True,
+            )
 
         stages["extract"] = _run([sys.executable, "-c", extract_code])
         report("extract")
@@ -169,9 +197,11 @@ def main() -> None:
                 str(options.jobs),
                 "--overlays",
                 "0",
-            ]
+            ],
+            accept=(0, 1),
         )
         report("calibrate")
+        print(f"  calibrate verdict: {_verdict(folder / 'cal')}", flush=True)
         if options.auto and n_clouds == min(options.clouds):
             stages["calibrate-auto"] = _run(
                 [
@@ -186,7 +216,8 @@ def main() -> None:
                     "0",
                     "--time-offset",
                     "auto",
-                ]
+                ],
+                accept=(0, 1),
             )
             report("calibrate-auto")
         stages["denoise"] = _run(
@@ -200,10 +231,13 @@ def main() -> None:
         )
         report("report")
         print(f"\n{n_clouds} clouds ({round(n_clouds * 2)} pings approx.), --jobs {options.jobs}")
-        print("| stage | wall time | per cloud | peak RSS (process tree) |")
-        print("|---|---|---|---|")
-        for stage, (seconds, peak) in stages.items():
-            print(f"| {stage} | {seconds:.1f} s | {1e3 * seconds / n_clouds:.1f} ms | {peak / 2**20:.0f} MiB |")
+        print("| stage | wall time | per cloud | CPU time (process tree) | CPU per cloud | peak RSS (process tree) |")
+        print("|---|---|---|---|---|---|")
+        for stage, (seconds, peak, cpu) in stages.items():
+            print(
+                f"| {stage} | {seconds:.1f} s | {1e3 * seconds / n_clouds:.1f} ms | {cpu:.1f} s | "
+                f"{1e3 * cpu / n_clouds:.1f} ms | {peak / 2**20:.0f} MiB |"
+            )
         sys.stdout.flush()
         summary.append((n_clouds, stages))
         if not options.keep:
@@ -214,6 +248,12 @@ def main() -> None:
     print("|---|" + "---|" * len(summary))
     for stage in names:
         cells = [f"{1e3 * stages[stage][0] / n:.1f}" if stage in stages else "-" for n, stages in summary]
+        print(f"| {stage} | " + " | ".join(cells) + " |")
+    print("\nCPU time per cloud (ms) by size")
+    print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
+    print("|---|" + "---|" * len(summary))
+    for stage in names:
+        cells = [f"{1e3 * stages[stage][2] / n:.1f}" if stage in stages else "-" for n, stages in summary]
         print(f"| {stage} | " + " | ".join(cells) + " |")
     print("\npeak RSS (MiB) by size")
     print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")

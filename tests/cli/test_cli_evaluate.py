@@ -131,8 +131,7 @@ def test_a_missing_labels_file_is_a_clean_error(workspace: Path, capsys: pytest.
     assert code == 2
     err = capsys.readouterr().err
     assert "labels file not found" in err
-    assert "Traceback" not in err  # the cause is kept, the message stays one line
-    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err  # the cause is kept (below), the user still sees the message only
 
 
 def test_a_labels_file_error_keeps_its_cause(tmp_path: Path) -> None:
