@@ -8,7 +8,7 @@ density is zero on almost all of it (about 2 % of the grid is at a level above 0
 grid's FLS histogram does not depend on theta. So the table is the frame's FLS histogram in the density-0
 column, corrected only at the grid cells whose density level is above 0 (:func:`sparse_joint_counts`). The
 counts are the same integers as the full table's, so the value is bit-identical to :func:`joint_information`
-of the full joint index (tests/calib/test_mi_fast.py).
+of the full joint index (tests/calib/test_speed_paths.py).
 """
 
 from __future__ import annotations
