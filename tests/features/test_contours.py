@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import cv2
@@ -146,8 +147,11 @@ def _splat_whole_histogram(u: np.ndarray, v: np.ndarray, crop: Crop) -> np.ndarr
 
 def test_subpixel_raster_is_bit_identical_to_the_whole_histogram_form() -> None:
     rng = np.random.default_rng(11)
-    crop = Crop(row0=20, col0=35, height=90, width=130)
-    for count in (0, 1, 50, 4000):
+    # a crop, a larger one and a smaller one: the buffer is reused across sizes (a prefix of the largest)
+    for crop, count in itertools.product(
+        (Crop(row0=20, col0=35, height=90, width=130), Crop(row0=0, col0=0, height=200, width=260), Crop(3, 4, 7, 9)),
+        (0, 1, 50, 4000),
+    ):
         # points inside, on the edges and outside the crop; many share a pixel (saturation)
         u = rng.uniform(crop.col0 - 5, crop.col0 + crop.width + 5, count)
         v = rng.uniform(crop.row0 - 5, crop.row0 + crop.height + 5, count)

@@ -306,18 +306,16 @@ _BUFFERS = threading.local()
 
 
 def _splat_buffer(size: int) -> NDArray[np.float64]:
-    """A zeroed float64 buffer of ``size`` values for this thread (callers leave it zeroed)."""
-    buffers: dict[int, NDArray[np.float64]] | None = getattr(_BUFFERS, "by_size", None)
-    if buffers is None:
-        buffers = {}
-        _BUFFERS.by_size = buffers
-    buffer = buffers.get(size)
-    if buffer is None:
-        if len(buffers) >= 8:  # crops of many sizes (one per frame): keep a few, not one per size ever seen
-            buffers.clear()
+    """A zeroed float64 buffer of ``size`` values for this thread (callers leave it zeroed).
+
+    One buffer per thread, grown to the largest crop seen and handed out as a prefix view: crops differ in size
+    from frame to frame, and a buffer per size would keep several crops' worth of memory in every worker.
+    """
+    buffer: NDArray[np.float64] | None = getattr(_BUFFERS, "buffer", None)
+    if buffer is None or buffer.size < size:
         buffer = np.zeros(size, dtype=np.float64)
-        buffers[size] = buffer
-    return buffer
+        _BUFFERS.buffer = buffer
+    return buffer[:size]
 
 
 def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[int, int]) -> NDArray[np.uint8]:
