@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
@@ -83,3 +85,13 @@ def test_chamfer_from_the_tree_equals_the_distance_map_to_float32_rounding(
             assert fast == pytest.approx(slow, rel=1e-6, abs=1e-9)
             compared += inputs.cloud.contours.points.shape[0] > 0
     assert compared >= 4  # the comparison ran on real contours, not only on the empty case
+
+
+def test_bootstrap_medians_in_blocks_equal_the_one_gather() -> None:
+    module = importlib.import_module("fls3d.calib.consolidate")
+
+    rng = np.random.default_rng(5)
+    kept = rng.normal(size=(3001, 4))
+    draws = rng.integers(0, kept.shape[0], size=(300, kept.shape[0]))
+    np.testing.assert_array_equal(module.bootstrap_medians(kept, draws), np.median(kept[draws], axis=1))
+    assert draws.size * kept.shape[1] > module._BOOTSTRAP_CHUNK_VALUES  # more than one block was used

@@ -14,6 +14,7 @@ half-widths; docs/design/calib.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import PARAMETER_NAMES, ConsolidationSettings
 
-__all__ = ["Consolidated", "consolidate"]
+__all__ = ["Consolidated", "bootstrap_medians", "consolidate"]
 
 _MAD_TO_SIGMA = 1.4826
 _Z95 = 1.959964
@@ -88,9 +89,27 @@ def consolidate(
     spread = _MAD_TO_SIGMA * np.median(np.abs(kept - theta), axis=0)
     rng = np.random.default_rng(settings.seed)
     draws = rng.integers(0, kept.shape[0], size=(settings.n_bootstrap, kept.shape[0]))
-    medians = np.median(kept[draws], axis=1)
+    medians = bootstrap_medians(kept, draws)
     half_width = _Z95 * spread / np.sqrt(settings.independent_views)
     low = np.minimum(np.percentile(medians, 2.5, axis=0), theta - half_width)
     high = np.maximum(np.percentile(medians, 97.5, axis=0), theta + half_width)
     interval = np.stack([low, high], axis=1)
     return Consolidated(theta=theta, spread=spread, interval95=interval, inliers=inliers, reasons=tuple(reasons))
+
+
+_BOOTSTRAP_CHUNK_VALUES = 1 << 20
+"""Resampled values gathered at once by :func:`bootstrap_medians` (8 MB of float64)."""
+
+
+def bootstrap_medians(kept: NDArray[np.float64], draws: NDArray[np.integer[Any]]) -> NDArray[np.float64]:
+    """``np.median(kept[draws], axis=1)``, a block of resamples at a time.
+
+    ``kept`` is ``(n, 4)``, ``draws`` ``(B, n)``: gathering every resample at once held ``B * n * 4`` floats (and
+    the median's copy of them), 430 MB for the 2000 resamples of a 3,000-frame recording and 1.3 GB at 9,000
+    frames. Each resample's median is independent of the others, so the blocks give the same values.
+    """
+    rows = max(1, _BOOTSTRAP_CHUNK_VALUES // max(1, kept.size))
+    medians = np.empty((draws.shape[0], kept.shape[1]))
+    for start in range(0, draws.shape[0], rows):
+        medians[start : start + rows] = np.median(kept[draws[start : start + rows]], axis=1)
+    return medians
