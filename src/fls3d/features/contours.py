@@ -19,6 +19,7 @@ contour coordinates are always returned in full-image pixels ``(u, v)`` (column,
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -301,6 +302,22 @@ def rasterize_points(u: ArrayLike, v: ArrayLike, crop: Crop, *, subpixel: bool =
     return raster
 
 
+_BUFFERS = threading.local()
+
+
+def _splat_buffer(size: int) -> NDArray[np.float64]:
+    """A zeroed float64 buffer of ``size`` values for this thread (callers leave it zeroed).
+
+    One buffer per thread, grown to the largest crop seen and handed out as a prefix view: crops differ in size
+    from frame to frame, and a buffer per size would keep several crops' worth of memory in every worker.
+    """
+    buffer: NDArray[np.float64] | None = getattr(_BUFFERS, "buffer", None)
+    if buffer is None or buffer.size < size:
+        buffer = np.zeros(size, dtype=np.float64)
+        _BUFFERS.buffer = buffer
+    return buffer[:size]
+
+
 def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[int, int]) -> NDArray[np.uint8]:
     height, width = shape
     keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
@@ -314,11 +331,20 @@ def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[in
     flat = row0i * padded_width + col0i
     index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
     weight = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
-    total = np.bincount(index, weights=weight, minlength=(height + 2) * padded_width)
-    # in place: no crop-sized temporaries per evaluation beyond the histogram and the result
-    np.multiply(total, 255.0, out=total)
-    np.minimum(total, 255.0, out=total)
-    raster: NDArray[np.uint8] = total.reshape(height + 2, padded_width)[1:-1, 1:-1].astype(np.uint8)
+    size = (height + 2) * padded_width
+    # The weights are summed into a reused zeroed buffer at the touched pixels only (about 1 % of a crop; a
+    # bincount over the whole padded crop spent most of its time clearing it) and the buffer is cleared again
+    # there. np.add.at adds in input order from 0, as bincount does, and the scaling and saturation are the same
+    # float operations, so the raster is bit-identical to the whole-histogram form (tests/features/test_contours.py).
+    total = _splat_buffer(size)
+    try:
+        np.add.at(total, index, weight)
+        values = np.minimum(total[index] * 255.0, 255.0).astype(np.uint8)
+    finally:
+        total[index] = 0.0
+    padded = np.zeros((height + 2) * padded_width, dtype=np.uint8)
+    padded[index] = values
+    raster: NDArray[np.uint8] = np.ascontiguousarray(padded.reshape(height + 2, padded_width)[1:-1, 1:-1])
     return raster
 
 
