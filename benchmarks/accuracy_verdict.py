@@ -11,6 +11,13 @@ Broken runs (each on several seeds), the mistakes users make:
 * ``offset1s``: a true 1 s clock offset given as 0, on the simulator's lively trajectory
   (``TrajectoryConfig.lively()``: fast surge, sway and yaw).
 
+Setups the verdict was not tuned on (``--broken unseen``), to check that none gets a confident ``pass``:
+
+* ``shift8``: each cloud replaced by the cloud 8 frames later (1.6 s; lively trajectory), stamps kept;
+* ``range72``: 7.2 m stated for 6 m images (a range scale of 1.2);
+* ``halfempty``: every other FLS ping blank (the fan black: a sonar that dropped half its pings);
+* ``noise``: an FLS that sees nothing (the fan filled with speckle only).
+
 ``--world`` picks the simulator's clean or realistic world.
 
 For every run it prints the verdict and the figures its checks rest on, then the rates:
@@ -28,7 +35,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fls3d.calib import calibrate_dataset
+from fls3d.calib import CalibrationError, calibrate_dataset
 from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
@@ -69,6 +76,37 @@ def unrelated(config: SimConfig) -> Dataset:
     return dataclasses.replace(images, pings=pings, clouds=clouds, truth=None)
 
 
+def shifted(data: Dataset, frames: int) -> Dataset:
+    """Each cloud replaced by the cloud ``frames`` later (cyclically), its stamp kept."""
+    clouds = [
+        dataclasses.replace(cloud, points=data.clouds[(k + frames) % len(data.clouds)].points)
+        for k, cloud in enumerate(data.clouds)
+    ]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
+def half_empty(data: Dataset) -> Dataset:
+    """Every other FLS ping black inside the fan."""
+    pings = [
+        dataclasses.replace(ping, image=np.zeros_like(ping.image)) if k % 2 else ping
+        for k, ping in enumerate(data.pings)
+    ]
+    return dataclasses.replace(data, pings=pings, truth=None)
+
+
+def speckle_only(data: Dataset, seed: int) -> Dataset:
+    """An FLS that sees nothing: Rayleigh speckle inside the fan, no target."""
+    random = np.random.default_rng(seed)
+    fan = data.fan.fan_mask
+    pings = []
+    for ping in data.pings:
+        grey = np.clip(random.rayleigh(40.0, size=ping.image.shape[:2]), 0, 255).astype(np.uint8)
+        grey[~fan] = 0
+        image = grey if ping.image.ndim == 2 else np.repeat(grey[:, :, None], ping.image.shape[2], axis=2)
+        pings.append(dataclasses.replace(ping, image=image))
+    return dataclasses.replace(data, pings=pings, truth=None)
+
+
 def _config(seed: int, frames: int, **changes: object) -> SimConfig:
     return dataclasses.replace(SimConfig(frames=frames, seed=seed, world=WORLD), **changes)  # type: ignore[arg-type]
 
@@ -83,6 +121,13 @@ BROKEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
         simulate(_config(seed, frames, time_offset_s=1.0, trajectory=LIVELY)),
         0.0,
     ),
+}
+
+UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
+    "shift8": lambda seed, frames: (shifted(simulate(_config(seed, frames, trajectory=LIVELY)), 8), 0.0),
+    "range72": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 7.2), 0.0),
+    "halfempty": lambda seed, frames: (half_empty(simulate(_config(seed, frames))), 0.0),
+    "noise": lambda seed, frames: (speckle_only(simulate(_config(seed, frames)), seed), 0.0),
 }
 
 FIGURES = (
@@ -101,7 +146,10 @@ FIGURES = (
 
 def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]:
     began = time.perf_counter()
-    result = calibrate_dataset(data, time_offset=offset, n_jobs=jobs)
+    try:
+        result = calibrate_dataset(data, time_offset=offset, n_jobs=jobs)
+    except CalibrationError as error:  # refused: the CLI's exit 2, never a pass
+        return f"| {name} | refused | " + " | ".join("" for _ in FIGURES) + f" | | | {str(error)[:80]} |", "refused"
     seconds = time.perf_counter() - began
     assert result.verdict is not None
     figures = result.verdict.figures
@@ -124,7 +172,9 @@ def main() -> None:
     parser.add_argument("--broken-cases", type=int, default=4, help="seeds per broken setup")
     parser.add_argument("--turbidities", default="1,2")
     parser.add_argument("--only", default="good,broken")
-    parser.add_argument("--broken", default=",".join(BROKEN))
+    parser.add_argument("--broken", default=",".join(BROKEN), help=f"any of {', '.join([*BROKEN, *UNSEEN])}")
+    parser.add_argument("--trajectory", choices=("slow", "lively"), default="slow", help="of the good runs")
+    parser.add_argument("--seed0", type=int, default=100, help="first seed of the good runs")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--world", choices=("clean", "realistic"), default="clean")
     options = parser.parse_args()
@@ -137,16 +187,18 @@ def main() -> None:
     good: dict[str, int] = {}
     if "good" in options.only:
         for turbidity in (float(t) for t in options.turbidities.split(",")):
-            for seed in range(options.cases):
-                config = _config(100 + seed, options.frames, turbidity=turbidity).with_random_theta()
-                row, status = _line(f"good t{turbidity:g} seed {100 + seed}", simulate(config), 0.0, options.jobs)
+            for seed in range(options.seed0, options.seed0 + options.cases):
+                extra = {"trajectory": LIVELY} if options.trajectory == "lively" else {}
+                config = _config(seed, options.frames, turbidity=turbidity, **extra).with_random_theta()
+                name = f"good t{turbidity:g}{' lively' if extra else ''} seed {seed}"
+                row, status = _line(name, simulate(config), 0.0, options.jobs)
                 print(row, flush=True)
                 good[status] = good.get(status, 0) + 1
     broken: dict[str, dict[str, int]] = {}
     if "broken" in options.only:
         for kind in options.broken.split(","):
             for seed in range(options.broken_cases):
-                data, offset = BROKEN[kind](200 + seed, options.frames)
+                data, offset = {**BROKEN, **UNSEEN}[kind](200 + seed, options.frames)
                 row, status = _line(f"{kind} seed {200 + seed}", data, offset, options.jobs)
                 print(row, flush=True)
                 broken.setdefault(kind, {}).setdefault(status, 0)
@@ -162,7 +214,8 @@ def main() -> None:
         n = sum(counts.values())
         print(
             f"broken {kind}: fail {counts.get('fail', 0)}/{n}, warn {counts.get('warn', 0)}, "
-            f"pass {counts.get('pass', 0)} (false-pass rate {counts.get('pass', 0) / n:.0%})"
+            f"refused {counts.get('refused', 0)}, pass {counts.get('pass', 0)} "
+            f"(false-pass rate {counts.get('pass', 0) / n:.0%})"
         )
 
 

@@ -45,7 +45,9 @@ def test_version(capsys: pytest.CaptureFixture[str]) -> None:
     assert capsys.readouterr().out.strip() == f"fls3d {__version__}"
 
 
-@pytest.mark.parametrize("command", ["calibrate", "denoise", "overlay", "report", "evaluate"])
+@pytest.mark.parametrize(
+    "command", ["calibrate", "denoise", "overlay", "report", "evaluate", "targets", "fuse", "extract", "simulate"]
+)
 def test_a_file_or_a_path_under_a_file_as_out_is_one_line_before_any_work(
     command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -56,12 +58,14 @@ def test_a_file_or_a_path_under_a_file_as_out_is_one_line_before_any_work(
     # the dataset does not exist: the output check must come first, so the message is about --out
     for out, message in ((blocker, "is a file"), (blocker / "sub", "cannot be created")):
         argv = [command, str(tmp_path / "no-dataset"), "--out", str(out)]
-        if command != "calibrate":
+        if command in ("denoise", "overlay", "report", "evaluate", "fuse"):
             argv += ["--calibration", str(calibration)]
+        if command == "simulate":  # its folder is an argument; it checks it as write_native does
+            argv, message = ["simulate", str(out), "--frames", "2"], "not a directory" if out == blocker else "cannot"
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert message in err, err
-        assert "--out" in err, err
+        assert "--out" in err or command == "simulate", err
         assert "Traceback" not in err, err
         assert len(err.strip().splitlines()) == 1, err
 
@@ -177,3 +181,41 @@ def test_info_on_a_recording_without_fls_invents_no_fan(capsys: pytest.CaptureFi
     out = capsys.readouterr().out
     assert "no FLS images" in out
     assert "beams" not in out
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["calibrate", "{data}", "--no-checks", "--overlays", "0"],
+        ["denoise", "{data}", "--calibration", "{cal}", "--frames", "0:2"],
+        ["overlay", "{data}", "--calibration", "{cal}", "--frames", "0:2"],
+        ["report", "{data}", "--calibration", "{cal}", "--frames", "0:2", "--overlays", "1", "--profile-frames", "1"],
+        ["evaluate", "{data}", "--calibration", "{cal}", "--frames", "0:2"],
+        ["targets", "{data}", "--pings", "0:2"],
+        ["fuse", "{data}", "--calibration", "{cal}", "--frames", "0:2"],
+        ["simulate", "--frames", "2", "--world", "clean"],
+    ],
+    ids=lambda argv: argv[0],
+)
+def test_a_run_that_fails_after_creating_its_folder_leaves_none(
+    command: list[str],
+    datasets: tuple[Path, Path],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # A full disk: every atomic write fails once the command has created its folder and starts writing.
+    def full(source: object, target: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    calibration = tmp_path / "c.toml"
+    calibration.write_text("[calibration_params]\ndy = 0.0\npsi = 0.0\nradius_scale = 1.0\naz_scale = 1.0\n")
+    out = tmp_path / "deep" / "out"
+    argv = [part.format(data=datasets[0], cal=calibration) for part in command]
+    argv = [*argv, str(out)] if argv[0] == "simulate" else [*argv, "--out", str(out)]
+    monkeypatch.setattr(os, "replace", full)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "No space left on device" in err, err
+    assert "Traceback" not in err, err
+    assert not (tmp_path / "deep").exists(), f"{argv[0]}: a failed run left {sorted(tmp_path.rglob('*'))}"

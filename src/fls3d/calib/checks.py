@@ -7,13 +7,16 @@ vectorised over thousands of thetas) on the coarse stage's own frames, so they c
 costs. Their outcomes are plain numbers; :mod:`fls3d.calib.verdict` turns them into a verdict with the thresholds
 documented there.
 
-* **Negative control.** The same clouds are paired with pings far away in time (the coarse frames are spread
-  over the recording; cloud ``k`` gets the ping of frame ``k + n/2``) and the coarse stage is run again from the
-  same start. The ratio ``score(true pairing) / score(shuffled)`` is well below 1 when the images and the clouds
-  show the same scene at the same time; close to 1 when they do not (different recordings, a wrong time base),
-  because then no theta makes one pairing fit better than another. When the FLS targets hardly move between
-  the paired and the shuffled pings (a vehicle that hovers), the control cannot tell, and says so
-  (``informative`` is False).
+* **Negative control.** The same clouds are paired with the pings of other coarse frames (a cyclic shift, the
+  one whose clouds differ most from each frame's own) and the coarse stage is run again from the same start, so
+  each pairing gets its own best theta. The ratio ``score(true pairing) / score(shuffled)`` is well below 1 when
+  the images and the clouds show the same scene at the same time; close to 1 when they do not (different
+  recordings, a wrong time base), because then no theta makes one pairing fit better than another. Whether the
+  shuffle can show anything is measured on the clouds alone: when the scene hardly moves relative to the
+  vehicle between the swapped frames (a slow drift over a few seconds, a hovering vehicle, static structure), every
+  cloud looks alike and the control cannot tell, and says so (``informative`` is False). (It used to measure the
+  FLS targets' motion instead; in the realistic world clutter moves the FLS target centre by 0.2-0.5 m between
+  consecutive pings, so that figure called every run informative.)
 * **Mirror.** The coarse stage on the images flipped left-right. In the paper's model (which drops z) a
   mirrored FLS image and a cloud in the other convention (FLU read as FRD: y and z negated) are the same
   mistake: flipping the cloud's y is flipping the image with d_y and psi negated. The cloud's z tells them
@@ -38,7 +41,9 @@ from numpy.typing import NDArray
 
 from fls3d.calib.coarse import CoarseResult, cheap_score, coarse_search, refine_cheap
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
+from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import evaluate
+from fls3d.calib.selection import select_points
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.data import Dataset, Frame
 from fls3d.features import WHOLE_TARGET_PERCENTILE
@@ -50,6 +55,7 @@ __all__ = [
     "Overlap",
     "RangeCheck",
     "SetupChecks",
+    "cloud_distance",
     "mirror_check",
     "negative_control",
     "offset_check",
@@ -68,8 +74,8 @@ class ControlResult:
         true_score: coarse score per frame with the true pairing.
         shuffled_score: coarse score per frame with each cloud paired with a ping far away in time.
         ratio: ``true_score / shuffled_score`` (lower: the true pairing fits better).
-        motion_m: median distance (FLS display frame, metres) between the target centres of a frame's own ping and
-            of the ping it was shuffled with; below ``min_motion_m`` the control cannot tell.
+        motion_m: median scene motion between a frame's cloud and its partner's (:func:`negative_control`),
+            metres; below ``min_motion_m`` the control cannot tell.
         informative: False when the pings are too alike for the control to say anything.
         n_frames: frames scored.
     """
@@ -189,6 +195,44 @@ def _per_frame(result: CoarseResult) -> float:
     return result.score / max(1, result.n_frames)
 
 
+_MOTION_POINTS = 400
+_MOTION_CAP_M = 0.3
+
+
+def cloud_distance(first: NDArray[np.float64], second: NDArray[np.float64], *, cap_m: float = _MOTION_CAP_M) -> float:
+    """Symmetric mean nearest-neighbour distance between two ``(N, 2)`` horizontal point sets, metres, each
+    distance capped at ``cap_m`` (a point with no partner counts ``cap_m``); ``cap_m`` when either set is empty."""
+    if first.shape[0] == 0 or second.shape[0] == 0:
+        return cap_m
+    from scipy.spatial import cKDTree
+
+    a, b = _thin(first), _thin(second)
+    there = np.minimum(cKDTree(b).query(a)[0], cap_m).mean()
+    back = np.minimum(cKDTree(a).query(b)[0], cap_m).mean()
+    return float(0.5 * (there + back))
+
+
+def _thin(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    if points.shape[0] <= _MOTION_POINTS:
+        return points
+    return points[np.linspace(0, points.shape[0] - 1, _MOTION_POINTS).round().astype(np.intp)]
+
+
+def _neighbour_xy(dataset: Dataset, index: int, settings: CalibrationSettings) -> NDArray[np.float64] | None:
+    """The selected horizontal points of the cloud recorded next to cloud ``index`` (its sampling and noise
+    floor: the scene has hardly moved in one cloud period), ``None`` when the recording has a single cloud."""
+    count = len(dataset.clouds)
+    if count < 2:
+        return None
+    other = index + 1 if index + 1 < count else index - 1
+    range_default = dataset.fan.range_max / settings.optimizer.scale_min
+    try:
+        selection = select_points(dataset.clouds[other].points, settings.selection, range_max_default=range_default)
+    except CalibrationError:
+        return None
+    return np.asarray(selection.xy, dtype=np.float64)
+
+
 def negative_control(
     dataset: Dataset,
     frames: Sequence[Frame],
@@ -197,41 +241,57 @@ def negative_control(
     normal: CoarseResult,
     settings: CalibrationSettings,
     *,
-    min_motion_m: float = 0.15,
+    min_motion_m: float = 0.015,
 ) -> ControlResult | None:
-    """Score the true pairing of ``frames`` against the same clouds paired with pings far away in time.
+    """Score the true pairing of ``frames`` against the same clouds paired with the pings of other frames: cloud
+    ``k`` with the ping of frame ``(k + s) mod n``, for the shift ``s`` whose clouds differ most from their own.
+
+    Both pairings are searched from ``start`` with the same (coarse) settings, so each gets its own best theta and
+    the comparison is fair. Whether the shuffle can show anything is measured on the clouds alone, so that neither
+    the FLS clutter nor a wrong calibration enters it: the scene motion of frame ``k`` is the distance
+    (:func:`cloud_distance`) between its cloud and its partner's, less the distance between its cloud and the next
+    cloud of the recording (the sampling and noise floor). In a scene that hardly moves relative to the vehicle
+    (a slow drift over a few seconds: static structure, a hovering vehicle) every cloud looks alike, a shuffled
+    pairing is nearly the true one, and the control cannot tell (``informative`` False).
 
     Args:
-        dataset: the recording (for the fan).
+        dataset: the recording (for the fan and the neighbouring clouds).
         frames: the coarse stage's frames (with targets), in time order, at least 2.
         contexts: their contexts (true pairing).
-        start: ``(4,)`` the run's start theta; the shuffled pairing is searched from it with the coarse settings.
+        start: ``(4,)`` the run's start theta.
         normal: the run's coarse result on ``contexts`` (unused: both pairings are searched with ``settings``, so
             that they compare like with like).
         settings: calibration settings.
-        min_motion_m: below this median target displacement between swapped pings the control is uninformative.
+        min_motion_m: the median scene motion (metres, as above) below which the control is uninformative.
 
     Returns:
         The control, or ``None`` with fewer than two usable frames.
     """
     if len(frames) < 2 or len(contexts) != len(frames):
         return None
-    half = len(frames) // 2
-    swapped = [(frame, frames[(k + half) % len(frames)].ping.image) for k, frame in enumerate(frames)]
+    count = len(frames)
+    xy = [np.column_stack([context.x, context.y]) for context in contexts]
+    apart = np.zeros((count, count))
+    for i in range(count):
+        for j in range(i + 1, count):
+            apart[i, j] = apart[j, i] = cloud_distance(xy[i], xy[j])
+    # a cyclic shift keeps every ping in the shuffle once (one odd frame cannot become everyone's partner)
+    shifts = range(1, count)
+    best = max(shifts, key=lambda shift: float(np.median([apart[k, (k + shift) % count] for k in range(count)])))
+    partner = [(k + best) % count for k in range(count)]
+    excess = []
+    for k, frame in enumerate(frames):
+        neighbour = _neighbour_xy(dataset, frame.index, settings)
+        floor = cloud_distance(xy[k], neighbour) if neighbour is not None else 0.0
+        excess.append(apart[k, partner[k]] - floor)
+    swapped = [(frame, frames[partner[k]].ping.image) for k, frame in enumerate(frames)]
     shuffled = _contexts(swapped, dataset, settings)
     usable = [context for context in shuffled if context is not None]
     if len(usable) < 2:
         return None
     shuffled_result = coarse_search(usable, start, settings.coarse, settings.optimizer)
     normal = coarse_search(contexts, start, settings.coarse, settings.optimizer)
-    motion = float(
-        np.median(
-            [
-                math.dist(contexts[k].target_centre, contexts[(k + half) % len(frames)].target_centre)
-                for k in range(len(frames))
-            ]
-        )
-    )
+    motion = float(np.median(excess))
     true_score, shuffled_score = _per_frame(normal), _per_frame(shuffled_result)
     return ControlResult(
         true_score=true_score,

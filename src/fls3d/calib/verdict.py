@@ -45,9 +45,8 @@ class VerdictThresholds:
         bound_margin: share of a parameter's bound range within which an estimate counts as on the bound.
         agree_fail, agree_warn: share of the frames with an estimate that entered the median.
         control_warn, control_fail: negative control ratio (true / shuffled coarse score) above which the
-            pairing does not fit clearly better than a shuffled one (warn), or fits worse (fail). In the realistic
-            world good runs reached 0.85-1.01 and broken ones 0.99-1.03, so the control alone cannot fail a run
-            there; the coverage check separates them.
+            pairing does not fit clearly better than a shuffled one (warn), or no better at all (fail); only
+            counted when the control is informative (the clouds move between the swapped frames).
         mirror_ratio: the mirrored setup's coarse score over the normal one below which it fits clearly better.
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
@@ -61,9 +60,9 @@ class VerdictThresholds:
     bound_margin: float = 0.02
     agree_fail: float = 0.5
     agree_warn: float = 0.7
-    control_warn: float = 0.85
-    control_fail: float = 1.05
-    mirror_ratio: float = 0.5
+    control_warn: float = 0.8
+    control_fail: float = 0.9
+    mirror_ratio: float = 0.75
     range_ratio: float = 0.8
     range_min_change: float = 0.1
     s_r_warn: float = 0.15
@@ -154,24 +153,27 @@ def judge(
         figures["convention_ratio"] = mirror.convention_ratio
         figures["median_z_m"] = mirror.median_z_m
         other = "frd" if cloud_convention == "flu" else "flu" if cloud_convention == "frd" else "flu or frd"
-        found = []
-        if mirror.convention_ratio < limits.mirror_ratio:
-            found.append(
-                (
-                    mirror.convention_ratio,
-                    f"the clouds in the other convention (y and z negated) fit clearly better (coarse score ratio "
-                    f"{mirror.convention_ratio:.2f} < {limits.mirror_ratio}): re-extract with --cloud-frame {other}",
-                )
-            )
-        if mirror.ratio < limits.mirror_ratio:
-            found.append(
-                (
-                    mirror.ratio,
-                    f"the FLS image mirrored left-right fits clearly better (coarse score ratio {mirror.ratio:.2f} < "
-                    f"{limits.mirror_ratio}): starboard is drawn on the left; re-extract with --fls-mirror",
-                )
-            )
-        fails.extend(reason for _, reason in sorted(found))
+        convention = (
+            f"the clouds in the other convention (y and z negated) fit clearly better (coarse score ratio "
+            f"{mirror.convention_ratio:.2f} < {limits.mirror_ratio}): re-extract with --cloud-frame {other}"
+        )
+        mirrored = (
+            f"the FLS image mirrored left-right fits clearly better (coarse score ratio {mirror.ratio:.2f} < "
+            f"{limits.mirror_ratio}): starboard is drawn on the left; re-extract with --fls-mirror"
+        )
+        convention_fits = mirror.convention_ratio < limits.mirror_ratio
+        mirror_fits = mirror.ratio < limits.mirror_ratio
+        if convention_fits and mirror_fits:
+            # In the paper's model (no z) the two mistakes look alike (in the realistic world their ratios were
+            # 0.58 and 0.62 on a mirrored run); the clouds' height tells them apart: FRD puts the floor below.
+            if math.isfinite(mirror.median_z_m) and mirror.median_z_m < 0:
+                fails.append(f"{convention} (the points lie mostly above the sonar, z < 0; or --fls-mirror)")
+            else:
+                fails.append(f"{mirrored} (or, if the clouds are in the other convention, --cloud-frame {other})")
+        elif convention_fits:
+            fails.append(convention)
+        elif mirror_fits:
+            fails.append(mirrored)
     if checks is not None and checks.range_scale is not None:
         wide = checks.range_scale
         figures["range_ratio"] = wide.ratio

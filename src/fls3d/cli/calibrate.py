@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from fls3d.cli._options import DATASET_HELP
+from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
     from fls3d.calib import CalibrationResult, CalibrationSettings, FrameResult
@@ -76,6 +77,7 @@ def _parse_time_offset(text: str) -> float | str:
     return value
 
 
+@removes_empty_output
 def calibrate(
     dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("calibration"),

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption
+from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -128,6 +129,7 @@ def _check_previous_run(out: Path, key: str, *, overwrite: bool) -> None:
         )
 
 
+@removes_empty_output
 def denoise(
     dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory (created; a rerun resumes).")],

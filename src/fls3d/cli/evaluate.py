@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption
+from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
     from fls3d.data import CornerLabel
@@ -78,6 +79,7 @@ def read_labels_file(path: Path) -> list[CornerLabel]:
     return corner_labels_from_json(document["labels"], where=str(path), z_order=order == "z")
 
 
+@removes_empty_output
 def evaluate(
     dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     calibration: Annotated[

@@ -11,6 +11,8 @@ from typing import Annotated
 
 import typer
 
+from fls3d.cli._outdir import removes_empty_output
+
 __all__ = ["extract"]
 
 
@@ -38,6 +40,7 @@ class CloudFrame(enum.StrEnum):
     frd = "frd"
 
 
+@removes_empty_output
 def extract(
     out: Annotated[Path, typer.Option("--out", "-o", help="Native dataset directory to create.")],
     recording: Annotated[
@@ -120,7 +123,9 @@ def extract(
     from fls3d.io.errors import DatasetError
     from fls3d.io.extract import DEFAULT_PAIR_GAP_S, extract_pair, extract_recording
     from fls3d.io.rosbag import BagReadOptions
+    from fls3d.io.run import check_output_dir
 
+    check_output_dir(out)
     if fls_hfov is not None and not 0 < fls_hfov < 360:
         raise DatasetError(f"--fls-hfov must lie in (0, 360) degrees, got {fls_hfov}")
     joined = fls is not None or cloud is not None

@@ -22,6 +22,7 @@ from typing import Annotated, Any
 import typer
 
 from fls3d.cli._options import MaxGapOption, TimeOffsetOption
+from fls3d.cli._outdir import removes_empty_output
 
 __all__ = ["fuse"]
 
@@ -34,6 +35,7 @@ def _npz_bytes(arrays: dict[str, Any]) -> bytes:
     return buffer.getvalue()
 
 
+@removes_empty_output
 def fuse(
     dataset: Annotated[Path, typer.Argument(help="Native dataset directory, bag, .sonar file or paper snapshot.")],
     calibration: Annotated[
@@ -76,8 +78,10 @@ def fuse(
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
     from fls3d.io.ply import write_ply
+    from fls3d.io.run import check_output_dir
     from fls3d.report.fusion import fusion_png
 
+    check_output_dir(out)
     console = Console(stderr=True)
     calib = read_calibration(calibration)
     measured = parse_mount(mount, option="--mount") if mount is not None else None

@@ -8,10 +8,12 @@ from typing import Annotated
 import typer
 
 from fls3d.cli._options import DATASET_HELP
+from fls3d.cli._outdir import removes_empty_output
 
 __all__ = ["overlay"]
 
 
+@removes_empty_output
 def overlay(
     dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     calibration: Annotated[

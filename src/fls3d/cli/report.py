@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from fls3d.cli._options import DATASET_HELP
+from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
     import numpy as np
@@ -67,6 +68,7 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     return document if isinstance(document, dict) else None
 
 
+@removes_empty_output
 def report(
     dataset: Annotated[Path, typer.Argument(help=DATASET_HELP)],
     calibration: Annotated[

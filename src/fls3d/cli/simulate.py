@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from fls3d.cli._outdir import removes_empty_output
+
 if TYPE_CHECKING:
     import numpy as np
 
@@ -55,6 +57,7 @@ class GeometryMode(enum.StrEnum):
     physical = "physical"
 
 
+@removes_empty_output
 def simulate(
     out: Annotated[Path, typer.Argument(help="Directory to create for the dataset.")],
     frames: Annotated[int, typer.Option("--frames", "-n", min=1, help="Number of 3D-sonar clouds.")] = 60,

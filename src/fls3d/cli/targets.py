@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from fls3d.cli._outdir import removes_empty_output
+
 if TYPE_CHECKING:
     import numpy as np
     from numpy.typing import NDArray
@@ -25,6 +27,7 @@ _COLUMNS = 6
 _ROWS_PER_SHEET = 8
 
 
+@removes_empty_output
 def targets(
     dataset: Annotated[Path, typer.Argument(help="Native dataset directory, paper snapshot, bag or .sonar file.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Directory for the contact sheets and targets.csv.")],
@@ -55,7 +58,9 @@ def targets(
     from fls3d.features import detect_targets, ping_background
     from fls3d.io.atomic import atomic_write_bytes
     from fls3d.io.detect import read_dataset
+    from fls3d.io.run import check_output_dir
 
+    check_output_dir(out)
     if background_pings < 0:
         raise typer.BadParameter("--background-pings must be >= 0")
     data = read_dataset(dataset, range_max=range_max)

@@ -399,6 +399,11 @@ def _profile_section(
     curves, rows, tolerated = [], [], []
     for k, (label, unit, factor) in enumerate(_DISPLAY):
         offsets = steps * units[k]
+        if k >= 2:  # a scale must stay positive: on a small fan one pixel is a large change of scale
+            reach = float(np.max(np.abs(offsets)))
+            room = 0.9 * float(centre[k])
+            if reach > room > 0:
+                offsets = offsets * (room / reach)
         profile = loss_profile(chosen, centre, weights, parameter=k, offsets=offsets)
         basin = basin_extent(offsets, profile.combined, tolerance=_BASIN_DIP * float(np.ptp(profile.combined)))
         curves.append(
