@@ -241,7 +241,7 @@ def negative_control(
     normal: CoarseResult,
     settings: CalibrationSettings,
     *,
-    min_motion_m: float = 0.015,
+    min_motion_m: float = 0.02,
 ) -> ControlResult | None:
     """Score the true pairing of ``frames`` against the same clouds paired with the pings of other frames: cloud
     ``k`` with the ping of frame ``(k + s) mod n``, for the shift ``s`` whose clouds differ most from their own.
