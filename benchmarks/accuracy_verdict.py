@@ -165,13 +165,49 @@ def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]
     return row, result.verdict.status
 
 
+def control_line(name: str, data: Dataset) -> str:
+    """The negative control alone, on the coarse frames the pipeline would pick (``--only control``)."""
+    from fls3d.calib import CalibrationSettings
+    from fls3d.calib.checks import negative_control, setup_check_settings
+    from fls3d.calib.pipeline import _probe_contexts
+
+    settings = CalibrationSettings()
+    selected = data.frames()
+    wanted = max(settings.coarse.n_frames, settings.weights.n_frames)
+    contexts, _ = _probe_contexts(selected, data, settings, wanted, coarse=True)
+    position = {cloud: i for i, cloud in enumerate(selected.cloud_index.tolist())}
+    frames = [selected[position[context.index]] for context in contexts[: settings.coarse.n_frames]]
+    checks = setup_check_settings(settings)
+    check_contexts, _ = _probe_contexts(frames, data, checks, len(frames), coarse=True)
+    frame_of = {frame.index: frame for frame in frames}
+    # the light settings of run_setup_checks
+    light = dataclasses.replace(
+        checks,
+        coarse=dataclasses.replace(
+            checks.coarse,
+            n_candidates=1,
+            n_points=min(checks.coarse.n_points, 100),
+            dy_step_m=2 * checks.coarse.dy_step_m,
+            psi_step=2 * checks.coarse.psi_step,
+        ),
+    )
+    start = np.array([0.0, 0.0, 1.0, 1.0])
+    ordered = [frame_of[context.index] for context in check_contexts]
+    control = negative_control(data, ordered, check_contexts, start, None, light)  # type: ignore[arg-type]
+    if control is None:
+        return f"| {name} | | | no control |"
+    return f"| {name} | {control.motion_m:.3f} | {control.ratio:.3f} | {control.informative} |"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=30)
     parser.add_argument("--cases", type=int, default=20, help="good runs per turbidity")
     parser.add_argument("--broken-cases", type=int, default=4, help="seeds per broken setup")
     parser.add_argument("--turbidities", default="1,2")
-    parser.add_argument("--only", default="good,broken")
+    parser.add_argument(
+        "--only", default="good,broken", help="good,broken; or control: the negative control alone, no calibration"
+    )
     parser.add_argument("--broken", default=",".join(BROKEN), help=f"any of {', '.join([*BROKEN, *UNSEEN])}")
     parser.add_argument("--trajectory", choices=("slow", "lively"), default="slow", help="of the good runs")
     parser.add_argument("--seed0", type=int, default=100, help="first seed of the good runs")
@@ -182,9 +218,22 @@ def main() -> None:
     WORLD = options.world
     header = "| case | verdict | " + " | ".join(FIGURES) + " | checks s | total s | reasons |"
     rule = "|" + "---|" * (len(FIGURES) + 5)
-    print(header)
-    print(rule)
+    if "control" not in options.only:
+        print(header)
+        print(rule)
     good: dict[str, int] = {}
+    if "control" in options.only:
+        print("| case | cloud motion m | control ratio | informative |\n|---|---|---|---|")
+        for seed in range(options.seed0, options.seed0 + options.cases):
+            for lively in (False, True):
+                extra = {"trajectory": LIVELY} if lively else {}
+                config = _config(seed, options.frames, **extra).with_random_theta()
+                print(control_line(f"good{' lively' if lively else ''} seed {seed}", simulate(config)), flush=True)
+        for kind in options.broken.split(","):
+            for seed in range(options.broken_cases):
+                data, _ = {**BROKEN, **UNSEEN}[kind](200 + seed, options.frames)
+                print(control_line(f"{kind} seed {200 + seed}", data), flush=True)
+        return
     if "good" in options.only:
         for turbidity in (float(t) for t in options.turbidities.split(",")):
             for seed in range(options.seed0, options.seed0 + options.cases):
