@@ -159,6 +159,11 @@ def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]
         cells.append("" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.3f}")
     checks = result.checks.seconds if result.checks is not None else math.nan
     reasons = "; ".join(reason.split(":")[0][:60] for reason in result.verdict.reasons)
+    if data.truth is not None:  # good runs: is the calibration itself right? (a fail of a wrong result is right)
+        error = result.calibration.as_array() - data.truth.calibration.as_array()
+        reasons = f"error d_y {100 * error[0]:+.1f} cm, psi {math.degrees(error[1]):+.2f} deg" + (
+            f"; {reasons}" if reasons else ""
+        )
     row = (
         f"| {name} | {result.verdict.status} | " + " | ".join(cells) + f" | {checks:.1f} | {seconds:.1f} | {reasons} |"
     )
