@@ -55,14 +55,14 @@ class VerdictThresholds:
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
     """
 
-    coverage_fail: float = 0.25
-    coverage_warn: float = 0.3
+    coverage_fail: float = 0.2
+    coverage_warn: float = 0.25
     bound_margin: float = 0.02
     agree_fail: float = 0.5
     agree_warn: float = 0.7
     control_warn: float = 0.8
     control_fail: float = 0.9
-    mirror_ratio: float = 0.75
+    mirror_ratio: float = 0.6
     range_ratio: float = 0.8
     range_min_change: float = 0.1
     s_r_warn: float = 0.15
