@@ -11,6 +11,13 @@ Broken runs (each on several seeds), the mistakes users make:
 * ``offset1s``: a true 1 s clock offset given as 0, on the simulator's lively trajectory
   (``TrajectoryConfig.lively()``: fast surge, sway and yaw).
 
+Setups the verdict was not tuned on (``--broken unseen``), to check that none gets a confident ``pass``:
+
+* ``shift8``: each cloud replaced by the cloud 8 frames later (1.6 s; lively trajectory), stamps kept;
+* ``range72``: 7.2 m stated for 6 m images (a range scale of 1.2);
+* ``halfempty``: every other FLS ping blank (the fan black: a sonar that dropped half its pings);
+* ``noise``: an FLS that sees nothing (the fan filled with speckle only).
+
 ``--world`` picks the simulator's clean or realistic world.
 
 For every run it prints the verdict and the figures its checks rest on, then the rates:
@@ -28,7 +35,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fls3d.calib import calibrate_dataset
+from fls3d.calib import CalibrationError, calibrate_dataset
 from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
@@ -69,6 +76,37 @@ def unrelated(config: SimConfig) -> Dataset:
     return dataclasses.replace(images, pings=pings, clouds=clouds, truth=None)
 
 
+def shifted(data: Dataset, frames: int) -> Dataset:
+    """Each cloud replaced by the cloud ``frames`` later (cyclically), its stamp kept."""
+    clouds = [
+        dataclasses.replace(cloud, points=data.clouds[(k + frames) % len(data.clouds)].points)
+        for k, cloud in enumerate(data.clouds)
+    ]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
+def half_empty(data: Dataset) -> Dataset:
+    """Every other FLS ping black inside the fan."""
+    pings = [
+        dataclasses.replace(ping, image=np.zeros_like(ping.image)) if k % 2 else ping
+        for k, ping in enumerate(data.pings)
+    ]
+    return dataclasses.replace(data, pings=pings, truth=None)
+
+
+def speckle_only(data: Dataset, seed: int) -> Dataset:
+    """An FLS that sees nothing: Rayleigh speckle inside the fan, no target."""
+    random = np.random.default_rng(seed)
+    fan = data.fan.fan_mask
+    pings = []
+    for ping in data.pings:
+        grey = np.clip(random.rayleigh(40.0, size=ping.image.shape[:2]), 0, 255).astype(np.uint8)
+        grey[~fan] = 0
+        image = grey if ping.image.ndim == 2 else np.repeat(grey[:, :, None], ping.image.shape[2], axis=2)
+        pings.append(dataclasses.replace(ping, image=image))
+    return dataclasses.replace(data, pings=pings, truth=None)
+
+
 def _config(seed: int, frames: int, **changes: object) -> SimConfig:
     return dataclasses.replace(SimConfig(frames=frames, seed=seed, world=WORLD), **changes)  # type: ignore[arg-type]
 
@@ -83,6 +121,13 @@ BROKEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
         simulate(_config(seed, frames, time_offset_s=1.0, trajectory=LIVELY)),
         0.0,
     ),
+}
+
+UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
+    "shift8": lambda seed, frames: (shifted(simulate(_config(seed, frames, trajectory=LIVELY)), 8), 0.0),
+    "range72": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 7.2), 0.0),
+    "halfempty": lambda seed, frames: (half_empty(simulate(_config(seed, frames))), 0.0),
+    "noise": lambda seed, frames: (speckle_only(simulate(_config(seed, frames)), seed), 0.0),
 }
 
 FIGURES = (
@@ -101,7 +146,10 @@ FIGURES = (
 
 def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]:
     began = time.perf_counter()
-    result = calibrate_dataset(data, time_offset=offset, n_jobs=jobs)
+    try:
+        result = calibrate_dataset(data, time_offset=offset, n_jobs=jobs)
+    except CalibrationError as error:  # refused: the CLI's exit 2, never a pass
+        return f"| {name} | refused | " + " | ".join("" for _ in FIGURES) + f" | | | {str(error)[:80]} |", "refused"
     seconds = time.perf_counter() - began
     assert result.verdict is not None
     figures = result.verdict.figures
@@ -111,10 +159,49 @@ def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]
         cells.append("" if value is None or (isinstance(value, float) and not math.isfinite(value)) else f"{value:.3f}")
     checks = result.checks.seconds if result.checks is not None else math.nan
     reasons = "; ".join(reason.split(":")[0][:60] for reason in result.verdict.reasons)
+    if data.truth is not None:  # good runs: is the calibration itself right? (a fail of a wrong result is right)
+        error = result.calibration.as_array() - data.truth.calibration.as_array()
+        reasons = f"error d_y {100 * error[0]:+.1f} cm, psi {math.degrees(error[1]):+.2f} deg" + (
+            f"; {reasons}" if reasons else ""
+        )
     row = (
         f"| {name} | {result.verdict.status} | " + " | ".join(cells) + f" | {checks:.1f} | {seconds:.1f} | {reasons} |"
     )
     return row, result.verdict.status
+
+
+def control_line(name: str, data: Dataset) -> str:
+    """The negative control alone, on the coarse frames the pipeline would pick (``--only control``)."""
+    from fls3d.calib import CalibrationSettings
+    from fls3d.calib.checks import negative_control, setup_check_settings
+    from fls3d.calib.pipeline import _probe_contexts
+
+    settings = CalibrationSettings()
+    selected = data.frames()
+    wanted = max(settings.coarse.n_frames, settings.weights.n_frames)
+    contexts, _ = _probe_contexts(selected, data, settings, wanted, coarse=True)
+    position = {cloud: i for i, cloud in enumerate(selected.cloud_index.tolist())}
+    frames = [selected[position[context.index]] for context in contexts[: settings.coarse.n_frames]]
+    checks = setup_check_settings(settings)
+    check_contexts, _ = _probe_contexts(frames, data, checks, len(frames), coarse=True)
+    frame_of = {frame.index: frame for frame in frames}
+    # the light settings of run_setup_checks
+    light = dataclasses.replace(
+        checks,
+        coarse=dataclasses.replace(
+            checks.coarse,
+            n_candidates=1,
+            n_points=min(checks.coarse.n_points, 100),
+            dy_step_m=2 * checks.coarse.dy_step_m,
+            psi_step=2 * checks.coarse.psi_step,
+        ),
+    )
+    start = np.array([0.0, 0.0, 1.0, 1.0])
+    ordered = [frame_of[context.index] for context in check_contexts]
+    control = negative_control(data, ordered, check_contexts, start, None, light)  # type: ignore[arg-type]
+    if control is None:
+        return f"| {name} | | | no control |"
+    return f"| {name} | {control.motion_m:.3f} | {control.ratio:.3f} | {control.informative} |"
 
 
 def main() -> None:
@@ -123,8 +210,12 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=20, help="good runs per turbidity")
     parser.add_argument("--broken-cases", type=int, default=4, help="seeds per broken setup")
     parser.add_argument("--turbidities", default="1,2")
-    parser.add_argument("--only", default="good,broken")
-    parser.add_argument("--broken", default=",".join(BROKEN))
+    parser.add_argument(
+        "--only", default="good,broken", help="good,broken; or control: the negative control alone, no calibration"
+    )
+    parser.add_argument("--broken", default=",".join(BROKEN), help=f"any of {', '.join([*BROKEN, *UNSEEN])}")
+    parser.add_argument("--trajectory", choices=("slow", "lively"), default="slow", help="of the good runs")
+    parser.add_argument("--seed0", type=int, default=100, help="first seed of the good runs")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--world", choices=("clean", "realistic"), default="clean")
     options = parser.parse_args()
@@ -132,21 +223,36 @@ def main() -> None:
     WORLD = options.world
     header = "| case | verdict | " + " | ".join(FIGURES) + " | checks s | total s | reasons |"
     rule = "|" + "---|" * (len(FIGURES) + 5)
-    print(header)
-    print(rule)
+    if "control" not in options.only:
+        print(header)
+        print(rule)
     good: dict[str, int] = {}
+    if "control" in options.only:
+        print("| case | cloud motion m | control ratio | informative |\n|---|---|---|---|")
+        for seed in range(options.seed0, options.seed0 + options.cases):
+            for lively in (False, True):
+                extra = {"trajectory": LIVELY} if lively else {}
+                config = _config(seed, options.frames, **extra).with_random_theta()
+                print(control_line(f"good{' lively' if lively else ''} seed {seed}", simulate(config)), flush=True)
+        for kind in options.broken.split(","):
+            for seed in range(options.broken_cases):
+                data, _ = {**BROKEN, **UNSEEN}[kind](200 + seed, options.frames)
+                print(control_line(f"{kind} seed {200 + seed}", data), flush=True)
+        return
     if "good" in options.only:
         for turbidity in (float(t) for t in options.turbidities.split(",")):
-            for seed in range(options.cases):
-                config = _config(100 + seed, options.frames, turbidity=turbidity).with_random_theta()
-                row, status = _line(f"good t{turbidity:g} seed {100 + seed}", simulate(config), 0.0, options.jobs)
+            for seed in range(options.seed0, options.seed0 + options.cases):
+                extra = {"trajectory": LIVELY} if options.trajectory == "lively" else {}
+                config = _config(seed, options.frames, turbidity=turbidity, **extra).with_random_theta()
+                name = f"good t{turbidity:g}{' lively' if extra else ''} seed {seed}"
+                row, status = _line(name, simulate(config), 0.0, options.jobs)
                 print(row, flush=True)
                 good[status] = good.get(status, 0) + 1
     broken: dict[str, dict[str, int]] = {}
     if "broken" in options.only:
         for kind in options.broken.split(","):
             for seed in range(options.broken_cases):
-                data, offset = BROKEN[kind](200 + seed, options.frames)
+                data, offset = {**BROKEN, **UNSEEN}[kind](200 + seed, options.frames)
                 row, status = _line(f"{kind} seed {200 + seed}", data, offset, options.jobs)
                 print(row, flush=True)
                 broken.setdefault(kind, {}).setdefault(status, 0)
@@ -162,7 +268,8 @@ def main() -> None:
         n = sum(counts.values())
         print(
             f"broken {kind}: fail {counts.get('fail', 0)}/{n}, warn {counts.get('warn', 0)}, "
-            f"pass {counts.get('pass', 0)} (false-pass rate {counts.get('pass', 0) / n:.0%})"
+            f"refused {counts.get('refused', 0)}, pass {counts.get('pass', 0)} "
+            f"(false-pass rate {counts.get('pass', 0) / n:.0%})"
         )
 
 
