@@ -51,7 +51,8 @@ def run(arguments: argparse.Namespace) -> None:
     started = time.perf_counter()
     model = out / "model"
     if arguments.model is None:
-        train = ["segment", "train", "--out", str(model), "--clouds", str(arguments.clouds)]
+        train = ["segment", "train", "--out", str(model), "--source", arguments.source]
+        train += ["--clouds", str(arguments.clouds), "--recordings", str(arguments.recordings)]
         train += ["--epochs", str(arguments.epochs), "--width", str(arguments.width), "--seed", "0"]
         if arguments.tnets:
             train.append("--tnets")
@@ -80,7 +81,9 @@ def parse() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--model", type=Path, default=None, help="evaluate this model instead of training one")
-    parser.add_argument("--clouds", type=int, default=300)
+    parser.add_argument("--source", default="both", choices=("synthetic", "simulated", "both"))
+    parser.add_argument("--clouds", type=int, default=300, help="synthetic (paper IV.A) training clouds")
+    parser.add_argument("--recordings", type=int, default=80, help="simulated training recordings")
     parser.add_argument("--epochs", type=int, default=10)
     parser.add_argument("--width", type=float, default=1.0)
     parser.add_argument("--tnets", action="store_true")

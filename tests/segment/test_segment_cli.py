@@ -11,7 +11,8 @@ pytest.importorskip("torch")
 
 from fls3d.cli.app import main
 
-TINY = ["--clouds", "10", "--width", "0.125", "--global-features", "16", "--points", "128", "--batch-size", "4"]
+TINY = ["--source", "both", "--clouds", "8", "--recordings", "1", "--width", "0.125", "--global-features", "16"]
+TINY += ["--points", "128", "--batch-size", "4"]
 
 
 @pytest.fixture(scope="module")
@@ -26,6 +27,11 @@ def test_train_writes_the_model_and_a_rerun_resumes(workspace: Path, capsys: pyt
     model = workspace / "model"
     document = json.loads((model / "model.json").read_text())
     assert document["epochs_done"] == 2
+    assert document["source"] == "both"
+    assert document["clouds"] == 8
+    assert document["recordings"] == 1
+    assert document["training_seeds"][0] >= 1_000_000  # never a seed a held-out recording uses
+    assert 0.0 < document["threshold"] < 1.0
     assert [record["epoch"] for record in document["history"]] == [1, 2]
     assert (model / "model.pt").is_file()
     assert (model / "checkpoint.pt").is_file()

@@ -72,7 +72,14 @@ def test_faces_away_from_the_sensor_and_the_bottom_are_removed() -> None:
 
 
 def test_noise_stays_away_from_the_blocks_and_above_the_floor() -> None:
-    settings = SyntheticSettings(undegraded_fraction=0.0, floor_modes=(0.0, 0.0, 1.0), min_noise_distance=0.05)
+    settings = SyntheticSettings(
+        undegraded_fraction=0.0,
+        floor_modes=(0.0, 0.0, 1.0),
+        min_noise_distance=0.05,
+        empty_returns=(0.0, 0.0),
+        spurious=(0.0, 0.0),
+        piling_probability=0.0,
+    )
     cloud = synthetic_cloud(settings, np.random.default_rng(8))
     blocks = cloud.points[cloud.labels == 1]
     noise = cloud.points[cloud.labels == 0]
@@ -80,6 +87,37 @@ def test_noise_stays_away_from_the_blocks_and_above_the_floor() -> None:
     distance, _ = cKDTree(blocks).query(noise)
     # Blocks get range jitter after the rejection test, so allow a few sigma of it.
     assert distance.min() >= settings.min_noise_distance - 4 * settings.range_noise
+
+
+def test_the_realistic_worlds_returns_are_background_and_within_range() -> None:
+    # Blocks only, plus one kind of return at a time: whatever is added is labelled 0.
+    quiet = {"floor_modes": (0.0, 0.0, 1.0), "undegraded_fraction": 0.0, "noise_points": (0, 0)}
+    quiet |= {"range_noise": 0.0, "empty_returns": (0.0, 0.0), "spurious": (0.0, 0.0), "piling_probability": 0.0}
+    base = synthetic_cloud(SyntheticSettings(**quiet), np.random.default_rng(4))
+    assert np.all(base.labels == 1)
+
+    empty = synthetic_cloud(SyntheticSettings(**(quiet | {"empty_returns": (0.05, 0.05)})), np.random.default_rng(4))
+    added = empty.points[empty.labels == 0]
+    # 5 % of the 256 x 64 grid at a uniform range in 0.3-10 m, of which those within 6 m are kept.
+    assert 0.45 * 819 < len(added) < 0.7 * 819
+    assert np.linalg.norm(added, axis=1).max() <= 6.0 + 1e-5
+    azimuth = np.degrees(np.arctan2(added[:, 1], added[:, 0]))
+    assert np.abs(azimuth).max() <= 45.0 + 1e-4
+    assert np.ptp(azimuth) > 60.0  # spread over the fan
+
+    moved = synthetic_cloud(SyntheticSettings(**(quiet | {"spurious": (0.3, 0.3)})), np.random.default_rng(4))
+    share = np.mean(moved.labels == 0)
+    assert 0.2 < share < 0.4  # about 30 % of the block returns moved along their beam, now background
+    direction = moved.points / np.linalg.norm(moved.points, axis=1, keepdims=True)
+    # A moved return stays on a beam of the blocks: its direction matches a block point's.
+    distance, _ = cKDTree(base.points / np.linalg.norm(base.points, axis=1, keepdims=True)).query(direction)
+    assert np.median(distance) < 0.02
+
+    piling = synthetic_cloud(SyntheticSettings(**(quiet | {"piling_probability": 1.0})), np.random.default_rng(4))
+    post = piling.points[piling.labels == 0]
+    assert len(post) > 20
+    assert np.ptp(post[:, 2]) > 1.0  # tall: from the floor to above the sensor
+    assert np.all(np.hypot(post[:, 0], post[:, 1]) > 2.5)
 
 
 def test_undegraded_clouds_have_no_noise() -> None:

@@ -15,6 +15,7 @@ from fls3d.segment import SegmentError, synthetic_clouds  # noqa: E402
 from fls3d.segment.pointnet import PointNetConfig  # noqa: E402
 from fls3d.segment.train import (  # noqa: E402
     TrainSettings,
+    best_threshold,
     from_bytes,
     model_from_state,
     predict,
@@ -93,3 +94,14 @@ def test_bad_training_input_is_refused() -> None:
         train_pointnet([(np.zeros((5, 3)), np.zeros(5))], config=CONFIG, settings=SETTINGS)
     with pytest.raises(SegmentError, match="labels must be"):
         train_pointnet([(np.zeros((5, 3)), np.zeros(4))] * 3, config=CONFIG, settings=SETTINGS)
+
+
+def test_the_decision_threshold_maximises_dice_on_a_hand_made_case(trained: Any) -> None:
+    # Blocks have probabilities 0.78-0.9, background 0.1-0.7: 0.75 is the only step that separates them.
+    probability = np.array([0.9, 0.85, 0.8, 0.78, 0.7, 0.6, 0.55, 0.1, 0.2, 0.3])
+    labels = np.array([1, 1, 1, 1, 0, 0, 0, 0, 0, 0])
+    assert best_threshold(probability, labels) == pytest.approx(0.75)  # 4 / 4 blocks, no false positive
+    assert best_threshold(probability, np.zeros(10, dtype=int)) == 0.5
+    assert 0.05 <= trained.threshold <= 0.95
+    with pytest.raises(SegmentError, match="lr_decay"):
+        TrainSettings(lr_decay=0.0)

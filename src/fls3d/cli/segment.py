@@ -53,6 +53,14 @@ REFERENCE = "all-object"
 WORKING_RANGE_HELP = "Crop every input to the displayed range MIN:MAX METRES (the FLS working range)."
 
 
+class TrainingSource(enum.StrEnum):
+    """Where the training clouds come from."""
+
+    synthetic = "synthetic"
+    simulated = "simulated"
+    both = "both"
+
+
 class LabelRotations(enum.StrEnum):
     """Units of labelCloud's box rotations."""
 
@@ -81,7 +89,20 @@ def _run_key(payload: dict[str, Any]) -> str:
 @app.command("train")
 def train(
     out: Annotated[Path, typer.Option("--out", "-o", help="Model directory (created; a rerun resumes).")],
-    clouds: Annotated[int, typer.Option("--clouds", min=2, help="Synthetic training clouds (15 % validate).")] = 400,
+    source: Annotated[
+        TrainingSource,
+        typer.Option(
+            "--source",
+            help="Training clouds: synthetic (paper IV.A), simulated (realistic-world recordings on training-only "
+            "seeds and layouts: raw, SOR and FLS-filtered crops of each frame) or both.",
+        ),
+    ] = TrainingSource.both,
+    clouds: Annotated[
+        int, typer.Option("--clouds", min=0, help="Synthetic training clouds (paper IV.A; 15 % of all validate).")
+    ] = 300,
+    recordings: Annotated[
+        int, typer.Option("--recordings", min=0, help="Simulated training recordings (3 frames x 3 inputs each).")
+    ] = 80,
     epochs: Annotated[int, typer.Option("--epochs", min=1, help="Most training epochs (early stopping).")] = 12,
     width: Annotated[float, typer.Option("--width", min=0.01, max=8.0, help="Width multiplier of the network.")] = 1.0,
     global_features: Annotated[
@@ -109,6 +130,7 @@ def train(
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.segment import SyntheticSettings, synthetic_clouds
     from fls3d.segment.pointnet import PointNetConfig
+    from fls3d.segment.simulated import TRAINING_SEED_BASE, SimulatedSettings, simulated_clouds
     from fls3d.segment.train import EpochRecord, TrainSettings, from_bytes, to_bytes, train_pointnet
 
     config = PointNetConfig(
@@ -118,8 +140,20 @@ def train(
         epochs=epochs, batch_size=batch_size, n_points=points, patience=patience, seed=seed, threads=threads
     )
     synthetic = SyntheticSettings()
+    simulated = SimulatedSettings()
+    n_synthetic = clouds if source != TrainingSource.simulated else 0
+    n_recordings = recordings if source != TrainingSource.synthetic else 0
+    if n_synthetic + n_recordings == 0:
+        raise Fls3dError(f"--source {source.value} with --clouds {clouds} and --recordings {recordings}: no data")
     key = _run_key(
-        {"config": config.to_dict(), "settings": settings.to_dict(), "clouds": clouds, "synthetic": repr(synthetic)}
+        {
+            "config": config.to_dict(),
+            "settings": settings.to_dict(),
+            "clouds": n_synthetic,
+            "synthetic": repr(synthetic),
+            "recordings": n_recordings,
+            "simulated": repr(simulated),
+        }
     )
     out.mkdir(parents=True, exist_ok=True)
     resume = None
@@ -135,9 +169,24 @@ def train(
 
     console = Console()
     started = time.perf_counter()
-    data = synthetic_clouds(clouds, seed=seed, settings=synthetic)
-    generated = time.perf_counter() - started
-    console.print(f"{clouds} synthetic clouds in {generated:.1f} s")
+    data: list[tuple[Any, Any]] = []
+    if n_synthetic:
+        data += [(c.points, c.labels) for c in synthetic_clouds(n_synthetic, seed=seed, settings=synthetic)]
+        console.print(f"{n_synthetic} synthetic clouds in {time.perf_counter() - started:.1f} s")
+    if n_recordings:
+        with _progress() as progress:
+            task = progress.add_task("simulating training recordings", total=n_recordings)
+            sim_clouds = simulated_clouds(
+                n_recordings,
+                seed=seed,
+                settings=simulated,
+                on_recording=lambda done: progress.update(task, completed=done),
+            )
+        data += sim_clouds
+        console.print(
+            f"{len(sim_clouds)} clouds from {n_recordings} simulated training recordings "
+            f"(seeds from {TRAINING_SEED_BASE + 1000 * seed}) in {time.perf_counter() - started:.1f} s"
+        )
 
     def save(record: EpochRecord, state: dict[str, Any]) -> None:
         atomic_write_bytes(out / MODEL_WEIGHTS, to_bytes(state["best_model"]))
@@ -148,8 +197,14 @@ def train(
             "run_key": key,
             "architecture": config.to_dict(),
             "training": settings.to_dict(),
-            "clouds": clouds,
+            "source": source.value,
+            "clouds": n_synthetic,
             "synthetic": repr(synthetic),
+            "recordings": n_recordings,
+            "simulated": repr(simulated),
+            "training_seeds": [TRAINING_SEED_BASE + 1000 * seed, TRAINING_SEED_BASE + 1000 * seed + n_recordings - 1]
+            if n_recordings
+            else [],
             "input": {"frame": "3D sonar, FRD, metres", "offset_m": [3.0, 0.0, 0.0], "scale_m": 3.0},
             "epochs_done": state["epoch"],
             "best_epoch": state["best_epoch"],
@@ -169,7 +224,7 @@ def train(
             progress.update(task, completed=done, total=total)
 
         result = train_pointnet(
-            [(cloud.points, cloud.labels) for cloud in data],
+            data,
             config=config,
             settings=settings,
             resume=resume,
@@ -178,11 +233,15 @@ def train(
         )
     if not result.history:
         raise Fls3dError("training ran no epoch")
+    document = json.loads((out / MODEL_JSON).read_text(encoding="utf-8"))
+    document["threshold"] = result.threshold
+    atomic_write_text(out / MODEL_JSON, json.dumps(document, indent=2) + "\n")
     best = next(r for r in result.history if r.epoch == result.best_epoch)
     console.print(
         f"best epoch {result.best_epoch} of {len(result.history)}"
         f"{' (stopped early)' if result.stopped_early else ''}: validation Dice {best.val_dice:.3f}, "
-        f"IoU {best.val_iou:.3f}; {time.perf_counter() - started:.0f} s -> {out / MODEL_WEIGHTS}"
+        f"IoU {best.val_iou:.3f}; decision threshold {result.threshold:.2f} (best validation Dice); "
+        f"{time.perf_counter() - started:.0f} s -> {out / MODEL_WEIGHTS}"
     )
     if result.history[0].train_loss <= result.history[-1].train_loss:
         console.print("[yellow]warning: the training loss did not fall; the model is not trustworthy[/yellow]")
@@ -216,7 +275,8 @@ def _segmenters(model: PointNetSeg | None, document: dict[str, Any], *, baseline
         from fls3d.segment.train import predict
 
         chunk = int(document.get("training", {}).get("n_points", 1024))
-        segmenters["pointnet"] = lambda points: predict(model, points, n_points=chunk)[0]
+        threshold = float(document.get("threshold", 0.5))
+        segmenters["pointnet"] = lambda points: predict(model, points, n_points=chunk, threshold=threshold)[0]
     if baseline:
         segmenters["baseline"] = segment_baseline
     # What labelling every point "object" scores: on a well-filtered cloud it is already high, so a segmenter

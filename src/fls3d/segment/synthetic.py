@@ -11,7 +11,11 @@ Two additions to the paper's recipe, because the clouds PointNet sees at evaluat
 * a seafloor, sampled on the sonar's own beam grid (so its density falls with range as in a real cloud), with
   the floor under and behind each block (its acoustic shadow) removed; and kept whole, only near the blocks
   (what the FLS mask leaves), or not at all;
-* random rig geometry (altitude, tilt, heading) and block positions, so the network does not learn one layout.
+* random rig geometry (altitude, tilt, heading) and block positions, so the network does not learn one layout;
+* in the degraded clouds, the realistic world's other returns, all labelled background: noise returns at a
+  uniform random range on random beams of the sonar's grid (pixels with no echo that report one anyway),
+  surface returns moved along their beam by 0.35-2.5 m (flicker to another echo, spurious isolated echoes), and
+  an unlabelled piling (a vertical cylinder) standing somewhere in the fan.
 
 Everything is drawn from ``SeedSequence(seed, spawn_key=(index,))``: cloud ``i`` depends on the seed and ``i``
 only, so a longer run extends a shorter one.
@@ -56,6 +60,11 @@ class SyntheticSettings:
         hfov, vfov: the sensor's fields of view for the floor grid.
         range_max: the floor is cut at this range (the FLS working range).
         near_floor_margin: "near the blocks" means within this horizontal distance of a block's footprint.
+        empty_returns: noise returns per cloud as a share of the beam grid, ``(min, max)`` (drawn per cloud; only
+            those within ``range_max`` are kept).
+        spurious: share of the block and floor returns moved along their beam, ``(min, max)``.
+        spurious_extent: ``(min, max)`` of that move, metres (log-uniform; 80 % nearer, 20 % farther).
+        piling_probability: probability that a cloud holds an unlabelled piling (radius 0.1 m, 3-5.5 m out).
     """
 
     n_blocks: int = 4
@@ -76,6 +85,10 @@ class SyntheticSettings:
     vfov: float = math.radians(40.0)
     range_max: float = 6.0
     near_floor_margin: float = 0.3
+    empty_returns: tuple[float, float] = (0.0, 0.06)
+    spurious: tuple[float, float] = (0.0, 0.15)
+    spurious_extent: tuple[float, float] = (0.35, 2.5)
+    piling_probability: float = 0.5
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_blocks, int) and self.n_blocks >= 1):
@@ -86,7 +99,11 @@ class SyntheticSettings:
             raise SegmentError(f"undegraded_fraction must lie in [0, 1], got {self.undegraded_fraction}")
         if min(self.surface_spacing) <= 0 or self.min_noise_distance < 0:
             raise SegmentError("surface_spacing must be > 0 and min_noise_distance >= 0 metres")
-        for name in ("field_range", "altitude", "tilt", "noise_points", "noise_sigma"):
+        if not 0.0 <= self.piling_probability <= 1.0:
+            raise SegmentError(f"piling_probability must lie in [0, 1], got {self.piling_probability}")
+        if not (0 < self.spurious_extent[0] <= self.spurious_extent[1]):
+            raise SegmentError(f"spurious_extent must be (min, max) with 0 < min <= max, got {self.spurious_extent}")
+        for name in ("field_range", "altitude", "tilt", "noise_points", "noise_sigma", "empty_returns", "spurious"):
             low, high = getattr(self, name)
             if not (math.isfinite(low) and math.isfinite(high) and 0 <= low <= high):
                 raise SegmentError(f"{name} must be (min, max) with 0 <= min <= max, got {getattr(self, name)}")
@@ -168,12 +185,18 @@ def synthetic_cloud(settings: SyntheticSettings, rng: np.random.Generator) -> Sy
     degraded = bool(rng.uniform() >= settings.undegraded_fraction)
     noise = _noise(settings, blocks, altitude, rng) if degraded else np.zeros((0, 3))
 
-    level = np.concatenate([blocks, floor, noise])
-    labels = np.concatenate([np.ones(len(blocks), dtype=np.uint8), np.zeros(len(floor) + len(noise), dtype=np.uint8)])
+    # The realistic world's returns are degradation too: an undegraded cloud holds only blocks and floor.
+    piling = _piling(settings, altitude, spacing, rng) if degraded else np.zeros((0, 3))
+    level = np.concatenate([blocks, floor, piling])
+    labels = np.concatenate([np.ones(len(blocks), dtype=np.uint8), np.zeros(len(floor) + len(piling), dtype=np.uint8)])
     # Sensor frame: the sensor's x axis points `tilt` below the horizon, (cos t, 0, sin t) in the level frame.
     c, s = math.cos(tilt), math.sin(tilt)
     to_sensor = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
     sensor = level @ to_sensor.T
+    if degraded:
+        sensor, labels = _spurious(settings, sensor, labels, rng)
+        sensor = np.concatenate([sensor, noise @ to_sensor.T, _empty_returns(settings, rng)])
+    labels = np.concatenate([labels, np.zeros(len(sensor) - len(labels), dtype=np.uint8)])
     order = rng.permutation(len(sensor))
     return SyntheticCloud(
         points=np.ascontiguousarray(sensor[order], dtype=np.float32), labels=labels[order], degraded=degraded
@@ -221,6 +244,58 @@ def _floor(
         )
     keep = ~hidden if mode == 0 else (~hidden & near)
     return floor[keep]
+
+
+def _piling(
+    settings: SyntheticSettings, altitude: float, spacing: float, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """The sensor-facing half of a vertical cylinder from the floor up to 1 m above the sensor (level frame)."""
+    if rng.uniform() >= settings.piling_probability:
+        return np.zeros((0, 3))
+    radius, distance, bearing = 0.1, float(rng.uniform(3.0, 5.5)), float(rng.uniform(-0.75, 0.75))
+    axis = np.array([distance * math.cos(bearing), distance * math.sin(bearing)])
+    height = altitude + 1.0
+    count = max(8, round(math.pi * radius * height / spacing**2))
+    angle = bearing + math.pi + rng.uniform(-math.pi / 2, math.pi / 2, count)  # the half facing the sensor
+    z = rng.uniform(-1.0, altitude, count)
+    points = np.column_stack([axis[0] + radius * np.cos(angle), axis[1] + radius * np.sin(angle), z])
+    points[:, :2] += rng.normal(0.0, settings.range_noise, size=(count, 2))
+    return points
+
+
+def _spurious(
+    settings: SyntheticSettings, sensor: NDArray[np.float64], labels: NDArray[np.uint8], rng: np.random.Generator
+) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
+    """Move a share of the returns along their beam (flicker, isolated echoes): they become background."""
+    share = float(rng.uniform(*settings.spurious))
+    moved = rng.uniform(size=len(sensor)) < share
+    if not moved.any():
+        return sensor, labels
+    low, high = settings.spurious_extent
+    jump = np.exp(rng.uniform(math.log(low), math.log(high), int(moved.sum())))
+    jump = np.where(rng.uniform(size=jump.size) < 0.8, -jump, jump)
+    radius = np.linalg.norm(sensor[moved], axis=1)
+    new_radius = np.clip(radius + jump, 0.3, None)
+    result = sensor.copy()
+    result[moved] *= (new_radius / np.maximum(radius, 1e-9))[:, None]
+    labels = labels.copy()
+    labels[moved] = 0
+    keep = np.linalg.norm(result, axis=1) <= settings.range_max
+    return result[keep], labels[keep]
+
+
+def _empty_returns(settings: SyntheticSettings, rng: np.random.Generator) -> NDArray[np.float64]:
+    """Noise returns on random beams of the grid at a uniform range in 0.3-10 m, kept within ``range_max``."""
+    n_az, n_el = settings.floor_beams
+    count = int(rng.uniform(*settings.empty_returns) * n_az * n_el)
+    azimuth = rng.uniform(-settings.hfov / 2, settings.hfov / 2, count)
+    elevation = rng.uniform(-settings.vfov / 2, settings.vfov / 2, count)
+    distance = rng.uniform(0.3, 10.0, count)
+    directions = np.column_stack(
+        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+    )
+    points = directions * distance[:, None]
+    return points[distance <= settings.range_max]
 
 
 def _noise(

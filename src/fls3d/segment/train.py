@@ -37,6 +37,7 @@ __all__ = [
     "EpochRecord",
     "TrainResult",
     "TrainSettings",
+    "best_threshold",
     "configure_determinism",
     "from_bytes",
     "model_from_state",
@@ -58,7 +59,9 @@ class TrainSettings:
     Attributes:
         epochs: the most epochs to run.
         batch_size: clouds per Adam step.
-        learning_rate: Adam's step size.
+        learning_rate: Adam's step size in the first epoch.
+        lr_decay: the step size is multiplied by this after every epoch (epoch ``e`` runs at
+            ``learning_rate * lr_decay ** e``), which calms the late epochs' validation loss.
         n_points: points sampled per cloud and epoch (with repetition when a cloud has fewer).
         val_fraction: share of the clouds held out for validation (at least one cloud).
         patience: stop after this many epochs without a lower validation loss.
@@ -70,6 +73,7 @@ class TrainSettings:
     epochs: int = 20
     batch_size: int = 16
     learning_rate: float = 1e-3
+    lr_decay: float = 0.85
     n_points: int = 1024
     val_fraction: float = 0.15
     patience: int = 4
@@ -84,6 +88,8 @@ class TrainSettings:
                 raise SegmentError(f"{name} must be an integer >= 1, got {value!r}")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise SegmentError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if not 0.0 < self.lr_decay <= 1.0:
+            raise SegmentError(f"lr_decay must lie in (0, 1], got {self.lr_decay}")
         if not 0.0 < self.val_fraction < 1.0:
             raise SegmentError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
 
@@ -116,6 +122,9 @@ class TrainResult:
         history: one record per epoch run (resumed epochs included).
         best_epoch: the epoch whose weights ``model`` holds.
         stopped_early: True when the patience ran out before ``epochs``.
+        threshold: the block-probability threshold that maximises the pooled Dice of ``model`` on the validation
+            split (class weighting pulls the network toward the rare class, so 0.5 over-predicts blocks); pass
+            it to :func:`predict`.
         state: the resumable training state (see :func:`train_pointnet`'s ``resume``).
     """
 
@@ -124,6 +133,7 @@ class TrainResult:
     best_epoch: int
     stopped_early: bool
     state: dict[str, Any]
+    threshold: float = 0.5
 
 
 def configure_determinism(threads: int) -> None:
@@ -238,6 +248,9 @@ def train_pointnet(
     for epoch in range(start, settings.epochs):
         if stopped_early:
             break
+        # Step size decays per epoch, a function of the epoch alone, so a resumed run needs no scheduler state.
+        for group in optimiser.param_groups:
+            group["lr"] = settings.learning_rate * settings.lr_decay**epoch
         rng = _rng(settings.seed, 2, epoch)
         shuffled = rng.permutation(train_idx).tolist()
         model.train()
@@ -292,6 +305,10 @@ def train_pointnet(
     final = PointNetSeg(config)
     final.load_state_dict(best_model)
     final.eval()
+    with torch.inference_mode():
+        logits, _ = final(val_points)
+        probability = torch.softmax(logits, dim=1)[:, 1, :].numpy().ravel()
+    threshold = best_threshold(probability, val_labels.numpy().ravel())
     state = {
         "model": model.state_dict(),
         "optimizer": optimiser.state_dict(),
@@ -302,11 +319,30 @@ def train_pointnet(
         "epoch": history[-1].epoch if history else start,
         "history": [r.to_dict() for r in history],
     }
-    return TrainResult(model=final, history=history, best_epoch=best_epoch, stopped_early=stopped_early, state=state)
+    return TrainResult(
+        model=final,
+        history=history,
+        best_epoch=best_epoch,
+        stopped_early=stopped_early,
+        state=state,
+        threshold=threshold,
+    )
+
+
+def best_threshold(probability: NDArray[np.floating[Any]], labels: NDArray[np.integer[Any]]) -> float:
+    """The threshold in 0.05..0.95 (steps of 0.05) whose labels ``probability >= t`` give the highest pooled
+    Dice of class 1 against ``labels`` (``(N,)`` each); 0.5 when ``labels`` holds no positive."""
+    truth = np.asarray(labels).ravel() != 0
+    if not truth.any():
+        return 0.5
+    values = np.asarray(probability, dtype=np.float64).ravel()
+    candidates = np.round(np.arange(0.05, 0.951, 0.05), 2)
+    dice = [binary_scores((values >= t).astype(np.uint8), truth.astype(np.uint8)).dice for t in candidates]
+    return float(candidates[int(np.nanargmax(dice))])
 
 
 def predict(
-    model: PointNetSeg, points: ArrayLike, *, n_points: int = 1024, seed: int = 0
+    model: PointNetSeg, points: ArrayLike, *, n_points: int = 1024, seed: int = 0, threshold: float = 0.5
 ) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
     """Segment one cloud.
 
@@ -317,6 +353,8 @@ def predict(
             chunks of nearly equal size, each padded by repeating its own points (which leaves the max-pool
             unchanged) and segmented on its own.
         seed: seeds the split into chunks.
+        threshold: a point is labelled block when its block probability is at least this
+            (:attr:`TrainResult.threshold`).
 
     Returns:
         ``(N,)`` uint8 predicted labels (1 block) and ``(N,)`` float32 block probabilities, in input order.
@@ -342,7 +380,7 @@ def predict(
     block = np.zeros(count, dtype=np.float32)
     for row, chunk in enumerate(chunks):
         block[chunk] = probability[row, : len(chunk)]
-    return (block >= 0.5).astype(np.uint8), block
+    return (block >= threshold).astype(np.uint8), block
 
 
 def to_bytes(state: dict[str, Any]) -> bytes:
