@@ -2,15 +2,16 @@
 
 Runs the CLI exactly as a user would and times every stage:
 
-1. ``fls3d segment train`` on seeded synthetic clouds;
-2. ``fls3d simulate`` of held-out recordings in the realistic world (other seeds than any test, the paper's
-   ``blocks`` scene and the ``mixed`` scene with its other block positions and other objects), then
-   ``fls3d segment evaluate`` on each under the simulator's true calibration;
-3. ``fls3d segment sweep`` over turbidity.
+1. ``fls3d segment train`` (default ``--source simulated``: realistic-world recordings on training-only seeds from
+   1 000 000 and random layouts; ``--source synthetic`` for the paper's IV.A clouds, ``both`` for both);
+2. ``fls3d simulate`` of held-out recordings in the realistic world (seeds ``--eval-seeds``, default 701 and 702,
+   never used in development: the paper's ``blocks`` scene and the ``mixed`` scene with its other block
+   positions and other objects), then ``fls3d segment evaluate`` on each under the simulator's true calibration;
+3. ``fls3d segment sweep`` over turbidity (seed ``--sweep-seed``, default 1300).
 
 Usage::
 
-    .venv/bin/python benchmarks/segment_experiment.py --out /tmp/segment_experiment [--tnets] [--clouds 300]
+    .venv/bin/python benchmarks/segment_experiment.py --out /tmp/segment_experiment [--tnets] [--recordings 40]
 
 Writes ``OUT/timings.json`` and leaves every command's output under OUT (model/, eval_*/, sweep/).
 """
@@ -59,7 +60,7 @@ def run(arguments: argparse.Namespace) -> None:
         _run(train, timings, "train")
     else:
         model = arguments.model
-    for scene, seed in (("blocks", 501), ("mixed", 502)):
+    for scene, seed in (("blocks", arguments.eval_seeds[0]), ("mixed", arguments.eval_seeds[1])):
         dataset = out / f"sim_{scene}"
         if dataset.exists():
             shutil.rmtree(dataset)
@@ -70,7 +71,7 @@ def run(arguments: argparse.Namespace) -> None:
         _run(evaluate, timings, f"evaluate_{scene}")
     if not arguments.skip_sweep:
         sweep = ["segment", "sweep", "--model", str(model), "--out", str(out / "sweep"), "--levels", arguments.levels]
-        _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", "1000"], timings, "sweep")
+        _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", str(arguments.sweep_seed)], timings, "sweep")
     timings["total"] = round(time.perf_counter() - started, 1)
     timings["total_cpu"] = round(sum(v for k, v in timings.items() if k.endswith("_cpu")), 1)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
@@ -81,13 +82,17 @@ def parse() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--model", type=Path, default=None, help="evaluate this model instead of training one")
-    parser.add_argument("--source", default="both", choices=("synthetic", "simulated", "both"))
+    parser.add_argument("--source", default="simulated", choices=("synthetic", "simulated", "both"))
     parser.add_argument("--clouds", type=int, default=300, help="synthetic (paper IV.A) training clouds")
-    parser.add_argument("--recordings", type=int, default=80, help="simulated training recordings")
-    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--recordings", type=int, default=40, help="simulated training recordings")
+    parser.add_argument("--epochs", type=int, default=12)
     parser.add_argument("--width", type=float, default=1.0)
     parser.add_argument("--tnets", action="store_true")
     parser.add_argument("--frames", type=int, default=20, help="clouds per held-out recording")
+    parser.add_argument(
+        "--eval-seeds", type=int, nargs=2, default=(701, 702), help="simulator seeds of the blocks and mixed recordings"
+    )
+    parser.add_argument("--sweep-seed", type=int, default=1300)
     parser.add_argument("--levels", default="0,0.5,1,2,3")
     parser.add_argument("--sweep-frames", type=int, default=10)
     parser.add_argument("--skip-sweep", action="store_true")

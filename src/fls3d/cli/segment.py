@@ -96,13 +96,13 @@ def train(
             help="Training clouds: synthetic (paper IV.A), simulated (realistic-world recordings on training-only "
             "seeds and layouts: raw, SOR and FLS-filtered crops of each frame) or both.",
         ),
-    ] = TrainingSource.both,
+    ] = TrainingSource.simulated,
     clouds: Annotated[
         int, typer.Option("--clouds", min=0, help="Synthetic training clouds (paper IV.A; 15 % of all validate).")
     ] = 300,
     recordings: Annotated[
         int, typer.Option("--recordings", min=0, help="Simulated training recordings (3 frames x 3 inputs each).")
-    ] = 80,
+    ] = 40,
     epochs: Annotated[int, typer.Option("--epochs", min=1, help="Most training epochs (early stopping).")] = 12,
     width: Annotated[float, typer.Option("--width", min=0.01, max=8.0, help="Width multiplier of the network.")] = 1.0,
     global_features: Annotated[

@@ -14,9 +14,9 @@ Disjointness: recording ``r`` of seed ``s`` is simulated with the simulator seed
 ``TRAINING_SEED_BASE + 1000 s + r`` (held-out recordings use seeds below ``TRAINING_SEED_BASE``), always in the
 ``blocks`` scene with four blocks at random positions and yaws (never the default field, never the ``mixed``
 scene, whose pipes, tyre and boulders the network therefore never sees), at a random altitude, tilt and turbidity.
-Up to ``extra_boxes`` boxes of random size (crates, steps: 0.2-0.8 m long, 0.1-0.45 m high) stand among the
-blocks; the simulator labels them object, so the network learns "an object stands proud of the floor" rather
-than "an object is a cinder block".
+Up to ``extra_boxes`` boxes of random size and kind (crates 0.2-0.8 m long, pipe-like beams 0.8-2 m long and
+0.1-0.3 m thick, squat boxes 0.3-0.7 m wide) stand among the blocks; the simulator labels them object, so the
+network learns "an object stands proud of the floor" rather than "an object is a cinder block".
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ class SimulatedSettings:
     turbidity: tuple[float, float] = (0.0, 3.0)
     working_range: tuple[float, float] = (0.0, 6.0)
     inputs: tuple[str, ...] = ("raw", "sor", "fls")
-    extra_boxes: int = 2
+    extra_boxes: int = 3
 
     def __post_init__(self) -> None:
         if not (isinstance(self.frames, int) and self.frames >= 1):
@@ -110,7 +110,14 @@ def random_layout(
         candidate = centre + rng.uniform(-1.3 * settings.field_spread, 1.3 * settings.field_spread, size=2)
         if candidate[0] > 1.0 and all(np.hypot(*(candidate - other)) > 0.7 for other in placed):
             placed.append(candidate)
-            length, width, height = rng.uniform(0.2, 0.8), rng.uniform(0.15, 0.5), rng.uniform(0.1, 0.45)
+            kind = int(rng.integers(0, 3))
+            if kind == 0:  # a crate or a step
+                length, width, height = rng.uniform(0.2, 0.8), rng.uniform(0.15, 0.5), rng.uniform(0.1, 0.45)
+            elif kind == 1:  # long and thin, lying like a pipe or a beam
+                length, width = rng.uniform(0.8, 2.0), rng.uniform(0.1, 0.3)
+                height = width * rng.uniform(0.8, 1.2)
+            else:  # squat, like a boulder or a tyre
+                length, width, height = rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.7), rng.uniform(0.15, 0.4)
             yaw = rng.uniform(-math.pi, math.pi)
             boxes.append(
                 (float(candidate[0]), float(candidate[1]), float(length), float(width), float(height), float(yaw))
