@@ -99,10 +99,18 @@ def _export_round_trip(model: Rigid6) -> float:
 
 
 def _true_elevation(
-    layout: SimulationPlan, fls_index: int, truth: Rigid6, rows: NDArray[np.intp], cols: NDArray[np.intp]
+    layout: SimulationPlan,
+    fls_index: int,
+    truth: Rigid6,
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
+    *,
+    nearest_to: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per pixel: the elevation of the box surfaces the true FLS rays of that range and azimuth meet (NaN where
-    none), and the slant range."""
+    none), and the slant range. The mean elevation of those hits, or with ``nearest_to`` (an elevation per pixel)
+    the hit elevation nearest it: a pixel's arc may meet two surfaces (a block's face and its top) at the same
+    slant range, and its echo holds both."""
     fan = layout.config.fan
     display_range, display_azimuth = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
     slant = display_range / truth.s_r
@@ -128,6 +136,9 @@ def _true_elevation(
         weights = match.astype(np.float64)
         count = weights.sum(axis=1)
         mean = (weights * elevations[None, :]).sum(axis=1) / np.where(count > 0, count, 1)
+    if nearest_to is not None:
+        gap = np.where(match, np.abs(elevations[None, :] - np.asarray(nearest_to)[:, None]), np.inf)
+        mean = elevations[np.argmin(gap, axis=1)]
     return np.where(count > 0, mean, np.nan), slant
 
 

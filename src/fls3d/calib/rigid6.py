@@ -81,6 +81,8 @@ class Rigid6Settings:
         xtol_px: Powell's ``xtol`` in those units.
         max_evals: cap on evaluations of the joint loss.
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
+        fixed_points: score only the points the start images, whatever the candidate model (else every
+            evaluation gates the points by the aperture).
     """
 
     n_frames: int = 6
@@ -90,6 +92,7 @@ class Rigid6Settings:
     xtol_px: float = 0.05
     max_evals: int = 400
     aperture_factor: float = 1.5
+    fixed_points: bool = True
 
     def __post_init__(self) -> None:
         if self.n_frames < 1:
@@ -368,6 +371,14 @@ def refine_rigid6(
     fan = frames[0].context.fan
     aperture = settings.aperture_factor * fan.vfov / 2
     start_params = start.as_array()
+    if settings.fixed_points:
+        # Score the points the start images and only those: gating every evaluation by the aperture lets the
+        # loss improve by turning badly matching points out of the aperture with roll and pitch.
+        frames = [
+            Rigid6Frame(context=frame.context, points=frame.points[_imaged(frame, start_params, aperture)[2]])
+            for frame in frames
+        ]
+        aperture = math.inf
     seen = observability(
         frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
     )

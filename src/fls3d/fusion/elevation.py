@@ -2,10 +2,14 @@
 
 Per ping: the cloud points the full model images (inside the vertical aperture) that land on the FLS targets
 (the bright mask) carry their own elevation in the FLS frame. Every target pixel takes the weighted median of
-the elevations of the points projected within ``radius_px`` of its centre (Gaussian weights of the pixel
-distance, ``sigma_px``), so the map is interpolated over the whole target, not only where points fall. A weighted
-median, not a mean: where a block face and the floor in front of it share a pixel the median follows the
-majority surface instead of averaging two. The pixel, its range and that elevation give the 3D point
+the elevations of the points near it in the fan's polar coordinates: within ``radius_px`` in units where the arc
+across the beams is scaled by ``sigma_px`` and the slant range by ``range_sigma_px`` (Gaussian weights of that
+distance), so the map is interpolated across the beams over the whole target while each pixel takes only the
+points at its own slant range. An FLS pixel's echo comes from every surface its arc meets at that slant range;
+points a few range bins nearer or farther lie on the same face at another elevation (measured: a round 6 px
+neighbourhood put the median error at 3.9 cm in the realistic world, the polar one at 2.3 cm). A weighted median,
+not a mean: where a block face and the floor in front of it share a pixel the median follows the majority
+surface instead of averaging two. The pixel, its range and that elevation give the 3D point
 (:meth:`fls3d.geometry.Rigid6.unproject`) and so its height.
 
 Confidence in ``[0, 1)`` is ``support x agreement``: ``support = 1 - exp(-W)`` with ``W`` the sum of the
@@ -37,8 +41,11 @@ class ElevationSettings:
     """How the elevation map is interpolated.
 
     Attributes:
-        radius_px: a pixel uses the points projected within this distance of its centre, pixels.
-        sigma_px: Gaussian weight scale of that distance, pixels.
+        radius_px: a pixel uses the points within this distance of its centre, pixels of the scaled polar
+            coordinates (module docstring).
+        sigma_px: Gaussian weight scale of the distance across the beams (arc), pixels.
+        range_sigma_px: Gaussian weight scale of the slant-range distance, pixels; None: a round neighbourhood
+            in image pixels (``sigma_px`` both ways, the first version).
         neighbours: at most this many nearest points per pixel.
         spread_scale: elevation spread (radians) at which the agreement factor of the confidence falls to 1/e.
         target_percentile: bright-mask percentile of the targets when none are given (whole blocks).
@@ -46,14 +53,17 @@ class ElevationSettings:
             (:data:`fls3d.fusion.colour.APERTURE_FACTOR`).
     """
 
-    radius_px: float = 6.0
-    sigma_px: float = 2.5
+    radius_px: float = 4.0
+    sigma_px: float = 1.5
     neighbours: int = 16
     spread_scale: float = math.radians(1.0)
     target_percentile: float = WHOLE_TARGET_PERCENTILE
     aperture_factor: float = APERTURE_FACTOR
+    range_sigma_px: float | None = 0.5
 
     def __post_init__(self) -> None:
+        if self.range_sigma_px is not None and not (math.isfinite(self.range_sigma_px) and self.range_sigma_px > 0):
+            raise FusionError(f"elevation range_sigma_px must be positive or None, got {self.range_sigma_px!r}")
         for name in ("radius_px", "sigma_px", "spread_scale"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -169,8 +179,18 @@ def elevation_map(
     if n_points == 0 or target_rows.size == 0:
         return ElevationMap(elevation, out_points, spread, confidence, targets, n_points)
 
-    tree = cKDTree(np.column_stack([projection.u[use], projection.v[use]]))
-    centres = np.column_stack([target_cols + 0.5, target_rows + 0.5])
+    if settings.range_sigma_px is None:
+        tree = cKDTree(np.column_stack([projection.u[use], projection.v[use]]))
+        centres = np.column_stack([target_cols + 0.5, target_rows + 0.5])
+    else:
+        # Polar neighbourhood: the arc across the beams in units of sigma_px, the range in units of range_sigma_px
+        # (scaled back to pixels of sigma_px), so a pixel takes the points at its own slant range.
+        stretch = settings.sigma_px / settings.range_sigma_px
+        ppm = fan.pixels_per_metre
+        point_range, point_azimuth = fan.pixel_to_polar(projection.u[use], projection.v[use])
+        pixel_range, pixel_azimuth = fan.pixel_to_polar(target_cols + 0.5, target_rows + 0.5)
+        tree = cKDTree(np.column_stack([point_range * ppm * point_azimuth, stretch * point_range * ppm]))
+        centres = np.column_stack([pixel_range * ppm * pixel_azimuth, stretch * pixel_range * ppm])
     k = min(settings.neighbours, n_points)
     distance, index = tree.query(centres, k=k, distance_upper_bound=settings.radius_px)
     distance = distance.reshape(centres.shape[0], k)
