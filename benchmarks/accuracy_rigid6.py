@@ -50,6 +50,7 @@ from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
 from fls3d.fusion import elevation_map, sample_fls
 from fls3d.geometry import (
     RIGID6_NAMES,
+    Calibration,
     GeometryError,
     MountPose,
     Rigid6,
@@ -57,6 +58,7 @@ from fls3d.geometry import (
     fit_theta,
     frd_to_flu,
     project_points,
+    rigid6_from_theta,
 )
 from fls3d.io.export import EXPORT_TARGETS, export_calibration, parse_export
 from fls3d.sim import SimConfig, simulate
@@ -153,7 +155,25 @@ def _auc(scores: NDArray[np.float64], positive: NDArray[np.bool_]) -> float:
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") -> dict[str, object]:
+def _tape_measured(theta: object, truth: Rigid6, tape: tuple[float, float] | None, index: int) -> Rigid6:
+    """The start of the full-model stage: theta alone (x, z, roll, pitch at 0), or with ``tape = (sigma_m,
+    sigma_rad)`` theta plus a tape-measured mount: the true x, z, roll and pitch with Gaussian errors of those
+    sizes (what ``calibrate --mount`` gives; y and yaw still come from theta)."""
+    assert isinstance(theta, Calibration)
+    if tape is None:
+        return rigid6_start(theta)
+    rng = np.random.default_rng([index, 77])
+    error = rng.normal(0.0, [tape[0], tape[0], tape[1], tape[1]])
+    pose = truth.pose
+    measured = MountPose(
+        x=pose.x + error[0], z=pose.z + error[1], roll=pose.roll + error[2], pitch=pose.pitch + error[3]
+    )
+    return rigid6_from_theta(theta, measured)
+
+
+def run_case(
+    index: int, *, frames: int, jobs: int, world: str = "realistic", tape: tuple[float, float] | None = None
+) -> dict[str, object]:
     rng = np.random.default_rng([index, 13])
     mount = random_mount(rng)
     boxes = varied_height_boxes(rng)
@@ -175,7 +195,16 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
     chosen, indices = rigid6_frames(all_frames, data.fan, CalibrationSettings(), count=6)
     seconds_contexts = time.perf_counter() - began
     stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
-    full = refine_rigid6(chosen, rigid6_start(theta), result.weights, settings=stage, frame_indices=indices)
+    failed = result.verdict is not None and result.verdict.status == "fail"  # as `fls3d calibrate`: hold all
+    full = refine_rigid6(
+        chosen,
+        _tape_measured(theta, truth, tape, index),
+        result.weights,
+        held_source="--mount" if tape is not None else "0",
+        settings=stage,
+        frame_indices=indices,
+        estimate=not failed,
+    )
 
     objects = _object_points(data, truth)
     if objects.shape[0] >= 4:
@@ -200,6 +229,8 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
     confident = []
     auc_intensity, auc_mask = [], []
     fusion_true_model, confident_true_model = [], []
+    nearest_errors: list[NDArray[np.float64]] = []
+    nearest_true_model: list[NDArray[np.float64]] = []
     for frame in all_frames[::4]:
         image = frame.ping.image
         points = np.asarray(frame.cloud.points, dtype=np.float64)
@@ -209,6 +240,9 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
         true_e, slant = _true_elevation(layout, frame.fls_index, truth, rows, cols)
         on_object = np.isfinite(true_e)
         fusion_true_model.append(slant[on_object] * np.abs(exact.elevation[rows, cols][on_object] - true_e[on_object]))
+        fused_e = exact.elevation[rows, cols].astype(np.float64)
+        near_e, _ = _true_elevation(layout, frame.fls_index, truth, rows, cols, nearest_to=fused_e)
+        nearest_true_model.append(slant[on_object] * np.abs(fused_e[on_object] - near_e[on_object]))
         confident_true_model.append(exact.confidence[rows, cols][on_object] >= 0.5)
         fused = elevation_map(image, points, full.model, data.fan)
         rows, cols = np.nonzero(fused.estimated)
@@ -218,6 +252,8 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
         seen = truth.project(fused.points[rows, cols].astype(np.float64), data.fan).elevation
         assert seen is not None
         fusion_errors.append(slant[on_object] * np.abs(seen[on_object] - true_e[on_object]))
+        near_e, _ = _true_elevation(layout, frame.fls_index, truth, rows, cols, nearest_to=seen)
+        nearest_errors.append(slant[on_object] * np.abs(seen[on_object] - near_e[on_object]))
         confident.append(fused.confidence[rows, cols][on_object] >= 0.5)
         samples = sample_fls(image, points, full.model, data.fan)
         inside = samples.inside
@@ -235,6 +271,8 @@ def run_case(index: int, *, frames: int, jobs: int, world: str = "realistic") ->
         auc_mask.append((tpr + 1 - fpr) / 2)
     fusion = np.concatenate(fusion_errors) if fusion_errors else np.zeros(0)
     return {
+        "nearest": np.concatenate(nearest_errors) if nearest_errors else np.zeros(0),
+        "nearest_true_model": np.concatenate(nearest_true_model) if nearest_true_model else np.zeros(0),
         "fusion_true_model": np.concatenate(fusion_true_model) if fusion_true_model else np.zeros(0),
         "confident_true_model": np.concatenate(confident_true_model) if confident_true_model else np.zeros(0, bool),
         "confident": np.concatenate(confident) if confident else np.zeros(0, dtype=bool),
@@ -273,6 +311,13 @@ def main() -> None:
     parser.add_argument("--first", type=int, default=0)
     parser.add_argument("--only", type=str, default="", help="comma-separated case numbers instead of a range")
     parser.add_argument("--world", choices=("realistic", "clean"), default="realistic")
+    parser.add_argument(
+        "--tape",
+        type=str,
+        default="",
+        help="cm,deg: hold unseen parameters at a tape-measured mount (the truth with Gaussian errors of these "
+        "sizes in x, z, roll, pitch) instead of 0",
+    )
     args = parser.parse_args()
     rows = []
     print(
@@ -282,7 +327,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     cases = [int(c) for c in args.only.split(",")] if args.only else range(args.first, args.first + args.cases)
     for index in cases:
-        row = run_case(index, frames=args.frames, jobs=args.jobs, world=args.world)
+        tape = None
+        if args.tape:
+            cm, deg = (float(part) for part in args.tape.split(","))
+            tape = (cm / 100, math.radians(deg))
+        row = run_case(index, frames=args.frames, jobs=args.jobs, world=args.world, tape=tape)
         rows.append(row)
         errors = row["errors"]
         assert isinstance(errors, dict)
@@ -388,6 +437,14 @@ def _summary(rows: list[dict[str, object]]) -> None:
             f"cm, mean {fusion.mean() * 100:.2f} cm, p95 {np.percentile(fusion, 95) * 100:.2f} cm, within 2 cm "
             f"{np.mean(fusion <= 0.02) * 100:.0f} %"
         )
+    for label, key in (("estimated model", "nearest"), ("TRUE model", "nearest_true_model")):
+        near = np.concatenate([np.asarray(r[key]) for r in rows])
+        if near.size:
+            print(
+                f"fusion, {label}, against the nearest object surface the pixel's arc meets at its slant range: "
+                f"median {np.median(near) * 100:.2f} cm, mean {near.mean() * 100:.2f} cm, p95 "
+                f"{np.percentile(near, 95) * 100:.2f} cm, within 2 cm {np.mean(near <= 0.02) * 100:.0f} %"
+            )
     print(
         f"AUC object vs rest: FLS intensity {np.nanmean([r['auc_intensity'] for r in rows]):.3f}, binary mask "
         f"{np.nanmean([r['auc_mask'] for r in rows]):.3f}"

@@ -160,8 +160,14 @@ def test_a_noisy_alignment_reads_the_information_coarser_and_holds_more(
 
     frames, truth = scene
     assert alignment_resolution_px(np.zeros(4), frames) == 0.5
-    noisy = alignment_resolution_px(np.array([0.03, 0.01, 0.01, 0.01]), frames)
-    assert noisy > 3.0  # 3 cm of lateral disagreement alone is 4 px at 133 px/m
+    per_frame = alignment_resolution_px(np.array([0.03, 0.01, 0.01, 0.01]), frames[:1])
+    assert per_frame > 3.0  # 3 cm of lateral disagreement alone is 4 px at 133 px/m
+    # The joint loss of n frames averages their disagreement down by sqrt(n).
+    joint = alignment_resolution_px(np.array([0.03, 0.01, 0.01, 0.01]), frames)
+    assert len(frames) > 1
+    assert joint < per_frame
+    noisy = alignment_resolution_px(np.array([0.03, 0.01, 0.01, 0.01]) * np.sqrt(len(frames)), frames)
+    assert noisy > 3.0
     sharp = observability(frames, truth.as_array(), aperture=APERTURE, resolution_px=0.5)
     coarse = observability(frames, truth.as_array(), aperture=APERTURE, resolution_px=noisy)
     assert coarse.observable.sum() < sharp.observable.sum()

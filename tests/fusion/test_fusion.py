@@ -120,3 +120,23 @@ def test_fuse_names_a_missing_calibration(physical: Path, tmp_path: Path, capsys
     missing = tmp_path / "nope.json"
     assert main(["fuse", str(physical), "--calibration", str(missing), "--out", str(tmp_path / "o")]) != 0
     assert "nope.json" in capsys.readouterr().err
+
+
+def test_a_pixel_takes_the_elevation_of_the_points_at_its_own_slant_range() -> None:
+    # Two surfaces in the same beams, 3 px apart in range, at elevations 0.02 and 0.12 rad: the polar
+    # neighbourhood keeps them apart where a round 6 px one mixes them.
+    rng = np.random.default_rng(7)
+    u = rng.uniform(140, 160, 200)
+    near = rng.random(200) < 0.5
+    v = np.where(near, 130.5, 127.5) + rng.uniform(-0.2, 0.2, 200)
+    elevation = np.where(near, 0.02, 0.12)
+    points = MODEL.unproject(u, v, elevation, FAN)
+    targets = np.zeros(FAN.shape, dtype=bool)
+    targets[127:131, 145:155] = True
+    image = np.where(targets, 220, 10).astype(np.uint8)
+    polar = elevation_map(image, points, MODEL, FAN, targets=targets, settings=ElevationSettings(neighbours=64))
+    np.testing.assert_allclose(polar.elevation[130, 145:155], 0.02, atol=2e-3)
+    np.testing.assert_allclose(polar.elevation[127, 145:155], 0.12, atol=2e-3)
+    round_neighbourhood = ElevationSettings(radius_px=6.0, sigma_px=2.5, range_sigma_px=None, neighbours=64)
+    mixed = elevation_map(image, points, MODEL, FAN, targets=targets, settings=round_neighbourhood)
+    assert np.nanmax(mixed.spread[130, 145:155]) > 0.03

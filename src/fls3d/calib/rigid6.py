@@ -64,9 +64,11 @@ __all__ = [
     "rigid6_start",
 ]
 
-VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(2.0), math.radians(2.0), math.radians(2.0), 0.02, 0.02)
+VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(1.0), math.radians(1.0), math.radians(2.0), 0.02, 0.02)
 """Per-parameter ``sigma`` above which the data is said not to see a parameter (m, m, m, rad, rad, rad, -, -):
-a number known no better than 5 cm, 2 degrees or 2 % of scale is better taken from a tape measure."""
+a number known no better than 5 cm, 2 degrees or 2 % of scale is better taken from a tape measure; roll and pitch
+1 degree (estimated at a 1.5-3 degree sigma, roll ended up to 2.8 degrees off while a held roll costs the object
+points a fraction of a pixel)."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,10 @@ class Rigid6Settings:
         visible: ``(8,)`` thresholds on ``sigma`` (:data:`VISIBLE_DEFAULT`), in :data:`RIGID6_NAMES` order.
         box_px: half-width of the search box in whitened pixel units.
         xtol_px: Powell's ``xtol`` in those units.
+        ftol: Powell's relative tolerance on the joint loss.
         max_evals: cap on evaluations of the joint loss.
+        max_points: score at most this many of each frame's imaged points (an even stride through them); None
+            scores all.
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
         fixed_points: score only the points the start images, whatever the candidate model (else every
             evaluation gates the points by the aperture).
@@ -89,8 +94,10 @@ class Rigid6Settings:
     resolution_px: float = 0.5
     visible: tuple[float, ...] = VISIBLE_DEFAULT
     box_px: float = 12.0
-    xtol_px: float = 0.05
-    max_evals: int = 400
+    xtol_px: float = 0.2
+    ftol: float = 1e-7
+    max_evals: int = 150
+    max_points: int | None = None
     aperture_factor: float = 1.5
     fixed_points: bool = True
 
@@ -314,20 +321,22 @@ def observability(
 def alignment_resolution_px(
     spread: NDArray[np.float64], frames: Sequence[Rigid6Frame], *, floor_px: float = 0.5
 ) -> float:
-    """The pixel RMS the data resolves, from the 4-parameter run: its per-frame spread of theta (``(4,)`` robust
-    standard deviations, m, rad, -, -) in the frames' pixel units, never below ``floor_px``.
+    """The pixel RMS the joint loss of ``frames`` resolves, from the 4-parameter run: its per-frame spread of
+    theta (``(4,)`` robust standard deviations, m, rad, -, -) in the frames' pixel units, divided by the square
+    root of the number of frames the joint loss averages, never below ``floor_px``.
 
-    The frames disagree by this much about where the targets lie, so the Fisher information must not be read at
-    a finer resolution: a bad or noisy 4-parameter alignment then holds more parameters instead of estimating
-    them wrongly (a roll "seen" at 0.5 px was off by 17 deg in the realistic world when the frames disagreed by
-    several pixels).
+    Single frames disagree by the spread about where the targets lie; the mean loss of ``n`` frames averages that
+    disagreement down by ``sqrt(n)``, and the Fisher information must not be read at a finer resolution: a bad or
+    noisy 4-parameter alignment then holds more parameters instead of estimating them wrongly (a roll "seen" at
+    0.5 px was off by 17 deg in the realistic world when the frames disagreed by several pixels). Read at the
+    undivided spread, x, y and the scales were held where the joint loss placed them within 1 cm.
     """
     values = np.asarray(spread, dtype=np.float64).reshape(-1)
     if values.shape != (4,) or not frames:
         return floor_px
     units = np.median(np.array([frame.context.pixel_units() for frame in frames]), axis=0)
     pixels = np.abs(values) / units
-    resolution = float(np.sqrt(np.sum(pixels[np.isfinite(pixels)] ** 2)))
+    resolution = float(np.sqrt(np.sum(pixels[np.isfinite(pixels)] ** 2))) / math.sqrt(len(frames))
     return max(floor_px, resolution) if math.isfinite(resolution) else floor_px
 
 
@@ -379,6 +388,13 @@ def refine_rigid6(
             for frame in frames
         ]
         aperture = math.inf
+    if settings.max_points is not None:
+        frames = [
+            Rigid6Frame(context=frame.context, points=frame.points[:: -(-frame.points.shape[0] // settings.max_points)])
+            if frame.points.shape[0] > settings.max_points
+            else frame
+            for frame in frames
+        ]
     seen = observability(
         frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
     )
@@ -417,7 +433,7 @@ def refine_rigid6(
             np.zeros(free.size),
             method="Powell",
             bounds=list(zip(-box, box, strict=True)),
-            options={"xtol": settings.xtol_px, "ftol": 1e-7, "maxfev": settings.max_evals},
+            options={"xtol": settings.xtol_px, "ftol": settings.ftol, "maxfev": settings.max_evals},
         )
         if float(result.fun) < loss_start:
             params, loss = to_params(np.asarray(result.x, dtype=np.float64)), float(result.fun)
