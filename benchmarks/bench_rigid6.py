@@ -56,12 +56,15 @@ def main() -> None:
             f"({frame.points.shape[0]} points)"
         )
     start = rigid6_start(data.truth.calibration)
+    cpu_began = time.process_time()
     result = refine_rigid6(chosen, start, weights, frame_indices=indices)
+    cpu = time.process_time() - cpu_began
     total = result.seconds + contexts_s
+    per_evaluation_ms = result.seconds / result.n_evaluations / result.n_frames * 1000
     print(
         f"full-model stage: {result.n_frames} frames, {result.n_evaluations} evaluations, {result.seconds:.2f} s "
-        f"+ {contexts_s:.2f} s contexts = {total:.2f} s, {total / len(frames) * 1000:.0f} ms per frame of a "
-        f"{len(frames)}-frame recording"
+        f"(CPU {cpu:.2f} s) + {contexts_s:.2f} s contexts = {total:.2f} s, {total / len(frames) * 1000:.0f} ms per "
+        f"frame of a {len(frames)}-frame recording; {per_evaluation_ms:.2f} ms per frame-evaluation"
     )
 
 
