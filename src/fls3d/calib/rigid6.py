@@ -12,9 +12,14 @@ Stages, after the 4-parameter calibration (:func:`~fls3d.calib.calibrate_dataset
    recomputed until every free parameter is seen. Unseen parameters are held at the start (the measured mount,
    or 0) and reported as held, never estimated;
 3. refinement: bounded Powell of the mean weighted loss of the frames (the registered losses on the full-model
-   projection) over the seen parameters, in the whitened coordinates of ``F`` (a unit moves the points one pixel
-   RMS along decorrelated directions), within ``box_px`` of the start; the start is kept if nothing scores
-   better. The observability is reported at the result.
+   projection of the points the start images, a fixed set) over the seen parameters, in the whitened coordinates
+   of ``F`` (a unit moves the points one pixel RMS along decorrelated directions), within ``box_px`` of the
+   start; the start is kept if nothing scores better. The observability is reported at the result.
+
+The resolution ``r`` comes from the 4-parameter run (:func:`alignment_resolution_px`: its per-frame spread over
+the square root of the frames averaged). Measured limits (docs/design/fullmodel.md): in the realistic world the
+loss's own optimum lies 0.3-0.9 px from the truth and the unseen height and pitch held at 0 cost up to 1.6 px, so
+the stage is as good as its start and the image loss allow.
 
 Everything here is pure: contexts and arrays in, a :class:`Rigid6Result` out.
 """
@@ -83,8 +88,6 @@ class Rigid6Settings:
         xtol_px: Powell's ``xtol`` in those units.
         ftol: Powell's relative tolerance on the joint loss.
         max_evals: cap on evaluations of the joint loss.
-        max_points: score at most this many of each frame's imaged points (an even stride through them); None
-            scores all.
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
         fixed_points: score only the points the start images, whatever the candidate model (else every
             evaluation gates the points by the aperture).
@@ -97,7 +100,6 @@ class Rigid6Settings:
     xtol_px: float = 0.2
     ftol: float = 1e-7
     max_evals: int = 150
-    max_points: int | None = None
     aperture_factor: float = 1.5
     fixed_points: bool = True
 
@@ -388,13 +390,6 @@ def refine_rigid6(
             for frame in frames
         ]
         aperture = math.inf
-    if settings.max_points is not None:
-        frames = [
-            Rigid6Frame(context=frame.context, points=frame.points[:: -(-frame.points.shape[0] // settings.max_points)])
-            if frame.points.shape[0] > settings.max_points
-            else frame
-            for frame in frames
-        ]
     seen = observability(
         frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
     )
