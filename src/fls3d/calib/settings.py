@@ -111,6 +111,12 @@ class LossSettings:
         subpixel: splat the projected points bilinearly into the raster (see
             :func:`fls3d.features.rasterize_points`) instead of the paper's one pixel per point; this makes the
             losses move with sub-pixel changes of theta instead of in pixel steps.
+        psf_tail_power: power of the pulse's ringing tail relative to the echo peak, for ``mi_psf``
+            (:mod:`fls3d.calib.terms.mi_psf`): a sensor setting. It cannot be fitted by the mutual information
+            itself (that grows with the power whatever the sensor's tail, measured: docs/design/calib.md).
+        psf_tail_decay_m: decay length of that tail, metres (a sensor property; the power absorbs most of a
+            mismatch).
+        psf_tail_step_m, psf_tail_steps: the tail is drawn as this many copies of the cloud this far apart.
     """
 
     crop_margin_m: float = 0.4
@@ -119,6 +125,10 @@ class LossSettings:
     mi_stride: int = 2
     penalty: float = 1.0e3
     subpixel: bool = True
+    psf_tail_power: float = 0.2
+    psf_tail_decay_m: float = 0.1
+    psf_tail_step_m: float = 0.02
+    psf_tail_steps: int = 8
 
     def __post_init__(self) -> None:
         _positive(
@@ -131,6 +141,11 @@ class LossSettings:
             raise CalibrationError(f"mi_bins must lie in [2, 256], got {self.mi_bins}")
         if self.mi_stride < 1:
             raise CalibrationError(f"mi_stride must be at least 1, got {self.mi_stride}")
+        if not 0 <= self.psf_tail_power < float("inf"):
+            raise CalibrationError(f"psf_tail_power must be a finite number >= 0, got {self.psf_tail_power}")
+        _positive("LossSettings", psf_tail_decay_m=self.psf_tail_decay_m, psf_tail_step_m=self.psf_tail_step_m)
+        if self.psf_tail_steps < 1:
+            raise CalibrationError(f"psf_tail_steps must be at least 1, got {self.psf_tail_steps}")
 
 
 MI_ONLY: Mapping[str, float] = MappingProxyType({"mi": 1.0})
@@ -190,6 +205,12 @@ class CoarseSettings:
         n_points: cloud points per frame in the score (deterministic subsample).
         truncation_m: distances are capped at this many metres.
         n_candidates: best grid cells refined locally.
+        brightness_weight: weight of the brightness term (``1 -`` the mean brightness credit of the projected
+            points, :attr:`fls3d.calib.context.CoarseMaps.brightness`), which needs no detector mask; 0 switches
+            it off. In the realistic world the mask terms alone put the coarse optimum 6-15 cm, 1-3 deg and
+            1-3 % off the truth (the seabed band, texture patches and echo tails in the mask); with weight 3 it
+            came within 0.1-7 cm, 0.1-1.8 deg, 0.4-1.3 % (docs/design/calib.md).
+        brightness_blur_m: Gaussian smoothing of the FLS grey before its brightness rank, one sigma, metres.
     """
 
     n_frames: int = 6
@@ -204,6 +225,8 @@ class CoarseSettings:
     n_points: int = 160
     truncation_m: float = 0.3
     n_candidates: int = 4
+    brightness_weight: float = 3.0
+    brightness_blur_m: float = 0.03
 
     def __post_init__(self) -> None:
         _positive(
@@ -234,6 +257,12 @@ class OptimizerSettings:
         dy_max_m: |d_y| bound of the whole problem, metres.
         psi_max: |psi| bound of the whole problem, radians.
         scale_min, scale_max: bounds of s_r and s_alpha.
+        start_jitter_px: each frame's Powell starts this far (uniform in every search coordinate, pixel units,
+            seeded by the frame's index) from the common start. From one common start Powell stopped near it on
+            most frames (the loss is rugged at the 0.1-px scale), so the frames' spread measured the optimiser's
+            step, not how well a frame pins theta down, and the interval was too narrow; from jittered starts
+            the spread shows how wide each frame's basin is (docs/design/calib.md). 0 starts every frame at the
+            common start.
     """
 
     box_px: float = 4.0
@@ -244,8 +273,13 @@ class OptimizerSettings:
     psi_max: float = math.radians(45.0)
     scale_min: float = 0.7
     scale_max: float = 1.4
+    start_jitter_px: float = 2.0
 
     def __post_init__(self) -> None:
+        if not 0 <= self.start_jitter_px <= self.box_px:
+            raise CalibrationError(
+                f"start_jitter_px must lie in [0, box_px = {self.box_px}], got {self.start_jitter_px}"
+            )
         _positive(
             "OptimizerSettings",
             box_px=self.box_px,
@@ -364,7 +398,12 @@ class RefineSettings:
 
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """Everything that shapes a calibration; JSON-compatible through :meth:`to_dict`."""
+    """Everything that shapes a calibration; JSON-compatible through :meth:`to_dict`.
+
+    ``bridge`` is the joint search from the coarse theta that gives every frame its start, ``psf_check`` the joint
+    search under the other image-formation model that widens the interval (``n_frames = 0`` switches either off;
+    :mod:`fls3d.calib.pipeline`, docs/design/calib.md).
+    """
 
     fls: FlsContourSettings = field(default_factory=FlsContourSettings)
     cloud_contours: CloudContourSettings = field(default_factory=CloudContourSettings)
@@ -375,6 +414,12 @@ class CalibrationSettings:
     optimizer: OptimizerSettings = field(default_factory=OptimizerSettings)
     consolidation: ConsolidationSettings = field(default_factory=ConsolidationSettings)
     refine: RefineSettings = field(default_factory=RefineSettings)
+    bridge: RefineSettings = field(
+        default_factory=lambda: RefineSettings(n_frames=6, box_px=24.0, xtol_px=0.3, max_evals=150)
+    )
+    psf_check: RefineSettings = field(
+        default_factory=lambda: RefineSettings(n_frames=6, box_px=8.0, xtol_px=0.1, max_evals=100)
+    )
     time_offset: TimeOffsetSettings = field(default_factory=TimeOffsetSettings)
 
     def to_dict(self) -> dict[str, Any]:
