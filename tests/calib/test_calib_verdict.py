@@ -54,6 +54,7 @@ def test_a_good_run_passes_and_the_verdict_is_in_the_document(clean: Dataset) ->
     assert document["verdict"]["reasons"] == []
     assert document["verdict"]["figures"]["coverage"] > VerdictThresholds().coverage_warn
     assert document["checks"]["mirror"]["ratio"] > 2.0
+    assert document["verdict"]["figures"]["slide_ratio"] < VerdictThresholds().slide_warn
 
 
 def test_wrong_range_fails_and_quotes_the_implied_range(clean: Dataset) -> None:
@@ -110,6 +111,16 @@ def test_a_one_second_offset_given_as_zero_fails_with_the_offset_named() -> None
     assert any("--time-offset" in reason for reason in verdict.reasons), verdict.reasons
 
 
+def test_a_wall_that_looks_the_same_slid_sideways_never_passes() -> None:
+    # Along a long wall every lateral offset fits about as well: the estimate lands metres off with every frame
+    # agreeing and a narrow interval, so only the objective's breadth in d_y can tell.
+    wall = simulate(SimConfig(frames=FRAMES, seed=4, world="clean", fan=SMALL_FAN, scene=SceneConfig(kind="wall")))
+    verdict = _verdict(_calibrate(wall))
+    assert verdict.status == "fail", verdict.reasons
+    assert verdict.figures["slide_ratio"] > VerdictThresholds().slide_fail  # type: ignore[operator]
+    assert any("d_y is not determined" in reason for reason in verdict.reasons)
+
+
 def test_thresholds_are_validated() -> None:
     from fls3d.calib import CalibrationError
 
@@ -117,6 +128,8 @@ def test_thresholds_are_validated() -> None:
         VerdictThresholds(coverage_fail=float("nan"))
     with pytest.raises(CalibrationError, match="must not exceed"):
         VerdictThresholds(coverage_fail=0.9, coverage_warn=0.5)
+    with pytest.raises(CalibrationError, match="must not exceed"):
+        VerdictThresholds(slide_warn=0.7, slide_fail=0.6)
 
 
 def test_auto_time_offset_on_a_slow_run_is_never_worse_than_keeping_zero(clean: Dataset) -> None:

@@ -586,7 +586,7 @@ def calibrate_dataset(
         consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
         progress("joint refinement", 1, 1)
 
-    loss_start, loss_final, n_held = _held_out(
+    loss_start, loss_final, n_held, slide_ratio = _held_out(
         dataset,
         selected,
         ok,
@@ -629,6 +629,7 @@ def calibrate_dataset(
         checks=setup,
         range_max_m=dataset.fan.range_max,
         cloud_convention=convention,
+        slide_ratio=slide_ratio,
     )
     progress("verdict", 1, 1)
     return CalibrationResult(
@@ -684,6 +685,15 @@ def _warn_coarse_edge(
             )
 
 
+_SLIDE_NEAR_M = 0.25
+_SLIDE_LEVEL_M = (0.5, 0.75, 1.0, 1.25, 1.5)
+# The two near shifts first, then the far ones whose median is the objective's level away from the minimum.
+_SLIDE_SHIFTS = tuple(
+    np.array([offset, 0.0, 0.0, 0.0])
+    for offset in (-_SLIDE_NEAR_M, _SLIDE_NEAR_M, *(-m for m in _SLIDE_LEVEL_M), *_SLIDE_LEVEL_M)
+)
+
+
 def _held_out(
     dataset: Dataset,
     selected: FrameSequence,
@@ -696,7 +706,13 @@ def _held_out(
     n_jobs: int,
     scheduler: str | None,
     progress: ProgressCallback,
-) -> tuple[float, float, int]:
+) -> tuple[float, float, int, float]:
+    """Mean held-out loss of the start and of the result, the frames scored, and the lateral-slide ratio.
+
+    The slide ratio is the share of the objective's depth (its level with d_y moved 0.5-1.5 m, minus its value at
+    the result) that it keeps with d_y moved :data:`_SLIDE_NEAR_M` either way (the worse of the two sides kept):
+    near 0 for a sharp minimum, near 1 where sliding sideways costs nothing (``fls3d.calib.verdict``).
+    """
     position_of = {int(cloud): position for position, cloud in enumerate(selected.cloud_index)}
     folds = settings.consolidation.folds
     chosen = _spread_positions(len(ok), settings.consolidation.held_out_frames)
@@ -717,16 +733,22 @@ def _held_out(
                 fan=dataset.fan,
                 settings=settings,
                 weights=weights,
-                thetas=np.stack([start, theta]),
+                thetas=np.stack([start, theta, *(theta + shift for shift in _SLIDE_SHIFTS)]),
             )
         )
-    starts, finals = [], []
+    starts, finals, slides = [], [], []
     progress("held-out check", 0, len(jobs))
     for done, scored in enumerate(run_parallel(score_frame_job, jobs, n_jobs=n_jobs, scheduler=scheduler), 1):
         if scored.losses is not None:
             starts.append(scored.losses[0])
             finals.append(scored.losses[1])
+            slides.append(scored.losses[2:])
         progress("held-out check", done, len(jobs))
     if not starts:
-        return math.nan, math.nan, 0
-    return float(np.mean(starts)), float(np.mean(finals)), len(starts)
+        return math.nan, math.nan, 0, math.nan
+    final = float(np.mean(finals))
+    slid = np.mean(np.asarray(slides, dtype=np.float64), axis=0)
+    level = float(np.median(slid[2:]))
+    depth = level - final
+    slide_ratio = float((level - np.min(slid[:2])) / depth) if depth > 0 else math.nan
+    return float(np.mean(starts)), final, len(starts), slide_ratio

@@ -53,6 +53,9 @@ class VerdictThresholds:
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
         offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
+        slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
+            d_y moved 0.25 m either way, on the held-out frames) above which d_y is poorly (warn) or not (fail)
+            determined: a structure that looks the same slid sideways, such as a long wall.
     """
 
     coverage_fail: float = 0.2
@@ -68,12 +71,18 @@ class VerdictThresholds:
     s_r_warn: float = 0.15
     offset_ratio: float = 0.7
     offset_min_change_s: float = 0.25
+    slide_warn: float = 0.45
+    slide_fail: float = 0.6
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise CalibrationError(f"VerdictThresholds.{name} must be a finite number >= 0, got {value!r}")
-        if self.coverage_fail > self.coverage_warn or self.agree_fail > self.agree_warn:
+        if (
+            self.coverage_fail > self.coverage_warn
+            or self.agree_fail > self.agree_warn
+            or self.slide_warn > self.slide_fail
+        ):
             raise CalibrationError("VerdictThresholds: each fail threshold must not exceed its warn threshold")
 
 
@@ -118,6 +127,7 @@ def judge(
     checks: SetupChecks | None,
     range_max_m: float,
     cloud_convention: str | None = None,
+    slide_ratio: float = math.nan,
     thresholds: VerdictThresholds | None = None,
 ) -> Verdict:
     """Combine the checks of a run into a verdict (module docstring).
@@ -134,6 +144,7 @@ def judge(
         checks: the setup checks and negative control (``None`` when switched off).
         range_max_m: the FLS display range the run used, metres.
         cloud_convention: the clouds' convention as the reader recorded it (``"flu"``/``"frd"``), if known.
+        slide_ratio: the lateral-slide ratio of the held-out frames (:class:`VerdictThresholds`; NaN: not measured).
         thresholds: the thresholds (defaults: :class:`VerdictThresholds`).
     """
     limits = thresholds or VerdictThresholds()
@@ -242,5 +253,14 @@ def judge(
             f"on held-out frames the result does not score better than the start (loss {loss_final:.4g} vs "
             f"{loss_start:.4g})"
         )
+    figures["slide_ratio"] = slide_ratio
+    if math.isfinite(slide_ratio) and slide_ratio > limits.slide_warn:
+        message = (
+            f"d_y is {'not' if slide_ratio > limits.slide_fail else 'poorly'} determined: with d_y moved 0.25 m "
+            f"either way the objective keeps {100 * slide_ratio:.0f} % of its depth on the held-out frames (a "
+            "structure that looks the same slid sideways, such as a long wall); the estimate may be far off: add "
+            "frames with distinct objects in view or give a measured --init"
+        )
+        (fails if slide_ratio > limits.slide_fail else warns).append(message)
     status: VerdictStatus = "fail" if fails else ("warn" if warns else "pass")
     return Verdict(status=status, reasons=tuple(fails + warns), figures=figures)
