@@ -171,9 +171,8 @@ def _tape_measured(theta: object, truth: Rigid6, tape: tuple[float, float] | Non
     return rigid6_from_theta(theta, measured)
 
 
-def run_case(
-    index: int, *, frames: int, jobs: int, world: str = "realistic", tape: tuple[float, float] | None = None
-) -> dict[str, object]:
+def case_dataset(index: int, *, frames: int, world: str) -> tuple[MountPose, SimConfig, Dataset]:
+    """Case ``index``'s random mount, its simulator configuration and recording (physical geometry, varied heights)."""
     rng = np.random.default_rng([index, 13])
     mount = random_mount(rng)
     boxes = varied_height_boxes(rng)
@@ -183,7 +182,13 @@ def run_case(
         rig=dataclasses.replace(config.rig, mount=mount),
         scene=dataclasses.replace(config.scene, extra_boxes=boxes),
     )
-    data = simulate(config)
+    return mount, config, simulate(config)
+
+
+def run_case(
+    index: int, *, frames: int, jobs: int, world: str = "realistic", tape: tuple[float, float] | None = None
+) -> dict[str, object]:
+    mount, config, data = case_dataset(index, frames=frames, world=world)
     assert data.truth is not None
     truth = true_model(data.truth)
     began = time.perf_counter()

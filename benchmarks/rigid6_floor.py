@@ -19,20 +19,18 @@ calibration from identity). Mean reprojection error of the object points against
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
-from accuracy_rigid6 import _fmt_mount, _object_points, _pixel_error
+from accuracy_rigid6 import _fmt_mount, _object_points, _pixel_error, case_dataset
 from fls3d.calib import calibrate_dataset
 from fls3d.calib.rigid6 import Rigid6Settings, alignment_resolution_px, refine_rigid6, rigid6_frames, rigid6_start
 from fls3d.data import Dataset
 from fls3d.geometry import Rigid6, fit_theta, project_rigid6
-from fls3d.sim import SimConfig, simulate
-from fls3d.sim.mounts import random_mount, true_model, varied_height_boxes
+from fls3d.sim.mounts import true_model
 
 
 def _least_squares_floor(
@@ -64,16 +62,7 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for index in (int(c) for c in args.cases.split(",")):
-        rng = np.random.default_rng([index, 13])
-        mount = random_mount(rng)
-        boxes = varied_height_boxes(rng)
-        config = SimConfig(seed=index, frames=args.frames, geometry_mode="physical", world="realistic")
-        config = dataclasses.replace(
-            config,
-            rig=dataclasses.replace(config.rig, mount=mount),
-            scene=dataclasses.replace(config.scene, extra_boxes=boxes),
-        )
-        data = simulate(config)
+        mount, _, data = case_dataset(index, frames=args.frames, world="realistic")
         assert data.truth is not None
         truth = true_model(data.truth)
         result = calibrate_dataset(data, n_jobs=args.jobs)

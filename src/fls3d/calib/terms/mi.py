@@ -33,6 +33,7 @@ __all__ = [
     "joint_information",
     "mi_grid",
     "mutual_information",
+    "raster_information",
     "sparse_joint_counts",
 ]
 
@@ -52,6 +53,16 @@ def joint_information(joint_index: NDArray[np.intp], bins: int) -> float:
     if count == 0:
         return 0.0
     return information_of_counts(np.bincount(joint_index, minlength=bins * bins), bins)
+
+
+def raster_information(context: FrameContext, raster: NDArray[np.uint8]) -> float:
+    """Mutual information in nats of the frame's FLS levels and the blurred density of ``raster``.
+
+    ``raster``: the context's ``(h, w)`` crop, the cloud drawn by a loss in its own way (e.g. with a pulse tail).
+    The full-table path: the losses that draw their own raster cannot use :func:`sparse_joint_counts`.
+    """
+    density = context.mi_levels[context.extractor.blur(raster).reshape(-1)[context.mi_flat]]
+    return joint_information(context.mi_fls + density, context.settings.losses.mi_bins)
 
 
 def information_of_counts(counts: NDArray[np.int64], bins: int) -> float:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.calib.lossbase import LossInputs, LossSpec
-from fls3d.calib.terms.mi import joint_information
+from fls3d.calib.terms.mi import raster_information
 
 __all__ = ["SPEC", "tail_raster"]
 
@@ -66,8 +66,7 @@ def _weighted_splat(
 def _compute(inputs: LossInputs) -> float:
     context = inputs.context
     raster = tail_raster(inputs, context.settings.losses.psf_tail_power)
-    density = context.mi_levels[context.extractor.blur(raster).reshape(-1)[context.mi_flat]]
-    return -joint_information(context.mi_fls + density, context.settings.losses.mi_bins)
+    return -raster_information(context, raster)
 
 
 SPEC = LossSpec(

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from fls3d.calib.lossbase import LossInputs, LossSpec
-from fls3d.calib.terms.mi import joint_information
+from fls3d.calib.terms.mi import raster_information
 from fls3d.features import rasterize_points
 
 __all__ = ["SPEC", "TAIL_DECAY_M", "TAIL_POWER", "TAIL_STEPS", "TAIL_STEP_M"]
@@ -44,8 +44,7 @@ def _compute(inputs: LossInputs) -> float:
         )
         total += weight * shifted
     raster = np.clip(total, 0, 255).astype(np.uint8)
-    density = context.mi_levels[context.extractor.blur(raster).reshape(-1)[context.mi_flat]]
-    return -joint_information(context.mi_fls + density, context.settings.losses.mi_bins)
+    return -raster_information(context, raster)
 
 
 SPEC = LossSpec(
