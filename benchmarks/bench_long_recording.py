@@ -242,25 +242,24 @@ def main() -> None:
         summary.append((n_clouds, stages))
         if not options.keep:
             shutil.rmtree(folder)
-    print("\ntime per cloud (ms) by size; flat rows mean time linear in the recording's length")
+    tables = (
+        ("time per cloud (ms) by size; flat rows mean time linear in the recording's length", 0, 1e3, True),
+        ("CPU time per cloud (ms) by size", 2, 1e3, True),
+        ("peak RSS (MiB) by size", 1, 2.0**-20, False),
+    )
     names = list(summary[0][1])
-    print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
-    print("|---|" + "---|" * len(summary))
-    for stage in names:
-        cells = [f"{1e3 * stages[stage][0] / n:.1f}" if stage in stages else "-" for n, stages in summary]
-        print(f"| {stage} | " + " | ".join(cells) + " |")
-    print("\nCPU time per cloud (ms) by size")
-    print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
-    print("|---|" + "---|" * len(summary))
-    for stage in names:
-        cells = [f"{1e3 * stages[stage][2] / n:.1f}" if stage in stages else "-" for n, stages in summary]
-        print(f"| {stage} | " + " | ".join(cells) + " |")
-    print("\npeak RSS (MiB) by size")
-    print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
-    print("|---|" + "---|" * len(summary))
-    for stage in names:
-        cells = [f"{stages[stage][1] / 2**20:.0f}" if stage in stages else "-" for _, stages in summary]
-        print(f"| {stage} | " + " | ".join(cells) + " |")
+    for title, field, unit, per_cloud in tables:
+        print(f"\n{title}")
+        print("| stage | " + " | ".join(str(n) for n, _ in summary) + " |")
+        print("|---|" + "---|" * len(summary))
+        for stage in names:
+            cells = [
+                f"{unit * stages[stage][field] / (n if per_cloud else 1):.{1 if per_cloud else 0}f}"
+                if stage in stages
+                else "-"
+                for n, stages in summary
+            ]
+            print(f"| {stage} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
