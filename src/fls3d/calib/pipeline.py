@@ -40,7 +40,7 @@ from fls3d.calib.optimize import JointEstimate, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
-from fls3d.calib.verdict import Verdict, judge
+from fls3d.calib.verdict import SLIDE_NEAR_SHARE, Verdict, judge
 from fls3d.calib.weights import LossWeights, estimate_weights
 from fls3d.data import Dataset, Frame, FrameSequence
 from fls3d.geometry import Calibration
@@ -685,13 +685,16 @@ def _warn_coarse_edge(
             )
 
 
-_SLIDE_NEAR_M = 0.25
-_SLIDE_LEVEL_M = (0.5, 0.75, 1.0, 1.25, 1.5)
-# The two near shifts first, then the far ones whose median is the objective's level away from the minimum.
-_SLIDE_SHIFTS = tuple(
-    np.array([offset, 0.0, 0.0, 0.0])
-    for offset in (-_SLIDE_NEAR_M, _SLIDE_NEAR_M, *(-m for m in _SLIDE_LEVEL_M), *_SLIDE_LEVEL_M)
-)
+def _slide_shifts(range_max_m: float) -> list[NDArray[np.float64]]:
+    """The d_y shifts of the lateral-slide check: the two near ones first, then the far ones whose median is the
+    objective's level away from the minimum; in shares of the FLS range, so the check means the same at any range."""
+    near = SLIDE_NEAR_SHARE * range_max_m
+    offsets = (-near, near, *(-k * near for k in _SLIDE_LEVEL_STEPS), *(k * near for k in _SLIDE_LEVEL_STEPS))
+    return [np.array([offset, 0.0, 0.0, 0.0]) for offset in offsets]
+
+
+# The far shifts, in multiples of the near one (0.5-1.5 m on a 6 m fan).
+_SLIDE_LEVEL_STEPS = (2, 3, 4, 5, 6)
 
 
 def _held_out(
@@ -709,13 +712,15 @@ def _held_out(
 ) -> tuple[float, float, int, float]:
     """Mean held-out loss of the start and of the result, the frames scored, and the lateral-slide ratio.
 
-    The slide ratio is the share of the objective's depth (its level with d_y moved 0.5-1.5 m, minus its value at
-    the result) that it keeps with d_y moved :data:`_SLIDE_NEAR_M` either way (the worse of the two sides kept):
+    The slide ratio is the share of the objective's depth (its level with d_y moved 2-6 times the near shift,
+    minus its value at the result) that it keeps with d_y moved the near shift either way
+    (:data:`~fls3d.calib.verdict.SLIDE_NEAR_SHARE` of the range; the side that keeps more counts):
     near 0 for a sharp minimum, near 1 where sliding sideways costs nothing (``fls3d.calib.verdict``).
     """
     position_of = {int(cloud): position for position, cloud in enumerate(selected.cloud_index)}
     folds = settings.consolidation.folds
     chosen = _spread_positions(len(ok), settings.consolidation.held_out_frames)
+    slide_shifts = _slide_shifts(dataset.fan.range_max)
     estimates = np.array([result.theta for result in ok])
     fold_of = np.full(len(ok), -1)
     for rank, position in enumerate(chosen):
@@ -733,7 +738,7 @@ def _held_out(
                 fan=dataset.fan,
                 settings=settings,
                 weights=weights,
-                thetas=np.stack([start, theta, *(theta + shift for shift in _SLIDE_SHIFTS)]),
+                thetas=np.stack([start, theta, *(theta + shift for shift in slide_shifts)]),
             )
         )
     starts, finals, slides = [], [], []

@@ -29,7 +29,10 @@ from numpy.typing import NDArray
 from fls3d.calib.checks import Overlap, SetupChecks
 from fls3d.calib.errors import CalibrationError
 
-__all__ = ["VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
+__all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
+
+# The lateral-slide check's near shift of d_y as a share of the FLS range (0.25 m on the 6 m fan it was measured on).
+SLIDE_NEAR_SHARE = 0.25 / 6.0
 
 VerdictStatus = Literal["pass", "warn", "fail"]
 VERDICT_STATUSES: tuple[VerdictStatus, ...] = ("pass", "warn", "fail")
@@ -54,8 +57,8 @@ class VerdictThresholds:
         offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
         slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
-            d_y moved 0.25 m either way, on the held-out frames) above which d_y is poorly (warn) or not (fail)
-            determined: a structure that looks the same slid sideways, such as a long wall.
+            d_y moved :data:`SLIDE_NEAR_SHARE` of the range either way, on the held-out frames) above which d_y is
+            poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
     """
 
     coverage_fail: float = 0.2
@@ -256,7 +259,8 @@ def judge(
     figures["slide_ratio"] = slide_ratio
     if math.isfinite(slide_ratio) and slide_ratio > limits.slide_warn:
         message = (
-            f"d_y is {'not' if slide_ratio > limits.slide_fail else 'poorly'} determined: with d_y moved 0.25 m "
+            f"d_y is {'not' if slide_ratio > limits.slide_fail else 'poorly'} determined: with d_y moved "
+            f"{SLIDE_NEAR_SHARE * range_max_m:.2g} m "
             f"either way the objective keeps {100 * slide_ratio:.0f} % of its depth on the held-out frames (a "
             "structure that looks the same slid sideways, such as a long wall); the estimate may be far off: add "
             "frames with distinct objects in view or give a measured --init"
