@@ -20,6 +20,7 @@ from fls3d.features import (
     fls_contours,
     odd_kernel_px,
     rasterize_points,
+    splat_weighted,
 )
 from fls3d.geometry import FanGeometry
 
@@ -161,3 +162,44 @@ def test_subpixel_raster_is_bit_identical_to_the_whole_histogram_form() -> None:
             np.testing.assert_array_equal(raster, _splat_whole_histogram(u, v, crop))
             assert raster.flags.c_contiguous
             assert raster.shape == crop.shape
+
+
+def _weighted_splat_whole_histogram(
+    cols: np.ndarray, rows: np.ndarray, weight: np.ndarray, shape: tuple[int, int]
+) -> np.ndarray:
+    """The former weighted splat of ``mi_psf``: one weighted bincount over the whole padded raster."""
+    height, width = shape
+    keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
+    cols, rows, weight = cols[keep], rows[keep], weight[keep]
+    col0, row0 = np.floor(cols), np.floor(rows)
+    fc, fr = cols - col0, rows - row0
+    padded_width = width + 2
+    flat = (row0.astype(np.intp) + 1) * padded_width + col0.astype(np.intp) + 1
+    index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
+    share = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr]) * np.tile(weight, 4)
+    total = np.bincount(index, weights=share, minlength=(height + 2) * padded_width)
+    np.multiply(total, 255.0, out=total)
+    np.minimum(total, 255.0, out=total)
+    return total.reshape(height + 2, padded_width)[1:-1, 1:-1].astype(np.uint8)
+
+
+def test_weighted_splat_is_bit_identical_to_the_whole_histogram_form() -> None:
+    rng = np.random.default_rng(12)
+    for shape, count in itertools.product(((90, 130), (200, 260), (7, 9)), (0, 1, 60, 5000)):
+        cols = rng.uniform(-4, shape[1] + 4, count)
+        rows = rng.uniform(-4, shape[0] + 4, count)
+        cols[: count // 4] = np.round(cols[: count // 4])  # on pixel corners
+        weight = rng.uniform(0.0, 1.2, count)
+        weight[: count // 5] = 0.0  # zero weights (a tail of power 0) touch pixels without adding
+        for _ in range(2):  # the reused buffer is left zeroed between calls
+            raster = splat_weighted(cols, rows, weight, shape)
+            assert raster.shape == shape
+            if count == 0:  # the former form failed here (numpy's empty weighted bincount is int64)
+                assert not raster.any()
+                continue
+            np.testing.assert_array_equal(raster, _weighted_splat_whole_histogram(cols, rows, weight, shape))
+        # weight 1 everywhere is the plain sub-pixel raster
+        np.testing.assert_array_equal(
+            splat_weighted(cols, rows, np.ones(count), shape),
+            rasterize_points(cols + 0.5, rows + 0.5, Crop(0, 0, *shape), subpixel=True),
+        )

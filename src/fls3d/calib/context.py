@@ -307,8 +307,11 @@ def _coarse_maps(
     counts_grey = np.bincount(smooth[fan.fan_mask], minlength=256).astype(np.float64)
     rank = (np.cumsum(counts_grey) - 0.5 * counts_grey) / max(1.0, counts_grey.sum())  # mid-rank of each grey level
     credit = (np.maximum(0.0, 2.0 * rank - 1.0) ** 2).astype(np.float32)
-    # the whole fan, not the mask's box: the bright structure the mask missed is what this map is for
-    brightness = np.where(fan.fan_mask, np.rint(255.0 * credit[smooth]), 0.0).astype(np.uint8)
+    # the whole fan, not the mask's box: the bright structure the mask missed is what this map is for. The credit
+    # of a pixel depends on its grey level alone, so it is rounded once per level (the same float32 operations as
+    # per pixel: a bit-identical map, tests/calib/test_speed_paths.py) and looked up.
+    brightness = np.rint(255.0 * credit).astype(np.uint8)[smooth]
+    brightness[~fan.fan_mask] = 0
     outside = np.where(mask[box.slices], 0, 255).astype(np.uint8)
     distance, labels = cv2.distanceTransformWithLabels(outside, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_CCOMP)
     n_targets = int(labels.max())

@@ -11,7 +11,7 @@ they reach scipy.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,13 +20,21 @@ from scipy.optimize import minimize
 
 from fls3d.calib.coarse import theta_bounds
 from fls3d.calib.context import FrameContext
-from fls3d.calib.losses import loss_vector, weighted_loss
+from fls3d.calib.losses import loss_inputs, weighted_loss
+from fls3d.calib.registry import loss_names, loss_spec
 from fls3d.calib.settings import N_PARAMETERS, OptimizerSettings, RefineSettings
 from fls3d.calib.weights import LossWeights
 
 _JITTER_SEED = 0x5EED
 
-__all__ = ["FrameEstimate", "JointEstimate", "frame_objective", "optimize_frame", "refine_jointly"]
+__all__ = [
+    "FrameEstimate",
+    "JointEstimate",
+    "frame_objective",
+    "optimize_frame",
+    "refine_jointly",
+    "weighted_loss_vector",
+]
 
 
 @dataclass(frozen=True)
@@ -37,7 +45,8 @@ class FrameEstimate:
         theta: ``(4,)`` estimate ``[d_y m, psi rad, s_r, s_alpha]``.
         loss: combined loss at ``theta``.
         loss_start: combined loss at the start.
-        losses: individual losses at ``theta``, in :func:`~fls3d.calib.registry.loss_names` order.
+        losses: individual losses at ``theta``, in :func:`~fls3d.calib.registry.loss_names` order: the losses
+            that carry weight, NaN for the others (see :func:`weighted_loss_vector`).
         n_evaluations: loss evaluations used.
         seconds: wall time of the optimisation.
         converged: scipy's success flag.
@@ -52,9 +61,47 @@ class FrameEstimate:
     converged: bool
 
 
+def _remembered(known: dict[bytes, float], theta: NDArray[np.float64], compute: Callable[[], float]) -> float:
+    """The loss of ``theta`` from ``known`` when this exact theta was scored before, else ``compute()`` (kept).
+
+    Powell's bounded line searches come back to points they have scored (a bracket's end, the start of the next
+    direction), and the box clip maps some steps onto the same theta: 1-3 of a frame's ~70 evaluations. The loss
+    is a deterministic function of the bytes of ``theta``, so the remembered value is the one a new evaluation
+    would give, and the search takes exactly the same path (``n_evaluations`` still counts the optimiser's calls).
+    """
+    key = theta.tobytes()
+    value = known.get(key)
+    if value is None:
+        value = compute()
+        known[key] = value
+    return value
+
+
 def frame_objective(context: FrameContext, theta: NDArray[np.float64], weights: LossWeights) -> float:
     """The combined loss of ``theta`` on one frame (finite: non-finite values become the penalty)."""
     return weighted_loss(context, theta, weights)
+
+
+def weighted_loss_vector(
+    context: FrameContext, theta: NDArray[np.float64], weights: LossWeights
+) -> NDArray[np.float64]:
+    """``(M,)`` losses of ``theta`` in :func:`~fls3d.calib.registry.loss_names` order, NaN for those of weight 0.
+
+    Only the weighted losses are computed, from the one projection the objective uses. The whole vector
+    (:func:`fls3d.calib.losses.loss_vector`) traces the cloud's contours, builds two KD-trees and the
+    leading-edge loss's rising edges and draws the pulse-tail raster: about 10 ms a realistic 600 px frame, a
+    sixth of the per-frame job, for values nothing downstream of the per-frame stage reads (they go to
+    ``frames.jsonl`` only; docs/design.md, "Issue 8 speed, session 4").
+    """
+    names = loss_names()
+    values = np.full(len(names), np.nan)
+    weighted = {name for name, weight in zip(weights.names, weights.weights, strict=True) if weight > 0}
+    if weighted:
+        inputs = loss_inputs(context, theta)
+        for position, name in enumerate(names):
+            if name in weighted:
+                values[position] = loss_spec(name).compute(inputs)
+    return values
 
 
 def optimize_frame(
@@ -76,6 +123,7 @@ def optimize_frame(
     z_high = np.full(N_PARAMETERS, settings.box_px)
     penalty = context.settings.losses.penalty
     evaluations = 0
+    known: dict[bytes, float] = {}
 
     def objective(z: NDArray[np.float64]) -> float:
         nonlocal evaluations
@@ -83,7 +131,7 @@ def optimize_frame(
         if not np.all(np.isfinite(z)):
             return penalty
         theta = np.clip(start + basis @ np.clip(z, z_low, z_high), lower, upper)
-        return frame_objective(context, theta, weights)
+        return _remembered(known, theta, lambda: frame_objective(context, theta, weights))
 
     loss_start = objective(np.zeros(4))
     z_first, loss_first = np.zeros(4), loss_start
@@ -113,7 +161,7 @@ def optimize_frame(
         theta=theta,
         loss=loss,
         loss_start=loss_start,
-        losses=loss_vector(context, theta),
+        losses=weighted_loss_vector(context, theta, weights),
         n_evaluations=evaluations,
         seconds=time.perf_counter() - began,
         converged=bool(result.success),
@@ -165,12 +213,15 @@ def refine_jointly(
     lower, upper = theta_bounds(bounds)
     box = np.full(N_PARAMETERS, settings.box_px)
     evaluations = 0
+    known: dict[bytes, float] = {}
 
     def objective(z: NDArray[np.float64]) -> float:
         nonlocal evaluations
         evaluations += 1
         theta = np.clip(start + basis @ np.clip(z, -box, box), lower, upper)
-        return float(np.mean([frame_objective(context, theta, weights) for context in contexts]))
+        return _remembered(
+            known, theta, lambda: float(np.mean([frame_objective(context, theta, weights) for context in contexts]))
+        )
 
     loss_start = objective(np.zeros(4))
     result = minimize(

@@ -76,7 +76,8 @@ class FrameResult:
         reason: why the frame was skipped; empty when ``ok``.
         theta: ``(4,)`` estimate, or ``None`` when skipped.
         loss, loss_start: combined loss at the estimate and at the start (NaN when skipped).
-        losses: ``(4,)`` individual losses at the estimate, or ``None``.
+        losses: ``(M,)`` individual losses at the estimate in registry order (the weighted ones; NaN, ``null`` in
+            ``frames.jsonl``, for losses of weight 0, which are not computed), or ``None``.
         n_evaluations: loss evaluations spent.
         seconds: wall time of the job (context and optimisation).
         key: the job's key.
@@ -104,7 +105,7 @@ class FrameResult:
             "theta": None if self.theta is None else [float(x) for x in self.theta],
             "loss": None if not math.isfinite(self.loss) else self.loss,
             "loss_start": None if not math.isfinite(self.loss_start) else self.loss_start,
-            "losses": None if self.losses is None else [float(x) for x in self.losses],
+            "losses": None if self.losses is None else [float(x) if math.isfinite(x) else None for x in self.losses],
             "n_evaluations": self.n_evaluations,
             "seconds": self.seconds,
             "key": self.key,

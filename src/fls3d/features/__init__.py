@@ -14,6 +14,7 @@ from fls3d.features.contours import (
     fls_mask,
     odd_kernel_px,
     rasterize_points,
+    splat_weighted,
 )
 from fls3d.features.errors import FeatureError
 from fls3d.features.mask import WHOLE_TARGET_PERCENTILE, MaskSettings, as_grey, bright_mask, threshold_value
@@ -52,6 +53,7 @@ __all__ = [
     "odd_kernel_px",
     "ping_background",
     "rasterize_points",
+    "splat_weighted",
     "target_mask",
     "threshold_value",
 ]

@@ -48,6 +48,7 @@ __all__ = [
     "fls_mask",
     "odd_kernel_px",
     "rasterize_points",
+    "splat_weighted",
 ]
 
 REFERENCE_PIXELS_PER_METRE = 100.0
@@ -318,7 +319,30 @@ def _splat_buffer(size: int) -> NDArray[np.float64]:
     return buffer[:size]
 
 
-def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[int, int]) -> NDArray[np.uint8]:
+def splat_weighted(
+    cols: NDArray[np.float64], rows: NDArray[np.float64], weight: NDArray[np.float64], shape: tuple[int, int]
+) -> NDArray[np.uint8]:
+    """Bilinear splat of weighted points into a ``shape`` uint8 raster (a point of weight 1 puts 255 in all).
+
+    Args:
+        cols, rows: ``(N,)`` point positions in raster pixels, pixel ``(i, j)`` centred on ``(j, i)`` (so a point at
+            ``(j + 0.5, i + 0.5)`` of the image lies at ``(j, i)`` here); points beyond one pixel outside are dropped.
+        weight: ``(N,)`` non-negative point weights.
+        shape: ``(height, width)`` of the raster.
+
+    Values saturate at 255. The sums are those of ``np.bincount(index, weights=share, minlength=whole raster)``
+    in the same order, taken at the touched pixels only, so the raster is bit-identical to that form
+    (tests/features/test_contours.py) at a fraction of its cost on a sparse cloud.
+    """
+    return _splat(cols, rows, shape, weight)
+
+
+def _splat(
+    cols: NDArray[np.float64],
+    rows: NDArray[np.float64],
+    shape: tuple[int, int],
+    point_weight: NDArray[np.float64] | None = None,
+) -> NDArray[np.uint8]:
     height, width = shape
     keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
     cols, rows = cols[keep], rows[keep]
@@ -331,6 +355,8 @@ def _splat(cols: NDArray[np.float64], rows: NDArray[np.float64], shape: tuple[in
     flat = row0i * padded_width + col0i
     index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
     weight = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
+    if point_weight is not None:
+        weight = weight * np.tile(point_weight[keep], 4)
     size = (height + 2) * padded_width
     # The weights are summed into a reused zeroed buffer at the touched pixels only (about 1 % of a crop; a
     # bincount over the whole padded crop spent most of its time clearing it) and the buffer is cleared again

@@ -59,10 +59,11 @@ def raster_information(context: FrameContext, raster: NDArray[np.uint8]) -> floa
     """Mutual information in nats of the frame's FLS levels and the blurred density of ``raster``.
 
     ``raster``: the context's ``(h, w)`` crop, the cloud drawn by a loss in its own way (e.g. with a pulse tail).
-    The full-table path: the losses that draw their own raster cannot use :func:`sparse_joint_counts`.
+    The joint table comes from :func:`sparse_joint_counts` (the same integer counts as the full joint index's
+    ``bincount``, so the value is bit-identical; tests/calib/test_speed_paths.py).
     """
-    density = context.mi_levels[context.extractor.blur(raster).reshape(-1)[context.mi_flat]]
-    return joint_information(context.mi_fls + density, context.settings.losses.mi_bins)
+    grid = mi_grid(context)
+    return information_of_counts(sparse_joint_counts(grid, context.extractor.blur(raster)), grid.bins)
 
 
 def information_of_counts(counts: NDArray[np.int64], bins: int) -> float:

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from fls3d.calib.lossbase import LossInputs, LossSpec
 from fls3d.calib.terms.mi import raster_information
+from fls3d.features import splat_weighted
 
 __all__ = ["SPEC", "tail_raster"]
 
@@ -47,20 +48,7 @@ def _weighted_splat(
     cols: NDArray[np.float64], rows: NDArray[np.float64], weight: NDArray[np.float64], shape: tuple[int, int]
 ) -> NDArray[np.uint8]:
     """Bilinear splat of weighted points (a point of weight 1 puts 255 in all), saturating at 255."""
-    height, width = shape
-    keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
-    cols, rows, weight = cols[keep], rows[keep], weight[keep]
-    col0 = np.floor(cols)
-    row0 = np.floor(rows)
-    fc, fr = cols - col0, rows - row0
-    padded_width = width + 2
-    flat = (row0.astype(np.intp) + 1) * padded_width + col0.astype(np.intp) + 1
-    index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
-    share = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr]) * np.tile(weight, 4)
-    total = np.bincount(index, weights=share, minlength=(height + 2) * padded_width)
-    np.multiply(total, 255.0, out=total)
-    np.minimum(total, 255.0, out=total)
-    return total.reshape(height + 2, padded_width)[1:-1, 1:-1].astype(np.uint8)
+    return splat_weighted(cols, rows, weight, shape)
 
 
 def _compute(inputs: LossInputs) -> float:
