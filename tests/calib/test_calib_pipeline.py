@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -52,6 +53,16 @@ def test_results_do_not_depend_on_the_number_of_workers(toy_data: Dataset) -> No
     assert [r.result.theta.tolist() for r in one.frames if r.result.theta is not None] == [
         r.result.theta.tolist() for r in two.frames if r.result.theta is not None
     ]
+    # with two jobs the setup checks run beside the joint refinement (a second thread): the same figures
+    np.testing.assert_array_equal(one.interval95, two.interval95)
+    assert one.checks is not None
+    assert two.checks is not None
+    assert dataclasses.replace(one.checks, seconds=0.0) == dataclasses.replace(two.checks, seconds=0.0)
+    assert one.verdict == two.verdict
+    assert one.joint is not None
+    assert two.joint is not None
+    np.testing.assert_array_equal(one.joint.theta, two.joint.theta)
+    assert (one.joint.loss, one.joint.n_evaluations) == (two.joint.loss, two.joint.n_evaluations)
 
 
 def test_a_start_within_half_a_metre_and_fifteen_degrees_converges() -> None:

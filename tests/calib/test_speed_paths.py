@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 from collections.abc import Callable
@@ -200,3 +201,26 @@ def test_remembered_losses_leave_the_searches_unchanged(
         for name in ("theta", "loss", "loss_start", "n_evaluations"):
             np.testing.assert_array_equal(getattr(cached, name), getattr(plain, name))
     assert remembered < frame.n_evaluations + joint.n_evaluations  # some points were scored twice by Powell
+
+
+def test_probing_usable_frames_builds_only_the_kept_ones_and_keeps_the_same(toy_data: Dataset) -> None:
+    pipeline = importlib.import_module("fls3d.calib.pipeline")
+    settings = CalibrationSettings()
+    frames = toy_data.frames()
+    for wanted in (1, 2, 3):
+        full, _ = pipeline._probe_contexts(frames, toy_data, settings, wanted)
+        short, _ = pipeline._probe_contexts(frames, toy_data, settings, wanted, all_usable=True)
+        assert [context.index for context in short] == [context.index for context in full]
+        for a, b in zip(short, full, strict=True):
+            np.testing.assert_array_equal(a.x, b.x)
+            np.testing.assert_array_equal(a.mi_fls, b.mi_fls)
+    # a frame that is not usable after all: the full search decides, as without the flag
+    blank = [
+        dataclasses.replace(frame, ping=dataclasses.replace(frame.ping, image=np.zeros_like(frame.ping.image)))
+        for frame in frames[:3]
+    ]
+    mixed = [*blank, *frames[3:]]
+    full, reasons = pipeline._probe_contexts(mixed, toy_data, settings, 2)
+    short, _ = pipeline._probe_contexts(mixed, toy_data, settings, 2, all_usable=True)
+    assert [context.index for context in short] == [context.index for context in full]
+    assert sum(reasons.values()) >= 1

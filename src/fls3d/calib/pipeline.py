@@ -19,12 +19,14 @@ Stages:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent import futures as concurrent_futures
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -306,12 +308,38 @@ def _spread_positions(count: int, wanted: int) -> list[int]:
 
 
 def _probe_contexts(
-    frames: Sequence[Frame], dataset: Dataset, settings: CalibrationSettings, wanted: int, *, coarse: bool = False
+    frames: Sequence[Frame],
+    dataset: Dataset,
+    settings: CalibrationSettings,
+    wanted: int,
+    *,
+    coarse: bool = False,
+    all_usable: bool = False,
 ) -> tuple[list[FrameContext], Counter[str]]:
     """Contexts of up to ``wanted`` frames with targets, spread over ``frames``; falls back to every frame.
 
     ``coarse`` also builds the coarse stage's maps (see :class:`~fls3d.calib.context.CoarseMaps`).
+    ``all_usable``: every frame is known to give a context with ``settings`` (the per-frame stage built one from
+    the same image, cloud and settings), so only the frames the spread would keep are built; should one fail
+    after all, the full search below runs and the choice is the same as without the flag.
     """
+    if all_usable:
+        probed = _spread_positions(len(frames), 3 * wanted)
+        kept = [probed[i] for i in _spread_positions(len(probed), wanted)]
+        try:
+            return [
+                build_frame_context(
+                    frames[p].ping.image,
+                    frames[p].cloud.points,
+                    dataset.fan,
+                    settings,
+                    index=frames[p].index,
+                    coarse=coarse,
+                )
+                for p in kept
+            ], Counter()
+        except FrameSkippedError:
+            pass
     contexts: list[FrameContext] = []
     reasons: Counter[str] = Counter()
     tried: set[int] = set()
@@ -552,9 +580,14 @@ def calibrate_dataset(
     )
     if consolidated.n_inliers < 5:
         warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
-    setup: SetupChecks | None = None
-    if checks:
-        progress("setup checks", 0, 1)
+    refine_contexts: list[FrameContext] = []
+    if settings.refine.n_frames > 0:
+        # read before the checks start: while both run, only the checks read the recording (a lazy reader's file
+        # is not shared between threads)
+        accepted = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
+        refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
+
+    def setup_checks() -> SetupChecks:
         # Only the coarse stage's frames are read again (a lazily read recording is never held whole); the checks
         # rerun the coarse machinery, whose maps were dropped after the stage, so they are rebuilt here.
         position_in_selected = {cloud: i for i, cloud in enumerate(selected.cloud_index.tolist())}
@@ -564,7 +597,7 @@ def calibrate_dataset(
         frame_of = {frame.index: frame for frame in coarse_frames}
         checks_settings = setup_check_settings(settings)
         coarse_contexts, _ = _probe_contexts(coarse_frames, dataset, checks_settings, len(coarse_frames), coarse=True)
-        setup = run_setup_checks(
+        return run_setup_checks(
             dataset,
             [frame_of[context.index] for context in coarse_contexts],
             coarse_contexts,
@@ -573,18 +606,23 @@ def calibrate_dataset(
             checks_settings,
             given_offset_s=None if time_offset == "auto" else offset,
         )
-        progress("setup checks", 1, 1)
+
+    setup: SetupChecks | None = None
     joint: JointEstimate | None = None
-    if settings.refine.n_frames > 0:
-        progress("joint refinement", 0, 1)
-        accepted = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
-        refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames)
-        joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
-        shift = joint.theta - consolidated.theta
-        interval = _joint_interval(consolidated.interval95, shift)
-        interval = _image_formation_interval(refine_contexts, joint.theta, interval, weights, settings)
-        consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
-        progress("joint refinement", 1, 1)
+    with _beside(setup_checks if checks else None, concurrent=n_jobs > 1 or scheduler is not None) as pending:
+        if checks:
+            progress("setup checks", 0, 1)
+        if settings.refine.n_frames > 0:
+            progress("joint refinement", 0, 1)
+            joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
+            shift = joint.theta - consolidated.theta
+            interval = _joint_interval(consolidated.interval95, shift)
+            interval = _image_formation_interval(refine_contexts, joint.theta, interval, weights, settings)
+            consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
+            progress("joint refinement", 1, 1)
+        if checks:
+            setup = pending()
+            progress("setup checks", 1, 1)
 
     loss_start, loss_final, n_held, slide_ratio = _held_out(
         dataset,
@@ -655,6 +693,32 @@ def calibrate_dataset(
         overlap=overlap,
         frames_reused=n_reused,
     )
+
+
+@contextlib.contextmanager
+def _beside(work: Callable[[], SetupChecks] | None, *, concurrent: bool) -> Iterator[Callable[[], SetupChecks]]:
+    """Run ``work`` (the setup checks) beside the block (in a thread when ``concurrent``), then hand its result.
+
+    The setup checks and the joint refinement are independent (the checks read the coarse stage's result, the
+    refinement the consolidated estimates) and each used one core while the other idled: with more than one job
+    the checks run in a second thread during the refinement. Both are numpy and OpenCV work that releases the
+    interpreter lock for most of its time; each computes exactly what it computes alone (no shared mutable state
+    but thread-local buffers and caches keyed by their inputs), so the results do not change. With one job, the
+    checks run after the block, as before, on one core.
+    """
+    if work is None:
+        yield _no_checks
+        return
+    if not concurrent:
+        yield work
+        return
+    with concurrent_futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="fls3d-checks") as pool:
+        future = pool.submit(work)
+        yield future.result
+
+
+def _no_checks() -> SetupChecks:
+    raise AssertionError("no setup checks were asked for")
 
 
 def contexts_units(contexts: Sequence[FrameContext]) -> NDArray[np.float64]:
