@@ -18,6 +18,7 @@ from fls3d.calib.parallel import FrameResult
 from fls3d.calib.registry import loss_names
 from fls3d.calib.terms import chamfer, mi, mi_psf
 from fls3d.data import Dataset
+from fls3d.features import as_grey, detect_targets
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 
@@ -224,3 +225,17 @@ def test_probing_usable_frames_builds_only_the_kept_ones_and_keeps_the_same(toy_
     short, _ = pipeline._probe_contexts(mixed, toy_data, settings, 2, all_usable=True)
     assert [context.index for context in short] == [context.index for context in full]
     assert sum(reasons.values()) >= 1
+
+
+def test_target_pixels_found_on_the_crop_are_those_of_the_whole_mask(
+    realistic: tuple[Dataset, list[FrameContext]],
+) -> None:
+    data, contexts = realistic
+    settings = CalibrationSettings()
+    for frame, context in zip(data.frames(), contexts, strict=True):
+        mask, _ = detect_targets(as_grey(frame.ping.image), data.fan, settings.fls.targets)
+        rows, cols = np.nonzero(mask)
+        range_m, azimuth = data.fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+        assert context.target_range_m == float(np.median(range_m))
+        x, y = range_m * np.cos(azimuth), range_m * np.sin(azimuth)
+        assert context.target_centre == (float(np.mean(x)), float(np.mean(y)))

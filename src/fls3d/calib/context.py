@@ -256,7 +256,11 @@ def build_frame_context(
 
     query_order = np.unique(np.linspace(0, fls.points.shape[0] - 1, _MAX_QUERY_POINTS).round().astype(np.intp))
 
-    target_rows, target_cols = np.nonzero(mask)
+    # every target pixel lies in the crop (the mask's box grown by the margin): found there, in the same
+    # row-major order as over the whole fan, so the statistics below are the same to the bit
+    target_rows, target_cols = np.nonzero(mask[crop.slices])
+    target_rows += crop.row0
+    target_cols += crop.col0
     target_range, target_azimuth = fan.pixel_to_polar(target_cols + 0.5, target_rows + 0.5)
     target_x = target_range * np.cos(target_azimuth)
     target_y = target_range * np.sin(target_azimuth)
