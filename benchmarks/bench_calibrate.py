@@ -127,11 +127,14 @@ def main() -> None:
     if options.big_frames > 0:
         big = simulate(SimConfig(frames=options.big_frames, seed=1))
         stages: dict[str, float] = {}
+        finished: dict[str, float] = {}
         began = time.perf_counter()
 
         def on_progress(stage: str, done: int, total: int) -> None:
             if done == 0 and stage not in stages:
                 stages[stage] = time.perf_counter()
+            if done >= total:
+                finished[stage] = time.perf_counter()
 
         cpu_began = _tree_cpu_s()
         result = calibrate_dataset(big, n_jobs=options.jobs, on_progress=on_progress)
@@ -143,13 +146,18 @@ def main() -> None:
             f"used, load {os.getloadavg()[0]:.1f}) |"
         )
         ends = [*list(stages.values())[1:], began + total]
-        print("\nstages of that run (wall time from the first progress call of each stage to the next)")
-        print("| stage | wall s |")
-        print("|---|---|")
+        print(
+            "\nstages of that run (wall time from the first progress call of each stage to the next stage's, and to "
+            "its own last call: stages that run side by side, the setup checks beside the joint refinement with more "
+            "than one job, overlap)"
+        )
+        print("| stage | wall s to the next stage | wall s to its own end |")
+        print("|---|---|---|")
         first = next(iter(stages.values()), began)
-        print(f"| before the first stage (pairing) | {first - began:.2f} |")
+        print(f"| before the first stage (pairing) | {first - began:.2f} | |")
         for (stage, start), end in zip(stages.items(), ends, strict=True):
-            print(f"| {stage} | {end - start:.2f} |")
+            own = finished.get(stage)
+            print(f"| {stage} | {end - start:.2f} | {'' if own is None else f'{own - start:.2f}'} |")
 
 
 def _tree_cpu_s(since: dict[int, float] | None = None) -> Any:
