@@ -1,0 +1,62 @@
+"""CPU time of the per-frame job (frame context + per-frame Powell), for side-by-side runs of two trees (issue 8).
+
+    .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3
+    PYTHONPATH=/tmp/base/src .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3 &
+
+CPU time (``time.process_time``) of ``build_frame_context`` and ``optimize_frame`` with the default MI-only weights
+from a start 1 cm / 0.3 deg / 0.5 % off the truth, every frame of a realistic simulated recording, ``--rounds``
+times; medians. Started at the same moment for two trees (an exported older commit with ``PYTHONPATH``), both see
+the same load, which is what makes the comparison hold on a shared machine; the absolute figures are inflated by
+the load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from fls3d.calib import CalibrationSettings, FrameSkippedError, LossWeights, build_frame_context, optimize_frame
+from fls3d.geometry import FanGeometry
+from fls3d.sim import SimConfig, simulate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--height", type=int, default=600, help="fan height in pixels (the width follows)")
+    parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--rounds", type=int, default=3)
+    options = parser.parse_args()
+    data = simulate(SimConfig(frames=options.frames, seed=0, fan=FanGeometry(height=options.height)))
+    assert data.truth is not None
+    settings = CalibrationSettings()
+    weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
+    start = data.truth.calibration.as_array() + np.array([0.01, 0.005, 0.005, -0.005])
+    context_s, powell_s, evaluations = [], [], []
+    for _ in range(options.rounds):
+        for frame in data.frames():
+            began = time.process_time()
+            try:
+                context = build_frame_context(
+                    frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index
+                )
+            except FrameSkippedError:
+                continue
+            built = time.process_time()
+            estimate = optimize_frame(context, start, weights, settings.optimizer)
+            context_s.append(built - began)
+            powell_s.append(time.process_time() - built)
+            evaluations.append(estimate.n_evaluations)
+    job = np.array(context_s) + np.array(powell_s)
+    print(
+        f"fan {data.fan.height} x {data.fan.w} px, {len(job)} jobs ({options.frames} frames x {options.rounds}): "
+        f"per-frame job {1e3 * np.median(job):.1f} ms CPU median (context {1e3 * np.median(context_s):.1f} ms, "
+        f"Powell {1e3 * np.median(powell_s):.1f} ms with {np.median(evaluations):.0f} evaluations); "
+        f"load {os.getloadavg()[0]:.1f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
