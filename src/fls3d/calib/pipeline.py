@@ -704,7 +704,7 @@ def _beside(work: Callable[[], SetupChecks] | None, *, concurrent: bool) -> Iter
     the checks run in a second thread during the refinement. Both are numpy and OpenCV work that releases the
     interpreter lock for most of its time; each computes exactly what it computes alone (no shared mutable state
     but thread-local buffers and caches keyed by their inputs), so the results do not change. With one job, the
-    checks run after the block, as before, on one core.
+    checks run after the block, on the one core (so the refinement now runs before them; the figures are the same).
     """
     if work is None:
         yield _no_checks
