@@ -4,16 +4,27 @@ Runs the CLI exactly as a user would and times every stage:
 
 1. ``fls3d segment train`` (default ``--source simulated``: realistic-world recordings on training-only seeds from
    1 000 000 and random layouts; ``--source synthetic`` for the paper's IV.A clouds, ``both`` for both);
-2. ``fls3d simulate`` of held-out recordings in the realistic world (seeds ``--eval-seeds``, default 701 and 702,
-   never used in development: the paper's ``blocks`` scene and the ``mixed`` scene with its other block
-   positions and other objects), then ``fls3d segment evaluate`` on each under the simulator's true calibration;
-3. ``fls3d segment sweep`` over turbidity (seed ``--sweep-seed``, default 1300).
+2. the held-out recordings of :data:`HELD_OUT` (fixed before any result of session 4 was seen; seeds far below
+   the training seeds, at the default turbidity 1, realistic world), each simulated (``fls3d simulate``, or for the
+   moved layout the same simulator call with its scene, written as a native dataset) and then scored with
+   ``fls3d segment evaluate`` under the simulator's true calibration:
+
+   * ``blocks`` 801, 803, 804: the paper's field in its default layout (never in training), the default piling;
+   * ``blocks-moved`` 805: another block arrangement (:data:`fls3d.segment.simulated.HELD_OUT_BLOCKS`), a piling
+     and a slab of quay wall where training never puts clutter;
+   * ``mixed`` 802: two blocks elsewhere, pipes, a tyre and boulders (cylinders and spheres: no training
+     recording holds one), the default piling;
+
+3. ``fls3d segment sweep`` over turbidity (seed ``--sweep-seed``, default 1400; its turbidity-1 level is one more
+   held-out ``blocks`` recording).
 
 Usage::
 
     .venv/bin/python benchmarks/segment_experiment.py --out /tmp/segment_experiment [--tnets] [--recordings 40]
 
-Writes ``OUT/timings.json`` and leaves every command's output under OUT (model/, eval_*/, sweep/).
+Writes ``OUT/timings.json`` and ``OUT/summary.md`` (the held-out table) and leaves every command's output under
+OUT (model/, eval_*/, sweep/). Wall and CPU time (user + system of this process, which runs every command
+in-process) are kept per stage: on a shared machine the CPU time is the better guide to an idle one.
 """
 
 from __future__ import annotations
@@ -26,6 +37,17 @@ import time
 from pathlib import Path
 
 from fls3d.cli.app import main
+
+HELD_OUT: tuple[tuple[str, str, int], ...] = (
+    ("blocks_801", "blocks", 801),
+    ("blocks_803", "blocks", 803),
+    ("blocks_804", "blocks", 804),
+    ("blocks_moved_805", "blocks-moved", 805),
+    ("mixed_802", "mixed", 802),
+)
+"""``(name, scene, simulator seed)`` of every held-out recording, fixed before any result on them was seen (session
+4 developed against seeds 601, 602 and 1200; sessions 3 and 4 had looked at 701-704 and 1300, so those are no
+longer held out)."""
 
 
 def _cpu_s() -> float:
@@ -60,22 +82,78 @@ def run(arguments: argparse.Namespace) -> None:
         _run(train, timings, "train")
     else:
         model = arguments.model
-    for scene, seed in (("blocks", arguments.eval_seeds[0]), ("mixed", arguments.eval_seeds[1])):
-        dataset = out / f"sim_{scene}"
+    for name, scene, seed in HELD_OUT:
+        dataset = out / f"sim_{name}"
         if dataset.exists():
             shutil.rmtree(dataset)
-        simulate = ["simulate", str(dataset), "--frames", str(arguments.frames), "--seed", str(seed)]
-        _run([*simulate, "--world", "realistic", "--scene", scene], timings, f"simulate_{scene}")
+        if scene == "blocks-moved":
+            started_stage, cpu = time.perf_counter(), _cpu_s()
+            _simulate_moved(dataset, frames=arguments.frames, seed=seed)
+            timings[f"simulate_{name}"] = round(time.perf_counter() - started_stage, 1)
+            timings[f"simulate_{name}_cpu"] = round(_cpu_s() - cpu, 1)
+        else:
+            simulate = ["simulate", str(dataset), "--frames", str(arguments.frames), "--seed", str(seed)]
+            _run([*simulate, "--world", "realistic", "--scene", scene], timings, f"simulate_{name}")
         evaluate = ["segment", "evaluate", str(dataset), "--model", str(model)]
-        evaluate += ["--calibration", str(dataset / "truth" / "calibration.toml"), "--out", str(out / f"eval_{scene}")]
-        _run(evaluate, timings, f"evaluate_{scene}")
+        evaluate += ["--calibration", str(dataset / "truth" / "calibration.toml"), "--out", str(out / f"eval_{name}")]
+        _run(evaluate, timings, f"evaluate_{name}")
     if not arguments.skip_sweep:
         sweep = ["segment", "sweep", "--model", str(model), "--out", str(out / "sweep"), "--levels", arguments.levels]
         _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", str(arguments.sweep_seed)], timings, "sweep")
     timings["total"] = round(time.perf_counter() - started, 1)
+    _summary(out, skip_sweep=arguments.skip_sweep)
     timings["total_cpu"] = round(sum(v for k, v in timings.items() if k.endswith("_cpu")), 1)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(timings, indent=2))
+
+
+def _simulate_moved(dataset: Path, *, frames: int, seed: int) -> None:
+    """``fls3d simulate DATASET --frames N --seed S --world realistic`` with the held-out moved layout."""
+    from fls3d.io.calibration_file import write_calibration_toml
+    from fls3d.io.native import write_native
+    from fls3d.segment.simulated import HELD_OUT_BLOCKS, HELD_OUT_PILINGS, HELD_OUT_SLABS
+    from fls3d.sim import BlockPlacement, BoxSpec, SceneConfig, SimConfig, simulate
+
+    scene = SceneConfig(
+        blocks=tuple(BlockPlacement(*block) for block in HELD_OUT_BLOCKS),
+        kind="blocks",
+        clutter_pilings=HELD_OUT_PILINGS,
+        clutter_boxes=tuple(
+            BoxSpec(x, y, length, width, height, yaw=yaw) for x, y, length, width, height, yaw in HELD_OUT_SLABS
+        ),
+    )
+    data = simulate(SimConfig(seed=seed, frames=frames, world="realistic", scene=scene))
+    assert data.truth is not None
+    write_native(data, dataset)
+    write_calibration_toml(dataset / "truth" / "calibration.toml", data.truth.calibration)
+
+
+def _summary(out: Path, *, skip_sweep: bool) -> None:
+    """The held-out table: Dice raw / SOR / FLS of PointNet, the baseline and all-object on every recording."""
+    rows = [
+        "| recording | segmenter | Dice raw | Dice SOR | Dice FLS | raw < SOR < FLS | FLS >= 0.85 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    records = [
+        (name, json.loads((out / f"eval_{name}" / "metrics.json").read_text())["scores"]) for name, _, _ in HELD_OUT
+    ]
+    if not skip_sweep:
+        level = (
+            json.loads((out / "sweep" / "levels" / "turbidity_1.json").read_text())
+            if (out / "sweep" / "levels" / "turbidity_1.json").is_file()
+            else None
+        )
+        if level is not None:
+            records.append((f"sweep blocks {level['seed']} (turbidity 1)", level["scores"]))
+    for name, scores in records:
+        for segmenter, row in scores.items():
+            raw, sor, fls = (row[i]["dice"] for i in ("raw", "sor", "fls"))
+            rows.append(
+                f"| {name} | {segmenter} | {raw:.3f} | {sor:.3f} | {fls:.3f} | {'yes' if raw < sor < fls else 'NO'} | "
+                f"{'yes' if fls >= 0.85 else 'NO'} |"
+            )
+    (out / "summary.md").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    print("\n".join(rows))
 
 
 def parse() -> argparse.Namespace:
@@ -89,10 +167,7 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--width", type=float, default=1.0)
     parser.add_argument("--tnets", action="store_true")
     parser.add_argument("--frames", type=int, default=20, help="clouds per held-out recording")
-    parser.add_argument(
-        "--eval-seeds", type=int, nargs=2, default=(701, 702), help="simulator seeds of the blocks and mixed recordings"
-    )
-    parser.add_argument("--sweep-seed", type=int, default=1300)
+    parser.add_argument("--sweep-seed", type=int, default=1400)
     parser.add_argument("--levels", default="0,0.5,1,2,3")
     parser.add_argument("--sweep-frames", type=int, default=10)
     parser.add_argument("--skip-sweep", action="store_true")

@@ -7,9 +7,17 @@ import math
 import numpy as np
 import pytest
 
+from fls3d.data import PointLabel
 from fls3d.segment import SegmentError
-from fls3d.segment.simulated import TRAINING_SEED_BASE, SimulatedSettings, random_layout, simulated_clouds
-from fls3d.sim import DEFAULT_BLOCKS
+from fls3d.segment.simulated import (
+    HELD_OUT_CLUTTER_XY,
+    TRAINING_SEED_BASE,
+    SimulatedSettings,
+    random_clutter,
+    random_layout,
+    simulated_clouds,
+)
+from fls3d.sim import DEFAULT_BLOCKS, DEFAULT_PILING_XY, BoxSpec, SceneConfig, SimConfig, simulate
 
 ONE_FRAME = SimulatedSettings(frames=1)
 
@@ -63,3 +71,60 @@ def test_bad_settings_are_refused() -> None:
         SimulatedSettings(inputs=("raw", "cleaned"))
     with pytest.raises(SegmentError, match="altitude"):
         SimulatedSettings(altitude=(0.8, 0.5))
+
+
+def test_training_clutter_moves_and_keeps_clear_of_every_held_out_clutter_position() -> None:
+    assert DEFAULT_PILING_XY in HELD_OUT_CLUTTER_XY  # the piling of every default blocks and mixed recording
+    settings = SimulatedSettings()
+    seen = []
+    for r in range(60):
+        rng = np.random.default_rng(r)
+        blocks, boxes = random_layout(settings, rng)
+        occupied = [(d * math.cos(a), d * math.sin(a)) for d, a, _ in blocks] + [(b[0], b[1]) for b in boxes]
+        pilings, slabs = random_clutter(settings, occupied, rng)
+        assert len(pilings) <= settings.clutter_pilings
+        assert len(slabs) <= settings.clutter_boxes
+        for xy in [*pilings, *((s[0], s[1]) for s in slabs)]:
+            seen.append(xy)
+            for held_out in HELD_OUT_CLUTTER_XY:
+                assert math.dist(xy, held_out) > settings.held_out_clearance
+            for other in occupied:
+                assert math.dist(xy, other) > 0.7
+    spread = np.array(seen)
+    assert len(spread) > 40
+    assert spread.std(axis=0).min() > 0.5  # clutter all over the view, not one spot
+
+
+def test_the_simulator_places_clutter_where_the_scene_says_and_labels_it_clutter() -> None:
+    default = simulate(SimConfig(seed=4, frames=1, world="realistic"))
+    same = simulate(
+        SimConfig(seed=4, frames=1, world="realistic", scene=SceneConfig(clutter_pilings=(DEFAULT_PILING_XY,)))
+    )
+    np.testing.assert_array_equal(default.clouds[0].points, same.clouds[0].points)  # the option's default is today's
+    slab = BoxSpec(3.2, 1.2, 1.5, 0.4, 0.6, yaw=0.3)
+    moved = simulate(
+        SimConfig(
+            seed=4,
+            frames=1,
+            world="realistic",
+            scene=SceneConfig(clutter_pilings=((2.5, -1.0),), clutter_boxes=(slab,)),
+        )
+    )
+    assert moved.truth is not None
+    pose = moved.truth.cloud_poses[0]
+    cloud = moved.clouds[0]
+    assert cloud.labels is not None
+    clutter = np.asarray(cloud.points[cloud.labels == PointLabel.CLUTTER], dtype=np.float64)
+    assert len(clutter) > 50
+    # Sensor -> world through the vehicle pose and the rig; every clutter return lies on the piling or the slab.
+    from fls3d.sim import vehicle_to_sonar3d
+
+    rig = vehicle_to_sonar3d(SimConfig().rig)
+    world = (pose @ rig @ np.column_stack([clutter, np.ones(len(clutter))]).T).T[:, :2]
+    near_piling = np.hypot(world[:, 0] - 2.5, world[:, 1] + 1.0) < 0.3
+    near_slab = np.hypot(world[:, 0] - 3.2, world[:, 1] - 1.2) < 1.0
+    # (the realistic world moves some returns along their beam: flicker, mixed ranges)
+    assert (near_piling | near_slab).mean() > 0.8
+    assert not (np.hypot(world[:, 0] - DEFAULT_PILING_XY[0], world[:, 1] - DEFAULT_PILING_XY[1]) < 0.3).any()
+    assert near_piling.any()
+    assert near_slab.any()

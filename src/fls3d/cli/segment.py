@@ -111,8 +111,16 @@ def train(
     tnets: Annotated[
         bool, typer.Option("--tnets/--no-tnets", help="Input and feature T-Nets (with the orthogonality loss).")
     ] = False,
+    input_frame: Annotated[
+        str,
+        typer.Option(
+            "--input-frame",
+            help="floor: points in the frame of the cloud's own RANSAC floor (height above it; default); sensor: "
+            "the 3D sonar's frame as recorded.",
+        ),
+    ] = "floor",
     points: Annotated[int, typer.Option("--points", min=16, help="Points sampled per cloud and epoch.")] = 1024,
-    batch_size: Annotated[int, typer.Option("--batch-size", min=2, help="Clouds per Adam step.")] = 16,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=2, help="Clouds per Adam step.")] = 8,
     patience: Annotated[int, typer.Option("--patience", min=1, help="Epochs without validation gain.")] = 4,
     seed: Annotated[int, typer.Option("--seed", help="Seeds the clouds, the weights and the sampling.")] = 0,
     threads: Annotated[int, typer.Option("--threads", min=1, help="torch CPU threads (fixes the result).")] = 2,
@@ -133,8 +141,14 @@ def train(
     from fls3d.segment.simulated import TRAINING_SEED_BASE, SimulatedSettings, simulated_clouds
     from fls3d.segment.train import EpochRecord, TrainSettings, from_bytes, to_bytes, train_pointnet
 
+    if input_frame not in ("floor", "sensor"):
+        raise typer.BadParameter(f"--input-frame must be floor or sensor, got {input_frame!r}")
     config = PointNetConfig(
-        width=width, global_features=global_features, input_transform=tnets, feature_transform=tnets
+        width=width,
+        global_features=global_features,
+        input_transform=tnets,
+        feature_transform=tnets,
+        input_frame=input_frame,
     )
     settings = TrainSettings(
         epochs=epochs, batch_size=batch_size, n_points=points, patience=patience, seed=seed, threads=threads
@@ -205,7 +219,14 @@ def train(
             "training_seeds": [TRAINING_SEED_BASE + 1000 * seed, TRAINING_SEED_BASE + 1000 * seed + n_recordings - 1]
             if n_recordings
             else [],
-            "input": {"frame": "3D sonar, FRD, metres", "offset_m": [3.0, 0.0, 0.0], "scale_m": 3.0},
+            "input": {
+                "frame": "floor: the cloud's own RANSAC floor (x forward, z down = -height), metres"
+                if config.input_frame == "floor"
+                else "3D sonar, FRD, metres",
+                "offset_m": [3.0, 0.0, 0.0],
+                "scale_m": 3.0,
+                "height": "asinh(z / 0.03 m)" if config.input_frame == "floor" else "z / 3 m",
+            },
             "epochs_done": state["epoch"],
             "best_epoch": state["best_epoch"],
             "best_val_loss": state["best_loss"],

@@ -37,6 +37,9 @@ class PointNetConfig:
         input_transform: use the 3 x 3 input T-Net.
         feature_transform: use the feature T-Net (and its orthogonality regulariser).
         n_classes: output classes (2: background, block).
+        input_frame: the frame the points are given to the network in (:mod:`fls3d.segment.inputs`): ``floor``
+            (default: the cloud's own RANSAC floor) or ``sensor`` (the 3D sonar's frame, the models saved before
+            the floor frame existed).
     """
 
     width: float = 1.0
@@ -44,8 +47,11 @@ class PointNetConfig:
     input_transform: bool = False
     feature_transform: bool = False
     n_classes: int = 2
+    input_frame: str = "floor"
 
     def __post_init__(self) -> None:
+        if self.input_frame not in ("sensor", "floor"):
+            raise SegmentError(f"input_frame must be sensor or floor, got {self.input_frame!r}")
         if not (isinstance(self.width, int | float) and math.isfinite(self.width) and 0 < self.width <= 8):
             raise SegmentError(f"width must be a multiplier in (0, 8], got {self.width!r}")
         if not (isinstance(self.global_features, int) and self.global_features >= 8):
@@ -63,12 +69,13 @@ class PointNetConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PointNetConfig:
-        """Inverse of :meth:`to_dict`; unknown keys are an error."""
-        known = {"width", "global_features", "input_transform", "feature_transform", "n_classes"}
+        """Inverse of :meth:`to_dict`; unknown keys are an error. A description without ``input_frame`` is a
+        model saved before the floor frame existed: it saw sensor-frame points."""
+        known = {"width", "global_features", "input_transform", "feature_transform", "n_classes", "input_frame"}
         unknown = set(data) - known
         if unknown:
             raise SegmentError(f"unknown PointNet settings {sorted(unknown)}")
-        return cls(**data)
+        return cls(**{"input_frame": "sensor", **data})
 
 
 def _shared_mlp(widths: list[int]) -> nn.Sequential:

@@ -16,11 +16,20 @@ Disjointness: recording ``r`` of seed ``s`` is simulated with the simulator seed
 scene, whose pipes, tyre and boulders the network therefore never sees), at a random altitude, tilt and turbidity.
 Up to ``extra_boxes`` boxes of random size and kind (crates 0.2-0.8 m long, pipe-like beams 0.8-2 m long and
 0.1-0.3 m thick, squat boxes 0.3-0.7 m wide) stand among the blocks; the simulator labels them object, so the
-network learns "an object stands proud of the floor" rather than "an object is a cinder block".
+network learns "an object stands proud of the floor" rather than "an object is a cinder block". The ``mixed``
+scene's cylinders (pipes, tyre) and spheres (boulders) never appear in training; only these box-shaped
+stand-ins do.
+
+Clutter (unlabelled structures) moves too: 0 to ``clutter_pilings`` pilings and 0 to ``clutter_boxes`` slabs of
+quay wall at random places in view, never within ``held_out_clearance`` of a clutter position a held-out
+recording uses (:data:`HELD_OUT_CLUTTER_XY`: the simulator's default piling, which every default ``blocks`` and
+``mixed`` recording holds, and the clutter of the benchmark's moved layout), so no evaluation shows clutter where
+training had any.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,10 +41,40 @@ from fls3d.data import PointLabel
 from fls3d.segment.errors import SegmentError
 from fls3d.segment.evaluate import frame_inputs
 
-__all__ = ["TRAINING_SEED_BASE", "SimulatedSettings", "random_layout", "simulated_clouds"]
+__all__ = [
+    "HELD_OUT_BLOCKS",
+    "HELD_OUT_CLUTTER_XY",
+    "HELD_OUT_PILINGS",
+    "HELD_OUT_SLABS",
+    "TRAINING_SEED_BASE",
+    "SimulatedSettings",
+    "random_clutter",
+    "random_layout",
+    "simulated_clouds",
+]
 
 TRAINING_SEED_BASE = 1_000_000
 """Simulator seeds of training recordings start here; held-out recordings must use smaller seeds."""
+
+HELD_OUT_BLOCKS: tuple[tuple[float, float, float], ...] = (
+    (2.0, 0.35, 0.0),
+    (2.55, 0.22, 1.57),
+    (3.3, -0.09, 0.79),
+    (3.65, -0.38, -0.52),
+)
+"""The benchmark's held-out ``blocks`` recording with another arrangement (fixed before any result was seen):
+blocks ``(range m, bearing rad, yaw rad)`` in a staggered line 2-3.7 m out, unlike the default field."""
+HELD_OUT_PILINGS: tuple[tuple[float, float], ...] = ((2.6, -1.4),)
+"""The pilings ``(x, y)`` (world, metres) of that recording."""
+HELD_OUT_SLABS: tuple[tuple[float, float, float, float, float, float], ...] = ((4.6, 1.8, 2.0, 0.4, 0.6, 0.52),)
+"""Its unlabelled slab of quay wall ``(x, y, length, width, height, yaw)`` (world, metres, radians)."""
+
+HELD_OUT_CLUTTER_XY: tuple[tuple[float, float], ...] = (
+    (4.3, -2.5),  # fls3d.sim.DEFAULT_PILING_XY: every default blocks and mixed recording
+    *HELD_OUT_PILINGS,
+    *((slab[0], slab[1]) for slab in HELD_OUT_SLABS),
+)
+"""World ``(x, y)`` of every clutter body of a held-out recording; training clutter keeps clear of them."""
 
 
 @dataclass(frozen=True)
@@ -52,8 +91,14 @@ class SimulatedSettings:
         tilt: sensor pitch down, ``(min, max)``.
         turbidity: the simulator's turbidity, ``(min, max)`` (uniform).
         working_range: displayed range of the crop, ``(min, max)`` (the FLS working range).
-        inputs: which inputs of each frame become training clouds (``raw``, ``sor``, ``fls``).
+        inputs: which inputs of each frame become training clouds (``raw``, ``sor``, ``fls``, and
+            ``fls_jitter``: the FLS-filtered crop under the true calibration perturbed by ``calibration_jitter``, as
+            an estimated calibration leaves it).
+        calibration_jitter: standard deviations of ``(d_y m, psi rad, s_r, s_alpha)`` for ``fls_jitter``.
         extra_boxes: the most boxes of random size added to a layout (0 to this many, uniform).
+        clutter_pilings: the most unlabelled pilings at random places (0 to this many).
+        clutter_boxes: the most unlabelled slabs of quay wall at random places (0 to this many).
+        held_out_clearance: training clutter stays this far from every :data:`HELD_OUT_CLUTTER_XY`.
     """
 
     frames: int = 3
@@ -66,9 +111,19 @@ class SimulatedSettings:
     turbidity: tuple[float, float] = (0.0, 3.0)
     working_range: tuple[float, float] = (0.0, 6.0)
     inputs: tuple[str, ...] = ("raw", "sor", "fls")
+    calibration_jitter: tuple[float, float, float, float] = (0.02, math.radians(0.5), 0.01, 0.01)
     extra_boxes: int = 3
+    clutter_pilings: int = 2
+    clutter_boxes: int = 1
+    held_out_clearance: float = 1.0
 
     def __post_init__(self) -> None:
+        for name in ("clutter_pilings", "clutter_boxes"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 0):
+                raise SegmentError(f"{name} must be an integer >= 0, got {value!r}")
+        if not (math.isfinite(self.held_out_clearance) and self.held_out_clearance >= 0):
+            raise SegmentError(f"held_out_clearance must be >= 0 metres, got {self.held_out_clearance}")
         if not (isinstance(self.frames, int) and self.frames >= 1):
             raise SegmentError(f"frames per recording must be an integer >= 1, got {self.frames!r}")
         if not (isinstance(self.extra_boxes, int) and self.extra_boxes >= 0):
@@ -79,8 +134,10 @@ class SimulatedSettings:
             low, high = getattr(self, name)
             if not (math.isfinite(low) and math.isfinite(high) and 0 <= low <= high):
                 raise SegmentError(f"{name} must be (min, max) with 0 <= min <= max, got {getattr(self, name)}")
-        if not self.inputs or not set(self.inputs) <= {"raw", "sor", "fls"}:
-            raise SegmentError(f"inputs must be a non-empty subset of raw, sor, fls, got {self.inputs}")
+        if not self.inputs or not set(self.inputs) <= {"raw", "sor", "fls", "fls_jitter"}:
+            raise SegmentError(f"inputs must be a non-empty subset of raw, sor, fls, fls_jitter, got {self.inputs}")
+        if len(self.calibration_jitter) != 4 or not all(math.isfinite(v) and v >= 0 for v in self.calibration_jitter):
+            raise SegmentError(f"calibration_jitter must be 4 standard deviations >= 0, got {self.calibration_jitter}")
 
 
 def random_layout(
@@ -125,6 +182,43 @@ def random_layout(
     return blocks, boxes
 
 
+def random_clutter(
+    settings: SimulatedSettings,
+    occupied: list[tuple[float, float]],
+    rng: np.random.Generator,
+) -> tuple[list[tuple[float, float]], list[tuple[float, float, float, float, float, float]]]:
+    """Unlabelled clutter for one training recording: pilings ``(x, y)`` and slabs ``(x, y, length, width,
+    height, yaw)`` (world frame, metres, radians), 1-5.8 m out within +-0.9 rad, at least 0.7 m from every
+    ``occupied`` position and each other, and ``held_out_clearance`` from every :data:`HELD_OUT_CLUTTER_XY`."""
+    taken = [np.asarray(xy, dtype=np.float64) for xy in occupied]
+    held_out = [np.asarray(xy, dtype=np.float64) for xy in HELD_OUT_CLUTTER_XY]
+
+    def draw(clearance: float) -> NDArray[np.float64] | None:
+        for _ in range(200):
+            distance, bearing = rng.uniform(1.0, 5.8), rng.uniform(-0.9, 0.9)
+            candidate = np.array([distance * math.cos(bearing), distance * math.sin(bearing)])
+            if all(np.hypot(*(candidate - other)) > clearance for other in taken) and all(
+                np.hypot(*(candidate - other)) > settings.held_out_clearance for other in held_out
+            ):
+                taken.append(candidate)
+                return candidate
+        return None
+
+    pilings: list[tuple[float, float]] = []
+    for _ in range(int(rng.integers(0, settings.clutter_pilings + 1))):
+        found = draw(0.7)
+        if found is not None:
+            pilings.append((float(found[0]), float(found[1])))
+    slabs: list[tuple[float, float, float, float, float, float]] = []
+    for _ in range(int(rng.integers(0, settings.clutter_boxes + 1))):
+        found = draw(1.2)
+        if found is not None:
+            length, width, height = rng.uniform(0.8, 2.5), rng.uniform(0.2, 0.5), rng.uniform(0.3, 1.0)
+            yaw = rng.uniform(-math.pi, math.pi)
+            slabs.append((float(found[0]), float(found[1]), float(length), float(width), float(height), float(yaw)))
+    return pilings, slabs
+
+
 def simulated_clouds(
     recordings: int,
     *,
@@ -153,11 +247,16 @@ def simulated_clouds(
         layout, extra = random_layout(settings, rng)
         blocks = tuple(BlockPlacement(*placement) for placement in layout)
         boxes = tuple(BoxSpec(x, y, length, width, height, yaw=yaw) for x, y, length, width, height, yaw in extra)
+        occupied = [(r * math.cos(a), r * math.sin(a)) for r, a, _ in layout] + [(b[0], b[1]) for b in extra]
+        pilings, slabs = random_clutter(settings, occupied, rng)
+        clutter = tuple(BoxSpec(x, y, length, width, height, yaw=yaw) for x, y, length, width, height, yaw in slabs)
         config = SimConfig(
             seed=TRAINING_SEED_BASE + 1000 * seed + r,
             frames=settings.frames,
             turbidity=float(rng.uniform(*settings.turbidity)),
-            scene=SceneConfig(blocks=blocks, extra_boxes=boxes, kind="blocks"),
+            scene=SceneConfig(
+                blocks=blocks, extra_boxes=boxes, kind="blocks", clutter_pilings=tuple(pilings), clutter_boxes=clutter
+            ),
             rig=RigConfig(altitude=float(rng.uniform(*settings.altitude)), tilt=float(rng.uniform(*settings.tilt))),
             corner_labels=0,
             world="realistic",
@@ -176,6 +275,19 @@ def simulated_clouds(
                 calibration=data.truth.calibration,
                 working_range=settings.working_range,
             )
+            if "fls_jitter" in settings.inputs:
+                truth = data.truth.calibration
+                dy, psi, s_r, s_alpha = rng.normal(0.0, 1.0, 4) * np.asarray(settings.calibration_jitter)
+                jittered = dataclasses.replace(
+                    truth,
+                    dy=truth.dy + float(dy),
+                    psi=truth.psi + float(psi),
+                    s_r=truth.s_r + float(s_r),
+                    s_alpha=truth.s_alpha + float(s_alpha),
+                )
+                inputs.keep["fls_jitter"] = frame_inputs(
+                    points, frame.ping.image, fan=data.fan, calibration=jittered, working_range=settings.working_range
+                ).keep["fls"]
             for name in settings.inputs:
                 keep = inputs.keep[name]
                 if keep.sum() >= 16:

@@ -28,10 +28,12 @@ from numpy.typing import ArrayLike, NDArray
 from torch import Tensor, nn
 
 from fls3d.segment.errors import SegmentError
+from fls3d.segment.inputs import to_input_frame
 from fls3d.segment.metrics import binary_scores
 from fls3d.segment.pointnet import PointNetConfig, PointNetSeg, orthogonality_loss
 
 __all__ = [
+    "HEIGHT_SCALE",
     "INPUT_OFFSET",
     "INPUT_SCALE",
     "EpochRecord",
@@ -50,6 +52,8 @@ INPUT_OFFSET = (3.0, 0.0, 0.0)
 """Subtracted from sensor-frame points (metres) before the network: the middle of the 6 m working range."""
 INPUT_SCALE = 3.0
 """Sensor-frame points are divided by this (metres) after the offset, so the working range maps to about [-1, 1]."""
+HEIGHT_SCALE = 0.03
+"""Floor frame: the height coordinate is ``asinh(z / HEIGHT_SCALE)`` (metres in), see ``_normalise``."""
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ class TrainSettings:
     """
 
     epochs: int = 20
-    batch_size: int = 16
+    batch_size: int = 8
     learning_rate: float = 1e-3
     lr_decay: float = 0.85
     n_points: int = 1024
@@ -142,8 +146,15 @@ def configure_determinism(threads: int) -> None:
     torch.set_num_threads(threads)
 
 
-def _normalise(points: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+def _normalise(points: NDArray[np.floating[Any]], frame: str) -> NDArray[np.float32]:
+    """Points of the input frame (metres) as the network's coordinates: x and y shifted and scaled so the 6 m
+    working range maps to about [-1, 1]; in the floor frame z (minus the height above the floor) through
+    ``asinh(z / HEIGHT_SCALE)``, linear over the first few centimetres and logarithmic above, so the centimetres
+    that part a block's foot from the floor are not drowned by the metres of range (Adam moves a weight by about
+    its step size per step, and a run has a few hundred steps)."""
     shifted = (np.asarray(points, dtype=np.float32) - np.asarray(INPUT_OFFSET, dtype=np.float32)) / INPUT_SCALE
+    if frame == "floor":
+        shifted[..., 2] = np.arcsinh(np.asarray(points, dtype=np.float32)[..., 2] / HEIGHT_SCALE)
     return np.ascontiguousarray(shifted, dtype=np.float32)
 
 
@@ -164,6 +175,7 @@ def _sample(
     indices: Sequence[int],
     n_points: int,
     rng: np.random.Generator,
+    frame: str,
 ) -> tuple[Tensor, Tensor]:
     batch_points = np.empty((len(indices), 3, n_points), dtype=np.float32)
     batch_labels = np.empty((len(indices), n_points), dtype=np.int64)
@@ -171,7 +183,7 @@ def _sample(
         points, labels = clouds[index]
         count = points.shape[0]
         chosen = rng.choice(count, size=n_points, replace=count < n_points)
-        batch_points[row] = _normalise(points[chosen]).T
+        batch_points[row] = _normalise(points[chosen], frame).T
         batch_labels[row] = labels[chosen]
     return torch.from_numpy(batch_points), torch.from_numpy(batch_labels)
 
@@ -211,6 +223,8 @@ def train_pointnet(
         for points, labels in clouds
     ]
     _check_clouds(data)
+    # Each whole cloud is put in its input frame once, before any sampling, as predict does.
+    data = [(to_input_frame(points, config.input_frame), labels) for points, labels in data]
     if any(((labels < 0) | (labels >= config.n_classes)).any() for _, labels in data):
         raise SegmentError(f"training labels must lie in 0..{config.n_classes - 1}")
     configure_determinism(settings.threads)
@@ -226,7 +240,7 @@ def train_pointnet(
     counts = np.bincount(np.concatenate([data[i][1] for i in train_idx]), minlength=config.n_classes)
     weights = counts.sum() / (config.n_classes * np.maximum(counts, 1))
     criterion = nn.CrossEntropyLoss(weight=torch.tensor(weights, dtype=torch.float32))
-    val_points, val_labels = _sample(data, val_idx, settings.n_points, _rng(settings.seed, 1))
+    val_points, val_labels = _sample(data, val_idx, settings.n_points, _rng(settings.seed, 1), config.input_frame)
 
     history: list[EpochRecord] = []
     best_loss, best_epoch, bad_epochs, start = math.inf, 0, 0, 0
@@ -259,7 +273,7 @@ def train_pointnet(
             batch = shuffled[step * settings.batch_size : (step + 1) * settings.batch_size]
             if len(batch) < 2:  # BatchNorm needs two clouds; fold a lone last cloud into the previous step
                 continue
-            points, labels = _sample(data, batch, settings.n_points, rng)
+            points, labels = _sample(data, batch, settings.n_points, rng, config.input_frame)
             logits, transform = model(points)
             loss = criterion(logits, labels)
             if transform is not None:
@@ -367,12 +381,14 @@ def predict(
     count = array.shape[0]
     if count == 0:
         return np.zeros(0, dtype=np.uint8), np.zeros(0, dtype=np.float32)
+    frame = model.config.input_frame
+    array = to_input_frame(array, frame)  # the floor is found on the whole cloud, before it is split
     n_chunks = math.ceil(count / n_points)
     order = _rng(seed, 3).permutation(count)
     chunks = np.array_split(order, n_chunks)
     size = max(len(chunk) for chunk in chunks)
     padded = np.stack([np.resize(chunk, size) for chunk in chunks])
-    batch = torch.from_numpy(np.ascontiguousarray(_normalise(array[padded]).transpose(0, 2, 1)))
+    batch = torch.from_numpy(np.ascontiguousarray(_normalise(array[padded], frame).transpose(0, 2, 1)))
     model.eval()
     with torch.inference_mode():
         logits, _ = model(batch)

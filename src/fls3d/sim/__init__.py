@@ -9,6 +9,7 @@ sensor pose.
 from fls3d.sim.config import (
     CINDER_BLOCK_SIZE,
     DEFAULT_BLOCKS,
+    DEFAULT_PILING_XY,
     EPOCH_NS,
     PAPER_THETA,
     BlockPlacement,
@@ -40,6 +41,7 @@ from fls3d.sim.trajectory import Trajectory
 __all__ = [
     "CINDER_BLOCK_SIZE",
     "DEFAULT_BLOCKS",
+    "DEFAULT_PILING_XY",
     "EPOCH_NS",
     "PAPER_THETA",
     "BlockPlacement",

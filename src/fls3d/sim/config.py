@@ -28,6 +28,7 @@ from fls3d.sim.errors import SimulationError
 __all__ = [
     "CINDER_BLOCK_SIZE",
     "DEFAULT_BLOCKS",
+    "DEFAULT_PILING_XY",
     "EPOCH_NS",
     "PAPER_THETA",
     "BlockPlacement",
@@ -97,6 +98,9 @@ class BlockPlacement:
         _check(_finite(self.yaw), f"block yaw must be a finite angle in radians, got {self.yaw}")
 
 
+DEFAULT_PILING_XY = (4.3, -2.5)
+"""World ``(x, y)`` of the realistic world's default unlabelled piling, metres (4.8 m out to port)."""
+
 DEFAULT_BLOCKS = (
     BlockPlacement(1.75, math.radians(-30.0), math.radians(10.0)),
     BlockPlacement(2.1, math.radians(9.0), math.radians(-25.0)),
@@ -151,6 +155,11 @@ class SceneConfig:
         floor_texture: relative amplitude of the floor's reflectivity pattern (ripples, patches), 0 = uniform.
         extra_boxes: other boxes, in world coordinates.
         kind: the layout (see :data:`SceneKind`); ``blocks`` uses ``blocks``, the others have their own bodies.
+        clutter_pilings: realistic world only: world ``(x, y)`` in metres of the unlabelled pilings that stand
+            beside a ``blocks`` or ``mixed`` field; ``None`` (default) is the one piling at
+            :data:`DEFAULT_PILING_XY`, ``()`` none.
+        clutter_boxes: realistic world only: boxes drawn by both sonars but labelled clutter, not object (a slab
+            of quay wall, a sunken plate), placed like ``extra_boxes``.
     """
 
     blocks: tuple[BlockPlacement, ...] = DEFAULT_BLOCKS
@@ -160,8 +169,15 @@ class SceneConfig:
     floor_texture: float = 0.35
     extra_boxes: tuple[BoxSpec, ...] = ()
     kind: SceneKind = "blocks"
+    clutter_pilings: tuple[tuple[float, float], ...] | None = None
+    clutter_boxes: tuple[BoxSpec, ...] = ()
 
     def __post_init__(self) -> None:
+        _check(
+            self.clutter_pilings is None
+            or all(len(xy) == 2 and all(_finite(v) for v in xy) for xy in self.clutter_pilings),
+            f"clutter_pilings must be (x, y) pairs of finite metres, got {self.clutter_pilings}",
+        )
         _check(self.kind in ("blocks", "mixed", "wall"), f"scene kind must be blocks, mixed or wall, got {self.kind!r}")
         _check(
             len(self.block_size) == 3 and all(_finite(s) and s > 0 for s in self.block_size),

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from fls3d.geometry import rotation_rpy
 from fls3d.sim._linalg import rows_dot_vector
-from fls3d.sim.config import BlockPlacement, BoxSpec, SceneConfig
+from fls3d.sim.config import DEFAULT_PILING_XY, BlockPlacement, BoxSpec, SceneConfig
 from fls3d.sim.errors import SimulationError
 
 __all__ = ["Box", "Cylinder", "Scene", "Sphere", "default_scene"]
@@ -443,10 +443,14 @@ def _realistic_bodies(
         dataclasses.replace(b, reflectivity=b.reflectivity * float(f)) for b, f in zip(spheres, rest, strict=False)
     ]
     if config.kind != "wall":
-        # A piling 4.8 m out to port: bright, tall, and not an object of the ground truth.
-        cylinders.append(
-            Cylinder((4.3, -2.5, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.15, clutter=True)
-        )
+        # Pilings (by default one, 4.8 m out to port): bright, tall, and not objects of the ground truth.
+        pilings = (DEFAULT_PILING_XY,) if config.clutter_pilings is None else config.clutter_pilings
+        for x, y in pilings:
+            cylinders.append(
+                Cylinder((x, y, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.15, clutter=True)
+            )
+    # Unlabelled boxes come last and keep their own reflectivity, so they change no other body's draw.
+    boxes += [dataclasses.replace(_extra_box(spec, floor_z), clutter=True) for spec in config.clutter_boxes]
     return boxes, cylinders, spheres
 
 
