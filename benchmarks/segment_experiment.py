@@ -4,7 +4,7 @@ Runs the CLI exactly as a user would and times every stage:
 
 1. ``fls3d segment train`` (default ``--source simulated``: realistic-world recordings on training-only seeds from
    1 000 000 and random layouts; ``--source synthetic`` for the paper's IV.A clouds, ``both`` for both);
-2. the held-out recordings of :data:`HELD_OUT` (fixed before any result of session 4 was seen; seeds far below
+2. the held-out recordings of :data:`HELD_OUT` (fixed before any result on them was seen; seeds far below
    the training seeds, at the default turbidity 1, realistic world), each simulated (``fls3d simulate``, or for the
    moved layout the same simulator call with its scene, written as a native dataset) and then scored with
    ``fls3d segment evaluate`` under the simulator's true calibration:
