@@ -7,6 +7,7 @@ clumped clutter, sparse outliers and optionally a seafloor plane.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -26,6 +27,7 @@ BLOCKS = (
 )
 BLOCK_SIZE = (0.4, 0.2)
 FLOOR_Z = 1.2
+TOY_VFOV = math.radians(70.0)
 BLOCK_HEIGHT = 0.2
 
 
@@ -116,8 +118,13 @@ def toy_dataset(
     period_s: float = 0.2,
     speed: float = 0.01,
 ) -> Dataset:
-    """``n_frames`` frames of the moving toy scene; clouds stamped on the 3D-sonar clock (``-time_offset_s``)."""
-    fan = fan or FanGeometry(height=300)
+    """``n_frames`` frames of the moving toy scene; clouds stamped on the 3D-sonar clock (``-time_offset_s``).
+
+    The toy image draws every block whatever its elevation (no vertical beam: the blocks lie 20-30 deg below
+    the sonar's plane, the clutter up to it), so the dataset's fan says so with a 70 deg vertical aperture;
+    otherwise the point selection's elevation gate would rightly drop what a 20 deg FLS could not hear.
+    """
+    fan = dataclasses.replace(fan or FanGeometry(height=300), vfov=TOY_VFOV)
     rng = np.random.default_rng(seed)
     pings, clouds, labels = [], [], []
     start = 1_700_000_000_000_000_000

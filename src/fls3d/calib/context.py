@@ -237,7 +237,9 @@ def build_frame_context(
         raise FrameSkippedError("no FLS target above the minimum area")
 
     range_default = fan.range_max / settings.optimizer.scale_min
-    selection = select_points(points, settings.selection, range_max_default=range_default)
+    selection = select_points(
+        points, settings.selection, range_max_default=range_default, fls_half_aperture=fan.vfov / 2
+    )
     if selection.xy.shape[0] < _MIN_POINTS:
         raise FrameSkippedError(
             f"only {selection.xy.shape[0]} cloud points left after selection "

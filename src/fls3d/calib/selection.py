@@ -99,13 +99,34 @@ def fit_floor_plane(
     return (float(normal[0]), float(normal[1]), float(normal[2]), d)
 
 
-def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_max_default: float) -> SelectedCloud:
+def _inside_fls_beam(xyz: NDArray[np.float64], half_width: float) -> NDArray[np.bool_]:
+    """``(N,)`` True for the points within ``half_width`` radians of elevation of the structure's median elevation.
+
+    The FLS's beam is centred on the median elevation of the points left after the floor removal (what both
+    sonars look at), not on the 3D sonar's horizontal plane: the FLS may be pitched differently from the 3D
+    sonar (the paper's model, which drops z, cannot tell), and a gate about the plane would then cut the targets.
+    """
+    elevation = np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
+    inside: NDArray[np.bool_] = np.abs(elevation - float(np.median(elevation))) <= half_width
+    return inside
+
+
+def select_points(
+    points: ArrayLike,
+    settings: CloudSelectionSettings,
+    *,
+    range_max_default: float,
+    fls_half_aperture: float | None = None,
+) -> SelectedCloud:
     """Keep the points that can show the targets.
 
     Args:
         points: ``(N, 3)`` 3D-sonar points (FRD, metres).
         settings: range limits, floor removal and subsampling.
         range_max_default: the horizontal range limit in metres when ``settings.range_max_m`` is ``None``.
+        fls_half_aperture: half the FLS's vertical aperture (radians, ``fan.vfov / 2``); with
+            ``settings.elevation_margin``, points farther than both in elevation from the median elevation of
+            the points left after the floor removal are dropped (counted in ``n_range``). ``None``: no gate.
 
     Returns:
         The kept horizontal coordinates and the counts of what was dropped.
@@ -129,6 +150,10 @@ def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_
             above = height > settings.floor_clearance_m
             n_floor = int(xyz.shape[0] - above.sum())
             xyz = xyz[above]
+    if fls_half_aperture is not None and settings.elevation_margin is not None and xyz.shape[0]:
+        inside = _inside_fls_beam(xyz, fls_half_aperture + settings.elevation_margin)
+        n_range += int(xyz.shape[0] - inside.sum())
+        xyz = xyz[inside]
     if xyz.shape[0] > settings.max_points:
         xyz = xyz[:: math.ceil(xyz.shape[0] / settings.max_points)]
     return SelectedCloud(

@@ -68,6 +68,13 @@ class CloudSelectionSettings:
         floor_inlier_m: distance from the plane under which a point counts as floor during the fit.
         floor_min_fraction: the fitted plane is trusted only when it holds this fraction of the points.
         max_points: deterministic subsample (every k-th point) above this many points, for speed.
+        elevation_margin: points whose elevation in the 3D sonar's frame (``atan2(z, hypot(x, y))``) lies more
+            than the FLS's half vertical aperture (``fan.vfov / 2``, the -3 dB half-width) plus this margin from
+            the median elevation of the points left after the floor removal are dropped: the FLS does not hear
+            them (radians; ``None`` keeps every elevation). The paper's model drops z, so a tall structure the 3D
+            sonar sees over its whole 40 deg aperture (a piling, a wall) projects onto a longer stretch of the fan
+            than the FLS's 20 deg beam draws, and the mismatch biased the optimum (docs/design/calib.md, "Issue
+            10 objective, session 4").
     """
 
     range_min_m: float = 0.0
@@ -77,8 +84,15 @@ class CloudSelectionSettings:
     floor_inlier_m: float = 0.03
     floor_min_fraction: float = 0.3
     max_points: int = 6000
+    elevation_margin: float | None = math.radians(2.0)
 
     def __post_init__(self) -> None:
+        if self.elevation_margin is not None and not (
+            math.isfinite(self.elevation_margin) and 0 <= self.elevation_margin < math.pi / 2
+        ):
+            raise CalibrationError(
+                f"elevation_margin must lie in [0, pi/2) radians or be None, got {self.elevation_margin}"
+            )
         if self.floor not in ("auto", "none"):
             raise CalibrationError(f"floor must be 'auto' or 'none', got {self.floor!r}")
         if self.range_max_m is not None:
