@@ -54,6 +54,8 @@ def _config(**options: object) -> SimConfig:
 
 # |error| / per-frame robust spread of every random case, the evidence behind the interval's width.
 SPREAD_RATIOS: list[np.ndarray] = []
+# Half the width of every random case's 95 % interval (cm, deg, %, %): how useful the interval is.
+HALF_WIDTHS: list[np.ndarray] = []
 
 
 def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, float]:
@@ -62,6 +64,7 @@ def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, fl
     began = time.perf_counter()
     result = calibrate_dataset(data, settings=SETTINGS, n_jobs=jobs)
     SPREAD_RATIOS.append(np.abs(result.calibration.as_array() - truth) / np.maximum(result.spread, 1e-12))
+    HALF_WIDTHS.append(0.5 * (result.interval95[:, 1] - result.interval95[:, 0]) * FACTORS)
     seconds = time.perf_counter() - began
     error = (result.calibration.as_array() - truth) * FACTORS
     inside = bool(np.all((result.interval95[:, 0] <= truth) & (truth <= result.interval95[:, 1])))
@@ -105,6 +108,7 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     print("|---|---|---|---|---|---|---|---|")
     errors, inside = [], []
     SPREAD_RATIOS.clear()
+    HALF_WIDTHS.clear()
     for seed in range(FIRST_SEED, FIRST_SEED + cases):
         data = simulate(_config(frames=frames, seed=seed, turbidity=turbidity).with_random_theta())
         line, error, covered, _ = _row(f"seed {seed}", data, jobs)
@@ -116,7 +120,8 @@ def random_cases(frames: int, cases: int, jobs: int, turbidity: float) -> None:
     print(
         f"\nwithin 2 cm, 0.5 deg, 1.5 %: {within}/{cases}; interval contains the truth: {sum(inside)}/{cases}; "
         f"median |error| {np.round(np.median(array, axis=0), 3).tolist()} (cm, deg, %, %); "
-        f"largest |error| / per-frame spread {np.max(SPREAD_RATIOS):.2f}"
+        f"largest |error| / per-frame spread {np.max(SPREAD_RATIOS):.2f}; "
+        f"median 95 % half-width {np.round(np.median(HALF_WIDTHS, axis=0), 3).tolist()} (cm, deg, %, %)"
     )
 
 
