@@ -92,3 +92,30 @@ def test_calibration_on_a_wall_without_floor_finds_the_truth() -> None:
     assert abs(error[1]) < math.radians(0.5)
     assert abs(error[2]) < 0.015
     assert abs(error[3]) < 0.015
+
+
+def test_without_a_floor_only_points_in_the_fls_aperture_are_kept() -> None:
+    # A vertical wall 4 m ahead seen by a 3D sonar tilted 15 deg down: points from 25 deg above to 25 deg below
+    # its axis. The FLS (20 deg vertical aperture, same tilt) hears only those within about 10 deg of the axis.
+    rng = np.random.default_rng(1)
+    elevation = rng.uniform(-math.radians(25), math.radians(25), 4000)
+    world_down = elevation + math.radians(15.0)
+    slant = 4.0 / np.cos(world_down)
+    wall = np.column_stack([slant * np.cos(elevation), rng.uniform(-2, 2, 4000), slant * np.sin(elevation)])
+    vfov = math.radians(20.0)
+    selected = select_points(wall, CloudSelectionSettings(), range_max_default=8.0, vertical_fov=vfov)
+    kept = np.arctan2(selected.z, np.hypot(selected.xy[:, 0], selected.xy[:, 1]))
+    assert selected.floor is None
+    assert np.abs(kept).max() <= 0.5 * vfov + math.radians(2.0) + 1e-9
+    assert selected.n_aperture == 4000 - selected.xy.shape[0] > 0
+    # The horizontal ranges the paper's model uses spread less once the unheard points are gone.
+    assert np.ptp(selected.xy[:, 0]) < 0.6 * np.ptp(wall[:, 0])
+    # "none" keeps them, and so does a cloud with a floor (the objects on it are in view).
+    every = select_points(wall, CloudSelectionSettings(aperture="none"), range_max_default=8.0, vertical_fov=vfov)
+    assert every.xy.shape[0] == 4000
+    floor = np.column_stack([rng.uniform(1, 5, 6000), rng.uniform(-2, 2, 6000), rng.normal(1.5, 0.005, 6000)])
+    with_floor = select_points(
+        np.vstack([wall, floor]), CloudSelectionSettings(), range_max_default=8.0, vertical_fov=vfov
+    )
+    assert with_floor.floor is not None
+    assert with_floor.n_aperture == 0

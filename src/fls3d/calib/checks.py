@@ -227,7 +227,12 @@ def _neighbour_xy(dataset: Dataset, index: int, settings: CalibrationSettings) -
     other = index + 1 if index + 1 < count else index - 1
     range_default = dataset.fan.range_max / settings.optimizer.scale_min
     try:
-        selection = select_points(dataset.clouds[other].points, settings.selection, range_max_default=range_default)
+        selection = select_points(
+            dataset.clouds[other].points,
+            settings.selection,
+            range_max_default=range_default,
+            vertical_fov=dataset.fan.vfov,
+        )
     except CalibrationError:
         return None
     return np.asarray(selection.xy, dtype=np.float64)

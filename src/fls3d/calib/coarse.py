@@ -21,6 +21,12 @@ distance ``t``:
   mask, so the seabed band, texture patches and echo tails that the mask keeps in the realistic world, and the
   structure it drops, weigh less.
 
+* (``CoarseSettings.edge_weight`` times, on frames whose cloud has no floor) the range-profile term: per
+  1-degree azimuth bin, the truncated range difference between the cloud's nearest projected point and the FLS
+  mask's leading edge (:func:`edge_profile`). A wall's or hull's echo fills the fan beyond its face, so the mask
+  terms are flat along the structure and into its echo; the face's profile across azimuth (its slant, fenders,
+  pipes) is what pins it.
+
 All terms are gathers from per-frame images, evaluated for many thetas at once: a 4-D grid (coarse in
 ``s_alpha``), then three levels of finer 4-D grids (5 values per parameter)
 around the best distinct cells.
@@ -29,6 +35,7 @@ around the best distinct cells.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,13 +45,14 @@ from numpy.typing import NDArray
 from fls3d.calib.context import CoarseMaps, FrameContext
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CoarseSettings, OptimizerSettings
-from fls3d.geometry import ThetaBlock, inside_fan, project_many
+from fls3d.geometry import FanGeometry, ThetaBlock, inside_fan, project_many
 
 __all__ = ["CoarseResult", "cheap_score", "coarse_search", "refine_cheap", "theta_bounds"]
 
 _CHUNK_ELEMENTS = 1_500_000
 _EXPECTED_HITS = 3.0
 _REFINE_LEVELS = (1.0, 0.4, 0.16)
+_EDGE_BIN_DEG = 1.0
 
 
 @dataclass(frozen=True)
@@ -100,9 +108,23 @@ def _terms(
     bilinear: bool,
     targets: bool,
     brightness_weight: float = 0.0,
+    edge_weight: float = 0.0,
+    edge_points: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None,
 ) -> NDArray[np.float64]:
     maps = _maps(context)
     u, v, inside = _project_block(x, y, block, context)
+    edge = None
+    if edge_weight > 0 and edge_points is not None:
+        edge_u, edge_v, edge_range, edge_azimuth = project_many(edge_points[0], edge_points[1], block, context.fan)
+        edge_inside = inside_fan(edge_u, edge_v, edge_range, edge_azimuth, context.fan, border_px=1.0)
+        edge = _edge_term(
+            context,
+            maps,
+            edge_range,
+            edge_azimuth,
+            edge_inside,
+            truncation_m=truncation_px / context.fan.pixels_per_metre,
+        )
     if brightness_weight > 0:
         whole_u, whole_v, whole_inside = u.astype(np.intp), v.astype(np.intp), inside.copy()
     # Lookups in the maps' box; a point outside it lies farther than the truncation from every target, so it
@@ -136,6 +158,84 @@ def _terms(
         ]
         credit = np.where(whole_inside, lit, 0).mean(axis=1, dtype=np.float64) / 255.0
         result += brightness_weight * (1.0 - credit)
+    if edge is not None:
+        result += edge_weight * edge
+    return result
+
+
+# Leading-edge profiles of the frames' FLS masks, by CoarseMaps identity (the maps live only during the stage).
+# (CoarseMaps holds arrays, so it is not hashable: keyed by id, with a weak reference that tells a reused id.)
+_EDGE_PROFILES: dict[int, tuple[weakref.ref[CoarseMaps], NDArray[np.float64]]] = {}
+
+
+def _edge_bins(fan: FanGeometry) -> int:
+    return max(8, round(math.degrees(fan.hfov) / _EDGE_BIN_DEG))
+
+
+def edge_profile(maps: CoarseMaps, fan: FanGeometry) -> NDArray[np.float64]:
+    """``(B,)`` displayed range in metres of the FLS mask's leading (nearest) edge in each azimuth bin of
+    ``_EDGE_BIN_DEG`` across the fan; NaN in bins the mask does not reach.
+
+    A surface's echo starts at the range where the pulse first meets it and extends outwards (the ringing tail,
+    and on a wall or hull the parts above and below the horizontal plane, which lie at longer slant range), so
+    the near edge of the mask in each beam is where the structure's horizontal cross-section lies, which is
+    what the 3D sonar's points project to.
+    """
+    cached = _EDGE_PROFILES.get(id(maps))
+    if cached is not None and cached[0]() is maps:
+        return cached[1]
+    rows, cols = np.nonzero(maps.distance_to_mask <= 0.0)
+    rng, azimuth = fan.pixel_to_polar(cols + maps.crop.col0 + 0.5, rows + maps.crop.row0 + 0.5)
+    bins = _edge_bins(fan)
+    index = np.clip(((azimuth + fan.half_fov) / fan.hfov * bins).astype(np.intp), 0, bins - 1)
+    profile = np.full(bins, np.inf)
+    np.minimum.at(profile, index, rng)
+    profile[~np.isfinite(profile)] = np.nan
+    for key in [key for key, (ref, _) in _EDGE_PROFILES.items() if ref() is None]:
+        del _EDGE_PROFILES[key]
+    _EDGE_PROFILES[id(maps)] = (weakref.ref(maps), profile)
+    return profile
+
+
+def _edge_term(
+    context: FrameContext,
+    maps: CoarseMaps,
+    display_range: NDArray[np.float32],
+    display_azimuth: NDArray[np.float32],
+    inside: NDArray[np.bool_],
+    *,
+    truncation_m: float,
+) -> NDArray[np.float64]:
+    """``(T,)`` mean over the azimuth bins of ``min(|c - e|, t) / t``, ``c`` the nearest projected point's
+    displayed range in the bin and ``e`` the FLS mask's leading edge there; a bin where only one side has an
+    edge costs 1, and only bins the cloud's own azimuth span could reach count for the FLS side.
+
+    A beam hears the nearest surface in it first: the cloud's nearest point in each bin is where the FLS echo
+    starts. The mask-distance term is 0 anywhere inside the mask, so on a wall, whose echo fills the fan beyond
+    its face, the cloud slides along the wall and into the echo for free; this term holds the cloud's range
+    profile across azimuth (the wall's slant, fenders, pipes) to the FLS's.
+    """
+    fan = context.fan
+    profile = edge_profile(maps, fan)
+    bins = profile.shape[0]
+    n_thetas = display_range.shape[0]
+    index = np.clip(((display_azimuth + fan.half_fov) / fan.hfov * bins).astype(np.intp), 0, bins - 1)
+    owner = (index + bins * np.arange(n_thetas)[:, None])[inside]
+    nearest = np.full(n_thetas * bins, np.inf)
+    np.minimum.at(nearest, owner, display_range[inside].astype(np.float64))
+    nearest = nearest.reshape(n_thetas, bins)
+    cloud_has = np.isfinite(nearest)
+    fls_has = np.isfinite(profile)[None, :]
+    gap = np.minimum(np.abs(np.where(cloud_has & fls_has, nearest - profile[None, :], 0.0)) / truncation_m, 1.0)
+    cost = np.where(cloud_has & fls_has, gap, np.where(cloud_has | fls_has, 1.0, 0.0))
+    # The FLS side of the fan the 3D sonar cannot see (its field of view is narrower) is nobody's fault: count
+    # the FLS-only bins between the cloud's first and last bins only.
+    first = np.argmax(cloud_has, axis=1)
+    last = bins - 1 - np.argmax(cloud_has[:, ::-1], axis=1)
+    span = (np.arange(bins)[None, :] >= first[:, None]) & (np.arange(bins)[None, :] <= last[:, None])
+    counted = cloud_has | (fls_has & span)
+    cost = np.where(counted, cost, 0.0)
+    result: NDArray[np.float64] = cost.sum(axis=1) / np.maximum(counted.sum(axis=1), 1)
     return result
 
 
@@ -189,6 +289,8 @@ def cheap_score(
     targets: bool = True,
     bilinear: bool = True,
     brightness_weight: float = 0.0,
+    edge_weight: float = 0.0,
+    edge_points: int = 0,
 ) -> NDArray[np.float64]:
     """The cheap score (module docstring) of ``(T, 4)`` thetas, summed over ``contexts``; returns ``(T,)``.
 
@@ -208,11 +310,19 @@ def cheap_score(
         (context, _sample(context.x, n_points).astype(np.float32), _sample(context.y, n_points).astype(np.float32))
         for context in contexts
     ]
-    largest = max((x.size for _, x, _ in samples), default=1)
+    # The range profile is for structure (a frame whose cloud has no floor): compact objects on a floor are
+    # held by the mask terms, and their masks' leading edges hold the seabed band's and texture's fragments.
+    edges = [
+        (_sample(context.x, edge_points).astype(np.float32), _sample(context.y, edge_points).astype(np.float32))
+        if edge_weight > 0 and context.selection.floor is None
+        else None
+        for context in contexts
+    ]
+    largest = max([x.size for _, x, _ in samples] + [pair[0].size for pair in edges if pair is not None], default=1)
     per_chunk = max(1, _CHUNK_ELEMENTS // max(1, largest))
     for start in range(0, thetas.shape[0], per_chunk):
         block = ThetaBlock.of(thetas[start : start + per_chunk])
-        for context, x, y in samples:
+        for (context, x, y), edge in zip(samples, edges, strict=True):
             total[start : start + per_chunk] += _terms(
                 context,
                 x,
@@ -222,6 +332,8 @@ def cheap_score(
                 bilinear=bilinear,
                 targets=targets,
                 brightness_weight=brightness_weight,
+                edge_weight=edge_weight,
+                edge_points=edge,
             )
     return total
 
@@ -255,6 +367,8 @@ def refine_cheap(
             n_points=settings.n_points,
             truncation_m=settings.truncation_m,
             brightness_weight=settings.brightness_weight,
+            edge_weight=settings.edge_weight,
+            edge_points=settings.edge_points,
         )
         evaluated += local.shape[0]
         best = int(np.argmin(scores))
@@ -293,12 +407,28 @@ def coarse_search(
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)
     n_points, truncation = settings.n_points, settings.truncation_m
     lit = settings.brightness_weight
+    edge_weight, edge_points = settings.edge_weight, settings.edge_points
     mask_only = cheap_score(
-        contexts, grid, n_points=n_points, truncation_m=truncation, targets=False, bilinear=False, brightness_weight=lit
+        contexts,
+        grid,
+        n_points=n_points,
+        truncation_m=truncation,
+        targets=False,
+        bilinear=False,
+        brightness_weight=lit,
+        edge_weight=edge_weight,
+        edge_points=edge_points,
     )
     shortlist = grid[np.argsort(mask_only, kind="stable")[: 4 * settings.n_candidates]]
     full = cheap_score(
-        contexts, shortlist, n_points=n_points, truncation_m=truncation, bilinear=False, brightness_weight=lit
+        contexts,
+        shortlist,
+        n_points=n_points,
+        truncation_m=truncation,
+        bilinear=False,
+        brightness_weight=lit,
+        edge_weight=edge_weight,
+        edge_points=edge_points,
     )
     steps = np.array([settings.dy_step_m, settings.psi_step, settings.s_r_step, settings.s_alpha_step])
     chosen: list[NDArray[np.float64]] = []
@@ -312,7 +442,15 @@ def coarse_search(
     best_theta, best_score = (
         start,
         float(
-            cheap_score(contexts, start[None, :], n_points=n_points, truncation_m=truncation, brightness_weight=lit)[0]
+            cheap_score(
+                contexts,
+                start[None, :],
+                n_points=n_points,
+                truncation_m=truncation,
+                brightness_weight=lit,
+                edge_weight=edge_weight,
+                edge_points=edge_points,
+            )[0]
         ),
     )
     start_score = best_score

@@ -26,6 +26,7 @@ from fls3d.features import (
     ContourSet,
     Crop,
     TargetBackground,
+    TargetSettings,
     as_grey,
     bright_mask,
     detect_targets,
@@ -209,12 +210,14 @@ def build_frame_context(
             passes the minimum area, or too few cloud points remain after selection.
         CalibrationError: malformed image or points.
     """
+    range_default = fan.range_max / settings.optimizer.scale_min
+    selection = select_points(points, settings.selection, range_max_default=range_default, vertical_fov=fan.vfov)
     try:
         grey = as_grey(image)
         if grey.shape != fan.shape:
             raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
         if settings.fls.detector == "targets":
-            mask, report = detect_targets(grey, fan, settings.fls.targets, background=background)
+            mask, report = detect_targets(grey, fan, _detector_settings(settings, selection), background=background)
             if not report.kept:
                 raise FrameSkippedError(f"no FLS target (detector {report.reason})")
         else:
@@ -236,12 +239,11 @@ def build_frame_context(
     if fls.empty:
         raise FrameSkippedError("no FLS target above the minimum area")
 
-    range_default = fan.range_max / settings.optimizer.scale_min
-    selection = select_points(points, settings.selection, range_max_default=range_default)
     if selection.xy.shape[0] < _MIN_POINTS:
         raise FrameSkippedError(
             f"only {selection.xy.shape[0]} cloud points left after selection "
-            f"(of {selection.n_input}: {selection.n_range} out of range, {selection.n_floor} on the floor)"
+            f"(of {selection.n_input}: {selection.n_range} out of range, {selection.n_floor} on the floor, "
+            f"{selection.n_aperture} outside the FLS's vertical aperture)"
         )
 
     stride = settings.losses.mi_stride
@@ -288,6 +290,22 @@ def build_frame_context(
         coarse=maps,
         fls_image=np.ascontiguousarray(grey[crop.slices]),
     )
+
+
+def _detector_settings(settings: CalibrationSettings, selection: SelectedCloud) -> TargetSettings:
+    """The FLS detector's settings for a frame: the structure background where the 3D sonar sees no floor.
+
+    Without a floor in the 3D view (a wall, pier or ship hull) there is no seabed band to suppress, and the
+    structure's echo fills most of the rings beyond its face, which the default background takes for a band
+    (``TargetSettings.background``, docs/design/calib.md "Walls and hulls"). The floor test is the point
+    selection's own, so the detector and the selection agree about the scene.
+    """
+    targets = settings.fls.targets
+    if targets.background != "band" or settings.selection.floor != "auto":
+        return targets
+    if selection.floor is not None or selection.xy.shape[0] < _MIN_POINTS:
+        return targets
+    return dataclasses.replace(targets, background="structure")
 
 
 def _coarse_maps(

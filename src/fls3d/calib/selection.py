@@ -25,6 +25,7 @@ __all__ = ["SelectedCloud", "fit_floor_plane", "select_points"]
 _RANSAC_ITERATIONS = 48
 _MAX_FLOOR_TILT = math.radians(60.0)
 _MAX_BELOW_FRACTION = 0.05
+_MIN_APERTURE_SHARE = 0.2
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class SelectedCloud:
         floor: the fitted floor plane ``(n_x, n_y, n_z, d)`` with ``n . p + d = height above floor`` (unit
             normal pointing up, i.e. towards -z in FRD), or ``None`` when no floor was removed.
         z: ``(N,)`` float64 z of the kept points (FRD, metres), for the full model (``fls3d.calib.rigid6``).
+        n_aperture: points dropped as outside the FLS's vertical aperture (``CloudSelectionSettings.aperture``).
     """
 
     xy: NDArray[np.float64]
@@ -47,6 +49,7 @@ class SelectedCloud:
     n_range: int
     floor: tuple[float, float, float, float] | None
     z: NDArray[np.float64] | None = None
+    n_aperture: int = 0
 
 
 def fit_floor_plane(
@@ -99,13 +102,21 @@ def fit_floor_plane(
     return (float(normal[0]), float(normal[1]), float(normal[2]), d)
 
 
-def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_max_default: float) -> SelectedCloud:
+def select_points(
+    points: ArrayLike,
+    settings: CloudSelectionSettings,
+    *,
+    range_max_default: float,
+    vertical_fov: float | None = None,
+) -> SelectedCloud:
     """Keep the points that can show the targets.
 
     Args:
         points: ``(N, 3)`` 3D-sonar points (FRD, metres).
-        settings: range limits, floor removal and subsampling.
+        settings: range limits, floor removal, the FLS aperture and subsampling.
         range_max_default: the horizontal range limit in metres when ``settings.range_max_m`` is ``None``.
+        vertical_fov: the FLS's vertical field of view in radians (``FanGeometry.vfov``), for
+            ``settings.aperture``; ``None`` applies no aperture.
 
     Returns:
         The kept horizontal coordinates and the counts of what was dropped.
@@ -129,6 +140,15 @@ def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_
             above = height > settings.floor_clearance_m
             n_floor = int(xyz.shape[0] - above.sum())
             xyz = xyz[above]
+    n_aperture = 0
+    if settings.aperture == "auto" and floor is None and vertical_fov is not None and xyz.shape[0] > 0:
+        limit = 0.5 * vertical_fov + math.radians(settings.aperture_margin_deg)
+        elevation = np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
+        heard = np.abs(elevation) <= limit
+        # Too few points in the aperture (a 3D sonar mounted at another tilt): keep them all rather than none.
+        if heard.sum() >= _MIN_APERTURE_SHARE * xyz.shape[0]:
+            n_aperture = int(xyz.shape[0] - heard.sum())
+            xyz = xyz[heard]
     if xyz.shape[0] > settings.max_points:
         xyz = xyz[:: math.ceil(xyz.shape[0] / settings.max_points)]
     return SelectedCloud(
@@ -138,4 +158,5 @@ def select_points(points: ArrayLike, settings: CloudSelectionSettings, *, range_
         n_range=n_range,
         floor=floor,
         z=np.ascontiguousarray(xyz[:, 2]),
+        n_aperture=n_aperture,
     )

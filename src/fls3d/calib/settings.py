@@ -68,6 +68,13 @@ class CloudSelectionSettings:
         floor_inlier_m: distance from the plane under which a point counts as floor during the fit.
         floor_min_fraction: the fitted plane is trusted only when it holds this fraction of the points.
         max_points: deterministic subsample (every k-th point) above this many points, for speed.
+        aperture: ``"auto"``: where no floor was found (a wall, pier or hull), points outside the FLS's vertical
+            aperture (elevation in the 3D-sonar frame beyond half the fan's vertical field of view plus
+            ``aperture_margin_deg``) are dropped: the FLS cannot hear them, and the 3D sonar's wider vertical
+            field of view sees parts of a structure that, with the height dropped by the paper's model, land
+            nearer or farther than anything in the fan (docs/design/calib.md, "Walls and hulls"). It assumes
+            the two sonars share their tilt, as the paper's model does. ``"none"`` keeps them.
+        aperture_margin_deg: degrees added to half the FLS's vertical field of view for ``aperture``.
     """
 
     range_min_m: float = 0.0
@@ -77,10 +84,16 @@ class CloudSelectionSettings:
     floor_inlier_m: float = 0.03
     floor_min_fraction: float = 0.3
     max_points: int = 6000
+    aperture: Literal["auto", "none"] = "auto"
+    aperture_margin_deg: float = 2.0
 
     def __post_init__(self) -> None:
         if self.floor not in ("auto", "none"):
             raise CalibrationError(f"floor must be 'auto' or 'none', got {self.floor!r}")
+        if self.aperture not in ("auto", "none"):
+            raise CalibrationError(f"aperture must be 'auto' or 'none', got {self.aperture!r}")
+        if not (math.isfinite(self.aperture_margin_deg) and 0 <= self.aperture_margin_deg < 90):
+            raise CalibrationError(f"aperture_margin_deg must lie in [0, 90), got {self.aperture_margin_deg}")
         if self.range_max_m is not None:
             _positive("CloudSelectionSettings", range_max_m=self.range_max_m)
             if self.range_max_m <= self.range_min_m:
@@ -211,6 +224,12 @@ class CoarseSettings:
             1-3 % off the truth (the seabed band, texture patches and echo tails in the mask); with weight 3 it
             came within 0.1-7 cm, 0.1-1.8 deg, 0.4-1.3 % (docs/design/calib.md).
         brightness_blur_m: Gaussian smoothing of the FLS grey before its brightness rank, one sigma, metres.
+        edge_weight: weight of the range-profile term (:func:`fls3d.calib.coarse.edge_profile`): per 1-degree
+            azimuth bin, the cloud's nearest projected point against the FLS mask's leading edge. On a wall or
+            hull the mask terms are flat along the structure (its echo fills the fan beyond the face); this term
+            is what pins the slide (docs/design/calib.md, "Walls and hulls"). Only frames whose cloud has no
+            floor use it (compact objects on a floor are held by the mask terms). 0 switches it off.
+        edge_points: cloud points per frame in the range-profile term (it needs points in every bin).
     """
 
     n_frames: int = 6
@@ -227,6 +246,8 @@ class CoarseSettings:
     n_candidates: int = 4
     brightness_weight: float = 3.0
     brightness_blur_m: float = 0.03
+    edge_weight: float = 3.0
+    edge_points: int = 600
 
     def __post_init__(self) -> None:
         _positive(
@@ -240,7 +261,9 @@ class CoarseSettings:
         for name in ("dy_half_range_m", "psi_half_range", "s_r_half_range", "s_alpha_half_range"):
             if not getattr(self, name) >= 0:
                 raise CalibrationError(f"CoarseSettings.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("n_frames", "n_points", "n_candidates"):
+        if not (math.isfinite(self.edge_weight) and self.edge_weight >= 0):
+            raise CalibrationError(f"CoarseSettings.edge_weight must be >= 0, got {self.edge_weight}")
+        for name in ("n_frames", "n_points", "n_candidates", "edge_points"):
             if getattr(self, name) < 1:
                 raise CalibrationError(f"CoarseSettings.{name} must be at least 1, got {getattr(self, name)}")
 

@@ -31,6 +31,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -53,6 +54,12 @@ __all__ = [
 
 _MAD_TO_SIGMA = 1.4826
 _MIN_SIGMA = 0.02  # floor of the robust spread of the contrast: a flat (synthetic) background is not noiseless
+# A row whose dark-side background estimate lies more than this (natural log) below its median is covered by a
+# structure (:func:`_uncovered_level`); on the blocks and mixed scenes' rings the two differ by less than 0.11
+# at the 1st percentile (docs/design/detector.md).
+_COVERED_LOG = 0.15
+_Z10, _Z30, _Z50 = -1.2816, -0.5244, 0.0
+_COVERED_SPREAD = 1.5
 
 
 @dataclass(frozen=True)
@@ -80,6 +87,13 @@ class TargetSettings:
         max_scattered_patches: see ``min_patch_share``.
         min_relative_area: patches smaller than this share of the largest kept patch are dropped (0: none).
             The calibration uses 0.1 so that small scattered clutter does not stretch its crop over the fan.
+        background: ``"band"`` (default): the ring profile is the median over each ring, which suppresses the
+            seabed band (the same range in every beam) and anything else covering most of a ring.
+            ``"structure"``: for a scene without a floor (a wall, pier or hull): the ring profile is the darkest
+            sector's, the beam profile and the rings' spread are taken from the dark side of their
+            distributions (:func:`_uncovered_level`), so a structure that fills most of the rings beyond its
+            face stands out instead of becoming the background. The calibration switches to it when the 3D
+            sonar's cloud has no floor (``fls3d.calib.build_frame_context``).
     """
 
     smooth_cells: tuple[int, int] = (3, 3)
@@ -94,8 +108,11 @@ class TargetSettings:
     min_patch_share: float = 0.1
     max_scattered_patches: int = 30
     min_relative_area: float = 0.0
+    background: Literal["band", "structure"] = "band"
 
     def __post_init__(self) -> None:
+        if self.background not in ("band", "structure"):
+            raise FeatureError(f"target background must be 'band' or 'structure', got {self.background!r}")
         for name in ("smooth_cells", "close_cells"):
             value = getattr(self, name)
             if len(value) != 2 or not all(isinstance(v, int) and v >= 1 for v in value):
@@ -400,10 +417,18 @@ def _background(
     # over azimuth (seabed band).
     # the median of each beam over range, on a contiguous copy of the transposed rows (the same values; a median
     # along the strided axis 0 is slower)
-    beams = np.median(np.ascontiguousarray((smoothed[near::2] if near < smoothed.shape[0] else smoothed).T), axis=1)
+    structure = settings.background == "structure"
+    by_beam = np.ascontiguousarray((smoothed[near::2] if near < smoothed.shape[0] else smoothed).T)
+    beams = _uncovered_level(by_beam) if structure else np.median(by_beam, axis=1)
     beams = np.maximum(beams / max(float(np.median(beams)), 1e-6), 1e-3)
     ratio = smoothed / beams[None, :]
-    rings = np.maximum(np.median(ratio, axis=1), 1e-6 * level)
+    if structure:
+        # The darkest sector's level: a wall or hull seen at an angle lies at a different range in each sector
+        # and fills most of the rings beyond its face, so the median over the ring is the wall itself; some
+        # sector still shows each ring's background.
+        rings = np.maximum(np.min(_sector_medians(ratio, settings.n_sectors), axis=1), 1e-6 * level)
+    else:
+        rings = np.maximum(np.median(ratio, axis=1), 1e-6 * level)
     contrast = ratio / rings[:, None]
     sigma = _ring_sigma(contrast, settings)
     # Censor what stands out (and its surroundings): those cells take the first-pass background before the
@@ -413,6 +438,26 @@ def _background(
     censored = np.where(standing, rings[:, None], ratio)
     sectors = _ring_smooth(_sector_medians(censored, settings.n_sectors), settings.ring_cells)
     return np.maximum(_expand_sectors(sectors, smoothed.shape[1]) * beams[None, :], 1e-6)
+
+
+def _uncovered_level(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(n,)`` background level of each row of ``(n, m)`` positive values, robust to a bright structure covering
+    up to about 70 % of the row.
+
+    The median of a row is the background as long as a structure covers less than half of it. A wall or hull
+    seen at an angle covers more than half of the rings beyond its face, and the whole of a sector's rings: its
+    echo then becomes the median and is suppressed as if it were the seabed band. A structure only ever adds
+    echo, so the dark side of the row still holds the background: its location is estimated from the 10th and
+    30th percentiles of the log intensity (log speckle is close to symmetric), ``q30 + 0.524 (q30 - q10) /
+    0.757`` for a normal distribution. That estimate replaces the median only where it lies clearly below it
+    (``_COVERED_LOG``): an uncovered row, or the seabed band (which covers every beam of its rings alike, so its
+    dark side is as bright as its median), keeps its median.
+    """
+    logs = np.log(np.maximum(values, 1e-6))
+    q10, q30, q50 = np.percentile(logs, (10.0, 30.0, 50.0), axis=1)
+    dark = q30 + (_Z50 - _Z30) * (q30 - q10) / (_Z30 - _Z10)
+    level: NDArray[np.float64] = np.exp(np.where(dark < q50 - _COVERED_LOG, dark, q50))
+    return level
 
 
 def _sector_medians(values: NDArray[np.float64], n_sectors: int) -> NDArray[np.float64]:
@@ -455,9 +500,16 @@ def _expand_sectors(profile: NDArray[np.float64], n_beams: int) -> NDArray[np.fl
 
 def _ring_sigma(contrast: NDArray[np.float64], settings: TargetSettings) -> NDArray[np.float64]:
     """Robust spread of the contrast in each ring (pooled over ``ring_cells`` bins), at least ``_MIN_SIGMA``."""
-    per_bin = np.median(np.abs(contrast - 1.0), axis=1)
+    per_bin = _MAD_TO_SIGMA * np.median(np.abs(contrast - 1.0), axis=1)
+    # A structure covering much of a ring inflates its MAD, and the structure's own score with it; the spread of
+    # the ring's dark side (log 10th to 30th percentile) is untouched by it. Where the MAD exceeds that spread
+    # by more than ``_COVERED_SPREAD`` (on the blocks and mixed scenes' realistic rings it never does), the
+    # capped value is used.
+    if settings.background == "structure":
+        q10, q30 = np.percentile(np.log(np.maximum(contrast, 1e-6)), (10.0, 30.0), axis=1)
+        per_bin = np.minimum(per_bin, _COVERED_SPREAD * (q30 - q10) / (_Z30 - _Z10))
     pooled = _ring_smooth(per_bin[:, None], settings.ring_cells)[:, 0]
-    sigma: NDArray[np.float64] = np.maximum(_MAD_TO_SIGMA * pooled, _MIN_SIGMA)
+    sigma: NDArray[np.float64] = np.maximum(pooled, _MIN_SIGMA)
     return sigma
 
 
