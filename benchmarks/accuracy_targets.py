@@ -14,6 +14,7 @@ simulator (``clean`` / ``realistic``), ``--scene`` is the scene kind (``blocks``
 
     .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --world clean --scene blocks
     .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --world realistic --scene wall
+    .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --world realistic --scene wall --background structure
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.features import bright_mask, detect_targets
+from fls3d.features import TargetSettings, bright_mask, detect_targets
 from fls3d.sim import SceneConfig, SimConfig
 from fls3d.sim.generate import plan, render_ping_truth
 
@@ -51,6 +52,12 @@ def main() -> None:
     parser.add_argument("--world", choices=("clean", "realistic"), default="realistic")
     parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks")
     parser.add_argument("--tolerance-px", type=int, default=2)
+    parser.add_argument(
+        "--background",
+        choices=("band", "structure"),
+        default="band",
+        help="the detector's background (structure: what the calibration uses where the cloud has no floor)",
+    )
     args = parser.parse_args()
     config = SimConfig(
         seed=args.seed, frames=max(2, args.pings // 2), world=args.world, scene=SceneConfig(kind=args.scene)
@@ -64,13 +71,13 @@ def main() -> None:
         rendered = render_ping_truth(layout, int(index))
         truth = label_objects(rendered.object_mask)
         start = time.perf_counter()
-        mask, _ = detect_targets(rendered.image, fan)
+        mask, _ = detect_targets(rendered.image, fan, TargetSettings(background=args.background))
         seconds.append(time.perf_counter() - start)
         results["target_mask"].append(score(mask, truth, args.tolerance_px))
         results["percentile 99.5"].append(score(bright_mask(rendered.image, fan), truth, args.tolerance_px))
     print(
         f"world {args.world}, scene {args.scene}, {args.pings} pings, seed {args.seed}, "
-        f"tolerance {args.tolerance_px} px"
+        f"tolerance {args.tolerance_px} px, background {args.background}"
     )
     print("| detector | found | precision | pixel recall | objects touched |")
     print("|---|---|---|---|---|")
