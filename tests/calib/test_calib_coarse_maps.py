@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import cv2
 import numpy as np
 
@@ -32,10 +30,7 @@ def test_the_box_scores_exactly_as_a_full_image_map(toy_data: Dataset, toy_conte
     thetas = np.array([0.12, -0.1, 1.04, 0.96]) + rng.uniform(-1, 1, (60, 4)) * np.array([0.4, 0.3, 0.1, 0.1])
     for frame, context in zip(toy_data.frames()[:3], toy_contexts[:3], strict=True):
         grey = frame.ping.image
-        # the detector's background as the context chose it: the structure one where the cloud has no floor
-        background = "band" if context.selection.floor is not None else "structure"
-        targets = dataclasses.replace(settings.fls.targets, background=background)
-        mask = fls_mask(grey, fan, dataclasses.replace(settings.fls, targets=targets))
+        mask = fls_mask(grey, fan, settings.fls)
         if settings.fls.detector == "percentile":
             mask = fls_contours(grey, fan, settings.fls, mask=mask).filled
         full = cv2.distanceTransform(np.where(mask, 0, 255).astype(np.uint8), cv2.DIST_L2, 5)

@@ -53,6 +53,7 @@ _CHUNK_ELEMENTS = 1_500_000
 _EXPECTED_HITS = 3.0
 _REFINE_LEVELS = (1.0, 0.4, 0.16)
 _EDGE_BIN_DEG = 1.0
+_EDGE_MIN_SPAN = 0.4
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,20 @@ def edge_profile(maps: CoarseMaps, fan: FanGeometry) -> NDArray[np.float64]:
     return profile
 
 
+def spans_structure(context: FrameContext) -> bool:
+    """True when the frame shows a structure the range-profile term is for: the cloud has no floor and the FLS
+    mask's leading edge spans at least ``_EDGE_MIN_SPAN`` of the fan's azimuth bins.
+
+    Compact objects (blocks on a floor, or blocks with no floor in view) are held by the mask terms; their few
+    leading edges, and on a floor the seabed band's and texture's fragments in the realistic mask, pulled the
+    coarse stage 4-7 px off there.
+    """
+    if context.selection.floor is not None or context.coarse is None:
+        return False
+    profile = edge_profile(context.coarse, context.fan)
+    return bool(np.isfinite(profile).mean() >= _EDGE_MIN_SPAN)
+
+
 def _edge_term(
     context: FrameContext,
     maps: CoarseMaps,
@@ -310,11 +325,9 @@ def cheap_score(
         (context, _sample(context.x, n_points).astype(np.float32), _sample(context.y, n_points).astype(np.float32))
         for context in contexts
     ]
-    # The range profile is for structure (a frame whose cloud has no floor): compact objects on a floor are
-    # held by the mask terms, and their masks' leading edges hold the seabed band's and texture's fragments.
     edges = [
         (_sample(context.x, edge_points).astype(np.float32), _sample(context.y, edge_points).astype(np.float32))
-        if edge_weight > 0 and context.selection.floor is None
+        if edge_weight > 0 and spans_structure(context)
         else None
         for context in contexts
     ]

@@ -40,6 +40,12 @@ __all__ = ["CoarseMaps", "FrameContext", "FrameSkippedError", "build_frame_conte
 _MIN_POINTS = 10
 _MAX_QUERY_POINTS = 256
 _MIN_AZIMUTH_LEVER = 0.15
+_SPAN_BIN_DEG = 1.0
+_SPAN_MIN_POINTS = 5
+# Share of the fan's azimuth (bins of at least _SPAN_MIN_POINTS points) a floor-free cloud must fill to count as a
+# structure: the simulated wall fills 0.69 (the 3D-15 sees 90 of the fan's 130 degrees), the floor-free toy
+# blocks of tests/calib 0.22-0.26.
+_STRUCTURE_SPAN = 0.4
 
 
 class FrameSkippedError(CalibrationError):
@@ -217,7 +223,9 @@ def build_frame_context(
         if grey.shape != fan.shape:
             raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
         if settings.fls.detector == "targets":
-            mask, report = detect_targets(grey, fan, _detector_settings(settings, selection), background=background)
+            mask, report = detect_targets(
+                grey, fan, _detector_settings(settings, selection, fan), background=background
+            )
             if not report.kept:
                 raise FrameSkippedError(f"no FLS target (detector {report.reason})")
         else:
@@ -292,8 +300,9 @@ def build_frame_context(
     )
 
 
-def _detector_settings(settings: CalibrationSettings, selection: SelectedCloud) -> TargetSettings:
-    """The FLS detector's settings for a frame: the structure background where the 3D sonar sees no floor.
+def _detector_settings(settings: CalibrationSettings, selection: SelectedCloud, fan: FanGeometry) -> TargetSettings:
+    """The FLS detector's settings for a frame: the structure background where the 3D sonar sees no floor and
+    its points fill at least ``_STRUCTURE_SPAN`` of the fan's azimuth (1-degree bins of 5 points or more).
 
     Without a floor in the 3D view (a wall, pier or ship hull) there is no seabed band to suppress, and the
     structure's echo fills most of the rings beyond its face, which the default background takes for a band
@@ -304,6 +313,13 @@ def _detector_settings(settings: CalibrationSettings, selection: SelectedCloud) 
     if targets.background != "band" or settings.selection.floor != "auto":
         return targets
     if selection.floor is not None or selection.xy.shape[0] < _MIN_POINTS:
+        return targets
+    # A structure spans the view: compact objects with no floor in view (blocks hanging in the 3D sonar's
+    # view, a toy scene) keep the default background.
+    azimuth = np.arctan2(selection.xy[:, 1], selection.xy[:, 0])
+    _, counts = np.unique(np.floor(np.degrees(azimuth) / _SPAN_BIN_DEG), return_counts=True)
+    occupied = np.count_nonzero(counts >= _SPAN_MIN_POINTS) * _SPAN_BIN_DEG
+    if occupied < _STRUCTURE_SPAN * math.degrees(fan.hfov):
         return targets
     return dataclasses.replace(targets, background="structure")
 
