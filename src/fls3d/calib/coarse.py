@@ -47,7 +47,15 @@ from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CoarseSettings, OptimizerSettings
 from fls3d.geometry import FanGeometry, ThetaBlock, inside_fan, project_many
 
-__all__ = ["CoarseResult", "cheap_score", "coarse_search", "refine_cheap", "theta_bounds"]
+__all__ = [
+    "CoarseResult",
+    "cheap_score",
+    "coarse_search",
+    "edge_profile",
+    "refine_cheap",
+    "spans_structure",
+    "theta_bounds",
+]
 
 _CHUNK_ELEMENTS = 1_500_000
 _EXPECTED_HITS = 3.0
