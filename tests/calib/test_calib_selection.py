@@ -92,3 +92,27 @@ def test_calibration_on_a_wall_without_floor_finds_the_truth() -> None:
     assert abs(error[1]) < math.radians(0.5)
     assert abs(error[2]) < 0.015
     assert abs(error[3]) < 0.015
+
+
+def test_without_a_floor_only_points_in_the_fls_aperture_are_kept() -> None:
+    # A vertical wall 4 m ahead seen by a 3D sonar tilted 15 deg down: points from 25 deg above to 25 deg below
+    # its axis. The FLS (20 deg vertical aperture, same tilt) hears only those within about 10 deg of the axis.
+    rng = np.random.default_rng(1)
+    elevation = rng.uniform(-math.radians(25), math.radians(25), 4000)
+    world_down = elevation + math.radians(15.0)
+    slant = 4.0 / np.cos(world_down)
+    wall = np.column_stack([slant * np.cos(elevation), rng.uniform(-2, 2, 4000), slant * np.sin(elevation)])
+    vfov = math.radians(20.0)
+    selected = select_points(wall, CloudSelectionSettings(), range_max_default=8.0, fls_half_aperture=vfov / 2)
+    kept = np.arctan2(selected.z, np.hypot(selected.xy[:, 0], selected.xy[:, 1]))
+    assert selected.floor is None
+    centre = float(np.median(np.arctan2(wall[:, 2], np.hypot(wall[:, 0], wall[:, 1]))))
+    assert np.abs(kept - centre).max() <= 0.5 * vfov + math.radians(2.0) + 1e-9
+    assert selected.n_aperture == 4000 - selected.xy.shape[0] > 0
+    # The horizontal ranges the paper's model uses spread less once the unheard points are gone.
+    assert np.ptp(selected.xy[:, 0]) < 0.6 * np.ptp(wall[:, 0])
+    # No margin keeps them all.
+    every = select_points(
+        wall, CloudSelectionSettings(elevation_margin=None), range_max_default=8.0, fls_half_aperture=vfov / 2
+    )
+    assert every.xy.shape[0] == 4000

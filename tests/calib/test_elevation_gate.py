@@ -29,7 +29,7 @@ def test_gate_keeps_the_fls_aperture_plus_margin() -> None:
     assert kept.max() <= 12.0 + 1e-6
     # Every elevation inside the gate survives (the boundary itself may go either way in floating point).
     assert selected.xy.shape[0] >= np.count_nonzero(np.abs(elevations) < 12.0)
-    assert selected.n_range == elevations.size - selected.xy.shape[0]
+    assert selected.n_aperture == elevations.size - selected.xy.shape[0]
 
 
 def test_gate_off_without_aperture_or_margin() -> None:

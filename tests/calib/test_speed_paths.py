@@ -16,6 +16,7 @@ from fls3d.calib.losses import loss_inputs, loss_vector
 from fls3d.calib.optimize import optimize_frame, weighted_loss_vector
 from fls3d.calib.parallel import FrameResult
 from fls3d.calib.registry import loss_names
+from fls3d.calib.selection import select_points
 from fls3d.calib.terms import chamfer, mi, mi_psf
 from fls3d.data import Dataset
 from fls3d.features import as_grey, detect_targets
@@ -232,8 +233,17 @@ def test_target_pixels_found_on_the_crop_are_those_of_the_whole_mask(
 ) -> None:
     data, contexts = realistic
     settings = CalibrationSettings()
+    context_module = importlib.import_module("fls3d.calib.context")
     for frame, context in zip(data.frames(), contexts, strict=True):
-        mask, _ = detect_targets(as_grey(frame.ping.image), data.fan, settings.fls.targets)
+        # The detector settings the context used (the structure background where the cloud has no floor).
+        selection = select_points(
+            frame.cloud.points,
+            settings.selection,
+            range_max_default=data.fan.range_max / settings.optimizer.scale_min,
+            fls_half_aperture=data.fan.vfov / 2,
+        )
+        targets = context_module._detector_settings(settings, selection, data.fan)
+        mask, _ = detect_targets(as_grey(frame.ping.image), data.fan, targets)
         rows, cols = np.nonzero(mask)
         range_m, azimuth = data.fan.pixel_to_polar(cols + 0.5, rows + 0.5)
         assert context.target_range_m == float(np.median(range_m))

@@ -26,6 +26,7 @@ from fls3d.features import (
     ContourSet,
     Crop,
     TargetBackground,
+    TargetSettings,
     as_grey,
     bright_mask,
     detect_targets,
@@ -39,6 +40,12 @@ __all__ = ["CoarseMaps", "FrameContext", "FrameSkippedError", "build_frame_conte
 _MIN_POINTS = 10
 _MAX_QUERY_POINTS = 256
 _MIN_AZIMUTH_LEVER = 0.15
+_SPAN_BIN_DEG = 1.0
+_SPAN_MIN_POINTS = 5
+# Share of the fan's azimuth (bins of at least _SPAN_MIN_POINTS points) a floor-free cloud must fill to count as a
+# structure: the simulated wall fills 0.69 (the 3D-15 sees 90 of the fan's 130 degrees), the floor-free toy
+# blocks of tests/calib 0.22-0.26.
+_STRUCTURE_SPAN = 0.4
 
 
 class FrameSkippedError(CalibrationError):
@@ -209,12 +216,18 @@ def build_frame_context(
             passes the minimum area, or too few cloud points remain after selection.
         CalibrationError: malformed image or points.
     """
+    range_default = fan.range_max / settings.optimizer.scale_min
+    selection = select_points(
+        points, settings.selection, range_max_default=range_default, fls_half_aperture=fan.vfov / 2
+    )
     try:
         grey = as_grey(image)
         if grey.shape != fan.shape:
             raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
         if settings.fls.detector == "targets":
-            mask, report = detect_targets(grey, fan, settings.fls.targets, background=background)
+            mask, report = detect_targets(
+                grey, fan, _detector_settings(settings, selection, fan), background=background
+            )
             if not report.kept:
                 raise FrameSkippedError(f"no FLS target (detector {report.reason})")
         else:
@@ -236,14 +249,11 @@ def build_frame_context(
     if fls.empty:
         raise FrameSkippedError("no FLS target above the minimum area")
 
-    range_default = fan.range_max / settings.optimizer.scale_min
-    selection = select_points(
-        points, settings.selection, range_max_default=range_default, fls_half_aperture=fan.vfov / 2
-    )
     if selection.xy.shape[0] < _MIN_POINTS:
         raise FrameSkippedError(
             f"only {selection.xy.shape[0]} cloud points left after selection "
-            f"(of {selection.n_input}: {selection.n_range} out of range, {selection.n_floor} on the floor)"
+            f"(of {selection.n_input}: {selection.n_range} out of range, {selection.n_floor} on the floor, "
+            f"{selection.n_aperture} outside the FLS's vertical aperture)"
         )
 
     stride = settings.losses.mi_stride
@@ -294,6 +304,30 @@ def build_frame_context(
         coarse=maps,
         fls_image=np.ascontiguousarray(grey[crop.slices]),
     )
+
+
+def _detector_settings(settings: CalibrationSettings, selection: SelectedCloud, fan: FanGeometry) -> TargetSettings:
+    """The FLS detector's settings for a frame: the structure background where the 3D sonar sees no floor and
+    its points fill at least ``_STRUCTURE_SPAN`` of the fan's azimuth (1-degree bins of 5 points or more).
+
+    Without a floor in the 3D view (a wall, pier or ship hull) there is no seabed band to suppress, and the
+    structure's echo fills most of the rings beyond its face, which the default background takes for a band
+    (``TargetSettings.background``, docs/design/calib.md "Walls and hulls"). The floor test is the point
+    selection's own, so the detector and the selection agree about the scene.
+    """
+    targets = settings.fls.targets
+    if targets.background != "band" or settings.selection.floor != "auto":
+        return targets
+    if selection.floor is not None or selection.xy.shape[0] < _MIN_POINTS:
+        return targets
+    # A structure spans the view: compact objects with no floor in view (blocks hanging in the 3D sonar's
+    # view, a toy scene) keep the default background.
+    azimuth = np.arctan2(selection.xy[:, 1], selection.xy[:, 0])
+    _, counts = np.unique(np.floor(np.degrees(azimuth) / _SPAN_BIN_DEG), return_counts=True)
+    occupied = np.count_nonzero(counts >= _SPAN_MIN_POINTS) * _SPAN_BIN_DEG
+    if occupied < _STRUCTURE_SPAN * math.degrees(fan.hfov):
+        return targets
+    return dataclasses.replace(targets, background="structure")
 
 
 def _coarse_maps(

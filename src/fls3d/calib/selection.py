@@ -39,6 +39,7 @@ class SelectedCloud:
         floor: the fitted floor plane ``(n_x, n_y, n_z, d)`` with ``n . p + d = height above floor`` (unit
             normal pointing up, i.e. towards -z in FRD), or ``None`` when no floor was removed.
         z: ``(N,)`` float64 z of the kept points (FRD, metres), for the full model (``fls3d.calib.rigid6``).
+        n_aperture: points dropped as outside the FLS's vertical aperture (``CloudSelectionSettings.elevation_margin``).
     """
 
     xy: NDArray[np.float64]
@@ -47,6 +48,7 @@ class SelectedCloud:
     n_range: int
     floor: tuple[float, float, float, float] | None
     z: NDArray[np.float64] | None = None
+    n_aperture: int = 0
 
 
 def fit_floor_plane(
@@ -122,11 +124,11 @@ def select_points(
 
     Args:
         points: ``(N, 3)`` 3D-sonar points (FRD, metres).
-        settings: range limits, floor removal and subsampling.
+        settings: range limits, floor removal, the FLS aperture and subsampling.
         range_max_default: the horizontal range limit in metres when ``settings.range_max_m`` is ``None``.
         fls_half_aperture: half the FLS's vertical aperture (radians, ``fan.vfov / 2``); with
             ``settings.elevation_margin``, points farther than both in elevation from the median elevation of
-            the points left after the floor removal are dropped (counted in ``n_range``). ``None``: no gate.
+            the points left after the floor removal are dropped (counted in ``n_aperture``). ``None``: no gate.
 
     Returns:
         The kept horizontal coordinates and the counts of what was dropped.
@@ -150,9 +152,10 @@ def select_points(
             above = height > settings.floor_clearance_m
             n_floor = int(xyz.shape[0] - above.sum())
             xyz = xyz[above]
+    n_aperture = 0
     if fls_half_aperture is not None and settings.elevation_margin is not None and xyz.shape[0]:
         inside = _inside_fls_beam(xyz, fls_half_aperture + settings.elevation_margin)
-        n_range += int(xyz.shape[0] - inside.sum())
+        n_aperture = int(xyz.shape[0] - inside.sum())
         xyz = xyz[inside]
     if xyz.shape[0] > settings.max_points:
         xyz = xyz[:: math.ceil(xyz.shape[0] / settings.max_points)]
@@ -163,4 +166,5 @@ def select_points(
         n_range=n_range,
         floor=floor,
         z=np.ascontiguousarray(xyz[:, 2]),
+        n_aperture=n_aperture,
     )

@@ -225,6 +225,12 @@ class CoarseSettings:
             1-3 % off the truth (the seabed band, texture patches and echo tails in the mask); with weight 3 it
             came within 0.1-7 cm, 0.1-1.8 deg, 0.4-1.3 % (docs/design/calib.md).
         brightness_blur_m: Gaussian smoothing of the FLS grey before its brightness rank, one sigma, metres.
+        edge_weight: weight of the range-profile term (:func:`fls3d.calib.coarse.edge_profile`): per 1-degree
+            azimuth bin, the cloud's nearest projected point against the FLS mask's leading edge. On a wall or
+            hull the mask terms are flat along the structure (its echo fills the fan beyond the face); this term
+            is what pins the slide (docs/design/calib.md, "Walls and hulls"). Only frames whose cloud has no
+            floor use it (compact objects on a floor are held by the mask terms). 0 switches it off.
+        edge_points: cloud points per frame in the range-profile term (it needs points in every bin).
     """
 
     n_frames: int = 6
@@ -241,6 +247,8 @@ class CoarseSettings:
     n_candidates: int = 4
     brightness_weight: float = 3.0
     brightness_blur_m: float = 0.03
+    edge_weight: float = 3.0
+    edge_points: int = 600
 
     def __post_init__(self) -> None:
         _positive(
@@ -254,7 +262,9 @@ class CoarseSettings:
         for name in ("dy_half_range_m", "psi_half_range", "s_r_half_range", "s_alpha_half_range"):
             if not getattr(self, name) >= 0:
                 raise CalibrationError(f"CoarseSettings.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("n_frames", "n_points", "n_candidates"):
+        if not (math.isfinite(self.edge_weight) and self.edge_weight >= 0):
+            raise CalibrationError(f"CoarseSettings.edge_weight must be >= 0, got {self.edge_weight}")
+        for name in ("n_frames", "n_points", "n_candidates", "edge_points"):
             if getattr(self, name) < 1:
                 raise CalibrationError(f"CoarseSettings.{name} must be at least 1, got {getattr(self, name)}")
 
