@@ -37,6 +37,7 @@ import numpy as np
 
 from fls3d.calib import CalibrationError, calibrate_dataset
 from fls3d.data import Cloud, Dataset, FlsPing
+from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
 
@@ -107,6 +108,78 @@ def speckle_only(data: Dataset, seed: int) -> Dataset:
     return dataclasses.replace(data, pings=pings, truth=None)
 
 
+def wrong_fov(data: Dataset, stated: float) -> Dataset:
+    """The images re-drawn as ``extract`` would with a wrong azimuth field of view: the beams of the true fan
+    spread over ``stated`` radians (each stated azimuth ``a`` shows the true azimuth ``a * true / stated``)."""
+    true_fan = data.fan
+    fan = FanGeometry(
+        height=true_fan.height,
+        range_max=true_fan.range_max,
+        hfov=stated,
+        vfov=true_fan.vfov,
+        n_beams=true_fan.n_beams,
+        range_min=true_fan.range_min,
+    )
+    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
+    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    u, v = true_fan.polar_to_pixel(r, a * true_fan.hfov / stated)
+    col = np.clip(np.floor(u).astype(np.intp), 0, true_fan.w - 1)
+    row = np.clip(np.floor(v).astype(np.intp), 0, true_fan.height - 1)
+    inside = fan.fan_mask & true_fan.contains_pixel(u, v)
+    pings = []
+    for ping in data.pings:
+        image = ping.image[row, col]
+        image[~inside] = 0
+        pings.append(dataclasses.replace(ping, image=np.ascontiguousarray(image)))
+    return dataclasses.replace(data, fan=fan, pings=pings, truth=None)
+
+
+def scaled_clouds(data: Dataset, factor: float) -> Dataset:
+    """The clouds in other units (``factor`` 1000: millimetres read as metres)."""
+    clouds = [dataclasses.replace(cloud, points=(cloud.points * factor).astype(np.float32)) for cloud in data.clouds]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
+def swapped_axes(data: Dataset, order: tuple[int, int, int]) -> Dataset:
+    """The clouds' axes read in another order (``(1, 0, 2)``: x and y swapped, an ENU/NED-order mix-up)."""
+    clouds = [dataclasses.replace(cloud, points=np.ascontiguousarray(cloud.points[:, order])) for cloud in data.clouds]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
+def two_dives(config: SimConfig, *, clouds_only: bool) -> Dataset:
+    """Two recordings concatenated: the first half of the frames from ``config``, the second from another dive
+    (other seed and block field, same rig), on one continuous clock. With ``clouds_only`` the FLS pings are all
+    from the first dive and only the clouds' second half comes from the other (a bag whose 3D-sonar topic was
+    spliced from another dive)."""
+    first = simulate(config)
+    other = simulate(dataclasses.replace(config, seed=config.seed + 1000, scene=OTHER_FIELD))
+    half_c = len(first.clouds) // 2
+    half_p = len(first.pings) // 2
+    clouds = [
+        cloud if k < half_c else dataclasses.replace(cloud, points=other.clouds[k].points)
+        for k, cloud in enumerate(first.clouds)
+    ]
+    pings = list(first.pings)
+    if not clouds_only:
+        pings = [
+            ping if k < half_p else dataclasses.replace(ping, image=other.pings[k].image)
+            for k, ping in enumerate(first.pings)
+        ]
+    truth = first.truth if not clouds_only else None
+    return dataclasses.replace(first, pings=pings, clouds=clouds, truth=truth)
+
+
+def empty_scene(config: SimConfig) -> Dataset:
+    """A scene with nothing in view: the blocks placed 40 m behind the vehicle, only the floor in the fans."""
+    far = (BlockPlacement(40.0, math.radians(179.0), 0.0),)
+    return simulate(dataclasses.replace(config, scene=SceneConfig(blocks=far)))
+
+
+def _no_truth(data: Dataset) -> Dataset:
+    """A broken run whose calibration error is not the question (the benchmark then prints no error)."""
+    return dataclasses.replace(data, truth=None)
+
+
 def _config(seed: int, frames: int, **changes: object) -> SimConfig:
     return dataclasses.replace(SimConfig(frames=frames, seed=seed, world=WORLD), **changes)  # type: ignore[arg-type]
 
@@ -128,10 +201,45 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
     "range72": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 7.2), 0.0),
     "halfempty": lambda seed, frames: (half_empty(simulate(_config(seed, frames))), 0.0),
     "noise": lambda seed, frames: (speckle_only(simulate(_config(seed, frames)), seed), 0.0),
+    # session 4: mistakes of a field user that nobody tuned on
+    "hfov130for70": lambda seed, frames: (
+        wrong_fov(simulate(_config(seed, frames, fan=FanGeometry(hfov=math.radians(70.0)))), math.radians(130.0)),
+        0.0,
+    ),
+    "hfov70for130": lambda seed, frames: (wrong_fov(simulate(_config(seed, frames)), math.radians(70.0)), 0.0),
+    "range66": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 6.6), 0.0),
+    "range54": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 5.4), 0.0),
+    "millimetres": lambda seed, frames: (scaled_clouds(simulate(_config(seed, frames)), 1000.0), 0.0),
+    "yxz": lambda seed, frames: (swapped_axes(simulate(_config(seed, frames)), (1, 0, 2)), 0.0),
+    # an FLS mounted upside down draws starboard on the left: in the paper's model (no z) that is the mirrored
+    # image (the simulator's physical mode cannot fit a 4-parameter truth to a roll of 180 deg: s_alpha < 0)
+    "upsidedown": lambda seed, frames: (mirrored(simulate(_config(seed, frames, trajectory=LIVELY))), 0.0),
+    # slow drift: the truth kept, so the benchmark prints how far off the calibration is
+    "offset05": lambda seed, frames: (simulate(_config(seed, frames, time_offset_s=0.5)), 0.0),
+    "offset05lively": lambda seed, frames: (
+        _no_truth(simulate(_config(seed, frames, time_offset_s=0.5, trajectory=LIVELY))),
+        0.0,
+    ),
+    "offset2s": lambda seed, frames: (simulate(_config(seed, frames, time_offset_s=2.0)), 0.0),
+    "offset2slively": lambda seed, frames: (
+        _no_truth(simulate(_config(seed, frames, time_offset_s=2.0, trajectory=LIVELY))),
+        0.0,
+    ),
+    "static": lambda seed, frames: (simulate(_config(seed, frames, trajectory=TrajectoryConfig.static())), 0.0),
+    "staticunrelated": lambda seed, frames: (
+        unrelated(_config(seed, frames, trajectory=TrajectoryConfig.static())),
+        0.0,
+    ),
+    "frames3": lambda seed, frames: (simulate(_config(seed, 3)), 0.0),
+    "empty": lambda seed, frames: (empty_scene(_config(seed, frames)), 0.0),
+    "twodives": lambda seed, frames: (two_dives(_config(seed, frames), clouds_only=False), 0.0),
+    "splicedclouds": lambda seed, frames: (two_dives(_config(seed, frames), clouds_only=True), 0.0),
+    "wall": lambda seed, frames: (simulate(_config(seed, frames, scene=SceneConfig(kind="wall"))), 0.0),
 }
 
 FIGURES = (
     "coverage",
+    "target_coverage",
     "agree_share",
     "control_ratio",
     "control_motion_m",
@@ -139,8 +247,12 @@ FIGURES = (
     "convention_ratio",
     "range_ratio",
     "range_s_r",
+    "azimuth_ratio",
+    "azimuth_s_alpha",
     "offset_ratio",
     "offset_best_s",
+    "footprint_hfov_deg",
+    "slide_ratio",
 )
 
 
@@ -204,6 +316,27 @@ def control_line(name: str, data: Dataset) -> str:
     return f"| {name} | {control.motion_m:.3f} | {control.ratio:.3f} | {control.informative} |"
 
 
+def truth_coverage_line(name: str, data: Dataset) -> str:
+    """The two overlaps of the verdict at the TRUE theta, on 8 frames spread over the recording (``--only truth``):
+    what an exact calibration would score, without calibrating."""
+    from fls3d.calib import CalibrationSettings
+    from fls3d.calib.checks import overlap_at
+
+    assert data.truth is not None
+    frames = data.frames()
+    chosen = [frames[i] for i in np.linspace(0, len(frames) - 1, min(8, len(frames))).round().astype(int)]
+    overlap = overlap_at(data, chosen, data.truth.calibration.as_array(), CalibrationSettings())
+    return f"| {name} | {overlap.coverage:.3f} | {overlap.target_coverage:.3f} | {overlap.n_frames} |"
+
+
+def _kinds(spec: str) -> list[str]:
+    """``--broken``: names, ``seen`` (the tuned-on setups) and ``unseen`` (every setup nobody tuned on)."""
+    kinds: list[str] = []
+    for name in spec.split(","):
+        kinds += list(BROKEN) if name == "seen" else list(UNSEEN) if name == "unseen" else [name]
+    return kinds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=30)
@@ -211,9 +344,13 @@ def main() -> None:
     parser.add_argument("--broken-cases", type=int, default=4, help="seeds per broken setup")
     parser.add_argument("--turbidities", default="1,2")
     parser.add_argument(
-        "--only", default="good,broken", help="good,broken; or control: the negative control alone, no calibration"
+        "--only",
+        default="good,broken",
+        help="good,broken; control: the negative control alone; truth: the overlaps at the true theta (no calibration)",
     )
-    parser.add_argument("--broken", default=",".join(BROKEN), help=f"any of {', '.join([*BROKEN, *UNSEEN])}")
+    parser.add_argument(
+        "--broken", default=",".join(BROKEN), help=f"seen, unseen, or any of {', '.join([*BROKEN, *UNSEEN])}"
+    )
     parser.add_argument("--trajectory", choices=("slow", "lively"), default="slow", help="of the good runs")
     parser.add_argument("--seed0", type=int, default=100, help="first seed of the good runs")
     parser.add_argument("--jobs", type=int, default=2)
@@ -223,10 +360,17 @@ def main() -> None:
     WORLD = options.world
     header = "| case | verdict | " + " | ".join(FIGURES) + " | checks s | total s | reasons |"
     rule = "|" + "---|" * (len(FIGURES) + 5)
-    if "control" not in options.only:
+    if "control" not in options.only and "truth" not in options.only:
         print(header)
         print(rule)
     good: dict[str, int] = {}
+    if "truth" in options.only:
+        print("| case | Table II coverage at truth | target coverage at truth | frames |\n|---|---|---|---|")
+        for turbidity in (float(t) for t in options.turbidities.split(",")):
+            for seed in range(options.seed0, options.seed0 + options.cases):
+                config = _config(seed, options.frames, turbidity=turbidity).with_random_theta()
+                print(truth_coverage_line(f"good t{turbidity:g} seed {seed}", simulate(config)), flush=True)
+        return
     if "control" in options.only:
         print("| case | cloud motion m | control ratio | informative |\n|---|---|---|---|")
         for seed in range(options.seed0, options.seed0 + options.cases):
@@ -234,7 +378,7 @@ def main() -> None:
                 extra = {"trajectory": LIVELY} if lively else {}
                 config = _config(seed, options.frames, **extra).with_random_theta()
                 print(control_line(f"good{' lively' if lively else ''} seed {seed}", simulate(config)), flush=True)
-        for kind in options.broken.split(","):
+        for kind in _kinds(options.broken):
             for seed in range(options.broken_cases):
                 data, _ = {**BROKEN, **UNSEEN}[kind](200 + seed, options.frames)
                 print(control_line(f"{kind} seed {200 + seed}", data), flush=True)
@@ -250,7 +394,7 @@ def main() -> None:
                 good[status] = good.get(status, 0) + 1
     broken: dict[str, dict[str, int]] = {}
     if "broken" in options.only:
-        for kind in options.broken.split(","):
+        for kind in _kinds(options.broken):
             for seed in range(options.broken_cases):
                 data, offset = {**BROKEN, **UNSEEN}[kind](200 + seed, options.frames)
                 row, status = _line(f"{kind} seed {200 + seed}", data, offset, options.jobs)

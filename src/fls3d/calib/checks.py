@@ -25,6 +25,12 @@ documented there.
 * **Range scale.** The coarse stage with a wide ``s_r`` axis (0.5-2, coarser in d_y and psi): a wrong
   ``--range-max`` scales every range by ``true / stated``, which the normal window (``s_r`` +- 0.12) cannot reach.
   The display range that a scale implies is ``range_max / s_r``.
+* **Azimuth scale.** The same with a wide ``s_alpha`` axis (0.45-2.25, steps of 0.1): a wrong ``--fls-hfov`` (the Oculus
+  M750d's 130 deg low-frequency fan read as its 70 deg high-frequency one, or the other way) scales every azimuth
+  by ``stated / true``; the field of view that a scale implies is ``hfov / s_alpha``.
+* **Fan footprint.** Fan images (ROS ``Image`` topics, fan folders) come drawn; ``--fls-hfov`` only says which
+  pixels belong to the fan. The azimuths that hold image content tell the drawn fan's aperture: content beyond
+  the stated fan, or a stated fan whose outer beams are black in every ping, means the aperture given is wrong.
 * **Time offset.** With a given (not estimated) offset, a short lag scan (:func:`estimate_time_offset` on a few
   frames) compares the given lag with the best one.
 """
@@ -42,20 +48,26 @@ from numpy.typing import NDArray
 from fls3d.calib.coarse import CoarseResult, cheap_score, coarse_search, refine_cheap
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
 from fls3d.calib.errors import CalibrationError
-from fls3d.calib.losses import evaluate
+from fls3d.calib.losses import coverage_loss, evaluate, loss_inputs
 from fls3d.calib.selection import select_points
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.data import Dataset, Frame
 from fls3d.features import WHOLE_TARGET_PERCENTILE
+from fls3d.geometry import FanGeometry
 
 __all__ = [
+    "AzimuthCheck",
     "ControlResult",
+    "FootprintCheck",
     "MirrorCheck",
     "OffsetCheck",
     "Overlap",
     "RangeCheck",
     "SetupChecks",
+    "azimuth_check",
     "cloud_distance",
+    "cloud_units_hint",
+    "fan_footprint",
     "mirror_check",
     "negative_control",
     "offset_check",
@@ -125,6 +137,38 @@ class RangeCheck:
 
 
 @dataclass(frozen=True)
+class AzimuthCheck:
+    """The wide azimuth-scale search.
+
+    Attributes:
+        s_alpha: best azimuth scale of the wide search.
+        score: its coarse score per frame.
+        ratio: ``score / normal score``.
+        implied_hfov: the FLS azimuth field of view that scale implies, ``hfov / s_alpha``, radians.
+    """
+
+    s_alpha: float
+    score: float
+    ratio: float
+    implied_hfov: float
+
+
+@dataclass(frozen=True)
+class FootprintCheck:
+    """The azimuth extent of the images' content against the stated fan.
+
+    Attributes:
+        implied_hfov: the azimuth span holding content (lit in most pings), radians.
+        stated_hfov: the fan's ``hfov``, radians.
+        n_pings: pings measured.
+    """
+
+    implied_hfov: float
+    stated_hfov: float
+    n_pings: int
+
+
+@dataclass(frozen=True)
 class OffsetCheck:
     """The short lag scan of a given time offset.
 
@@ -151,6 +195,8 @@ class SetupChecks:
     range_scale: RangeCheck | None
     offset: OffsetCheck | None
     seconds: float
+    azimuth_scale: AzimuthCheck | None = None
+    footprint: FootprintCheck | None = None
 
 
 @dataclass(frozen=True)
@@ -161,11 +207,17 @@ class Overlap:
         coverage: share of the filled FLS contours covered by the filled cloud contours.
         iou: intersection over union of the two.
         n_frames: frames scored.
+        target_coverage: the same share with the run's own FLS target mask (the background-relative detector by
+            default) instead of the whole-target percentile mask: the targets the calibration fitted. The
+            percentile mask also takes in bright floor texture, which the point selection removes from the
+            cloud, so no calibration can cover it (docs/design.md, "Issue 11 verdict, session 4"). NaN when
+            not measured.
     """
 
     coverage: float
     iou: float
     n_frames: int
+    target_coverage: float = math.nan
 
 
 _CHECK_POINTS = 100
@@ -231,6 +283,40 @@ def _neighbour_xy(dataset: Dataset, index: int, settings: CalibrationSettings) -
     except CalibrationError:
         return None
     return np.asarray(selection.xy, dtype=np.float64)
+
+
+_UNITS = ((1000.0, "millimetres"), (100.0, "centimetres"))
+
+
+def cloud_units_hint(frames: Sequence[Frame], *, range_max_m: float, wanted: int = 5) -> str | None:
+    """A sentence naming the likely unit of clouds that lie far beyond any sonar's range, ``None`` otherwise.
+
+    Clouds written in millimetres (or centimetres) and read as metres put every point hundreds of metres away, so
+    the point selection drops them all and no frame is usable; the generic "no usable frame" message then points
+    at the FLS. The hint fires when the median horizontal range of ``wanted`` frames' points exceeds 10 times
+    ``range_max_m`` (the FLS display range, metres) and a unit of :data:`_UNITS` brings it within 0.1-2 times it.
+    """
+    ranges = []
+    for position in _spread(len(frames), wanted):
+        points = np.asarray(frames[position].cloud.points, dtype=np.float64)
+        if points.size:
+            ranges.append(np.hypot(points[:, 0], points[:, 1]))
+    if not ranges:
+        return None
+    median = float(np.median(np.concatenate(ranges)))
+    if not (math.isfinite(median) and median > 10.0 * range_max_m):
+        return None
+    for factor, unit in _UNITS:
+        if 0.1 * range_max_m <= median / factor <= 2.0 * range_max_m:
+            return (
+                f"the clouds' points lie at a median range of {median:.0f} m, far beyond the sonars' reach: are they "
+                f"in {unit}? ({median / factor:.2f} m in metres; fls3d reads clouds in metres: convert them, or "
+                "re-extract with the right unit)"
+            )
+    return (
+        f"the clouds' points lie at a median range of {median:.0f} m, far beyond the sonars' reach: check the "
+        "clouds' unit (fls3d reads metres)"
+    )
 
 
 def negative_control(
@@ -409,6 +495,81 @@ def range_check(
     )
 
 
+def azimuth_check(
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    normal: CoarseResult,
+    settings: CalibrationSettings,
+    *,
+    s_alpha_range: tuple[float, float] = (0.45, 2.25),
+) -> AzimuthCheck | None:
+    """The coarse stage with a wide ``s_alpha`` axis (``s_alpha_range``, steps of 0.1, as the coarse stage's own)."""
+    if not contexts:
+        return None
+    low, high = s_alpha_range
+    centre = 0.5 * (low + high)
+    coarse = dataclasses.replace(settings.coarse, s_alpha_half_range=0.5 * (high - low), s_alpha_step=0.1)
+    optimizer = dataclasses.replace(
+        settings.optimizer,
+        scale_min=min(low, settings.optimizer.scale_min),
+        scale_max=max(high, settings.optimizer.scale_max),
+    )
+    wide_start = np.array([start[0], start[1], start[2], centre], dtype=np.float64)
+    result = coarse_search(contexts, wide_start, coarse, optimizer)
+    score = _per_frame(result)
+    base = _base_score(contexts, normal, settings)
+    s_alpha = float(result.theta[3])
+    return AzimuthCheck(
+        s_alpha=s_alpha,
+        score=score,
+        ratio=score / base if base > 0 else math.inf,
+        implied_hfov=contexts[0].fan.hfov / s_alpha,
+    )
+
+
+_FOOTPRINT_BIN = math.radians(1.0)
+_FOOTPRINT_RANGE = (0.3, 0.95)
+
+
+def fan_footprint(images: Sequence[NDArray[np.generic]], fan: FanGeometry) -> FootprintCheck | None:
+    """The azimuth span of the images' content (non-zero pixels), to compare with the stated ``fan.hfov``.
+
+    Pixels between 0.3 and 0.95 of the display range (clear of the near-field blanking and the far edge) are
+    binned by azimuth in 1 deg bins over the whole image, inside the stated fan or not; a bin holds content
+    when more than half its pixels are non-zero, over all ``images`` together. The span runs from the widest
+    content bin on the port side to the widest on the starboard side (a drawn fan is black outside its aperture).
+
+    Args:
+        images: ``(H, W)`` uint8 (or ``(H, W, 3)``) fan images of shape ``fan.shape``.
+        fan: the stated fan geometry.
+
+    Returns:
+        The footprint, or ``None`` without images or without any content bin.
+    """
+    usable = [np.asarray(image) for image in images if np.asarray(image).shape[:2] == fan.shape]
+    if not usable:
+        return None
+    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
+    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    low, high = _FOOTPRINT_RANGE
+    keep = (r >= low * fan.range_max) & (r < high * fan.range_max)
+    bins = np.floor(a[keep] / _FOOTPRINT_BIN).astype(np.intp)
+    offset = int(bins.min())
+    bins -= offset
+    counts = np.bincount(bins)
+    lit = np.zeros(counts.shape, dtype=np.float64)
+    for image in usable:
+        grey = image if image.ndim == 2 else image.max(axis=2)
+        lit += np.bincount(bins, weights=(grey[keep] > 0).astype(np.float64), minlength=counts.size)
+    share = lit / np.maximum(1, counts * len(usable))
+    content = np.flatnonzero((share > 0.5) & (counts > 0))
+    if content.size == 0:
+        return None
+    port = (content.min() + offset) * _FOOTPRINT_BIN
+    starboard = (content.max() + offset + 1) * _FOOTPRINT_BIN
+    return FootprintCheck(implied_hfov=float(starboard - port), stated_hfov=fan.hfov, n_pings=len(usable))
+
+
 def offset_check(
     dataset: Dataset,
     theta: NDArray[np.float64],
@@ -513,6 +674,8 @@ def run_setup_checks(
     half = _spread(len(frames), max(2, (len(frames) + 1) // 2))
     mirror = mirror_check(dataset, [frames[i] for i in half], [contexts[i] for i in half], start, coarse, light)
     range_scale = range_check(contexts, start, coarse, light)
+    azimuth_scale = azimuth_check(contexts, start, coarse, light)
+    footprint = fan_footprint([frame.ping.image for frame in frames], dataset.fan)
     offset = None
     if given_offset_s is not None:
         offset = offset_check(
@@ -524,6 +687,8 @@ def run_setup_checks(
         range_scale=range_scale,
         offset=offset,
         seconds=time.perf_counter() - began,
+        azimuth_scale=azimuth_scale,
+        footprint=footprint,
     )
 
 
@@ -545,4 +710,14 @@ def overlap_at(
         iou.append(1.0 - float(losses["iou"]))
     if not coverage:
         return Overlap(coverage=math.nan, iou=math.nan, n_frames=0)
-    return Overlap(coverage=float(np.mean(coverage)), iou=float(np.mean(iou)), n_frames=len(coverage))
+    targets = []
+    for context in _contexts([(frame, frame.ping.image) for frame in frames], dataset, settings):
+        if context is not None:
+            cloud = loss_inputs(context, theta).cloud.contours.filled
+            targets.append(1.0 - coverage_loss(context.fls.filled, cloud, fls_area=context.fls_area_px))
+    return Overlap(
+        coverage=float(np.mean(coverage)),
+        iou=float(np.mean(iou)),
+        n_frames=len(coverage),
+        target_coverage=float(np.mean(targets)) if targets else math.nan,
+    )

@@ -31,7 +31,14 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.checks import Overlap, SetupChecks, overlap_at, run_setup_checks, setup_check_settings
+from fls3d.calib.checks import (
+    Overlap,
+    SetupChecks,
+    cloud_units_hint,
+    overlap_at,
+    run_setup_checks,
+    setup_check_settings,
+)
 from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
 from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
@@ -204,6 +211,8 @@ def _checks_dict(checks: SetupChecks) -> dict[str, Any]:
         "negative_control": plain(checks.control),
         "mirror": plain(checks.mirror),
         "range_scale": plain(checks.range_scale),
+        "azimuth_scale": plain(checks.azimuth_scale),
+        "fan_footprint": plain(checks.footprint),
         "time_offset": plain(checks.offset),
         "seconds": checks.seconds,
     }
@@ -338,8 +347,11 @@ def _probe_contexts(
     return contexts, reasons
 
 
-def _no_target_error(frames: Sequence[Frame], reasons: Counter[str]) -> CalibrationError:
+def _no_target_error(frames: Sequence[Frame], reasons: Counter[str], range_max_m: float) -> CalibrationError:
     summary = "; ".join(f"{reason} ({count} frames)" for reason, count in reasons.most_common(3))
+    units = cloud_units_hint(frames, range_max_m=range_max_m)
+    if units is not None:
+        return CalibrationError(f"no usable frame among {len(frames)}: {units}")
     return CalibrationError(
         f"no usable frame among {len(frames)}: {summary or 'no frame'}. Check the FLS threshold settings, the "
         "display range (--range-max) and that the targets are in view"
@@ -426,7 +438,7 @@ def calibrate_dataset(
         progress("coarse", 0, 1)
         contexts, reasons = _probe_contexts(selected, dataset, settings, wanted, coarse=True)
         if not contexts:
-            raise _no_target_error(selected, reasons)
+            raise _no_target_error(selected, reasons, dataset.fan.range_max)
         coarse = coarse_search(contexts[: settings.coarse.n_frames], start_theta, settings.coarse, settings.optimizer)
         contexts = [context.without_coarse() for context in contexts]  # the maps live only during the stage
         progress("coarse", 1, 1)
@@ -507,7 +519,7 @@ def calibrate_dataset(
         ordered = [results[cloud] for cloud in selected.cloud_index.tolist()]
         ok = [result for result in ordered if result.status == "ok" and result.theta is not None]
         if not ok:
-            raise _no_target_error(selected, Counter(result.reason for result in ordered))
+            raise _no_target_error(selected, Counter(result.reason for result in ordered), dataset.fan.range_max)
         units = contexts_units(contexts)
         consolidated = consolidate(np.array([result.theta for result in ok]), settings.consolidation, units=units)
         return key, ordered, ok, consolidated, len(ordered) - fresh
@@ -628,6 +640,7 @@ def calibrate_dataset(
         start_is_identity=start is None or bool(np.allclose(start_theta, Calibration.identity().as_array())),
         checks=setup,
         range_max_m=dataset.fan.range_max,
+        hfov=dataset.fan.hfov,
         cloud_convention=convention,
         slide_ratio=slide_ratio,
     )

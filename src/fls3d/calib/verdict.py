@@ -44,9 +44,14 @@ class VerdictThresholds:
     """Where each check turns a run into ``warn`` or ``fail`` (measured figures in ``docs/design.md``).
 
     Attributes:
-        coverage_fail, coverage_warn: Table II coverage at the result below which the run fails / warns.
+        coverage_fail, coverage_warn: Table II coverage at the result below which the run fails / warns (no warn
+            band by default: accurate realistic runs score 0.20-0.25, so the target coverage warns instead).
+        target_coverage_fail, target_coverage_warn: the share of the run's own FLS target mask covered by the
+            cloud at the result (:class:`~fls3d.calib.checks.Overlap`) below which the run fails / warns.
         bound_margin: share of a parameter's bound range within which an estimate counts as on the bound.
         agree_fail, agree_warn: share of the frames with an estimate that entered the median.
+        frames_warn: fewer frames than this in the median warn (too few for the interval: the bootstrap over
+            3 frames has only 10 distinct resamples).
         control_warn, control_fail: negative control ratio (true / shuffled coarse score) above which the
             pairing does not fit clearly better than a shuffled one (warn), or no better at all (fail); only
             counted when the control is informative (the clouds move between the swapped frames).
@@ -54,6 +59,11 @@ class VerdictThresholds:
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
+        azimuth_ratio: the wide azimuth-scale search's score over the normal one below which it fits clearly better.
+        azimuth_min_change: ... and only when its ``s_alpha`` differs from the run's by more than this.
+        s_alpha_warn: a final ``|s_alpha - 1|`` above this warns (with the implied azimuth field of view).
+        footprint_share: the images' content spanning an aperture that differs from the stated ``hfov`` by more
+            than this share of it (and by more than 5 deg) warns: ``--fls-hfov`` is wrong for drawn fan images.
         offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
         slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
@@ -62,16 +72,23 @@ class VerdictThresholds:
     """
 
     coverage_fail: float = 0.2
-    coverage_warn: float = 0.25
+    coverage_warn: float = 0.2
+    target_coverage_fail: float = 0.1
+    target_coverage_warn: float = 0.1
     bound_margin: float = 0.02
     agree_fail: float = 0.5
     agree_warn: float = 0.7
+    frames_warn: float = 5.0
     control_warn: float = 0.8
     control_fail: float = 0.9
     mirror_ratio: float = 0.6
     range_ratio: float = 0.8
     range_min_change: float = 0.1
     s_r_warn: float = 0.15
+    azimuth_ratio: float = 0.8
+    azimuth_min_change: float = 0.1
+    s_alpha_warn: float = 0.15
+    footprint_share: float = 0.1
     offset_ratio: float = 0.7
     offset_min_change_s: float = 0.25
     slide_warn: float = 0.45
@@ -83,6 +100,7 @@ class VerdictThresholds:
                 raise CalibrationError(f"VerdictThresholds.{name} must be a finite number >= 0, got {value!r}")
         if (
             self.coverage_fail > self.coverage_warn
+            or self.target_coverage_fail > self.target_coverage_warn
             or self.agree_fail > self.agree_warn
             or self.slide_warn > self.slide_fail
         ):
@@ -129,6 +147,7 @@ def judge(
     start_is_identity: bool,
     checks: SetupChecks | None,
     range_max_m: float,
+    hfov: float = math.radians(130.0),
     cloud_convention: str | None = None,
     slide_ratio: float = math.nan,
     thresholds: VerdictThresholds | None = None,
@@ -146,6 +165,7 @@ def judge(
             loss is no warning sign).
         checks: the setup checks and negative control (``None`` when switched off).
         range_max_m: the FLS display range the run used, metres.
+        hfov: the FLS azimuth field of view the run used, radians.
         cloud_convention: the clouds' convention as the reader recorded it (``"flu"``/``"frd"``), if known.
         slide_ratio: the lateral-slide ratio of the held-out frames (:class:`VerdictThresholds`; NaN: not measured).
         thresholds: the thresholds (defaults: :class:`VerdictThresholds`).
@@ -199,6 +219,33 @@ def judge(
                 f"{wide.ratio:.2f}): the FLS display range is probably about {wide.implied_range_m:.1f} m, not "
                 f"{range_max_m:g} m; check --range-max (of extract or calibrate)"
             )
+    if checks is not None and checks.azimuth_scale is not None:
+        wide_alpha = checks.azimuth_scale
+        figures["azimuth_ratio"] = wide_alpha.ratio
+        figures["azimuth_s_alpha"] = wide_alpha.s_alpha
+        far = (
+            abs(wide_alpha.s_alpha - float(theta[3])) > limits.azimuth_min_change
+            or abs(wide_alpha.s_alpha - 1.0) > limits.s_alpha_warn
+        )
+        if wide_alpha.ratio < limits.azimuth_ratio and far:
+            fails.append(
+                f"an azimuth scale s_alpha = {wide_alpha.s_alpha:.2f}, far from 1, fits clearly better (score ratio "
+                f"{wide_alpha.ratio:.2f}): the FLS azimuth field of view is probably about "
+                f"{math.degrees(wide_alpha.implied_hfov):.0f} deg, not {math.degrees(hfov):.0f} deg; check "
+                "--fls-hfov (of extract)"
+            )
+    if checks is not None and checks.footprint is not None:
+        drawn = checks.footprint
+        figures["footprint_hfov_deg"] = math.degrees(drawn.implied_hfov)
+        gap = abs(drawn.implied_hfov - drawn.stated_hfov)
+        if gap > max(limits.footprint_share * drawn.stated_hfov, math.radians(5.0)):
+            side = "beyond the stated fan" if drawn.implied_hfov > drawn.stated_hfov else "only on part of the fan"
+            warns.append(
+                f"the FLS images hold content over about {math.degrees(drawn.implied_hfov):.0f} deg of azimuth, "
+                f"{side} of {math.degrees(drawn.stated_hfov):.0f} deg: the aperture given is probably wrong; "
+                f"re-extract with --fls-hfov {math.degrees(drawn.implied_hfov):.0f} (the result may still hold: "
+                "the fan image's pixels keep their geometry, only the fan's edge moves)"
+            )
     if checks is not None and checks.offset is not None:
         lag = checks.offset
         figures["offset_ratio"] = lag.ratio
@@ -219,6 +266,11 @@ def judge(
                 f"time (score ratio {control.ratio:.2f} > {limits.control_warn}): the data may not determine the "
                 "calibration. Are the FLS and the clouds from the same recording, with the right time base?"
             )
+    figures["target_coverage"] = overlap.target_coverage
+    # Two forms of the overlap, each where it separates: the Table II coverage fails the unrelated clouds of the
+    # clean world (0.10-0.15 against >= 0.60 for good runs) but cannot warn in the realistic one (accurate runs
+    # score 0.20-0.25: bright floor texture in its mask); the run's own target mask separates the realistic world
+    # (good >= 0.13, broken <= 0.085) but not the clean one (docs/design.md, "Issue 11 verdict, session 4").
     if math.isfinite(overlap.coverage):
         if overlap.coverage < limits.coverage_fail:
             fails.append(
@@ -227,7 +279,20 @@ def judge(
             )
         elif overlap.coverage < limits.coverage_warn:
             warns.append(f"Table II coverage at the result is only {overlap.coverage:.2f} (< {limits.coverage_warn})")
-    else:
+    if math.isfinite(overlap.target_coverage):
+        if overlap.target_coverage < limits.target_coverage_fail:
+            fails.append(
+                f"the cloud covers only {100 * overlap.target_coverage:.0f} % of the FLS targets at the result "
+                f"(< {100 * limits.target_coverage_fail:.0f} %): the cloud and the image do not show the same "
+                "objects here. Are they from the same recording, with the right time base? (Or the FLS image is "
+                "too poor to show the targets: turbid water, a low gain; then the overlay pictures show it)"
+            )
+        elif overlap.target_coverage < limits.target_coverage_warn:
+            warns.append(
+                f"the cloud covers only {100 * overlap.target_coverage:.0f} % of the FLS targets at the result "
+                f"(< {100 * limits.target_coverage_warn:.0f} %)"
+            )
+    if not (math.isfinite(overlap.coverage) or math.isfinite(overlap.target_coverage)):
         warns.append("no frame could be scored for the Table II overlap")
     span = np.asarray(upper, dtype=np.float64) - np.asarray(lower, dtype=np.float64)
     on_bound = (theta - lower <= limits.bound_margin * span) | (upper - theta <= limits.bound_margin * span)
@@ -244,10 +309,22 @@ def judge(
             fails.append(f"only {frames_used} of {frames_estimated} frames agree with the median ({100 * share:.0f} %)")
         elif share < limits.agree_warn:
             warns.append(f"only {frames_used} of {frames_estimated} frames agree with the median ({100 * share:.0f} %)")
+    if 0 < frames_used < limits.frames_warn:
+        warns.append(
+            f"only {frames_used} frame{'s' if frames_used > 1 else ''} entered the median: too few for the "
+            f"interval to mean much; calibrate on more frames (at least {limits.frames_warn:g}; 20 or more "
+            "with the targets seen from several positions)"
+        )
     if abs(float(theta[2]) - 1.0) > limits.s_r_warn:
         warns.append(
             f"s_r = {float(theta[2]):.3f} is far from 1: the FLS display range may be wrong (the scale implies "
             f"{range_max_m / float(theta[2]):.1f} m against the {range_max_m:g} m used); check --range-max"
+        )
+    if abs(float(theta[3]) - 1.0) > limits.s_alpha_warn:
+        warns.append(
+            f"s_alpha = {float(theta[3]):.3f} is far from 1: the FLS azimuth field of view may be wrong (the scale "
+            f"implies {math.degrees(hfov / float(theta[3])):.0f} deg against the {math.degrees(hfov):.0f} deg used); "
+            "check --fls-hfov (of extract)"
         )
     figures["loss_start"] = loss_start
     figures["loss_final"] = loss_final

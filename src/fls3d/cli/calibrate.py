@@ -334,6 +334,20 @@ def _print_verdict(console: Any, result: CalibrationResult) -> None:
     console.print(f"[bold {colour}]verdict: {verdict.status.upper()}[/bold {colour}]")
     for reason in verdict.reasons:
         console.print(f"  [{colour}]-[/{colour}] {reason}")
+    figures = verdict.figures
+    shown = []
+    target = figures.get("target_coverage")
+    if isinstance(target, float) and math.isfinite(target):
+        shown.append(f"cloud covers {100 * target:.0f} % of the FLS targets")
+    coverage = figures.get("coverage")
+    if isinstance(coverage, float) and math.isfinite(coverage):
+        shown.append(f"Table II coverage {coverage:.2f}")
+    if figures.get("control_informative") is False:
+        shown.append("negative control not informative (the scene hardly moves between the frames compared)")
+    elif isinstance(figures.get("control_ratio"), float):
+        shown.append(f"negative control ratio {figures['control_ratio']:.2f}")
+    if shown:
+        console.print(f"  [dim]({'; '.join(shown)})[/dim]")
 
 
 def _write_outputs(
