@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fls3d.calib.checks import Overlap
+from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks
 from fls3d.calib.verdict import judge
 
 LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
@@ -67,3 +67,42 @@ def test_few_frames_warn_and_name_the_fix() -> None:
     status, reasons = _status(0.6, 0.5, frames_used=3, frames_estimated=3)
     assert status == "warn"
     assert "more frames" in reasons[0]
+
+
+def _with_mirror(mirror_ratio: float, convention_ratio: float) -> tuple[str, tuple[str, ...]]:
+    checks = SetupChecks(
+        control=None,
+        mirror=MirrorCheck(
+            score=1.0, ratio=mirror_ratio, convention_score=1.0, convention_ratio=convention_ratio, median_z_m=0.3
+        ),
+        range_scale=None,
+        offset=None,
+        seconds=0.0,
+    )
+    verdict = judge(
+        theta=np.array([0.1, 0.05, 1.02, 0.98]),
+        lower=LOWER,
+        upper=UPPER,
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2),
+        frames_used=18,
+        frames_estimated=20,
+        loss_start=-5.0,
+        loss_final=-9.0,
+        start_is_identity=True,
+        checks=checks,
+        range_max_m=6.0,
+    )
+    return verdict.status, verdict.reasons
+
+
+def test_clouds_of_another_recording_from_a_static_vehicle_never_pass() -> None:
+    # realistic world, static vehicle, unrelated clouds (seed 200): Table II 0.209, target 0.124, control
+    # uninformative: only the mirror / convention ratios (1.31 / 1.05) tell
+    status, reasons = _with_mirror(1.308, 1.053)
+    assert status != "pass"
+    assert "same recording" in reasons[0]
+
+
+def test_a_good_run_whose_setup_is_specific_passes() -> None:
+    # the least specific good realistic run measured (seed 108): mirror 2.12, convention 1.81
+    assert _with_mirror(2.122, 1.808)[0] == "pass"

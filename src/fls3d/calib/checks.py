@@ -327,7 +327,7 @@ def negative_control(
     normal: CoarseResult,
     settings: CalibrationSettings,
     *,
-    min_motion_m: float = 0.02,
+    min_motion_m: float = 0.03,
 ) -> ControlResult | None:
     """Score the true pairing of ``frames`` against the same clouds paired with the pings of other frames: cloud
     ``k`` with the ping of frame ``(k + s) mod n``, for the shift ``s`` whose clouds differ most from their own.
@@ -348,7 +348,9 @@ def negative_control(
         normal: the run's coarse result on ``contexts`` (unused: both pairings are searched with ``settings``, so
             that they compare like with like).
         settings: calibration settings.
-        min_motion_m: the median scene motion (metres, as above) below which the control is uninformative.
+        min_motion_m: the median scene motion (metres, as above) below which the control is uninformative (0.02 in
+            session 3; 0.03 since good slow-drift runs at turbidity 2 reached 0.018-0.021: docs/design.md, "Issue 11
+            verdict, session 4").
 
     Returns:
         The control, or ``None`` with fewer than two usable frames.

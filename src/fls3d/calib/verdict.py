@@ -56,6 +56,10 @@ class VerdictThresholds:
             pairing does not fit clearly better than a shuffled one (warn), or no better at all (fail); only
             counted when the control is informative (the clouds move between the swapped frames).
         mirror_ratio: the mirrored setup's coarse score over the normal one below which it fits clearly better.
+        specific_warn, specific_fail: the larger of the mirror and convention ratios below which the run's own
+            setup fits hardly better than both wrong ones (warn) or no better (fail): the image and the clouds do
+            not pin each other down, as with clouds of another recording seen from a static vehicle, where the
+            negative control cannot tell (good runs >= 2.1, such broken runs 1.05-1.58).
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
@@ -82,6 +86,8 @@ class VerdictThresholds:
     control_warn: float = 0.8
     control_fail: float = 0.9
     mirror_ratio: float = 0.6
+    specific_warn: float = 1.8
+    specific_fail: float = 1.2
     range_ratio: float = 0.8
     range_min_change: float = 0.1
     s_r_warn: float = 0.15
@@ -103,6 +109,7 @@ class VerdictThresholds:
             or self.target_coverage_fail > self.target_coverage_warn
             or self.agree_fail > self.agree_warn
             or self.slide_warn > self.slide_fail
+            or self.specific_fail > self.specific_warn
         ):
             raise CalibrationError("VerdictThresholds: each fail threshold must not exceed its warn threshold")
 
@@ -208,6 +215,15 @@ def judge(
             fails.append(convention)
         elif mirror_fits:
             fails.append(mirrored)
+        specific = max(mirror.ratio, mirror.convention_ratio)
+        figures["setup_specificity"] = specific
+        if not (convention_fits or mirror_fits) and specific < limits.specific_warn:
+            (fails if specific < limits.specific_fail else warns).append(
+                f"the run's setup fits hardly better than a mirrored image or the other cloud convention (best of "
+                f"the two score ratios {specific:.2f} < {limits.specific_warn}): the image and the clouds do not pin "
+                "each other down. Are they from the same recording? (with a static vehicle the negative control "
+                "cannot check the pairing)"
+            )
     if checks is not None and checks.range_scale is not None:
         wide = checks.range_scale
         figures["range_ratio"] = wide.ratio
