@@ -106,8 +106,8 @@ def test_without_a_floor_only_points_in_the_fls_aperture_are_kept() -> None:
     selected = select_points(wall, CloudSelectionSettings(), range_max_default=8.0, fls_half_aperture=vfov / 2)
     kept = np.arctan2(selected.z, np.hypot(selected.xy[:, 0], selected.xy[:, 1]))
     assert selected.floor is None
-    centre = float(np.median(np.arctan2(wall[:, 2], np.hypot(wall[:, 0], wall[:, 1]))))
-    assert np.abs(kept - centre).max() <= 0.5 * vfov + math.radians(2.0) + 1e-9
+    # No floor: the gate is centred on the 3D sonar's axis (the shared tilt), not on the wall's median elevation.
+    assert np.abs(kept).max() <= 0.5 * vfov + math.radians(2.0) + 1e-9
     assert selected.n_aperture == 4000 - selected.xy.shape[0] > 0
     # The horizontal ranges the paper's model uses spread less once the unheard points are gone.
     assert np.ptp(selected.xy[:, 0]) < 0.6 * np.ptp(wall[:, 0])

@@ -101,15 +101,21 @@ def fit_floor_plane(
     return (float(normal[0]), float(normal[1]), float(normal[2]), d)
 
 
-def _inside_fls_beam(xyz: NDArray[np.float64], half_width: float) -> NDArray[np.bool_]:
-    """``(N,)`` True for the points within ``half_width`` radians of elevation of the structure's median elevation.
+def _inside_fls_beam(xyz: NDArray[np.float64], half_width: float, *, on_floor: bool) -> NDArray[np.bool_]:
+    """``(N,)`` True for the points within ``half_width`` radians of elevation of the FLS beam's assumed centre.
 
-    The FLS's beam is centred on the median elevation of the points left after the floor removal (what both
-    sonars look at), not on the 3D sonar's horizontal plane: the FLS may be pitched differently from the 3D
-    sonar (the paper's model, which drops z, cannot tell), and a gate about the plane would then cut the targets.
+    With a floor removed, or floor removal switched off (``on_floor``), the beam is centred on the median
+    elevation of the points left (the objects both sonars look at), not on the 3D sonar's horizontal plane: the
+    FLS may be pitched differently from the 3D sonar (the paper's model, which drops z, cannot tell), and a gate
+    about the plane would then cut the targets. Where a floor was looked for and none found (a wall, pier or
+    hull) the points span the 3D sonar's whole vertical aperture and their median follows how far the structure
+    reaches up or down, not where the FLS looks; the gate is then centred on the 3D sonar's axis, the paper
+    model's shared tilt (measured on the wall scene: docs/design/calib.md, "Issue 10 objective, session 4" and
+    "Walls and hulls").
     """
     elevation = np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1]))
-    inside: NDArray[np.bool_] = np.abs(elevation - float(np.median(elevation))) <= half_width
+    centre = float(np.median(elevation)) if on_floor else 0.0
+    inside: NDArray[np.bool_] = np.abs(elevation - centre) <= half_width
     return inside
 
 
@@ -128,7 +134,8 @@ def select_points(
         range_max_default: the horizontal range limit in metres when ``settings.range_max_m`` is ``None``.
         fls_half_aperture: half the FLS's vertical aperture (radians, ``fan.vfov / 2``); with
             ``settings.elevation_margin``, points farther than both in elevation from the median elevation of
-            the points left after the floor removal are dropped (counted in ``n_aperture``). ``None``: no gate.
+            the points left after the floor removal (without a floor: from the 3D sonar's axis) are dropped (counted in
+            ``n_aperture``). ``None``: no gate.
 
     Returns:
         The kept horizontal coordinates and the counts of what was dropped.
@@ -154,7 +161,9 @@ def select_points(
             xyz = xyz[above]
     n_aperture = 0
     if fls_half_aperture is not None and settings.elevation_margin is not None and xyz.shape[0]:
-        inside = _inside_fls_beam(xyz, fls_half_aperture + settings.elevation_margin)
+        inside = _inside_fls_beam(
+            xyz, fls_half_aperture + settings.elevation_margin, on_floor=floor is not None or settings.floor == "none"
+        )
         n_aperture = int(xyz.shape[0] - inside.sum())
         xyz = xyz[inside]
     if xyz.shape[0] > settings.max_points:
