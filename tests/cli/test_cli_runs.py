@@ -122,11 +122,21 @@ def test_a_changed_cloud_is_recomputed_and_the_rest_reused(tmp_path: Path, capsy
 
 
 def test_sigint_exits_130_says_what_was_kept_and_the_rerun_resumes(tmp_path: Path) -> None:
-    data = _write(tmp_path / "data", frames=16, seed=13)
+    # 40 frames: the per-frame stage takes a few seconds, so the interrupt lands inside it, not after it.
+    data = _write(tmp_path / "data", frames=40, seed=13)
     out = tmp_path / "cal"
     argv = [sys.executable, "-m", "fls3d.cli.app", "calibrate", str(data), "--out", str(out), "--no-checks"]
     env = {**os.environ, "COLUMNS": "200"}
-    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    # A user's shell delivers Ctrl-C to a process whose SIGINT is at its default; a test runner's worker may
+    # ignore SIGINT, and a child inheriting that would never see it.
+    process = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     journal = out / "frames.jsonl"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and process.poll() is None:
@@ -141,7 +151,7 @@ def test_sigint_exits_130_says_what_was_kept_and_the_rerun_resumes(tmp_path: Pat
     assert "interrupted:" in err, err
     assert "run the same command again" in err, err
     kept = len(_journal(out))
-    assert 2 <= kept < 16
+    assert 2 <= kept < 40
     rerun = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600)
     assert rerun.returncode in (0, 1), rerun.stderr
     assert f"{kept} reused" in rerun.stderr, rerun.stderr
