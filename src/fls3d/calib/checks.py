@@ -466,6 +466,37 @@ def mirror_check(
     )
 
 
+def _wide_scale_search(
+    contexts: Sequence[FrameContext],
+    start: NDArray[np.float64],
+    normal: CoarseResult,
+    settings: CalibrationSettings,
+    *,
+    axis: int,
+    scale_range: tuple[float, float],
+    step: float,
+) -> tuple[float, float, float]:
+    """The coarse stage with one scale axis (``axis`` 2: ``s_r``, 3: ``s_alpha``) widened to ``scale_range`` in
+    steps of ``step``; returns the best scale, its score per frame and that score over the normal one."""
+    low, high = scale_range
+    half = 0.5 * (high - low)
+    if axis == 2:
+        coarse = dataclasses.replace(settings.coarse, s_r_half_range=half, s_r_step=step)
+    else:
+        coarse = dataclasses.replace(settings.coarse, s_alpha_half_range=half, s_alpha_step=step)
+    optimizer = dataclasses.replace(
+        settings.optimizer,
+        scale_min=min(low, settings.optimizer.scale_min),
+        scale_max=max(high, settings.optimizer.scale_max),
+    )
+    wide_start = np.array(start, dtype=np.float64)
+    wide_start[axis] = 0.5 * (low + high)
+    result = coarse_search(contexts, wide_start, coarse, optimizer)
+    score = _per_frame(result)
+    base = _base_score(contexts, normal, settings)
+    return float(result.theta[axis]), score, score / base if base > 0 else math.inf
+
+
 def range_check(
     contexts: Sequence[FrameContext],
     start: NDArray[np.float64],
@@ -477,29 +508,8 @@ def range_check(
     """The coarse stage with a wide ``s_r`` axis (``s_r_range``, steps of 0.05)."""
     if not contexts:
         return None
-    low, high = s_r_range
-    centre = 0.5 * (low + high)
-    coarse = dataclasses.replace(
-        settings.coarse,
-        s_r_half_range=0.5 * (high - low),
-        s_r_step=0.05,
-    )
-    optimizer = dataclasses.replace(
-        settings.optimizer,
-        scale_min=min(low, settings.optimizer.scale_min),
-        scale_max=max(high, settings.optimizer.scale_max),
-    )
-    wide_start = np.array([start[0], start[1], centre, start[3]], dtype=np.float64)
-    result = coarse_search(contexts, wide_start, coarse, optimizer)
-    score = _per_frame(result)
-    base = _base_score(contexts, normal, settings)
-    s_r = float(result.theta[2])
-    return RangeCheck(
-        s_r=s_r,
-        score=score,
-        ratio=score / base if base > 0 else math.inf,
-        implied_range_m=contexts[0].fan.range_max / s_r,
-    )
+    s_r, score, ratio = _wide_scale_search(contexts, start, normal, settings, axis=2, scale_range=s_r_range, step=0.05)
+    return RangeCheck(s_r=s_r, score=score, ratio=ratio, implied_range_m=contexts[0].fan.range_max / s_r)
 
 
 def azimuth_check(
@@ -513,25 +523,10 @@ def azimuth_check(
     """The coarse stage with a wide ``s_alpha`` axis (``s_alpha_range``, steps of 0.1, as the coarse stage's own)."""
     if not contexts:
         return None
-    low, high = s_alpha_range
-    centre = 0.5 * (low + high)
-    coarse = dataclasses.replace(settings.coarse, s_alpha_half_range=0.5 * (high - low), s_alpha_step=0.1)
-    optimizer = dataclasses.replace(
-        settings.optimizer,
-        scale_min=min(low, settings.optimizer.scale_min),
-        scale_max=max(high, settings.optimizer.scale_max),
+    s_alpha, score, ratio = _wide_scale_search(
+        contexts, start, normal, settings, axis=3, scale_range=s_alpha_range, step=0.1
     )
-    wide_start = np.array([start[0], start[1], start[2], centre], dtype=np.float64)
-    result = coarse_search(contexts, wide_start, coarse, optimizer)
-    score = _per_frame(result)
-    base = _base_score(contexts, normal, settings)
-    s_alpha = float(result.theta[3])
-    return AzimuthCheck(
-        s_alpha=s_alpha,
-        score=score,
-        ratio=score / base if base > 0 else math.inf,
-        implied_hfov=contexts[0].fan.hfov / s_alpha,
-    )
+    return AzimuthCheck(s_alpha=s_alpha, score=score, ratio=ratio, implied_hfov=contexts[0].fan.hfov / s_alpha)
 
 
 _FOOTPRINT_BIN = math.radians(1.0)
