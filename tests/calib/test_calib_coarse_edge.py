@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.calib import CalibrationSettings, build_frame_context, cheap_score
-from fls3d.calib.coarse import edge_profile
+from fls3d.calib.coarse import edge_profile, front_points
 from fls3d.geometry import Calibration, FanGeometry, project_points
 
 FAN = FanGeometry(height=240, n_beams=256)
@@ -82,3 +82,49 @@ def test_the_range_profile_holds_the_cloud_to_the_face_where_the_mask_lets_it_si
     assert maps is not None
     profile = edge_profile(maps, FAN)
     assert np.isfinite(profile).sum() > 60
+
+
+def _strays(rng: np.random.Generator, runs: int) -> NDArray[np.float32]:
+    """Spurious returns in front of the wall, as the realistic 3D-15 gives them: short runs (2-6 points) of
+    neighbouring beams sharing one range, 0.3-2.5 m out."""
+    parts = []
+    for _ in range(runs):
+        rng_m = rng.uniform(0.3, 2.5)
+        azimuth = rng.uniform(-0.7, 0.7) + 0.012 * np.arange(rng.integers(2, 7))
+        parts.append(np.column_stack([rng_m * np.cos(azimuth), rng_m * np.sin(azimuth), np.zeros(azimuth.size)]))
+    return np.vstack(parts).astype(np.float32)
+
+
+def test_front_points_drop_the_isolated_returns_and_keep_the_surface() -> None:
+    rng = np.random.default_rng(7)
+    wall = _wall(rng)
+    strays = _strays(rng, 60)
+    points = np.vstack([wall, strays])
+    context = build_frame_context(_image(wall, rng), points, FAN, CalibrationSettings(), coarse=True)
+    keep = front_points(context)
+    near = np.hypot(context.x, context.y) < 2.6  # the strays; the wall starts at 2.1 m (its port end)
+    surface = ~near
+    assert keep[surface].mean() > 0.97
+    assert keep[near & (np.hypot(context.x, context.y) < 2.0)].mean() < 0.1
+    assert front_points(context) is keep  # computed once per context
+
+
+def test_the_range_profile_ignores_strays_in_front_of_the_wall() -> None:
+    """A third of the 1-degree bins had a stray as the cloud's nearest point on the realistic wall; with them
+    the term preferred a theta 0.7 m along the wall. Here a slide of 0.3 m (s_r taking up the slant) must still
+    cost more than the truth."""
+    rng = np.random.default_rng(11)
+    settings = CalibrationSettings()
+    contexts = []
+    for _ in range(2):
+        wall = _wall(rng)
+        points = np.vstack([wall, _strays(rng, 50)])
+        contexts.append(build_frame_context(_image(wall, rng), points, FAN, settings, coarse=True))
+    truth = THETA.as_array()
+    thetas = np.stack([truth, truth + np.array([0.3, 0.0, -0.025, 0.0])])
+    coarse = settings.coarse
+    base = {"n_points": coarse.n_points, "truncation_m": coarse.truncation_m, "targets": False}
+    edge = cheap_score(contexts, thetas, **base, edge_weight=1.0, edge_points=coarse.edge_points) - cheap_score(
+        contexts, thetas, **base
+    )
+    assert edge[0] < edge[1] - 0.1

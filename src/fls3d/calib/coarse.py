@@ -41,6 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import minimum_filter1d
+from scipy.spatial import cKDTree
 
 from fls3d.calib.context import CoarseMaps, FrameContext
 from fls3d.calib.errors import CalibrationError
@@ -52,6 +54,7 @@ __all__ = [
     "cheap_score",
     "coarse_search",
     "edge_profile",
+    "front_points",
     "refine_cheap",
     "spans_structure",
     "theta_bounds",
@@ -62,6 +65,18 @@ _EXPECTED_HITS = 3.0
 _REFINE_LEVELS = (1.0, 0.4, 0.16)
 _EDGE_BIN_DEG = 1.0
 _EDGE_MIN_SPAN = 0.4
+# The FLS mask's leading edge in a bin is the nearest surface within the beam pattern's reach (main lobe, side
+# lobes of a bright structure, the detector's gap closing), not within the bin: on a wall seen obliquely the near
+# part leaks into the neighbouring bins. The cloud's profile gets the same running minimum over this many bins
+# either side. Measured on the wall at the truth (6 frames of random seed 103): the median gap cloud - FLS was
+# +0.08 to +0.16 m with no spread, -0.13 to +0.03 m with 2 bins, and the mean truncated cost lowest there.
+_EDGE_SPREAD_BINS = 1
+# Isolated points (the 3D sonar's speckle-like outliers, suspended returns) are dropped from the range-profile
+# term's points: a point counts as surface when its _FRONT_NEIGHBOURS-th nearest neighbour in the horizontal plane
+# lies within max(_FRONT_RADIUS_M, _FRONT_MEDIAN_FACTOR x that distance's median over the cloud).
+_FRONT_NEIGHBOURS = 12
+_FRONT_RADIUS_M = 0.1
+_FRONT_MEDIAN_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -206,6 +221,39 @@ def edge_profile(maps: CoarseMaps, fan: FanGeometry) -> NDArray[np.float64]:
     return profile
 
 
+# Surface points of the frames' clouds for the range-profile term, by FrameContext identity (as _EDGE_PROFILES).
+_FRONT_POINTS: dict[int, tuple[weakref.ref[FrameContext], NDArray[np.bool_]]] = {}
+
+
+def front_points(context: FrameContext) -> NDArray[np.bool_]:
+    """``(N,)`` True for the selected cloud points that lie on a surface: not isolated in the horizontal plane.
+
+    The range-profile term takes the cloud's *nearest* point in each azimuth bin, so a single stray point in
+    front of a wall (the realistic 3D-15's isolated points, about 3 % of the selected points on the wall scene,
+    most of them 0.2-2.5 m out) decides its bin: on random wall seeds at the truth a third of the bins had an
+    outlier as their nearest point, and the term preferred a theta sliding 0.7 m along the wall. A surface point
+    has ``_FRONT_NEIGHBOURS`` neighbours within a few centimetres (every elevation of the wall falls on one line
+    in the horizontal plane); an isolated one has none within decimetres. Falls back to every point when fewer
+    than half would remain (a cloud too sparse to tell).
+    """
+    cached = _FRONT_POINTS.get(id(context))
+    if cached is not None and cached[0]() is context:
+        return cached[1]
+    xy = np.column_stack([context.x, context.y])
+    keep = np.ones(xy.shape[0], dtype=bool)
+    if xy.shape[0] > _FRONT_NEIGHBOURS:
+        distance, _ = cKDTree(xy).query(xy, k=_FRONT_NEIGHBOURS + 1)
+        kth = distance[:, -1]
+        limit = max(_FRONT_RADIUS_M, _FRONT_MEDIAN_FACTOR * float(np.median(kth)))
+        surface = kth <= limit
+        if surface.mean() >= 0.5:
+            keep = surface
+    for key in [key for key, (ref, _) in _FRONT_POINTS.items() if ref() is None]:
+        del _FRONT_POINTS[key]
+    _FRONT_POINTS[id(context)] = (weakref.ref(context), keep)
+    return keep
+
+
 def spans_structure(context: FrameContext) -> bool:
     """True when the frame shows a structure the range-profile term is for: the cloud has no floor and the FLS
     mask's leading edge spans at least ``_EDGE_MIN_SPAN`` of the fan's azimuth bins.
@@ -248,6 +296,10 @@ def _edge_term(
     np.minimum.at(nearest, owner, display_range[inside].astype(np.float64))
     nearest = nearest.reshape(n_thetas, bins)
     cloud_has = np.isfinite(nearest)
+    if _EDGE_SPREAD_BINS > 0:
+        nearest = np.where(
+            cloud_has, minimum_filter1d(nearest, 2 * _EDGE_SPREAD_BINS + 1, axis=1, mode="nearest"), np.inf
+        )
     fls_has = np.isfinite(profile)[None, :]
     gap = np.minimum(np.abs(np.where(cloud_has & fls_has, nearest - profile[None, :], 0.0)) / truncation_m, 1.0)
     cost = np.where(cloud_has & fls_has, gap, np.where(cloud_has | fls_has, 1.0, 0.0))
@@ -334,9 +386,7 @@ def cheap_score(
         for context in contexts
     ]
     edges = [
-        (_sample(context.x, edge_points).astype(np.float32), _sample(context.y, edge_points).astype(np.float32))
-        if edge_weight > 0 and spans_structure(context)
-        else None
+        _edge_sample(context, edge_points) if edge_weight > 0 and spans_structure(context) else None
         for context in contexts
     ]
     largest = max([x.size for _, x, _ in samples] + [pair[0].size for pair in edges if pair is not None], default=1)
@@ -357,6 +407,14 @@ def cheap_score(
                 edge_points=edge,
             )
     return total
+
+
+def _edge_sample(context: FrameContext, count: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    front = front_points(context)
+    return (
+        _sample(context.x[front], count).astype(np.float32),
+        _sample(context.y[front], count).astype(np.float32),
+    )
 
 
 def _axis(centre: float, half_range: float, step: float, low: float, high: float) -> NDArray[np.float64]:
