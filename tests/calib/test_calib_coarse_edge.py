@@ -1,4 +1,5 @@
-"""The coarse stage's range-profile term on a wall whose echo fills the fan beyond its face."""
+"""The wall path: the coarse stage's range-profile term on a wall whose echo fills the fan beyond its face, and the
+interval along the wall's valley."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ from numpy.typing import NDArray
 
 from fls3d.calib import CalibrationSettings, build_frame_context, cheap_score
 from fls3d.calib.coarse import edge_profile, front_points
+from fls3d.calib.context import shows_structure
+from fls3d.calib.pipeline import _joint_interval, _valley_interval
 from fls3d.geometry import Calibration, FanGeometry, project_points
 
 FAN = FanGeometry(height=240, n_beams=256)
@@ -128,3 +131,27 @@ def test_the_range_profile_ignores_strays_in_front_of_the_wall() -> None:
         contexts, thetas, **base
     )
     assert edge[0] < edge[1] - 0.1
+
+
+def test_the_valley_interval_reaches_as_far_beyond_the_estimate_as_the_median_lies_before_it() -> None:
+    median_interval = np.array([[0.06, 0.08], [0.0, 0.01], [0.99, 1.01], [0.98, 1.02]])
+    shift = np.array([-0.05, 0.004, 0.0, -0.01])  # the joint estimate moved from the median by this
+    joint = _joint_interval(median_interval, shift)
+    valley = _valley_interval(joint, shift)
+    estimate = median_interval.mean(axis=1) + shift
+    # centred on the estimate, half-width the median's half-width plus the disagreement
+    half = 0.5 * (median_interval[:, 1] - median_interval[:, 0]) + np.abs(shift)
+    np.testing.assert_allclose(valley[:, 0], estimate - half, atol=1e-12)
+    np.testing.assert_allclose(valley[:, 1], estimate + half, atol=1e-12)
+    assert np.all(valley[:, 0] <= joint[:, 0])
+    assert np.all(valley[:, 1] >= joint[:, 1])
+
+
+def test_a_wall_without_floor_takes_the_structure_path_and_a_floor_does_not() -> None:
+    rng = np.random.default_rng(3)
+    wall = _wall(rng)
+    settings = CalibrationSettings()
+    assert shows_structure(build_frame_context(_image(wall, rng), wall, FAN, settings))
+    floor = np.column_stack([rng.uniform(0.5, 5.0, 6000), rng.uniform(-3.0, 3.0, 6000), np.full(6000, 1.2)])
+    on_floor = np.vstack([wall, floor.astype(np.float32)])
+    assert not shows_structure(build_frame_context(_image(wall, rng), on_floor, FAN, settings))

@@ -35,7 +35,7 @@ from fls3d.features import (
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import FanGeometry
 
-__all__ = ["CoarseMaps", "FrameContext", "FrameSkippedError", "build_frame_context"]
+__all__ = ["CoarseMaps", "FrameContext", "FrameSkippedError", "build_frame_context", "shows_structure"]
 
 _MIN_POINTS = 10
 _MAX_QUERY_POINTS = 256
@@ -304,6 +304,12 @@ def build_frame_context(
         coarse=maps,
         fls_image=np.ascontiguousarray(grey[crop.slices]),
     )
+
+
+def shows_structure(context: FrameContext) -> bool:
+    """True when the frame was calibrated on the wall / hull path: the detector used the structure background
+    because the 3D sonar sees no floor and its points span the view (:func:`_detector_settings`)."""
+    return _detector_settings(context.settings, context.selection, context.fan).background == "structure"
 
 
 def _detector_settings(settings: CalibrationSettings, selection: SelectedCloud, fan: FanGeometry) -> TargetSettings:

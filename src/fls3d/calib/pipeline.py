@@ -43,7 +43,7 @@ from fls3d.calib.checks import (
 )
 from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
 from fls3d.calib.consolidate import Consolidated, consolidate
-from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
+from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context, shows_structure
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.optimize import JointEstimate, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
@@ -262,6 +262,20 @@ def _joint_interval(interval: NDArray[np.float64], shift: NDArray[np.float64]) -
     """
     moved = interval + shift[:, None]
     return np.stack([np.minimum(interval[:, 0], moved[:, 0]), np.maximum(interval[:, 1], moved[:, 1])], axis=1)
+
+
+def _valley_interval(interval: NDArray[np.float64], shift: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The interval of :func:`_joint_interval` extended by ``shift`` beyond the joint estimate as well, so that
+    it reaches as far on the far side of the estimate as the frames' median lies on the near side.
+
+    On a wall or hull the objective is a long shallow valley along the structure (a slide in d_y that psi, s_r and
+    s_alpha take up); the per-frame estimates stop along it, their median lies several centimetres up the valley,
+    and the joint optimum of the mean loss moves back down it, but on the random wall seeds it still ended
+    1.7-3 cm off the truth, beyond itself as seen from the median (docs/design/calib.md, "Walls and hulls,
+    session 5"). How far the two estimators disagree is the measured length of the valley's uncertain stretch;
+    the error of the joint estimate can be as large in either direction, not only towards the median.
+    """
+    return _joint_interval(interval, shift)
 
 
 def _image_formation_interval(
@@ -629,6 +643,8 @@ def calibrate_dataset(
             joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
             shift = joint.theta - consolidated.theta
             interval = _joint_interval(consolidated.interval95, shift)
+            if refine_contexts and all(shows_structure(context) for context in refine_contexts):
+                interval = _valley_interval(interval, shift)
             interval = _image_formation_interval(refine_contexts, joint.theta, interval, weights, settings)
             consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
             progress("joint refinement", 1, 1)
