@@ -67,11 +67,13 @@ def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, fl
     HALF_WIDTHS.append(0.5 * (result.interval95[:, 1] - result.interval95[:, 0]) * FACTORS)
     seconds = time.perf_counter() - began
     error = (result.calibration.as_array() - truth) * FACTORS
-    inside = bool(np.all((result.interval95[:, 0] <= truth) & (truth <= result.interval95[:, 1])))
+    within = (result.interval95[:, 0] <= truth) & (truth <= result.interval95[:, 1])
+    inside = bool(np.all(within))
+    outside = ", ".join(name for name, ok in zip(("d_y", "psi", "s_r", "s_alpha"), within, strict=True) if not ok)
     corners = _corner_error(data, result.calibration.as_array())
     line = (
         f"| {name} | {error[0]:+.3f} | {error[1]:+.3f} | {error[2]:+.3f} | {error[3]:+.3f} | "
-        f"{'yes' if inside else 'no'} | {result.frames_used}/{result.frames_total} | {seconds:.1f} |"
+        f"{'yes' if inside else f'no ({outside})'} | {result.frames_used}/{result.frames_total} | {seconds:.1f} |"
     )
     return line, error, inside, corners
 
