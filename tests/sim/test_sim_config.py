@@ -40,7 +40,9 @@ def test_custom_config_round_trips_through_json() -> None:
         geometry_mode="physical",
         fan=FanGeometry(height=300, range_max=5.0, n_beams=256),
         scene=SceneConfig(
-            blocks=(BlockPlacement(2.0, 0.1, 0.3),), extra_boxes=(BoxSpec(x=3.0, y=1.0, length=1, width=1, height=0.5),)
+            blocks=(BlockPlacement(2.0, 0.1, 0.3),),
+            extra_boxes=(BoxSpec(x=3.0, y=1.0, length=1, width=1, height=0.5),),
+            debris=3,
         ),
         trajectory=TrajectoryConfig.static(),
         cloud=Sonar3DSettings(subrays=1, clutter_offset_m=(0.1, 0.2)),
@@ -67,6 +69,8 @@ def test_missing_keys_take_defaults() -> None:
         ({"theta": {"dy": 0.0, "psi": 0.0, "s_r": -1.0, "s_alpha": 1.0}}, "scales"),
         ({"scene": {"block_size": [0.4, 0.2]}}, "block_size"),
         ({"rig": {"altitude": "high"}}, "altitude"),
+        ({"scene": {"debris": -1}}, "debris"),
+        ({"scene": {"debris": 2.5}}, "debris"),
     ],
 )
 def test_bad_settings_raise_simulation_error(data: dict[str, Any], fragment: str) -> None:

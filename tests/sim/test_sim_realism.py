@@ -100,17 +100,24 @@ def test_shadows_are_mostly_filled(realistic: FlsStatistics, clean: FlsStatistic
     assert realistic.shadow_median > clean.shadow_median + 0.1  # the clean world's shadows are darker
 
 
-@pytest.mark.xfail(strict=True, reason="blocks scene: 0 of ~12 object patches below 0.6 (real: 8 %)")
 def test_a_few_objects_cast_a_deep_shadow(realistic: FlsStatistics) -> None:
+    # The soft debris (a plank, a crate) near the seabed band: its weak ringing tail cannot fill its shadow.
     assert 0.04 <= realistic.shadow_below_06 <= 0.12
 
 
-@pytest.mark.xfail(strict=True, reason="blocks scene: 2.6 % (four blocks); the mixed scene has 8.5 % (real: 4.2 %)")
 def test_objects_cover_four_percent_of_the_fan(realistic: FlsStatistics) -> None:
     assert near(realistic.object_share, 0.042)
 
 
-@pytest.mark.xfail(strict=True, reason="largest patch ~490 px on a block face, ~90 patches (real: ~136 px, ~44)")
+def test_without_debris_the_four_blocks_cover_far_less_and_cast_no_deep_shadow() -> None:
+    layout = plan(SimConfig(seed=3, frames=4, scene=SceneConfig(debris=0)))
+    fan = layout.config.fan
+    bare = combine_fls([fls_statistics(p.image, fan, p.object_mask) for p in (render_ping_truth(layout, 0),)])
+    assert bare.object_share < 0.034
+    assert bare.shadow_below_06 < 0.04
+
+
+@pytest.mark.xfail(strict=True, reason="largest patch ~600 px on a block face, ~95 patches (real: ~136 px, ~44)")
 def test_the_99_5_percent_mask_is_scattered_small_patches(realistic: FlsStatistics) -> None:
     assert near(realistic.p995_largest, 136.0)
     assert near(realistic.p995_patches, 44.0)
@@ -161,6 +168,34 @@ def test_wrong_returns_are_labelled_outliers_and_the_piling_clutter() -> None:
     on_piling = piling.contains(world, margin=0.02) & above_floor & ~outliers
     assert on_piling.sum() > 5
     assert np.all(cloud.labels[on_piling] == PointLabel.CLUTTER)
+
+
+def test_debris_is_an_fls_object_and_clutter_in_the_cloud() -> None:
+    layout = plan(SimConfig(seed=3, frames=1))
+    scene = layout.scene
+    debris = np.flatnonzero(scene.debris_bodies)
+    assert debris.size == 7
+    assert not any(scene.bodies[k - 1].is_block for k in debris if hasattr(scene.bodies[k - 1], "is_block"))
+    assert len(scene.blocks) == 4
+    ping = render_ping_truth(layout, 0, instances=True)
+    assert ping.object_ids is not None
+    owners = set(np.unique(ping.object_ids)) - {0}
+    assert len(owners & set(debris.tolist())) >= 4  # most pieces in view own pixels of the truth mask
+    cloud = render_frame_cloud(layout, 0)
+    assert cloud.labels is not None
+    pose = layout.sonar3d_pose(layout.cloud_poses[0])
+    world = np.asarray(cloud.points, dtype=np.float64) @ pose[:3, :3].T + pose[:3, 3]
+    on_debris = np.zeros(world.shape[0], dtype=bool)
+    for k in debris:
+        on_debris |= scene.bodies[k - 1].contains(world, margin=0.01)
+    labels = cloud.labels[on_debris & (world[:, 2] < scene.floor_z - 0.02)]
+    assert labels.size > 5
+    # Clutter, bar the odd point that noise or a mixed return moves into a piece from a neighbouring surface.
+    assert np.mean(labels == PointLabel.CLUTTER) > 0.9
+    assert np.mean(labels == PointLabel.OBJECT) < 0.03
+    # The same seed gives the same debris; another seed, another field.
+    assert plan(SimConfig(seed=3, frames=1)).scene.bodies == scene.bodies
+    assert plan(SimConfig(seed=4, frames=1)).scene.bodies != scene.bodies
 
 
 def test_the_statistics_module_reproduces_the_issues_real_3d_figures() -> None:

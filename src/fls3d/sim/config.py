@@ -160,6 +160,11 @@ class SceneConfig:
             :data:`DEFAULT_PILING_XY`, ``()`` none.
         clutter_boxes: realistic world only: boxes drawn by both sonars but labelled clutter, not object (a slab
             of quay wall, a sunken plate), placed like ``extra_boxes``.
+        debris: realistic world only: how many pieces of debris (stones, brick fragments, pipe stubs, and a
+            soft plank, crate or bucket every third piece) lie on the floor 1.4-4.3 m ahead, placed from the seed
+            clear of the other bodies; ``None`` (default) is the scene kind's default
+            (``fls3d.sim.scene.DEBRIS_PER_SCENE``: 7 for ``blocks``, 0 otherwise), ``0`` none. Debris is an
+            object of the FLS truth mask and ``CLUTTER`` in the cloud's labels (not a block).
     """
 
     blocks: tuple[BlockPlacement, ...] = DEFAULT_BLOCKS
@@ -171,8 +176,14 @@ class SceneConfig:
     kind: SceneKind = "blocks"
     clutter_pilings: tuple[tuple[float, float], ...] | None = None
     clutter_boxes: tuple[BoxSpec, ...] = ()
+    debris: int | None = None
 
     def __post_init__(self) -> None:
+        _check(
+            self.debris is None
+            or (isinstance(self.debris, int) and not isinstance(self.debris, bool) and 0 <= self.debris <= 200),
+            f"debris must be None or a count in 0-200, got {self.debris!r}",
+        )
         _check(
             self.clutter_pilings is None
             or all(len(xy) == 2 and all(_finite(v) for v in xy) for xy in self.clutter_pilings),
@@ -525,7 +536,7 @@ class SeaFlsSettings:
     """
 
     incidence_exponent: float = 3.5
-    object_gain_db: float = -19.0
+    object_gain_db: float = -17.0
     roughness_db: float = 2.0
     noise_db: float = -7.0
     noise_slope_db: float = 4.0

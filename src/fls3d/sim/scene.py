@@ -27,7 +27,7 @@ from fls3d.sim._linalg import rows_dot_vector
 from fls3d.sim.config import DEFAULT_PILING_XY, BlockPlacement, BoxSpec, SceneConfig
 from fls3d.sim.errors import SimulationError
 
-__all__ = ["Box", "Cylinder", "Scene", "Sphere", "default_scene"]
+__all__ = ["DEBRIS_PER_SCENE", "Box", "Cylinder", "Scene", "Sphere", "default_scene"]
 
 FACES_PER_BOX = 6
 SURFACES_PER_CYLINDER = 3
@@ -47,6 +47,8 @@ class Box:
         reflectivity: acoustic reflectivity of its surface.
         is_block: True for a cinder block of the field (False for other boxes).
         clutter: True for a structure that is not an object of the ground truth (a piling, a pier).
+        debris: True for a piece of floor debris (see :data:`DEBRIS_PER_SCENE`): an object of the FLS truth
+            mask, labelled ``CLUTTER`` in the 3D cloud (the paper's labelling is block against the rest).
     """
 
     center: tuple[float, float, float]
@@ -55,6 +57,7 @@ class Box:
     reflectivity: float = 1.0
     is_block: bool = True
     clutter: bool = False
+    debris: bool = False
 
     def __post_init__(self) -> None:
         center = np.asarray(self.center, dtype=np.float64).reshape(-1)
@@ -110,6 +113,7 @@ class Cylinder:
         length: length along the axis, metres.
         reflectivity: acoustic reflectivity of its surface.
         clutter: True for a structure that is not an object of the ground truth.
+        debris: True for a piece of floor debris (a pipe stub; see :class:`Box`).
     """
 
     center: tuple[float, float, float]
@@ -118,6 +122,7 @@ class Cylinder:
     length: float
     reflectivity: float = 1.0
     clutter: bool = False
+    debris: bool = False
 
     def __post_init__(self) -> None:
         center = np.asarray(self.center, dtype=np.float64).reshape(-1)
@@ -160,12 +165,14 @@ class Sphere:
         radius: metres.
         reflectivity: acoustic reflectivity of its surface.
         clutter: True for a body that is not an object of the ground truth.
+        debris: True for a piece of floor debris (a stone; see :class:`Box`).
     """
 
     center: tuple[float, float, float]
     radius: float
     reflectivity: float = 1.0
     clutter: bool = False
+    debris: bool = False
 
     def __post_init__(self) -> None:
         center = np.asarray(self.center, dtype=np.float64).reshape(-1)
@@ -232,6 +239,12 @@ class Scene:
     def clutter_bodies(self) -> NDArray[np.bool_]:
         """``(1 + n_bodies,)`` True at the body numbers of clutter (index 0, the floor, is False)."""
         return np.array([False, *(body.clutter for body in self.bodies)], dtype=bool)
+
+    @cached_property
+    def debris_bodies(self) -> NDArray[np.bool_]:
+        """``(1 + n_bodies,)`` True at the body numbers of floor debris (objects of the FLS truth mask, clutter
+        in the 3D cloud's labels; index 0, the floor, is False)."""
+        return np.array([False, *(body.debris for body in self.bodies)], dtype=bool)
 
     def body_of_surface(self, surface: NDArray[np.integer]) -> NDArray[np.int32]:
         """Body numbers ``(N,)`` of surface numbers ``(N,)`` (see the module docstring)."""
@@ -305,12 +318,14 @@ def default_scene(
             (``wall`` puts the floor 25 m down instead, out of both sonars' reach).
         seed: seed of the floor's reflectivity pattern and, when ``realistic``, of the per-object reflectivity.
         realistic: the realistic world: each object gets its own reflectivity (log-normal, 0.35-1.0 of
-            concrete's, drawn from the seed) and unlabelled clutter stands in the scene (a piling beside the
-            ``blocks`` and ``mixed`` fields, marked ``clutter``).
+            concrete's, drawn from the seed), unlabelled clutter stands in the scene (a piling beside the
+            ``blocks`` and ``mixed`` fields, marked ``clutter``) and debris lies on the floor (``config.debris``
+            pieces, by default :data:`DEBRIS_PER_SCENE`, marked ``debris``).
 
     Returns:
         A :class:`Scene`: the blocks resting on the floor (in ``config.blocks`` order for ``blocks``), then the
-        extra boxes, then the scene's cylinders and spheres.
+        extra boxes, then the scene's cylinders and spheres (in each kind, the realistic world's clutter and
+        then its debris come last).
     """
     config = config or SceneConfig()
     if not isinstance(config, SceneConfig):
@@ -447,11 +462,112 @@ def _realistic_bodies(
         pilings = (DEFAULT_PILING_XY,) if config.clutter_pilings is None else config.clutter_pilings
         for x, y in pilings:
             cylinders.append(
-                Cylinder((x, y, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=0.15, clutter=True)
+                Cylinder(
+                    (x, y, floor_z - 3.0), (0.0, 0.0, 1.0), 0.1, 6.0, reflectivity=PILING_REFLECTIVITY, clutter=True
+                )
             )
     # Unlabelled boxes come last and keep their own reflectivity, so they change no other body's draw.
     boxes += [dataclasses.replace(_extra_box(spec, floor_z), clutter=True) for spec in config.clutter_boxes]
+    count = DEBRIS_PER_SCENE[config.kind] if config.debris is None else config.debris
+    if count > 0:
+        # Debris comes last of each kind of body and draws from its own stream: the bodies above keep theirs.
+        stones, fragments, stubs = _debris(count, (*boxes, *cylinders, *spheres), floor_z, seed)
+        boxes += fragments
+        cylinders += stubs
+        spheres += stones
     return boxes, cylinders, spheres
+
+
+PILING_REFLECTIVITY = 0.03
+"""Reflectivity of the realistic world's unlabelled pilings (concrete's is 1)."""
+
+DEBRIS_PER_SCENE = {"blocks": 7, "mixed": 0, "wall": 0}
+"""Pieces of floor debris the realistic world scatters per scene kind when ``SceneConfig.debris`` is ``None``:
+the real images behind issue 10's statistics show debris on a floor, and a field floor is never bare; the
+``mixed`` scene is itself debris and the ``wall`` scene has no floor in view."""
+
+_DEBRIS_RANGE_M = (1.4, 4.3)
+_DEBRIS_BEARING_RAD = math.radians(50.0)
+_SOFT_DEBRIS_EVERY = 3
+_SOFT_DEBRIS_REFLECTIVITY = (0.02, 0.06)
+
+
+def _debris(
+    count: int, bodies: tuple[Box | Cylinder | Sphere, ...], floor_z: float, seed: int
+) -> tuple[list[Sphere], list[Box], list[Cylinder]]:
+    """``count`` pieces of debris on the floor 1.4-4.3 m ahead within +-50 deg of the initial heading, clear of
+    the other bodies and of each other, drawn from the scene seed's stream ``(96,)`` (deterministic per seed).
+
+    Piece ``i`` lies in the ``i``-th of ``count`` rings of equal area (stratified, so that every seed spreads
+    its debris from near to far instead of clumping it). Every third piece, starting with the nearest, is
+    *soft*: wood or plastic (a plank, a crate, a bucket: a box 20-40 x 10-25 x 20-35 cm) that reflects hardly
+    more than the floor (0.03-0.08 of concrete's), so its weak ringing tail cannot fill its shadow. The others
+    are *hard*, with the objects' reflectivity (concrete's times a log-normal factor, 0.35-1): stones (spheres
+    of 5-12 cm radius, half buried), brick and concrete fragments (boxes 10-25 x 6-15 x 5-14 cm) and pipe
+    stubs (cylinders of 2.5-5 cm radius and 15-45 cm lying on the floor), all at random headings."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(96,)))
+    taken = [(_footprint_centre(b), _footprint_radius(b) + 0.25) for b in bodies]
+    stones: list[Sphere] = []
+    fragments: list[Box] = []
+    stubs: list[Cylinder] = []
+    near2, far2 = _DEBRIS_RANGE_M[0] ** 2, _DEBRIS_RANGE_M[1] ** 2
+    for i in range(count):
+        ring = (near2 + (far2 - near2) * i / count, near2 + (far2 - near2) * (i + 1) / count)
+        for _ in range(50):
+            body = _debris_piece(rng, ring, soft=i % _SOFT_DEBRIS_EVERY == 0, floor_z=floor_z)
+            xy = _footprint_centre(body)
+            reach = _footprint_radius(body)
+            if all(np.hypot(*(xy - centre)) >= reach + margin for centre, margin in taken):
+                break
+        else:
+            continue  # no room in this ring
+        taken.append((xy, reach + 0.15))
+        if isinstance(body, Sphere):
+            stones.append(body)
+        elif isinstance(body, Box):
+            fragments.append(body)
+        else:
+            stubs.append(body)
+    return stones, fragments, stubs
+
+
+def _debris_piece(
+    rng: np.random.Generator, ring: tuple[float, float], *, soft: bool, floor_z: float
+) -> Box | Cylinder | Sphere:
+    """One piece of debris (see :func:`_debris`) at a random point of the ring ``ring`` (squared ranges, m²)."""
+    r = math.sqrt(rng.uniform(*ring))
+    bearing = rng.uniform(-_DEBRIS_BEARING_RAD, _DEBRIS_BEARING_RAD)
+    x, y = r * math.cos(bearing), r * math.sin(bearing)
+    kind = rng.uniform()
+    size = rng.uniform(0.0, 1.0, 3)
+    yaw = rng.uniform(0.0, math.pi)
+    hard = float(np.clip(rng.lognormal(math.log(0.6), 0.35), 0.35, 1.0))
+    if soft:
+        length, width, height = 0.20 + 0.20 * size[0], 0.10 + 0.15 * size[1], 0.20 + 0.15 * size[2]
+        reflectivity = float(rng.uniform(*_SOFT_DEBRIS_REFLECTIVITY))
+        return Box((x, y, floor_z - height / 2), (length, width, height), yaw, reflectivity, False, debris=True)
+    if kind < 0.4:
+        radius = 0.05 + 0.07 * size[0]
+        return Sphere((x, y, floor_z - 0.5 * radius), radius, hard, debris=True)
+    if kind < 0.8:
+        length, width, height = 0.10 + 0.15 * size[0], 0.06 + 0.09 * size[1], 0.05 + 0.09 * size[2]
+        return Box((x, y, floor_z - height / 2), (length, width, height), yaw, hard, False, debris=True)
+    radius, length = 0.025 + 0.025 * size[0], 0.15 + 0.30 * size[1]
+    axis = (math.cos(yaw), math.sin(yaw), 0.0)
+    return Cylinder((x, y, floor_z - radius), axis, radius, length, hard, debris=True)
+
+
+def _footprint_centre(body: Box | Cylinder | Sphere) -> NDArray[np.float64]:
+    return np.asarray(body.center[:2], dtype=np.float64)
+
+
+def _footprint_radius(body: Box | Cylinder | Sphere) -> float:
+    """Radius of a horizontal circle around the body's centre that holds its footprint, metres."""
+    if isinstance(body, Box):
+        return 0.5 * math.hypot(body.size[0], body.size[1])
+    if isinstance(body, Cylinder):
+        return body.bounding_radius
+    return body.radius
 
 
 def _extra_box(spec: BoxSpec, altitude: float) -> Box:

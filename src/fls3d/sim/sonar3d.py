@@ -175,8 +175,10 @@ def render_cloud(
     )
     hit_body = body[rows, cols]
     surface_labels = np.where(hit_body > 0, PointLabel.OBJECT, PointLabel.SEAFLOOR)
-    # Bodies marked clutter (a piling) are real echoes but not objects of the ground truth.
-    surface_labels = np.where(scene.clutter_bodies[hit_body], PointLabel.CLUTTER, surface_labels)
+    # Bodies marked clutter (a piling) are real echoes but not objects of the ground truth; nor, for the paper's
+    # block-against-the-rest labelling, is floor debris (it is an object of the FLS truth mask).
+    not_objects = scene.clutter_bodies | scene.debris_bodies
+    surface_labels = np.where(not_objects[hit_body], PointLabel.CLUTTER, surface_labels)
     if sea is not None:
         sea_rng, empty_rng = rng.spawn(2)
         measured, wrong = _sea_ranges(measured, rows, cols, info, sea, sea_rng)
@@ -358,6 +360,8 @@ def _clutter(
     arcs: list[NDArray[np.float64]] = []
     low, high = settings.clutter_offset_m
     for k, box in enumerate(scene.boxes):
+        if box.debris:  # debris lies low on the floor: no clumps around it (and the others keep their draws)
+            continue
         rows, cols = np.nonzero((body == k + 1) & detected)
         if rows.size < 3:
             continue
