@@ -538,7 +538,7 @@ class SeaFlsSettings:
     incidence_exponent: float = 3.5
     object_gain_db: float = -17.0
     roughness_db: float = 2.0
-    noise_db: float = -7.0
+    noise_db: float = -6.5
     noise_slope_db: float = 4.0
     near_field_db: float = -120.0
     display_grey_per_db: float = 8.0

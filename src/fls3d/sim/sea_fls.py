@@ -157,6 +157,11 @@ def render_fls_sea(
         echoes = np.concatenate([echoes, np.zeros((n_bins, n_channels * n_beams - echoes.shape[1]))], axis=1)
     rest = echoes[:, :n_beams]
     per_object = [echoes[:, k * n_beams : (k + 1) * n_beams] for k in range(1, n_channels)]
+    if instances and per_object:
+        # The image and the mask come from the objects' summed echo blurred as one channel, exactly as without
+        # instances (blurring the channels apart and summing them differs in float32 round-off); the
+        # per-object channels only decide which object owns a mask pixel.
+        per_object = [np.sum(per_object, axis=0), *per_object]
     range_axis = (np.arange(n_bins, dtype=np.float64) + 0.5) * bin_m
     water_settings = dataclasses.replace(physics, particles=sea.particles)
     rest += _water_column(scene, origin, rotation, fan, display, water_settings, turbidity, reference, particle_rng)
@@ -171,8 +176,11 @@ def render_fls_sea(
     blurred = _blur(np.concatenate(pieces, axis=1), beam_pow, pulse)
     stride = n_beams + beam_pow.size
     rest_mean = blurred[:, :n_beams]
-    object_means = [blurred[:, k * stride : k * stride + n_beams] for k in range(1, n_channels)]
-    objects_mean = np.sum(object_means, axis=0) if object_means else np.zeros_like(rest_mean)
+    object_means = [blurred[:, k * stride : k * stride + n_beams] for k in range(1, len(per_object) + 1)]
+    if instances and object_means:
+        objects_mean, object_means = object_means[0], object_means[1:]
+    else:
+        objects_mean = np.sum(object_means, axis=0) if object_means else np.zeros_like(rest_mean)
     rest_mean += _ghost(objects_mean, bin_m, sea)
     noise_db = sea.noise_db + sea.noise_slope_db * (range_axis / fan.range_max - 0.5)
     # The near field is blanked (the transmit pulse is still ringing): dark, but for the streaks.
