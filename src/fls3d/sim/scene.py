@@ -490,6 +490,8 @@ _DEBRIS_RANGE_M = (1.4, 4.3)
 _DEBRIS_BEARING_RAD = math.radians(50.0)
 _SOFT_DEBRIS_EVERY = 3
 _SOFT_DEBRIS_REFLECTIVITY = (0.02, 0.06)
+_HARD_DEBRIS_MEDIAN = 0.6
+_HARD_DEBRIS_REFLECTIVITY = (0.35, 1.0)
 
 
 def _debris(
@@ -541,7 +543,7 @@ def _debris_piece(
     kind = rng.uniform()
     size = rng.uniform(0.0, 1.0, 3)
     yaw = rng.uniform(0.0, math.pi)
-    hard = float(np.clip(rng.lognormal(math.log(0.6), 0.35), 0.35, 1.0))
+    hard = float(np.clip(rng.lognormal(math.log(_HARD_DEBRIS_MEDIAN), 0.35), *_HARD_DEBRIS_REFLECTIVITY))
     if soft:
         length, width, height = 0.20 + 0.20 * size[0], 0.10 + 0.15 * size[1], 0.20 + 0.15 * size[2]
         reflectivity = float(rng.uniform(*_SOFT_DEBRIS_REFLECTIVITY))
