@@ -107,7 +107,8 @@ def test_the_simulator_places_clutter_where_the_scene_says_and_labels_it_clutter
             seed=4,
             frames=1,
             world="realistic",
-            scene=SceneConfig(clutter_pilings=((2.5, -1.0),), clutter_boxes=(slab,)),
+            # No floor debris (also CLUTTER in the cloud since issue 10 session 5): only the piling and the slab.
+            scene=SceneConfig(clutter_pilings=((2.5, -1.0),), clutter_boxes=(slab,), debris=0),
         )
     )
     assert moved.truth is not None
