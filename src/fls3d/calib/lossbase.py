@@ -53,6 +53,13 @@ class LossInputs:
             return self.cloud.blurred
         return self.context.extractor.blur(self.raster)
 
+    def blurred_sampled(self, stride: int) -> NDArray[np.uint8]:
+        """``blurred[::stride, ::stride]`` (the mutual information's grid), without blurring the whole crop when
+        nothing else asked for the blurred raster (:meth:`fls3d.features.CloudContourExtractor.blur_sampled`)."""
+        if "blurred" in self.__dict__ or "cloud" in self.__dict__:
+            return self.blurred[::stride, ::stride]
+        return self.context.extractor.blur_sampled(self.raster, stride)
+
 
 @dataclass(frozen=True)
 class LossSpec:

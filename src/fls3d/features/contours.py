@@ -405,6 +405,19 @@ class CloudContourExtractor:
         """The paper's Gaussian blur of a raster (its first step; also the point density mutual information uses)."""
         return np.asarray(cv2.GaussianBlur(raster, (self.blur_px, self.blur_px), 0), dtype=np.uint8)
 
+    def blur_sampled(self, raster: NDArray[np.uint8], stride: int) -> NDArray[np.uint8]:
+        """``blur(raster)[::stride, ::stride]``, computed at the sampled pixels only where that is exact.
+
+        OpenCV's 8-bit Gaussian blur with a 5 x 5 kernel and sigma 0 is the fixed-point ``[1, 4, 6, 4, 1] / 16``
+        filter in both directions with one rounding, and ``cv2.pyrDown`` is the same filter, rounding and
+        (reflect-101) border evaluated at the even rows and columns only: bit-identical
+        (tests/features/test_blur_sampled.py) at about half the cost, the mutual information's grid at the
+        default fan (5 px kernel, stride 2). Other kernels and strides blur the whole raster and sample it.
+        """
+        if stride == 2 and self.blur_px == 5:
+            return np.asarray(cv2.pyrDown(raster), dtype=np.uint8)
+        return self.blur(raster)[::stride, ::stride]
+
     def from_raster(self, raster: NDArray[np.uint8], crop: Crop) -> CloudContours:
         """Run blur -> Canny -> close -> contours on a :func:`rasterize_points` raster of ``crop``."""
         blurred = self.blur(raster)

@@ -34,6 +34,7 @@ __all__ = [
     "mi_grid",
     "mutual_information",
     "raster_information",
+    "sampled_joint_counts",
     "sparse_joint_counts",
 ]
 
@@ -63,7 +64,8 @@ def raster_information(context: FrameContext, raster: NDArray[np.uint8]) -> floa
     ``bincount``, so the value is bit-identical; tests/calib/test_speed_paths.py).
     """
     grid = mi_grid(context)
-    return information_of_counts(sparse_joint_counts(grid, context.extractor.blur(raster)), grid.bins)
+    sampled = context.extractor.blur_sampled(raster, grid.stride)
+    return information_of_counts(sampled_joint_counts(grid, sampled), grid.bins)
 
 
 def information_of_counts(counts: NDArray[np.int64], bins: int) -> float:
@@ -136,7 +138,12 @@ def sparse_joint_counts(grid: MiGrid, blurred: NDArray[np.uint8]) -> NDArray[np.
     Equal to ``np.bincount(mi_fls + levels[blurred.flat[mi_flat]], minlength=bins * bins)``, computed from the
     grid cells whose density level is above 0 only.
     """
-    sampled = blurred[:: grid.stride, :: grid.stride]
+    return sampled_joint_counts(grid, blurred[:: grid.stride, :: grid.stride])
+
+
+def sampled_joint_counts(grid: MiGrid, sampled: NDArray[np.uint8]) -> NDArray[np.int64]:
+    """:func:`sparse_joint_counts` of the blurred raster already sampled on the grid (``blurred[::stride, ::stride]``,
+    of shape ``grid.fls_row.shape``)."""
     hot = np.flatnonzero(sampled >= grid.threshold)
     rows = grid.fls_row.reshape(-1)[hot]
     on_grid = rows >= 0
@@ -152,7 +159,7 @@ def sparse_joint_counts(grid: MiGrid, blurred: NDArray[np.uint8]) -> NDArray[np.
 
 def _compute(inputs: LossInputs) -> float:
     grid = mi_grid(inputs.context)
-    return -information_of_counts(sparse_joint_counts(grid, inputs.blurred), grid.bins)
+    return -information_of_counts(sampled_joint_counts(grid, inputs.blurred_sampled(grid.stride)), grid.bins)
 
 
 SPEC = LossSpec(
