@@ -13,6 +13,7 @@ the load.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -28,13 +29,18 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=600, help="fan height in pixels (the width follows)")
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--search", default="powell", help="the per-frame search (OptimizerSettings.search)")
     options = parser.parse_args()
     data = simulate(SimConfig(frames=options.frames, seed=0, fan=FanGeometry(height=options.height)))
     assert data.truth is not None
     settings = CalibrationSettings()
+    if options.search != "powell":  # only then: an older tree without the option still runs this script
+        settings = dataclasses.replace(
+            settings, optimizer=dataclasses.replace(settings.optimizer, search=options.search)
+        )
     weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
     start = data.truth.calibration.as_array() + np.array([0.01, 0.005, 0.005, -0.005])
-    context_s, powell_s, evaluations = [], [], []
+    context_s, powell_s, evaluations, errors_px, losses = [], [], [], [], []
     for _ in range(options.rounds):
         for frame in data.frames():
             began = time.process_time()
@@ -49,11 +55,17 @@ def main() -> None:
             context_s.append(built - began)
             powell_s.append(time.process_time() - built)
             evaluations.append(estimate.n_evaluations)
+            losses.append(estimate.loss)
+            # the estimate's distance from the truth in the frame's own pixel units (the search's scale)
+            error = np.linalg.solve(context.search_basis(), estimate.theta - data.truth.calibration.as_array())
+            errors_px.append(float(np.sqrt(np.mean(error**2))))
     job = np.array(context_s) + np.array(powell_s)
     print(
         f"fan {data.fan.height} x {data.fan.w} px, {len(job)} jobs ({options.frames} frames x {options.rounds}): "
         f"per-frame job {1e3 * np.median(job):.1f} ms CPU median (context {1e3 * np.median(context_s):.1f} ms, "
-        f"Powell {1e3 * np.median(powell_s):.1f} ms with {np.median(evaluations):.0f} evaluations); "
+        f"{settings.optimizer.search} {1e3 * np.median(powell_s):.1f} ms with {np.median(evaluations):.0f} "
+        "evaluations); "
+        f"estimates {np.median(errors_px):.2f} px RMS from the truth (median), mean loss {np.mean(losses):.4f}; "
         f"load {os.getloadavg()[0]:.1f}"
     )
 

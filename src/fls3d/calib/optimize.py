@@ -140,20 +140,24 @@ def optimize_frame(
         jitter = np.random.default_rng([_JITTER_SEED, max(0, context.index)]).uniform(-1.0, 1.0, N_PARAMETERS)
         z_first = settings.start_jitter_px * jitter
         loss_first = objective(z_first)
-    result = minimize(
-        objective,
-        z_first,
-        method="Powell",
-        bounds=list(zip(z_low, z_high, strict=True)),
-        options={
-            "xtol": settings.xtol_px,
-            "ftol": settings.ftol,
-            "maxfev": settings.max_evals,
-            "direc": np.eye(4),
-        },
-    )
-    z = np.clip(np.asarray(result.x, dtype=np.float64), z_low, z_high)
-    loss = float(result.fun)
+    if settings.search == "compass":
+        z, loss, converged = _compass_search(objective, z_first, loss_first, settings, evaluations_used=evaluations)
+    else:
+        result = minimize(
+            objective,
+            z_first,
+            method="Powell",
+            bounds=list(zip(z_low, z_high, strict=True)),
+            options={
+                "xtol": settings.xtol_px,
+                "ftol": settings.ftol,
+                "maxfev": settings.max_evals,
+                "direc": np.eye(4),
+            },
+        )
+        z = np.clip(np.asarray(result.x, dtype=np.float64), z_low, z_high)
+        loss = float(result.fun)
+        converged = bool(result.success)
     if loss_first <= loss:
         z, loss = z_first, loss_first
     theta = np.clip(start + basis @ z, lower, upper)
@@ -164,8 +168,58 @@ def optimize_frame(
         losses=weighted_loss_vector(context, theta, weights),
         n_evaluations=evaluations,
         seconds=time.perf_counter() - began,
-        converged=bool(result.success),
+        converged=converged,
     )
+
+
+def _compass_search(
+    objective: Callable[[NDArray[np.float64]], float],
+    z: NDArray[np.float64],
+    loss: float,
+    settings: OptimizerSettings,
+    *,
+    evaluations_used: int,
+) -> tuple[NDArray[np.float64], float, bool]:
+    """Opportunistic compass search from ``z`` (of loss ``loss``) in the box ``|z_i| <= box_px``.
+
+    Each axis in turn: a step of ``h`` forwards, and backwards if that did not improve; an improving step is
+    repeated along the same axis while it keeps improving. After a sweep of the four axes without improvement
+    ``h`` is halved; the search stops when ``h < xtol_px / 2`` (converged) or after ``max_evals`` evaluations in
+    all (``evaluations_used`` were spent before). Steps that would leave the box are not tried. Returns the
+    best ``z``, its loss and whether the step size converged.
+    """
+    z = z.copy()
+    step = settings.compass_step_px
+    budget = settings.max_evals - evaluations_used
+    limit = settings.box_px
+
+    def attempt(candidate: NDArray[np.float64]) -> float | None:
+        nonlocal budget
+        if budget <= 0 or np.any(np.abs(candidate) > limit):
+            return None
+        budget -= 1
+        return objective(candidate)
+
+    while step >= settings.xtol_px / 2:
+        improved = False
+        for axis in range(z.size):
+            for sign in (1.0, -1.0):
+                moved = False
+                while True:
+                    candidate = z.copy()
+                    candidate[axis] += sign * step
+                    value = attempt(candidate)
+                    if value is None or not value < loss:
+                        break
+                    z, loss, moved = candidate, value, True
+                if moved:
+                    improved = True
+                    break
+            if budget <= 0:
+                return z, loss, False
+        if not improved:
+            step /= 2
+    return z, loss, True
 
 
 @dataclass(frozen=True)

@@ -287,6 +287,11 @@ class OptimizerSettings:
             step, not how well a frame pins theta down, and the interval was too narrow; from jittered starts
             the spread shows how wide each frame's basin is (docs/design/calib.md). 0 starts every frame at the
             common start.
+        search: ``"powell"`` (default): scipy's bounded Powell as above. ``"compass"``: an opportunistic compass
+            search in the same pixel basis and box (steps of ``compass_step_px`` along each axis, halved after a
+            sweep without improvement until they fall below ``xtol_px / 2``, at most ``max_evals``): about half
+            the evaluations a frame, with accuracy measured in docs/benchmarks.md ("Issue 8 speed, session 5").
+        compass_step_px: the compass search's first step, pixel units.
     """
 
     box_px: float = 4.0
@@ -298,8 +303,12 @@ class OptimizerSettings:
     scale_min: float = 0.7
     scale_max: float = 1.4
     start_jitter_px: float = 2.0
+    search: str = "powell"
+    compass_step_px: float = 2.0
 
     def __post_init__(self) -> None:
+        if self.search not in ("powell", "compass"):
+            raise CalibrationError(f"optimizer search must be 'powell' or 'compass', got {self.search!r}")
         if not 0 <= self.start_jitter_px <= self.box_px:
             raise CalibrationError(
                 f"start_jitter_px must lie in [0, box_px = {self.box_px}], got {self.start_jitter_px}"
@@ -312,6 +321,7 @@ class OptimizerSettings:
             dy_max_m=self.dy_max_m,
             psi_max=self.psi_max,
             scale_min=self.scale_min,
+            compass_step_px=self.compass_step_px,
         )
         if self.max_evals < 10:
             raise CalibrationError(f"max_evals must be at least 10, got {self.max_evals}")
