@@ -419,7 +419,7 @@ def _background(
     # along the strided axis 0 is slower)
     structure = settings.background == "structure"
     by_beam = np.ascontiguousarray((smoothed[near::2] if near < smoothed.shape[0] else smoothed).T)
-    beams = _uncovered_level(by_beam) if structure else np.median(by_beam, axis=1)
+    beams = _uncovered_level(by_beam) if structure else _row_median(by_beam)
     beams = np.maximum(beams / max(float(np.median(beams)), 1e-6), 1e-3)
     ratio = smoothed / beams[None, :]
     if structure:
@@ -428,7 +428,7 @@ def _background(
         # sector still shows each ring's background.
         rings = np.maximum(np.min(_sector_medians(ratio, settings.n_sectors), axis=1), 1e-6 * level)
     else:
-        rings = np.maximum(np.median(ratio, axis=1), 1e-6 * level)
+        rings = np.maximum(_row_median(ratio), 1e-6 * level)
     contrast = ratio / rings[:, None]
     sigma = _ring_sigma(contrast, settings)
     # Censor what stands out (and its surroundings): those cells take the first-pass background before the
@@ -460,13 +460,31 @@ def _uncovered_level(values: NDArray[np.float64]) -> NDArray[np.float64]:
     return level
 
 
+def _row_median(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.median(values, axis=1)`` of a ``(n, m)`` finite array, to the bit, in about a quarter of its time.
+
+    ``np.median`` along an axis partitions every row around both middle positions of an even row; one partition
+    around the upper middle ``m // 2`` leaves the lower middle as the largest value before it, and the mean of
+    the two is the same ``(a + b) / 2`` (tests/features/test_targets_speed.py). Rows hold no NaN here (the
+    detector's ratios are of finite values over positive floors), so ``np.median``'s NaN rule does not arise.
+    """
+    width = values.shape[1]
+    half = width // 2
+    part = np.partition(values, half, axis=1)
+    upper: NDArray[np.float64] = part[:, half]
+    if width % 2:
+        return upper
+    median: NDArray[np.float64] = (np.max(part[:, :half], axis=1) + upper) / 2
+    return median
+
+
 def _sector_medians(values: NDArray[np.float64], n_sectors: int) -> NDArray[np.float64]:
     """``(n_bins, n_sectors)`` median of each range bin within each azimuth sector."""
     bins, beams = values.shape
     edges = np.linspace(0, beams, n_sectors + 1).round().astype(int)
     result = np.empty((bins, n_sectors))
     for sector in range(n_sectors):
-        result[:, sector] = np.median(values[:, edges[sector] : edges[sector + 1]], axis=1)
+        result[:, sector] = _row_median(values[:, edges[sector] : edges[sector + 1]])
     return result
 
 
@@ -500,7 +518,9 @@ def _expand_sectors(profile: NDArray[np.float64], n_beams: int) -> NDArray[np.fl
 
 def _ring_sigma(contrast: NDArray[np.float64], settings: TargetSettings) -> NDArray[np.float64]:
     """Robust spread of the contrast in each ring (pooled over ``ring_cells`` bins), at least ``_MIN_SIGMA``."""
-    per_bin = _MAD_TO_SIGMA * np.median(np.abs(contrast - 1.0), axis=1)
+    deviation = contrast - 1.0
+    np.abs(deviation, out=deviation)
+    per_bin = _MAD_TO_SIGMA * _row_median(deviation)
     # A structure covering much of a ring inflates its MAD, and the structure's own score with it; the spread of
     # the ring's dark side (log 10th to 30th percentile) is untouched by it. Where the MAD exceeds that spread
     # by more than ``_COVERED_SPREAD`` (on the blocks and mixed scenes' realistic rings it never does), the
