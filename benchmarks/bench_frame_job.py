@@ -63,8 +63,8 @@ def main() -> None:
     print(
         f"fan {data.fan.height} x {data.fan.w} px, {len(job)} jobs ({options.frames} frames x {options.rounds}): "
         f"per-frame job {1e3 * np.median(job):.1f} ms CPU median (context {1e3 * np.median(context_s):.1f} ms, "
-        f"{settings.optimizer.search} {1e3 * np.median(powell_s):.1f} ms with {np.median(evaluations):.0f} "
-        "evaluations); "
+        f"{getattr(settings.optimizer, 'search', 'powell')} {1e3 * np.median(powell_s):.1f} ms with "
+        f"{np.median(evaluations):.0f} evaluations); "
         f"estimates {np.median(errors_px):.2f} px RMS from the truth (median), mean loss {np.mean(losses):.4f}; "
         f"load {os.getloadavg()[0]:.1f}"
     )
