@@ -15,12 +15,17 @@ Runs the CLI exactly as a user would and times every stage:
    * ``mixed`` 802: two blocks elsewhere, pipes, a tyre and boulders (cylinders and spheres: no training
      recording holds one), the default piling;
 
+   and before them the development recording :data:`VALIDATION` (``blocks-validation`` 901: another moved layout
+   with a piling and a slab where neither training nor the held-out set has clutter), on which session 5 judged
+   its design; it is reported apart, not as held out;
+
 3. ``fls3d segment sweep`` over turbidity (seed ``--sweep-seed``, default 1400; its turbidity-1 level is one more
    held-out ``blocks`` recording).
 
 Usage::
 
     .venv/bin/python benchmarks/segment_experiment.py --out /tmp/segment_experiment [--tnets] [--recordings 40]
+    .venv/bin/python benchmarks/segment_experiment.py --out DIR --validation-only   # development: no held-out set
 
 Writes ``OUT/timings.json`` and ``OUT/summary.md`` (the held-out table) and leaves every command's output under
 OUT (model/, eval_*/, sweep/). Wall and CPU time (user + system of this process, which runs every command
@@ -48,6 +53,9 @@ HELD_OUT: tuple[tuple[str, str, int], ...] = (
 """``(name, scene, simulator seed)`` of every held-out recording, fixed before any result on them was seen (session
 4 developed against seeds 601, 602 and 1200; sessions 3 and 4 had looked at 701-704 and 1300, so those are no
 longer held out)."""
+
+VALIDATION: tuple[str, str, int] = ("blocks_validation_901", "blocks-validation", 901)
+"""The development recording of session 5 (:data:`fls3d.segment.simulated.VALIDATION_BLOCKS` and its clutter)."""
 
 
 def _cpu_s() -> float:
@@ -82,13 +90,14 @@ def run(arguments: argparse.Namespace) -> None:
         _run(train, timings, "train")
     else:
         model = arguments.model
-    for name, scene, seed in HELD_OUT:
+    recordings = [VALIDATION] if arguments.validation_only else [VALIDATION, *HELD_OUT]
+    for name, scene, seed in recordings:
         dataset = out / f"sim_{name}"
         if dataset.exists():
             shutil.rmtree(dataset)
-        if scene == "blocks-moved":
+        if scene in ("blocks-moved", "blocks-validation"):
             started_stage, cpu = time.perf_counter(), _cpu_s()
-            _simulate_moved(dataset, frames=arguments.frames, seed=seed)
+            _simulate_moved(dataset, frames=arguments.frames, seed=seed, validation=scene == "blocks-validation")
             timings[f"simulate_{name}"] = round(time.perf_counter() - started_stage, 1)
             timings[f"simulate_{name}_cpu"] = round(_cpu_s() - cpu, 1)
         else:
@@ -97,30 +106,32 @@ def run(arguments: argparse.Namespace) -> None:
         evaluate = ["segment", "evaluate", str(dataset), "--model", str(model)]
         evaluate += ["--calibration", str(dataset / "truth" / "calibration.toml"), "--out", str(out / f"eval_{name}")]
         _run(evaluate, timings, f"evaluate_{name}")
-    if not arguments.skip_sweep:
+    if not (arguments.skip_sweep or arguments.validation_only):
         sweep = ["segment", "sweep", "--model", str(model), "--out", str(out / "sweep"), "--levels", arguments.levels]
         _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", str(arguments.sweep_seed)], timings, "sweep")
     timings["total"] = round(time.perf_counter() - started, 1)
-    _summary(out, skip_sweep=arguments.skip_sweep)
+    _summary(out, skip_sweep=arguments.skip_sweep or arguments.validation_only, recordings=recordings)
     timings["total_cpu"] = round(sum(v for k, v in timings.items() if k.endswith("_cpu")), 1)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(timings, indent=2))
 
 
-def _simulate_moved(dataset: Path, *, frames: int, seed: int) -> None:
-    """``fls3d simulate DATASET --frames N --seed S --world realistic`` with the held-out moved layout."""
+def _simulate_moved(dataset: Path, *, frames: int, seed: int, validation: bool = False) -> None:
+    """``fls3d simulate DATASET --frames N --seed S --world realistic`` with the held-out moved layout (or, with
+    ``validation``, the development recording's layout)."""
     from fls3d.io.calibration_file import write_calibration_toml
     from fls3d.io.native import write_native
-    from fls3d.segment.simulated import HELD_OUT_BLOCKS, HELD_OUT_PILINGS, HELD_OUT_SLABS
+    from fls3d.segment import simulated as layouts
     from fls3d.sim import BlockPlacement, BoxSpec, SceneConfig, SimConfig, simulate
 
+    blocks = layouts.VALIDATION_BLOCKS if validation else layouts.HELD_OUT_BLOCKS
+    pilings = layouts.VALIDATION_PILINGS if validation else layouts.HELD_OUT_PILINGS
+    slabs = layouts.VALIDATION_SLABS if validation else layouts.HELD_OUT_SLABS
     scene = SceneConfig(
-        blocks=tuple(BlockPlacement(*block) for block in HELD_OUT_BLOCKS),
+        blocks=tuple(BlockPlacement(*block) for block in blocks),
         kind="blocks",
-        clutter_pilings=HELD_OUT_PILINGS,
-        clutter_boxes=tuple(
-            BoxSpec(x, y, length, width, height, yaw=yaw) for x, y, length, width, height, yaw in HELD_OUT_SLABS
-        ),
+        clutter_pilings=pilings,
+        clutter_boxes=tuple(BoxSpec(*slab[:5], yaw=slab[5]) for slab in slabs),
     )
     data = simulate(SimConfig(seed=seed, frames=frames, world="realistic", scene=scene))
     assert data.truth is not None
@@ -128,14 +139,14 @@ def _simulate_moved(dataset: Path, *, frames: int, seed: int) -> None:
     write_calibration_toml(dataset / "truth" / "calibration.toml", data.truth.calibration)
 
 
-def _summary(out: Path, *, skip_sweep: bool) -> None:
+def _summary(out: Path, *, skip_sweep: bool, recordings: list[tuple[str, str, int]]) -> None:
     """The held-out table: Dice raw / SOR / FLS of PointNet, the baseline and all-object on every recording."""
     rows = [
         "| recording | segmenter | Dice raw | Dice SOR | Dice FLS | raw < SOR < FLS | FLS >= 0.85 |",
         "|---|---|---|---|---|---|---|",
     ]
     records = [
-        (name, json.loads((out / f"eval_{name}" / "metrics.json").read_text())["scores"]) for name, _, _ in HELD_OUT
+        (name, json.loads((out / f"eval_{name}" / "metrics.json").read_text())["scores"]) for name, _, _ in recordings
     ]
     if not skip_sweep:
         level = (
@@ -171,6 +182,9 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--levels", default="0,0.5,1,2,3")
     parser.add_argument("--sweep-frames", type=int, default=10)
     parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument(
+        "--validation-only", action="store_true", help="development: the validation recording only (no held-out set)"
+    )
     return parser.parse_args()
 
 

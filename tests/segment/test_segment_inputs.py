@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fls3d.segment import SegmentError
-from fls3d.segment.inputs import NOMINAL_ALTITUDE, floor_frame, to_input_frame
+from fls3d.segment.inputs import NOMINAL_ALTITUDE, column_features, floor_frame, to_input_frame
 
 
 def _scene_in_sensor_frame(tilt: float, altitude: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -60,3 +60,27 @@ def test_bad_input_is_refused() -> None:
     with pytest.raises(SegmentError, match="input frame"):
         to_input_frame(np.zeros((4, 3)), "world")
     assert floor_frame(np.zeros((0, 3)))[0].shape == (0, 3)
+
+
+def test_column_features_tell_a_piling_from_a_block_of_the_same_height() -> None:
+    # Floor frame (z = minus the height): a 0.2 m block and a 1 m piling, each sampled up its side, on a floor.
+    rng = np.random.default_rng(3)
+    floor = np.column_stack([rng.uniform(0.0, 3.0, 2000), rng.uniform(-1.0, 1.0, 2000), np.zeros(2000)])
+    block = np.column_stack([np.full(60, 1.0), rng.uniform(-0.1, 0.1, 60), -rng.uniform(0.0, 0.2, 60)])
+    piling = np.column_stack([np.full(60, 2.0), rng.uniform(-0.05, 0.05, 60), -rng.uniform(0.0, 1.0, 60)])
+    stray = np.array([[1.0, 0.0, -0.9]])  # one noise return above the block
+    points = np.vstack([floor, block, piling, stray])
+    features = column_features(points)
+    assert features.shape == (points.shape[0], 2)
+    assert features.dtype == np.float32
+    low_block = slice(2000, 2060)
+    low_piling = 2060 + np.flatnonzero(-piling[:, 2] < 0.2)
+    # The same heights, columns apart: the block's column tops out at its own top despite the stray return.
+    assert np.all(features[low_block, 0] < 0.21)
+    assert np.all(features[low_piling, 0] > 0.6)
+    # The count holds the point itself: a lone point far from everything has a column of one.
+    lone = column_features(np.array([[0.0, 0.0, 0.0], [5.0, 5.0, -0.3]]))
+    np.testing.assert_allclose(lone, [[0.0, 1.0], [0.3, 1.0]], atol=1e-6)
+    assert column_features(np.zeros((0, 3))).shape == (0, 2)
+    with pytest.raises(SegmentError, match=r"\(N, 3\)"):
+        column_features(np.zeros((4, 2)))

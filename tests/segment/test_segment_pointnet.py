@@ -16,7 +16,7 @@ TINY = {"width": 0.125, "global_features": 32}
 def test_logits_per_point_and_the_feature_transform(tnets: bool) -> None:
     torch.manual_seed(0)
     model = PointNetSeg(PointNetConfig(**TINY, input_transform=tnets, feature_transform=tnets)).eval()
-    logits, transform = model(torch.randn(3, 3, 50))
+    logits, transform = model(torch.randn(3, 5, 50))  # 3 coordinates and 2 column features
     assert logits.shape == (3, 2, 50)
     if tnets:
         assert transform is not None
@@ -29,7 +29,7 @@ def test_logits_per_point_and_the_feature_transform(tnets: bool) -> None:
 def test_the_output_follows_a_permutation_of_the_points() -> None:
     torch.manual_seed(0)
     model = PointNetSeg(PointNetConfig(**TINY, input_transform=True, feature_transform=True)).eval()
-    points = torch.randn(1, 3, 40)
+    points = torch.randn(1, 5, 40)
     order = torch.randperm(40)
     with torch.inference_mode():
         logits, _ = model(points)
@@ -48,5 +48,17 @@ def test_bad_architecture_and_input_are_refused() -> None:
         PointNetConfig(width=0)
     with pytest.raises(SegmentError, match="unknown"):
         PointNetConfig.from_dict({"width": 1.0, "depth": 3})
-    with pytest.raises(SegmentError, match=r"\(B, 3, N\)"):
+    with pytest.raises(SegmentError, match=r"\(B, 5, N\)"):
         PointNetSeg(PointNetConfig(**TINY))(torch.zeros(2, 4, 10))
+    with pytest.raises(SegmentError, match=r"\(B, 3, N\)"):
+        PointNetSeg(PointNetConfig(**TINY, point_features="xyz"))(torch.zeros(2, 5, 10))
+    with pytest.raises(SegmentError, match="column needs input_frame floor"):
+        PointNetConfig(input_frame="sensor")
+
+
+def test_models_saved_before_the_column_features_load_as_coordinates_only() -> None:
+    old = {"width": 1.0, "global_features": 256, "input_transform": False, "feature_transform": False}
+    assert PointNetConfig.from_dict({**old, "n_classes": 2}).point_features == "xyz"
+    assert PointNetConfig.from_dict({**old, "n_classes": 2, "input_frame": "floor"}).in_channels == 3
+    assert PointNetConfig().in_channels == 5
+    assert PointNetConfig.from_dict(PointNetConfig().to_dict()) == PointNetConfig()

@@ -119,6 +119,14 @@ def train(
             "the 3D sonar's frame as recorded.",
         ),
     ] = "floor",
+    point_features: Annotated[
+        str,
+        typer.Option(
+            "--point-features",
+            help="column: each point also carries the height and point count of the column of points within "
+            "0.15 m of it on the floor (default; needs --input-frame floor); xyz: the coordinates only.",
+        ),
+    ] = "column",
     points: Annotated[int, typer.Option("--points", min=16, help="Points sampled per cloud and epoch.")] = 1024,
     batch_size: Annotated[int, typer.Option("--batch-size", min=2, help="Clouds per Adam step.")] = 8,
     patience: Annotated[int, typer.Option("--patience", min=1, help="Epochs without validation gain.")] = 4,
@@ -143,12 +151,17 @@ def train(
 
     if input_frame not in ("floor", "sensor"):
         raise typer.BadParameter(f"--input-frame must be floor or sensor, got {input_frame!r}")
+    if point_features not in ("column", "xyz"):
+        raise typer.BadParameter(f"--point-features must be column or xyz, got {point_features!r}")
+    if point_features == "column" and input_frame != "floor":
+        raise typer.BadParameter("--point-features column needs --input-frame floor (a column stands on the floor)")
     config = PointNetConfig(
         width=width,
         global_features=global_features,
         input_transform=tnets,
         feature_transform=tnets,
         input_frame=input_frame,
+        point_features=point_features,
     )
     settings = TrainSettings(
         epochs=epochs, batch_size=batch_size, n_points=points, patience=patience, seed=seed, threads=threads
@@ -226,6 +239,9 @@ def train(
                 "offset_m": [3.0, 0.0, 0.0],
                 "scale_m": 3.0,
                 "height": "asinh(z / 0.03 m)" if config.input_frame == "floor" else "z / 3 m",
+                "point_features": "column top (0.9 quantile of heights within 0.15 m) / 0.3 m, log1p(count) / 3"
+                if config.point_features == "column"
+                else "none",
             },
             "epochs_done": state["epoch"],
             "best_epoch": state["best_epoch"],

@@ -5,7 +5,8 @@ optional feature T-Net (C x C) aligns those; a second shared MLP lifts them to t
 over the points gives the global feature; the global feature is concatenated to every point's local feature and
 a per-point MLP scores the two classes (0 background, 1 block).
 
-Layout: ``(B, 3, N)`` in, ``(B, 2, N)`` logits out (``Conv1d`` with kernel 1 is the shared MLP). A cloud of any
+Layout: ``(B, C, N)`` in (``C`` = :attr:`PointNetConfig.in_channels`: the three coordinates, then any per-point
+features), ``(B, 2, N)`` logits out (``Conv1d`` with kernel 1 is the shared MLP). A cloud of any
 size can be fed; the network never mixes points but through the max-pool.
 
 :func:`orthogonality_loss` is the paper's regulariser ``|| I - A A^T ||_F^2`` on the feature transform.
@@ -40,6 +41,9 @@ class PointNetConfig:
         input_frame: the frame the points are given to the network in (:mod:`fls3d.segment.inputs`): ``floor``
             (default: the cloud's own RANSAC floor) or ``sensor`` (the 3D sonar's frame, the models saved before
             the floor frame existed).
+        point_features: what each point carries besides its coordinates (:data:`fls3d.segment.inputs.POINT_FEATURES`):
+            ``column`` (default: the height of the column of points around it and their count) or ``xyz`` (the
+            coordinates only: the models saved before session 5).
     """
 
     width: float = 1.0
@@ -48,8 +52,13 @@ class PointNetConfig:
     feature_transform: bool = False
     n_classes: int = 2
     input_frame: str = "floor"
+    point_features: str = "column"
 
     def __post_init__(self) -> None:
+        if self.point_features not in ("xyz", "column"):
+            raise SegmentError(f"point_features must be xyz or column, got {self.point_features!r}")
+        if self.point_features == "column" and self.input_frame != "floor":
+            raise SegmentError("point_features column needs input_frame floor (a column stands on the floor)")
         if self.input_frame not in ("sensor", "floor"):
             raise SegmentError(f"input_frame must be sensor or floor, got {self.input_frame!r}")
         if not (isinstance(self.width, int | float) and math.isfinite(self.width) and 0 < self.width <= 8):
@@ -58,6 +67,11 @@ class PointNetConfig:
             raise SegmentError(f"global_features must be an integer >= 8, got {self.global_features!r}")
         if not (isinstance(self.n_classes, int) and self.n_classes >= 2):
             raise SegmentError(f"n_classes must be an integer >= 2, got {self.n_classes!r}")
+
+    @property
+    def in_channels(self) -> int:
+        """Channels per input point: 3 coordinates, plus 2 column features with ``point_features`` ``column``."""
+        return 5 if self.point_features == "column" else 3
 
     def channels(self, base: int) -> int:
         """``base`` scaled by the width multiplier (at least 4)."""
@@ -70,12 +84,14 @@ class PointNetConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PointNetConfig:
         """Inverse of :meth:`to_dict`; unknown keys are an error. A description without ``input_frame`` is a
-        model saved before the floor frame existed: it saw sensor-frame points."""
+        model saved before the floor frame existed: it saw sensor-frame points; one without ``point_features`` saw
+        coordinates only."""
         known = {"width", "global_features", "input_transform", "feature_transform", "n_classes", "input_frame"}
+        known.add("point_features")
         unknown = set(data) - known
         if unknown:
             raise SegmentError(f"unknown PointNet settings {sorted(unknown)}")
-        return cls(**{"input_frame": "sensor", **data})
+        return cls(**{"input_frame": "sensor", "point_features": "xyz", **data})
 
 
 def _shared_mlp(widths: list[int]) -> nn.Sequential:
@@ -125,19 +141,21 @@ class PointNetSeg(nn.Module):
         local = c.channels(64)
         global_width = c.channels(c.global_features)
         self.input_tnet = TNet(3, c) if c.input_transform else None
-        self.local_mlp = _shared_mlp([3, local, local])
+        self.local_mlp = _shared_mlp([c.in_channels, local, local])
         self.feature_tnet = TNet(local, c) if c.feature_transform else None
         self.global_mlp = _shared_mlp([local, c.channels(128), global_width])
         head_widths = [local + global_width, c.channels(256), c.channels(128)]
         self.head = nn.Sequential(_shared_mlp(head_widths), nn.Conv1d(head_widths[-1], c.n_classes, 1))
 
     def forward(self, points: Tensor) -> tuple[Tensor, Tensor | None]:
-        """``(B, 3, N)`` points -> ``(B, n_classes, N)`` logits and the feature transform (or ``None``)."""
-        if points.ndim != 3 or points.shape[1] != 3:
-            raise SegmentError(f"PointNet takes (B, 3, N) points, got {tuple(points.shape)}")
+        """``(B, C, N)`` points -> ``(B, n_classes, N)`` logits and the feature transform (or ``None``)."""
+        channels = self.config.in_channels
+        if points.ndim != 3 or points.shape[1] != channels:
+            raise SegmentError(f"PointNet takes (B, {channels}, N) points, got {tuple(points.shape)}")
         x = points
-        if self.input_tnet is not None:
-            x = torch.bmm(self.input_tnet(x).transpose(1, 2), x)
+        if self.input_tnet is not None:  # the T-Net turns the coordinates; per-point features are not a direction
+            xyz = x[:, :3, :]
+            x = torch.cat([torch.bmm(self.input_tnet(xyz).transpose(1, 2), xyz), x[:, 3:, :]], dim=1)
         local = self.local_mlp(x)
         transform = None
         if self.feature_tnet is not None:

@@ -47,6 +47,10 @@ __all__ = [
     "HELD_OUT_PILINGS",
     "HELD_OUT_SLABS",
     "TRAINING_SEED_BASE",
+    "VALIDATION_BLOCKS",
+    "VALIDATION_CLUTTER_XY",
+    "VALIDATION_PILINGS",
+    "VALIDATION_SLABS",
     "SimulatedSettings",
     "random_clutter",
     "random_layout",
@@ -75,6 +79,24 @@ HELD_OUT_CLUTTER_XY: tuple[tuple[float, float], ...] = (
     *((slab[0], slab[1]) for slab in HELD_OUT_SLABS),
 )
 """World ``(x, y)`` of every clutter body of a held-out recording; training clutter keeps clear of them."""
+
+VALIDATION_BLOCKS: tuple[tuple[float, float, float], ...] = (
+    (2.3, -0.1, 0.3),
+    (2.75, 0.3, -1.1),
+    (3.1, 0.05, 1.9),
+    (3.5, 0.42, 0.6),
+)
+"""A development recording of session 5 with a moved layout and unseen clutter, in the spirit of the held-out moved
+layout but not it: the design is judged on it so that the held-out set stays held out."""
+VALIDATION_PILINGS: tuple[tuple[float, float], ...] = ((3.0, -0.45),)
+"""Its piling, 0.6-0.75 m from two blocks."""
+VALIDATION_SLABS: tuple[tuple[float, float, float, float, float, float], ...] = ((4.4, -1.2, 1.6, 0.35, 0.5, 0.3),)
+"""Its slab of quay wall ``(x, y, length, width, height, yaw)``."""
+VALIDATION_CLUTTER_XY: tuple[tuple[float, float], ...] = (
+    *VALIDATION_PILINGS,
+    *((slab[0], slab[1]) for slab in VALIDATION_SLABS),
+)
+"""World ``(x, y)`` of the development recording's clutter; training clutter keeps clear of these too."""
 
 
 @dataclass(frozen=True)
@@ -189,9 +211,10 @@ def random_clutter(
 ) -> tuple[list[tuple[float, float]], list[tuple[float, float, float, float, float, float]]]:
     """Unlabelled clutter for one training recording: pilings ``(x, y)`` and slabs ``(x, y, length, width,
     height, yaw)`` (world frame, metres, radians), 1-5.8 m out within +-0.9 rad, at least 0.7 m from every
-    ``occupied`` position and each other, and ``held_out_clearance`` from every :data:`HELD_OUT_CLUTTER_XY`."""
+    ``occupied`` position and each other, and ``held_out_clearance`` from every :data:`HELD_OUT_CLUTTER_XY` and
+    :data:`VALIDATION_CLUTTER_XY`."""
     taken = [np.asarray(xy, dtype=np.float64) for xy in occupied]
-    held_out = [np.asarray(xy, dtype=np.float64) for xy in HELD_OUT_CLUTTER_XY]
+    held_out = [np.asarray(xy, dtype=np.float64) for xy in (*HELD_OUT_CLUTTER_XY, *VALIDATION_CLUTTER_XY)]
 
     def draw(clearance: float) -> NDArray[np.float64] | None:
         for _ in range(200):

@@ -28,11 +28,13 @@ from numpy.typing import ArrayLike, NDArray
 from torch import Tensor, nn
 
 from fls3d.segment.errors import SegmentError
-from fls3d.segment.inputs import to_input_frame
+from fls3d.segment.inputs import column_features, to_input_frame
 from fls3d.segment.metrics import binary_scores
 from fls3d.segment.pointnet import PointNetConfig, PointNetSeg, orthogonality_loss
 
 __all__ = [
+    "COLUMN_COUNT_SCALE",
+    "COLUMN_SCALE",
     "HEIGHT_SCALE",
     "INPUT_OFFSET",
     "INPUT_SCALE",
@@ -43,6 +45,7 @@ __all__ = [
     "configure_determinism",
     "from_bytes",
     "model_from_state",
+    "network_input",
     "predict",
     "to_bytes",
     "train_pointnet",
@@ -54,6 +57,10 @@ INPUT_SCALE = 3.0
 """Sensor-frame points are divided by this (metres) after the offset, so the working range maps to about [-1, 1]."""
 HEIGHT_SCALE = 0.03
 """Floor frame: the height coordinate is ``asinh(z / HEIGHT_SCALE)`` (metres in), see ``_normalise``."""
+COLUMN_SCALE = 0.3
+"""The column's top height (metres) is divided by this: linear, so a 0.45 m crate and a 0.6 m slab stay apart."""
+COLUMN_COUNT_SCALE = 3.0
+"""The column's point count enters as ``log1p(count) / COLUMN_COUNT_SCALE``."""
 
 
 @dataclass(frozen=True)
@@ -158,6 +165,21 @@ def _normalise(points: NDArray[np.floating[Any]], frame: str) -> NDArray[np.floa
     return np.ascontiguousarray(shifted, dtype=np.float32)
 
 
+def network_input(points: NDArray[np.floating[Any]], config: PointNetConfig) -> NDArray[np.float32]:
+    """A whole sensor-frame cloud ``(N, 3)`` (FRD, metres) as the network's ``(N, config.in_channels)`` inputs:
+    put in its input frame, normalised (``_normalise``) and, with ``point_features`` ``column``, given its
+    column features (:func:`fls3d.segment.inputs.column_features`: top height / ``COLUMN_SCALE``, ``log1p``
+    of the count / ``COLUMN_COUNT_SCALE``). Computed on the whole cloud, before any sampling or chunking, in
+    training and inference alike."""
+    aligned = to_input_frame(points, config.input_frame)
+    coordinates = _normalise(aligned, config.input_frame)
+    if config.point_features == "xyz":
+        return coordinates
+    column = column_features(aligned)
+    extra = np.stack([column[:, 0] / COLUMN_SCALE, np.log1p(column[:, 1]) / COLUMN_COUNT_SCALE], axis=1)
+    return np.ascontiguousarray(np.concatenate([coordinates, extra.astype(np.float32)], axis=1))
+
+
 def _check_clouds(clouds: Sequence[tuple[NDArray[np.floating[Any]], NDArray[np.integer[Any]]]]) -> None:
     if len(clouds) < 2:
         raise SegmentError(f"training needs at least 2 clouds (one for validation), got {len(clouds)}")
@@ -175,15 +197,15 @@ def _sample(
     indices: Sequence[int],
     n_points: int,
     rng: np.random.Generator,
-    frame: str,
 ) -> tuple[Tensor, Tensor]:
-    batch_points = np.empty((len(indices), 3, n_points), dtype=np.float32)
+    channels = clouds[indices[0]][0].shape[1]
+    batch_points = np.empty((len(indices), channels, n_points), dtype=np.float32)
     batch_labels = np.empty((len(indices), n_points), dtype=np.int64)
     for row, index in enumerate(indices):
         points, labels = clouds[index]
         count = points.shape[0]
         chosen = rng.choice(count, size=n_points, replace=count < n_points)
-        batch_points[row] = _normalise(points[chosen], frame).T
+        batch_points[row] = points[chosen].T
         batch_labels[row] = labels[chosen]
     return torch.from_numpy(batch_points), torch.from_numpy(batch_labels)
 
@@ -223,8 +245,8 @@ def train_pointnet(
         for points, labels in clouds
     ]
     _check_clouds(data)
-    # Each whole cloud is put in its input frame once, before any sampling, as predict does.
-    data = [(to_input_frame(points, config.input_frame), labels) for points, labels in data]
+    # Each whole cloud becomes network inputs once, before any sampling, as predict does.
+    data = [(network_input(points, config), labels) for points, labels in data]
     if any(((labels < 0) | (labels >= config.n_classes)).any() for _, labels in data):
         raise SegmentError(f"training labels must lie in 0..{config.n_classes - 1}")
     configure_determinism(settings.threads)
@@ -240,7 +262,7 @@ def train_pointnet(
     counts = np.bincount(np.concatenate([data[i][1] for i in train_idx]), minlength=config.n_classes)
     weights = counts.sum() / (config.n_classes * np.maximum(counts, 1))
     criterion = nn.CrossEntropyLoss(weight=torch.tensor(weights, dtype=torch.float32))
-    val_points, val_labels = _sample(data, val_idx, settings.n_points, _rng(settings.seed, 1), config.input_frame)
+    val_points, val_labels = _sample(data, val_idx, settings.n_points, _rng(settings.seed, 1))
 
     history: list[EpochRecord] = []
     best_loss, best_epoch, bad_epochs, start = math.inf, 0, 0, 0
@@ -273,7 +295,7 @@ def train_pointnet(
             batch = shuffled[step * settings.batch_size : (step + 1) * settings.batch_size]
             if len(batch) < 2:  # BatchNorm needs two clouds; fold a lone last cloud into the previous step
                 continue
-            points, labels = _sample(data, batch, settings.n_points, rng, config.input_frame)
+            points, labels = _sample(data, batch, settings.n_points, rng)
             logits, transform = model(points)
             loss = criterion(logits, labels)
             if transform is not None:
@@ -381,14 +403,13 @@ def predict(
     count = array.shape[0]
     if count == 0:
         return np.zeros(0, dtype=np.uint8), np.zeros(0, dtype=np.float32)
-    frame = model.config.input_frame
-    array = to_input_frame(array, frame)  # the floor is found on the whole cloud, before it is split
+    features = network_input(array, model.config)  # floor and columns from the whole cloud, before it is split
     n_chunks = math.ceil(count / n_points)
     order = _rng(seed, 3).permutation(count)
     chunks = np.array_split(order, n_chunks)
     size = max(len(chunk) for chunk in chunks)
     padded = np.stack([np.resize(chunk, size) for chunk in chunks])
-    batch = torch.from_numpy(np.ascontiguousarray(_normalise(array[padded], frame).transpose(0, 2, 1)))
+    batch = torch.from_numpy(np.ascontiguousarray(features[padded].transpose(0, 2, 1)))
     model.eval()
     with torch.inference_mode():
         logits, _ = model(batch)
