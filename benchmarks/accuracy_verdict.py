@@ -18,6 +18,11 @@ Setups the verdict was not tuned on (``--broken unseen``), to check that none ge
 * ``halfempty``: every other FLS ping blank (the fan black: a sonar that dropped half its pings);
 * ``noise``: an FLS that sees nothing (the fan filled with speckle only).
 
+Session 4 and 5 added more (``--broken unseen`` runs them all; see ``UNSEEN``): wrong apertures, ranges and units,
+time offsets, a static vehicle, three frames, an empty scene, two dives, a wall; and (session 5) the range given
+in feet, the clouds in reverse order (slow and lively), thinned to a third of their points or at half the rate
+(legitimate), a wrong ``--fls-hfov`` by 15 % with the beams re-drawn, and the clouds' z negated alone.
+
 ``--world`` picks the simulator's clean or realistic world.
 
 For every run it prints the verdict and the figures its checks rest on, then the rates:
@@ -175,6 +180,33 @@ def empty_scene(config: SimConfig) -> Dataset:
     return simulate(dataclasses.replace(config, scene=SceneConfig(blocks=far)))
 
 
+def reversed_clouds(data: Dataset) -> Dataset:
+    """The clouds of the right recording in reverse order, their stamps kept (a bag re-indexed backwards)."""
+    clouds = [
+        dataclasses.replace(cloud, points=data.clouds[len(data.clouds) - 1 - k].points)
+        for k, cloud in enumerate(data.clouds)
+    ]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
+def thinned_clouds(data: Dataset, keep: int) -> Dataset:
+    """Every ``keep``-th point of each cloud (a subsampled export): a legitimate, sparser recording."""
+    clouds = [dataclasses.replace(cloud, points=np.ascontiguousarray(cloud.points[::keep])) for cloud in data.clouds]
+    return dataclasses.replace(data, clouds=clouds)
+
+
+def every_other_cloud(data: Dataset) -> Dataset:
+    """Every other cloud dropped (a recording at half the 3D sonar's rate): legitimate, half the frames."""
+    return dataclasses.replace(data, clouds=list(data.clouds[::2]))
+
+
+def flipped_z(data: Dataset) -> Dataset:
+    """The clouds' z negated alone (a driver that reports "up" for FRD's "down")."""
+    flip = np.array([1.0, 1.0, -1.0], dtype=np.float32)
+    clouds = [dataclasses.replace(cloud, points=(cloud.points * flip).astype(np.float32)) for cloud in data.clouds]
+    return dataclasses.replace(data, clouds=clouds, truth=None)
+
+
 def _no_truth(data: Dataset) -> Dataset:
     """A broken run whose calibration error is not the question (the benchmark then prints no error)."""
     return dataclasses.replace(data, truth=None)
@@ -235,11 +267,25 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
     "twodives": lambda seed, frames: (two_dives(_config(seed, frames), clouds_only=False), 0.0),
     "splicedclouds": lambda seed, frames: (two_dives(_config(seed, frames), clouds_only=True), 0.0),
     "wall": lambda seed, frames: (simulate(_config(seed, frames, scene=SceneConfig(kind="wall"))), 0.0),
+    # session 5: more mistakes of a field user that nobody tuned on
+    "rangefeet": lambda seed, frames: (wrong_range(simulate(_config(seed, frames)), 6.0 / 0.3048), 0.0),
+    "reversedclouds": lambda seed, frames: (reversed_clouds(simulate(_config(seed, frames))), 0.0),
+    "reversedlively": lambda seed, frames: (
+        reversed_clouds(simulate(_config(seed, frames, trajectory=LIVELY))),
+        0.0,
+    ),
+    "thinnedclouds": lambda seed, frames: (thinned_clouds(simulate(_config(seed, frames)), 3), 0.0),
+    "halfrateclouds": lambda seed, frames: (every_other_cloud(simulate(_config(seed, frames))), 0.0),
+    "hfov110for130": lambda seed, frames: (wrong_fov(simulate(_config(seed, frames)), math.radians(110.0)), 0.0),
+    "hfov150for130": lambda seed, frames: (wrong_fov(simulate(_config(seed, frames)), math.radians(150.0)), 0.0),
+    "zflip": lambda seed, frames: (flipped_z(simulate(_config(seed, frames))), 0.0),
 }
 
 FIGURES = (
     "coverage",
     "target_coverage",
+    "contrast",
+    "target_contrast",
     "agree_share",
     "control_ratio",
     "control_motion_m",

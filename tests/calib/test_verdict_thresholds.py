@@ -9,20 +9,27 @@ import numpy as np
 import pytest
 
 from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks
-from fls3d.calib.verdict import judge
+from fls3d.calib.verdict import VerdictThresholds, judge
 
 LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
 UPPER = np.array([1.5, math.radians(45.0), 1.4, 1.4])
 
 
 def _status(
-    coverage: float, target: float, *, frames_used: int = 18, frames_estimated: int = 20
+    coverage: float,
+    target: float,
+    *,
+    frames_used: int = 18,
+    frames_estimated: int = 20,
+    target_contrast: float = math.nan,
 ) -> tuple[str, tuple[str, ...]]:
     verdict = judge(
         theta=np.array([0.1, 0.05, 1.02, 0.98]),
         lower=LOWER,
         upper=UPPER,
-        overlap=Overlap(coverage=coverage, iou=0.2, n_frames=8, target_coverage=target),
+        overlap=Overlap(
+            coverage=coverage, iou=0.2, n_frames=8, target_coverage=target, target_contrast=target_contrast
+        ),
         frames_used=frames_used,
         frames_estimated=frames_estimated,
         loss_start=-5.0,
@@ -44,23 +51,30 @@ def test_accurate_runs_with_a_poor_mask_pass(case: str, coverage: float, target:
 
 
 @pytest.mark.parametrize(
-    ("case", "coverage", "target"),
-    [
-        ("realistic unrelated 200", 0.133, 0.024),
-        ("realistic unrelated 201", 0.138, 0.065),
-        ("clean unrelated", 0.12, 0.3),
+    ("case", "coverage", "target", "contrast"),
+    [  # merged code, session 5 (the session-4 figures had no contrast)
+        ("realistic unrelated 200", 0.123, 0.017, 0.72),
+        ("realistic unrelated 201", 0.150, 0.045, 2.2),
+        ("clean unrelated 200", 0.131, 0.118, 1.15),
+        ("realistic 1 s offset given as 0, seed 201", 0.155, 0.095, 2.7),
     ],
 )
-def test_unrelated_clouds_fail_on_the_overlap(case: str, coverage: float, target: float) -> None:
-    status, reasons = _status(coverage, target)
+def test_unrelated_clouds_fail_on_the_overlap(case: str, coverage: float, target: float, contrast: float) -> None:
+    status, reasons = _status(coverage, target, target_contrast=contrast)
     assert status == "fail", (case, reasons)
     assert any("cover" in reason for reason in reasons)
 
 
 def test_a_good_table_ii_coverage_does_not_hide_uncovered_targets() -> None:
-    status, reasons = _status(0.45, 0.05)
+    status, reasons = _status(0.45, 0.03)
     assert status == "fail"
-    assert "5 % of the FLS targets" in reasons[0]
+    assert "3 % of the FLS targets" in reasons[0]
+
+
+def test_a_cloud_that_covers_next_to_nothing_fails_whatever_its_contrast() -> None:
+    status, reasons = _status(0.08, 0.2, target_contrast=20.0)
+    assert status == "fail"
+    assert "does not cover the FLS targets" in reasons[0]
 
 
 def test_few_frames_warn_and_name_the_fix() -> None:
@@ -106,3 +120,29 @@ def test_clouds_of_another_recording_from_a_static_vehicle_never_pass() -> None:
 def test_a_good_run_whose_setup_is_specific_passes() -> None:
     # the least specific good realistic run measured (seed 108): mirror 2.12, convention 1.81
     assert _with_mirror(2.122, 1.808)[0] == "pass"
+
+
+# Session 5: figures of runs on the merged code (docs/benchmarks.md, "Issue 11 verdict, session 5"): the Table II
+# coverage, the target coverage and the target contrast (target coverage at the result over its best at d_y
+# +-0.5 m / psi +-8 deg).
+@pytest.mark.parametrize(
+    ("case", "coverage", "target", "contrast"),
+    [
+        ("realistic seed 111, accurate (d_y -0.6 cm, psi +0.11 deg)", 0.188, 0.218, 9.5),
+        ("realistic seed 117, accurate", 0.386, 0.102, 8.5),
+        ("realistic seed 108, accurate", 0.230, 0.180, 18.0),
+    ],
+)
+def test_accurate_runs_with_low_coverage_but_a_specific_fit_pass(
+    case: str, coverage: float, target: float, contrast: float
+) -> None:
+    status, reasons = _status(coverage, target, target_contrast=contrast)
+    assert status == "pass", (case, reasons)
+
+
+def test_a_fit_no_better_on_the_targets_than_beside_them_warns_between_the_thresholds() -> None:
+    limits = VerdictThresholds()
+    between = (limits.target_contrast_fail + limits.target_contrast_warn) / 2
+    status, reasons = _status(0.3, 0.2, target_contrast=between)
+    assert status == "warn", reasons
+    assert "hardly better at the result than beside it" in reasons[0]

@@ -121,6 +121,18 @@ def test_a_changed_cloud_is_recomputed_and_the_rest_reused(tmp_path: Path, capsy
     assert after[8]["theta"] != before[8]["theta"]
 
 
+def _sigint_disposition(pid: int) -> str | None:
+    """``"caught"``, ``"ignored"`` or ``"default"`` for SIGINT in process ``pid`` (``None`` without ``/proc``)."""
+    status = Path(f"/proc/{pid}/status")
+    if not status.is_file():
+        return None
+    fields = dict(line.split(":", 1) for line in status.read_text().splitlines() if ":" in line)
+    bit = 1 << (signal.SIGINT - 1)
+    if int(fields["SigIgn"], 16) & bit:
+        return "ignored"
+    return "caught" if int(fields["SigCgt"], 16) & bit else "default"
+
+
 def test_sigint_exits_130_says_what_was_kept_and_the_rerun_resumes(tmp_path: Path) -> None:
     # 40 frames: the per-frame stage takes a few seconds, so the interrupt lands inside it, not after it.
     data = _write(tmp_path / "data", frames=40, seed=13)
@@ -144,6 +156,11 @@ def test_sigint_exits_130_says_what_was_kept_and_the_rerun_resumes(tmp_path: Pat
             break
         time.sleep(0.01)
     assert process.poll() is None, "the run ended before it could be interrupted"
+    # Python turns SIGINT into KeyboardInterrupt only if SIGINT was at its default when it started: a shell runs
+    # a background job (`make test &`, a CI script) with SIGINT ignored, and the child of a test run there
+    # ignored the interrupt and exited 0. Check the child's disposition, so such a run says so instead.
+    disposition = _sigint_disposition(process.pid)
+    assert disposition in ("caught", None), f"the child's SIGINT is {disposition}: it cannot see the interrupt"
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err

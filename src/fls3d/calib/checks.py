@@ -56,6 +56,7 @@ from fls3d.features import WHOLE_TARGET_PERCENTILE
 from fls3d.geometry import FanGeometry
 
 __all__ = [
+    "CONTRAST_SHIFTS",
     "AzimuthCheck",
     "ControlResult",
     "FootprintCheck",
@@ -212,12 +213,31 @@ class Overlap:
             percentile mask also takes in bright floor texture, which the point selection removes from the
             cloud, so no calibration can cover it (docs/design.md, "Issue 11 verdict, session 4"). NaN when
             not measured.
+        contrast: the Table II coverage at the result over the best Table II coverage of the same frames at
+            deliberately wrong thetas (:data:`CONTRAST_SHIFTS`: d_y moved a twelfth of the range, psi 8 deg, either
+            way). A cloud that shows the imaged objects covers them far better where they are than beside them;
+            one that shows other objects covers the bright parts of the image about as well anywhere (ratio near
+            1). Unlike the coverage itself it does not depend on how much of the FLS mask a cloud can cover at
+            all (floor texture, a turbid image). NaN when not measured.
+        target_contrast: the same ratio for ``target_coverage``.
     """
 
     coverage: float
     iou: float
     n_frames: int
     target_coverage: float = math.nan
+    contrast: float = math.nan
+    target_contrast: float = math.nan
+
+
+CONTRAST_SHIFTS: tuple[tuple[float, float], ...] = (
+    (1.0 / 12.0, 0.0),
+    (-1.0 / 12.0, 0.0),
+    (0.0, math.radians(8.0)),
+    (0.0, -math.radians(8.0)),
+)
+"""The wrong thetas of :attr:`Overlap.contrast`: ``(d_y as a share of the FLS range, psi in rad)`` added to the
+result (0.5 m and 8 deg on a 6 m fan: well beyond a good run's error, within its targets' reach)."""
 
 
 _CHECK_POINTS = 100
@@ -703,23 +723,51 @@ def overlap_at(
     # the run used, so that the thresholds measured on it keep their meaning.
     mask = dataclasses.replace(settings.fls.mask, percentile=WHOLE_TARGET_PERCENTILE)
     whole = dataclasses.replace(settings, fls=dataclasses.replace(settings.fls, mask=mask, detector="percentile"))
+    theta = np.asarray(theta, dtype=np.float64)
+    wrong = []
+    for dy_share, dpsi in CONTRAST_SHIFTS:
+        shifted = theta.copy()
+        shifted[0] += dy_share * dataset.fan.range_max
+        shifted[1] += dpsi
+        wrong.append(shifted)
+    whole_contexts = [c for c in _contexts([(f, f.ping.image) for f in frames], dataset, whole) if c is not None]
+    if not whole_contexts:
+        return Overlap(coverage=math.nan, iou=math.nan, n_frames=0)
     coverage, iou = [], []
-    for context in _contexts([(frame, frame.ping.image) for frame in frames], dataset, whole):
-        if context is None:
-            continue
+    for context in whole_contexts:
         losses = evaluate(context, theta).by_name()
         coverage.append(1.0 - float(losses["coverage"]))
         iou.append(1.0 - float(losses["iou"]))
-    if not coverage:
-        return Overlap(coverage=math.nan, iou=math.nan, n_frames=0)
-    targets = []
-    for context in _contexts([(frame, frame.ping.image) for frame in frames], dataset, settings):
-        if context is not None:
-            cloud = loss_inputs(context, theta).cloud.contours.filled
-            targets.append(1.0 - coverage_loss(context.fls.filled, cloud, fls_area=context.fls_area_px))
+    wrong_coverage = [
+        float(np.mean([1.0 - float(evaluate(context, other).by_name()["coverage"]) for context in whole_contexts]))
+        for other in wrong
+    ]
+    target_contexts = [c for c in _contexts([(f, f.ping.image) for f in frames], dataset, settings) if c is not None]
+
+    def covered(context: FrameContext, at: NDArray[np.float64]) -> float:
+        cloud = loss_inputs(context, at).cloud.contours.filled
+        return 1.0 - coverage_loss(context.fls.filled, cloud, fls_area=context.fls_area_px)
+
+    target = float(np.mean([covered(context, theta) for context in target_contexts])) if target_contexts else math.nan
+    wrong_target = [
+        float(np.mean([covered(context, other) for context in target_contexts])) for other in wrong if target_contexts
+    ]
+    mean_coverage = float(np.mean(coverage))
     return Overlap(
-        coverage=float(np.mean(coverage)),
+        coverage=mean_coverage,
         iou=float(np.mean(iou)),
         n_frames=len(coverage),
-        target_coverage=float(np.mean(targets)) if targets else math.nan,
+        target_coverage=target,
+        contrast=_contrast(mean_coverage, wrong_coverage),
+        target_contrast=_contrast(target, wrong_target),
     )
+
+
+# A wrong theta whose coverage is below this counts as this: a ratio over an empty overlap means nothing.
+_CONTRAST_FLOOR = 0.01
+
+
+def _contrast(at_result: float, at_wrong: Sequence[float]) -> float:
+    if not at_wrong or not math.isfinite(at_result):
+        return math.nan
+    return at_result / max(max(at_wrong), _CONTRAST_FLOOR)

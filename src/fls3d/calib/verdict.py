@@ -26,13 +26,17 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.checks import Overlap, SetupChecks
+from fls3d.calib.checks import CONTRAST_SHIFTS, Overlap, SetupChecks
 from fls3d.calib.errors import CalibrationError
 
 __all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
 
 # The lateral-slide check's near shift of d_y as a share of the FLS range (0.25 m on the 6 m fan it was measured on).
 SLIDE_NEAR_SHARE = 0.25 / 6.0
+
+# the largest wrong-theta shifts of the overlap contrast, as the reason quotes them
+_SHIFT_DY_SHARE = max(abs(dy) for dy, _ in CONTRAST_SHIFTS)
+_SHIFT_PSI = max(abs(dpsi) for _, dpsi in CONTRAST_SHIFTS)
 
 VerdictStatus = Literal["pass", "warn", "fail"]
 VERDICT_STATUSES: tuple[VerdictStatus, ...] = ("pass", "warn", "fail")
@@ -45,9 +49,13 @@ class VerdictThresholds:
 
     Attributes:
         coverage_fail, coverage_warn: Table II coverage at the result below which the run fails / warns (no warn
-            band by default: accurate realistic runs score 0.20-0.25, so the target coverage warns instead).
+            band by default: accurate realistic runs score 0.19-0.25). Since session 5 a floor ("the cloud covers
+            next to nothing"): the target contrast separates good runs from unrelated or mistimed clouds.
         target_coverage_fail, target_coverage_warn: the share of the run's own FLS target mask covered by the
             cloud at the result (:class:`~fls3d.calib.checks.Overlap`) below which the run fails / warns.
+        target_contrast_fail, target_contrast_warn: the target coverage at the result over the best target
+            coverage at deliberately wrong thetas (:attr:`~fls3d.calib.checks.Overlap.target_contrast`) below
+            which the fit is not specific to where the targets are (fail) or hardly (warn).
         bound_margin: share of a parameter's bound range within which an estimate counts as on the bound.
         agree_fail, agree_warn: share of the frames with an estimate that entered the median.
         frames_warn: fewer frames than this in the median warn (too few for the interval: the bootstrap over
@@ -75,10 +83,12 @@ class VerdictThresholds:
             poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
     """
 
-    coverage_fail: float = 0.2
-    coverage_warn: float = 0.2
-    target_coverage_fail: float = 0.1
-    target_coverage_warn: float = 0.1
+    coverage_fail: float = 0.12
+    coverage_warn: float = 0.12
+    target_coverage_fail: float = 0.05
+    target_coverage_warn: float = 0.05
+    target_contrast_fail: float = 3.5
+    target_contrast_warn: float = 4.5
     bound_margin: float = 0.02
     agree_fail: float = 0.5
     agree_warn: float = 0.7
@@ -107,6 +117,7 @@ class VerdictThresholds:
         if (
             self.coverage_fail > self.coverage_warn
             or self.target_coverage_fail > self.target_coverage_warn
+            or self.target_contrast_fail > self.target_contrast_warn
             or self.agree_fail > self.agree_warn
             or self.slide_warn > self.slide_fail
             or self.specific_fail > self.specific_warn
@@ -283,10 +294,12 @@ def judge(
                 "calibration. Are the FLS and the clouds from the same recording, with the right time base?"
             )
     figures["target_coverage"] = overlap.target_coverage
-    # Two forms of the overlap, each where it separates: the Table II coverage fails the unrelated clouds of the
-    # clean world (0.10-0.15 against >= 0.60 for good runs) but cannot warn in the realistic one (accurate runs
-    # score 0.20-0.25: bright floor texture in its mask); the run's own target mask separates the realistic world
-    # (good >= 0.13, broken <= 0.085) but not the clean one (docs/design.md, "Issue 11 verdict, session 4").
+    figures["contrast"] = overlap.contrast
+    figures["target_contrast"] = overlap.target_contrast
+    # The overlap's absolute figures depend on how much of the FLS mask any cloud can cover (floor texture in the
+    # Table II mask: accurate realistic runs score 0.19-0.25, unrelated clouds 0.11-0.17), so they only catch a
+    # cloud that covers next to nothing; the target contrast above (the same frames at wrong thetas) separates
+    # good runs from unrelated or mistimed clouds (docs/design.md, "Issue 11 verdict, session 5").
     if math.isfinite(overlap.coverage):
         if overlap.coverage < limits.coverage_fail:
             fails.append(
@@ -308,6 +321,15 @@ def judge(
                 f"the cloud covers only {100 * overlap.target_coverage:.0f} % of the FLS targets at the result "
                 f"(< {100 * limits.target_coverage_warn:.0f} %)"
             )
+    if math.isfinite(overlap.target_contrast) and overlap.target_contrast < limits.target_contrast_warn:
+        message = (
+            f"the cloud covers the FLS targets hardly better at the result than beside it (with d_y moved "
+            f"{_SHIFT_DY_SHARE * range_max_m:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio "
+            f"{overlap.target_contrast:.1f} < "
+            f"{limits.target_contrast_warn:g}): the fit is not specific to where the targets are. Are the FLS and "
+            "the clouds from the same recording, with the right time base?"
+        )
+        (fails if overlap.target_contrast < limits.target_contrast_fail else warns).append(message)
     if not (math.isfinite(overlap.coverage) or math.isfinite(overlap.target_coverage)):
         warns.append("no frame could be scored for the Table II overlap")
     span = np.asarray(upper, dtype=np.float64) - np.asarray(lower, dtype=np.float64)
