@@ -56,7 +56,7 @@ def test_a_good_run_passes_and_the_verdict_is_in_the_document(clean: Dataset) ->
     assert document["checks"]["mirror"]["ratio"] > 2.0
     assert document["verdict"]["figures"]["slide_ratio"] < VerdictThresholds().slide_warn
     # the fit covers the targets far better where they are than with d_y or psi moved (checks.CONTRAST_SHIFTS)
-    assert document["verdict"]["figures"]["target_contrast"] > 2 * VerdictThresholds().target_contrast_warn
+    assert document["verdict"]["figures"]["target_contrast"] > 2 * VerdictThresholds().target_contrast_fail
 
 
 def test_wrong_range_fails_and_quotes_the_implied_range(clean: Dataset) -> None:

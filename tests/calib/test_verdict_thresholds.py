@@ -140,9 +140,18 @@ def test_accurate_runs_with_low_coverage_but_a_specific_fit_pass(
     assert status == "pass", (case, reasons)
 
 
-def test_a_fit_no_better_on_the_targets_than_beside_them_warns_between_the_thresholds() -> None:
+def test_a_low_coverage_is_rescued_only_by_a_clearly_specific_fit() -> None:
     limits = VerdictThresholds()
-    between = (limits.target_contrast_fail + limits.target_contrast_warn) / 2
-    status, reasons = _status(0.3, 0.2, target_contrast=between)
-    assert status == "warn", reasons
+    between = (limits.target_contrast_fail + limits.target_contrast_rescue) / 2
+    status, reasons = _status(0.18, 0.2, target_contrast=between)
+    assert status == "fail", reasons
+    assert "Table II coverage" in reasons[0], reasons
+    assert "rescues" in reasons[0], reasons
+    assert _status(0.18, 0.2, target_contrast=limits.target_contrast_rescue + 0.5)[0] == "pass"
+    assert _status(0.18, 0.2)[0] == "fail", "without a contrast the coverage alone decides"
+
+
+def test_a_fit_no_better_on_the_targets_than_beside_them_fails_at_any_coverage() -> None:
+    status, reasons = _status(0.6, 0.5, target_contrast=1.2)
+    assert status == "fail"
     assert "hardly better at the result than beside it" in reasons[0]

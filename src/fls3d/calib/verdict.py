@@ -49,13 +49,19 @@ class VerdictThresholds:
 
     Attributes:
         coverage_fail, coverage_warn: Table II coverage at the result below which the run fails / warns (no warn
-            band by default: accurate realistic runs score 0.19-0.25). Since session 5 a floor ("the cloud covers
-            next to nothing"): the target contrast separates good runs from unrelated or mistimed clouds.
+            band by default: accurate realistic runs score 0.19-0.25, so the target coverage warns instead); the
+            fail holds only where the target contrast is below ``target_contrast_rescue``.
         target_coverage_fail, target_coverage_warn: the share of the run's own FLS target mask covered by the
             cloud at the result (:class:`~fls3d.calib.checks.Overlap`) below which the run fails / warns.
-        target_contrast_fail, target_contrast_warn: the target coverage at the result over the best target
-            coverage at deliberately wrong thetas (:attr:`~fls3d.calib.checks.Overlap.target_contrast`) below
-            which the fit is not specific to where the targets are (fail) or hardly (warn).
+        coverage_floor, target_coverage_floor: below these the two coverages fail whatever the contrast (the
+            cloud covers next to nothing).
+        target_contrast_rescue: the target coverage at the result over the best target coverage at deliberately
+            wrong thetas (:attr:`~fls3d.calib.checks.Overlap.target_contrast`) from which a coverage between
+            its floor and its fail threshold is no fail: the fit is specific to where the targets are, so the
+            coverage is low because of the image (floor texture in the Table II mask), not the pairing (good
+            realistic runs 7.6-25, unrelated or mistimed clouds 0.7-2.7).
+        target_contrast_fail: a target contrast below this fails at any coverage (the cloud covers the targets
+            no better at the result than beside it; good runs >= 4.4, the clean world's being the lowest).
         bound_margin: share of a parameter's bound range within which an estimate counts as on the bound.
         agree_fail, agree_warn: share of the frames with an estimate that entered the median.
         frames_warn: fewer frames than this in the median warn (too few for the interval: the bootstrap over
@@ -83,12 +89,14 @@ class VerdictThresholds:
             poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
     """
 
-    coverage_fail: float = 0.12
-    coverage_warn: float = 0.12
-    target_coverage_fail: float = 0.05
-    target_coverage_warn: float = 0.05
-    target_contrast_fail: float = 3.5
-    target_contrast_warn: float = 4.5
+    coverage_fail: float = 0.2
+    coverage_warn: float = 0.2
+    target_coverage_fail: float = 0.1
+    target_coverage_warn: float = 0.1
+    coverage_floor: float = 0.12
+    target_coverage_floor: float = 0.05
+    target_contrast_rescue: float = 4.0
+    target_contrast_fail: float = 1.5
     bound_margin: float = 0.02
     agree_fail: float = 0.5
     agree_warn: float = 0.7
@@ -117,7 +125,9 @@ class VerdictThresholds:
         if (
             self.coverage_fail > self.coverage_warn
             or self.target_coverage_fail > self.target_coverage_warn
-            or self.target_contrast_fail > self.target_contrast_warn
+            or self.coverage_floor > self.coverage_fail
+            or self.target_coverage_floor > self.target_coverage_fail
+            or self.target_contrast_fail > self.target_contrast_rescue
             or self.agree_fail > self.agree_warn
             or self.slide_warn > self.slide_fail
             or self.specific_fail > self.specific_warn
@@ -297,39 +307,47 @@ def judge(
     figures["contrast"] = overlap.contrast
     figures["target_contrast"] = overlap.target_contrast
     # The overlap's absolute figures depend on how much of the FLS mask any cloud can cover (floor texture in the
-    # Table II mask: accurate realistic runs score 0.19-0.25, unrelated clouds 0.11-0.17), so they only catch a
-    # cloud that covers next to nothing; the target contrast above (the same frames at wrong thetas) separates
-    # good runs from unrelated or mistimed clouds (docs/design.md, "Issue 11 verdict, session 5").
+    # Table II mask: accurate realistic runs score 0.19-0.25 against 0.11-0.17 for unrelated clouds), so a low one
+    # is a fail only where the target contrast (the same frames at wrong thetas) does not show a fit specific to
+    # the targets; below the floors no contrast can rescue it (docs/design.md, "Issue 11 verdict, session 5").
+    contrast = overlap.target_contrast
+    specific = math.isfinite(contrast) and contrast >= limits.target_contrast_rescue
+    rescued = (
+        f" (a fit specific to the targets rescues a coverage down to {limits.coverage_floor} / "
+        f"{100 * limits.target_coverage_floor:.0f} %: target contrast {contrast:.1f} >= "
+        f"{limits.target_contrast_rescue:g}; it is {contrast:.1f} here)"
+        if math.isfinite(contrast)
+        else ""
+    )
     if math.isfinite(overlap.coverage):
-        if overlap.coverage < limits.coverage_fail:
+        if overlap.coverage < limits.coverage_floor or (overlap.coverage < limits.coverage_fail and not specific):
             fails.append(
                 f"Table II coverage at the result is {overlap.coverage:.2f} (< {limits.coverage_fail}): the cloud "
-                "does not cover the FLS targets"
+                f"does not cover the FLS targets{rescued}"
             )
         elif overlap.coverage < limits.coverage_warn:
             warns.append(f"Table II coverage at the result is only {overlap.coverage:.2f} (< {limits.coverage_warn})")
     if math.isfinite(overlap.target_coverage):
-        if overlap.target_coverage < limits.target_coverage_fail:
+        low = overlap.target_coverage < limits.target_coverage_fail
+        if overlap.target_coverage < limits.target_coverage_floor or (low and not specific):
             fails.append(
                 f"the cloud covers only {100 * overlap.target_coverage:.0f} % of the FLS targets at the result "
                 f"(< {100 * limits.target_coverage_fail:.0f} %): the cloud and the image do not show the same "
                 "objects here. Are they from the same recording, with the right time base? (Or the FLS image is "
-                "too poor to show the targets: turbid water, a low gain; then the overlay pictures show it)"
+                f"too poor to show the targets: turbid water, a low gain; then the overlay pictures show it){rescued}"
             )
         elif overlap.target_coverage < limits.target_coverage_warn:
             warns.append(
                 f"the cloud covers only {100 * overlap.target_coverage:.0f} % of the FLS targets at the result "
                 f"(< {100 * limits.target_coverage_warn:.0f} %)"
             )
-    if math.isfinite(overlap.target_contrast) and overlap.target_contrast < limits.target_contrast_warn:
-        message = (
+    if math.isfinite(contrast) and contrast < limits.target_contrast_fail:
+        fails.append(
             f"the cloud covers the FLS targets hardly better at the result than beside it (with d_y moved "
-            f"{_SHIFT_DY_SHARE * range_max_m:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio "
-            f"{overlap.target_contrast:.1f} < "
-            f"{limits.target_contrast_warn:g}): the fit is not specific to where the targets are. Are the FLS and "
-            "the clouds from the same recording, with the right time base?"
+            f"{_SHIFT_DY_SHARE * range_max_m:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio {contrast:.1f} "
+            f"< {limits.target_contrast_fail:g}): the fit is not specific to where the targets are. Are the FLS "
+            "and the clouds from the same recording, with the right time base?"
         )
-        (fails if overlap.target_contrast < limits.target_contrast_fail else warns).append(message)
     if not (math.isfinite(overlap.coverage) or math.isfinite(overlap.target_coverage)):
         warns.append("no frame could be scored for the Table II overlap")
     span = np.asarray(upper, dtype=np.float64) - np.asarray(lower, dtype=np.float64)
