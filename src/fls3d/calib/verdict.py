@@ -325,7 +325,7 @@ def judge(
                 f"Table II coverage at the result is {overlap.coverage:.2f} (< {limits.coverage_fail}): the cloud "
                 f"does not cover the FLS targets{rescued}"
             )
-        elif overlap.coverage < limits.coverage_warn:
+        elif limits.coverage_fail <= overlap.coverage < limits.coverage_warn:
             warns.append(f"Table II coverage at the result is only {overlap.coverage:.2f} (< {limits.coverage_warn})")
     if math.isfinite(overlap.target_coverage):
         low = overlap.target_coverage < limits.target_coverage_fail
@@ -336,7 +336,7 @@ def judge(
                 "objects here. Are they from the same recording, with the right time base? (Or the FLS image is "
                 f"too poor to show the targets: turbid water, a low gain; then the overlay pictures show it){rescued}"
             )
-        elif overlap.target_coverage < limits.target_coverage_warn:
+        elif limits.target_coverage_fail <= overlap.target_coverage < limits.target_coverage_warn:
             warns.append(
                 f"the cloud covers only {100 * overlap.target_coverage:.0f} % of the FLS targets at the result "
                 f"(< {100 * limits.target_coverage_warn:.0f} %)"
