@@ -339,6 +339,9 @@ def _print_verdict(console: Any, result: CalibrationResult) -> None:
     target = figures.get("target_coverage")
     if isinstance(target, float) and math.isfinite(target):
         shown.append(f"cloud covers {100 * target:.0f} % of the FLS targets")
+    contrast = figures.get("target_contrast")
+    if isinstance(contrast, float) and math.isfinite(contrast):
+        shown.append(f"{contrast:.1f}x what it covers beside them")
     coverage = figures.get("coverage")
     if isinstance(coverage, float) and math.isfinite(coverage):
         shown.append(f"Table II coverage {coverage:.2f}")
