@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,7 +30,7 @@ from scipy.spatial import cKDTree
 
 from fls3d.segment.errors import SegmentError
 
-__all__ = ["BaselineSettings", "FloorPlane", "fit_floor", "segment_baseline"]
+__all__ = ["BaselineSettings", "FloorPlane", "as_points", "fit_floor", "segment_baseline"]
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ def fit_floor(points: ArrayLike, settings: BaselineSettings | None = None) -> Fl
         settings: the thresholds.
     """
     settings = settings or BaselineSettings()
-    array = _as_cloud(points)
+    array = as_points(points)
     rng = np.random.default_rng(settings.seed)
     candidates = array
     plane = None
@@ -147,7 +148,7 @@ def segment_baseline(points: ArrayLike, settings: BaselineSettings | None = None
         settings: the thresholds (:class:`BaselineSettings`).
     """
     settings = settings or BaselineSettings()
-    array = _as_cloud(points)
+    array = as_points(points)
     labels = np.zeros(array.shape[0], dtype=np.uint8)
     if array.shape[0] < settings.min_points:
         return labels
@@ -191,8 +192,11 @@ def segment_baseline(points: ArrayLike, settings: BaselineSettings | None = None
     return labels
 
 
-def _as_cloud(points: ArrayLike) -> NDArray[np.float64]:
-    array = np.asarray(points, dtype=np.float64)
+def as_points(points: ArrayLike, dtype: type[np.floating[Any]] = np.float64) -> NDArray[Any]:
+    """``points`` as a finite ``(N, 3)`` array of ``dtype`` (metres); raises :class:`SegmentError` otherwise.
+
+    The one input check of the segmentation package's per-point functions."""
+    array = np.asarray(points, dtype=dtype)
     if array.ndim != 2 or array.shape[1] != 3:
         raise SegmentError(f"points must be an (N, 3) array in metres, got shape {array.shape}")
     if not np.isfinite(array).all():

@@ -26,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fls3d.segment.baseline import FloorPlane, fit_floor
+from fls3d.segment.baseline import FloorPlane, as_points, fit_floor
 from fls3d.segment.errors import SegmentError
 
 __all__ = [
@@ -81,11 +81,7 @@ def floor_frame(points: ArrayLike) -> tuple[NDArray[np.float32], FloorPlane, boo
     Raises:
         SegmentError: when ``points`` is not a finite ``(N, 3)`` array.
     """
-    array = np.asarray(points, dtype=np.float64)
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise SegmentError(f"points must be an (N, 3) array in metres, got shape {array.shape}")
-    if not np.isfinite(array).all():
-        raise SegmentError("points must be finite (drop NaN and infinite points first)")
+    array = as_points(points)
     plane = fit_floor(array) if array.shape[0] >= 3 else None
     found = plane is not None
     if plane is None:
@@ -130,11 +126,7 @@ def column_features(aligned: ArrayLike) -> NDArray[np.float32]:
     """
     from scipy.spatial import cKDTree
 
-    array = np.asarray(aligned, dtype=np.float64)
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise SegmentError(f"points must be an (N, 3) array in metres, got shape {array.shape}")
-    if not np.isfinite(array).all():
-        raise SegmentError("points must be finite (drop NaN and infinite points first)")
+    array = as_points(aligned)
     count = array.shape[0]
     out = np.zeros((count, 2), dtype=np.float32)
     if count == 0:

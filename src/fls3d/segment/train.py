@@ -27,6 +27,7 @@ import torch
 from numpy.typing import ArrayLike, NDArray
 from torch import Tensor, nn
 
+from fls3d.segment.baseline import as_points
 from fls3d.segment.errors import SegmentError
 from fls3d.segment.inputs import column_features, to_input_frame
 from fls3d.segment.metrics import binary_scores
@@ -395,11 +396,7 @@ def predict(
     Returns:
         ``(N,)`` uint8 predicted labels (1 block) and ``(N,)`` float32 block probabilities, in input order.
     """
-    array = np.asarray(points, dtype=np.float32)
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise SegmentError(f"points must be an (N, 3) array in metres, got shape {array.shape}")
-    if not np.isfinite(array).all():
-        raise SegmentError("points must be finite (drop NaN and infinite points first)")
+    array = as_points(points, np.float32)
     count = array.shape[0]
     if count == 0:
         return np.zeros(0, dtype=np.uint8), np.zeros(0, dtype=np.float32)
