@@ -45,6 +45,7 @@ from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
+from fls3d.sim.mistakes import redrawn_with_hfov as wrong_fov
 
 LIVELY = TrajectoryConfig.lively()
 WORLD = "clean"
@@ -111,32 +112,6 @@ def speckle_only(data: Dataset, seed: int) -> Dataset:
         image = grey if ping.image.ndim == 2 else np.repeat(grey[:, :, None], ping.image.shape[2], axis=2)
         pings.append(dataclasses.replace(ping, image=image))
     return dataclasses.replace(data, pings=pings, truth=None)
-
-
-def wrong_fov(data: Dataset, stated: float) -> Dataset:
-    """The images re-drawn as ``extract`` would with a wrong azimuth field of view: the beams of the true fan
-    spread over ``stated`` radians (each stated azimuth ``a`` shows the true azimuth ``a * true / stated``)."""
-    true_fan = data.fan
-    fan = FanGeometry(
-        height=true_fan.height,
-        range_max=true_fan.range_max,
-        hfov=stated,
-        vfov=true_fan.vfov,
-        n_beams=true_fan.n_beams,
-        range_min=true_fan.range_min,
-    )
-    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
-    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
-    u, v = true_fan.polar_to_pixel(r, a * true_fan.hfov / stated)
-    col = np.clip(np.floor(u).astype(np.intp), 0, true_fan.w - 1)
-    row = np.clip(np.floor(v).astype(np.intp), 0, true_fan.height - 1)
-    inside = fan.fan_mask & true_fan.contains_pixel(u, v)
-    pings = []
-    for ping in data.pings:
-        image = ping.image[row, col]
-        image[~inside] = 0
-        pings.append(dataclasses.replace(ping, image=np.ascontiguousarray(image)))
-    return dataclasses.replace(data, fan=fan, pings=pings, truth=None)
 
 
 def scaled_clouds(data: Dataset, factor: float) -> Dataset:
@@ -276,8 +251,14 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
     ),
     "thinnedclouds": lambda seed, frames: (thinned_clouds(simulate(_config(seed, frames)), 3), 0.0),
     "halfrateclouds": lambda seed, frames: (every_other_cloud(simulate(_config(seed, frames))), 0.0),
-    "hfov110for130": lambda seed, frames: (wrong_fov(simulate(_config(seed, frames)), math.radians(110.0)), 0.0),
-    "hfov150for130": lambda seed, frames: (wrong_fov(simulate(_config(seed, frames)), math.radians(150.0)), 0.0),
+    "hfov110for130": lambda seed, frames: (
+        wrong_fov(simulate(_config(seed, frames)), math.radians(110.0)),
+        0.0,
+    ),
+    "hfov150for130": lambda seed, frames: (
+        wrong_fov(simulate(_config(seed, frames)), math.radians(150.0)),
+        0.0,
+    ),
     "zflip": lambda seed, frames: (flipped_z(simulate(_config(seed, frames))), 0.0),
 }
 

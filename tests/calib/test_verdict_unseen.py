@@ -18,6 +18,7 @@ from fls3d.calib.checks import cloud_units_hint, fan_footprint
 from fls3d.data import Dataset
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
+from fls3d.sim.mistakes import redrawn_with_hfov
 
 SMALL_FAN = FanGeometry(height=300, width=544)
 
@@ -65,27 +66,8 @@ def test_three_frames_never_pass_and_ask_for_more_frames() -> None:
     assert any("more frames" in reason for reason in result.verdict.reasons), result.verdict.reasons
 
 
-def _wrong_fov(data: Dataset, stated: float) -> Dataset:
-    """The images as ``extract --fls-hfov`` would draw them with a wrong aperture: the true fan's beams spread
-    over ``stated`` radians (each stated azimuth ``a`` shows the true azimuth ``a * true / stated``)."""
-    true_fan = data.fan
-    fan = FanGeometry(height=true_fan.height, range_max=true_fan.range_max, hfov=stated, vfov=true_fan.vfov)
-    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
-    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
-    u, v = true_fan.polar_to_pixel(r, a * true_fan.hfov / stated)
-    col = np.clip(np.floor(u).astype(np.intp), 0, true_fan.w - 1)
-    row = np.clip(np.floor(v).astype(np.intp), 0, true_fan.height - 1)
-    inside = fan.fan_mask & true_fan.contains_pixel(u, v)
-    pings = []
-    for ping in data.pings:
-        image = ping.image[row, col]
-        image[~inside] = 0
-        pings.append(dataclasses.replace(ping, image=np.ascontiguousarray(image)))
-    return dataclasses.replace(data, fan=fan, pings=pings, truth=None)
-
-
 def test_a_130_degree_fan_read_as_70_fails_and_names_fls_hfov(clean: Dataset) -> None:
-    result = _calibrate(_wrong_fov(clean, np.radians(70.0)))
+    result = _calibrate(redrawn_with_hfov(clean, np.radians(70.0)))
     assert result.verdict is not None
     assert result.verdict.status == "fail", result.verdict.reasons
     assert any("--fls-hfov" in reason for reason in result.verdict.reasons), result.verdict.reasons
