@@ -52,7 +52,7 @@ from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_u
 from fls3d.calib.verdict import SLIDE_NEAR_SHARE, Verdict, judge
 from fls3d.calib.weights import LossWeights, estimate_weights
 from fls3d.data import Dataset, Frame, FrameSequence
-from fls3d.geometry import Calibration
+from fls3d.geometry import Calibration, FanGeometry
 
 __all__ = [
     "CalibrationResult",
@@ -347,8 +347,7 @@ def _probe_contexts(
     after all, the full search below runs and the choice is the same as without the flag.
     """
     if all_usable:
-        probed = _spread_positions(len(frames), 3 * wanted)
-        kept = [probed[i] for i in _spread_positions(len(probed), wanted)]
+        kept = _usable_positions(len(frames), wanted)
         try:
             return [
                 build_frame_context(
@@ -607,11 +606,17 @@ def calibrate_dataset(
     if consolidated.n_inliers < 5:
         warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
     refine_contexts: list[FrameContext] = []
+    refine_job: _RefineJob | None = None
     if settings.refine.n_frames > 0:
         # read before the checks start: while both run, only the checks read the recording (a lazy reader's file
         # is not shared between threads)
         accepted = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
-        refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
+        if checks and (n_jobs > 1 or scheduler is not None):
+            # the refinement goes to a worker process beside the checks (this process): in a second thread the
+            # two shared one interpreter lock (docs/design/calib.md, "Issue 8 speed, session 6")
+            refine_job = _refine_job(accepted, dataset, settings, weights, consolidated)
+        else:
+            refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
 
     def setup_checks() -> SetupChecks:
         # Only the coarse stage's frames are read again (a lazily read recording is never held whole); the checks
@@ -635,22 +640,29 @@ def calibrate_dataset(
 
     setup: SetupChecks | None = None
     joint: JointEstimate | None = None
-    with _beside(setup_checks if checks else None, concurrent=n_jobs > 1 or scheduler is not None) as pending:
-        if checks:
-            progress("setup checks", 0, 1)
-        if settings.refine.n_frames > 0:
-            progress("joint refinement", 0, 1)
-            joint = refine_jointly(refine_contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
-            shift = joint.theta - consolidated.theta
-            interval = _joint_interval(consolidated.interval95, shift)
-            if refine_contexts and all(shows_structure(context) for context in refine_contexts):
-                interval = _valley_interval(interval, shift)
-            interval = _image_formation_interval(refine_contexts, joint.theta, interval, weights, settings)
-            consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
-            progress("joint refinement", 1, 1)
-        if checks:
-            setup = pending()
+    if refine_job is not None:
+        progress("setup checks", 0, 1)
+        progress("joint refinement", 0, 1)
+        with _in_worker(refine_job, n_jobs=n_jobs, scheduler=scheduler) as refined:
+            setup = setup_checks()
             progress("setup checks", 1, 1)
+            outcome = refined()
+        if outcome is None:  # a frame failed in the worker after all: the in-process path, which searches on
+            refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
+            outcome = _refine(refine_contexts, consolidated, weights, settings)
+        joint, consolidated = outcome
+        progress("joint refinement", 1, 1)
+    else:
+        with _beside(setup_checks if checks else None, concurrent=n_jobs > 1 or scheduler is not None) as pending:
+            if checks:
+                progress("setup checks", 0, 1)
+            if settings.refine.n_frames > 0:
+                progress("joint refinement", 0, 1)
+                joint, consolidated = _refine(refine_contexts, consolidated, weights, settings)
+                progress("joint refinement", 1, 1)
+            if checks:
+                setup = pending()
+                progress("setup checks", 1, 1)
 
     loss_start, loss_final, n_held, slide_ratio = _held_out(
         dataset,
@@ -722,6 +734,86 @@ def calibrate_dataset(
         overlap=overlap,
         frames_reused=n_reused,
     )
+
+
+def _refine(
+    contexts: Sequence[FrameContext], consolidated: Consolidated, weights: LossWeights, settings: CalibrationSettings
+) -> tuple[JointEstimate, Consolidated]:
+    """The joint refinement from the consolidated median and the interval it leaves (stage 8)."""
+    joint = refine_jointly(contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
+    shift = joint.theta - consolidated.theta
+    interval = _joint_interval(consolidated.interval95, shift)
+    if contexts and all(shows_structure(context) for context in contexts):
+        interval = _valley_interval(interval, shift)
+    interval = _image_formation_interval(contexts, joint.theta, interval, weights, settings)
+    return joint, dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
+
+
+def _usable_positions(count: int, wanted: int) -> list[int]:
+    """The positions :func:`_probe_contexts` builds when every frame is known to give a context."""
+    probed = _spread_positions(count, 3 * wanted)
+    return [probed[i] for i in _spread_positions(len(probed), wanted)]
+
+
+@dataclass(frozen=True)
+class _RefineJob:
+    """The joint refinement as a job for a worker process: the frames' images and clouds, not their contexts
+    (a context is larger than its image and is rebuilt in the worker exactly as here)."""
+
+    images: tuple[NDArray[np.uint8], ...]
+    points: tuple[NDArray[np.floating[Any]], ...]
+    indices: tuple[int, ...]
+    fan: FanGeometry
+    settings: CalibrationSettings
+    weights: LossWeights
+    consolidated: Consolidated
+
+
+def _refine_job(
+    accepted: FrameSequence,
+    dataset: Dataset,
+    settings: CalibrationSettings,
+    weights: LossWeights,
+    consolidated: Consolidated,
+) -> _RefineJob:
+    frames = [accepted[p] for p in _usable_positions(len(accepted), settings.refine.n_frames)]
+    return _RefineJob(
+        images=tuple(frame.ping.image for frame in frames),
+        points=tuple(frame.cloud.points for frame in frames),
+        indices=tuple(frame.index for frame in frames),
+        fan=dataset.fan,
+        settings=settings,
+        weights=weights,
+        consolidated=consolidated,
+    )
+
+
+def _run_refine_job(job: _RefineJob) -> tuple[JointEstimate, Consolidated] | None:
+    """:func:`_refine` on the job's frames; ``None`` when one of them gives no context (the caller then searches
+    the recording for usable frames, as :func:`_probe_contexts` does)."""
+    try:
+        contexts = [
+            build_frame_context(image, points, job.fan, job.settings, index=index)
+            for image, points, index in zip(job.images, job.points, job.indices, strict=True)
+        ]
+    except FrameSkippedError:
+        return None
+    return _refine(contexts, job.consolidated, job.weights, job.settings)
+
+
+@contextlib.contextmanager
+def _in_worker(
+    job: _RefineJob, *, n_jobs: int, scheduler: str | None
+) -> Iterator[Callable[[], tuple[JointEstimate, Consolidated] | None]]:
+    """Run ``job`` on one of the run's workers (the local pool or the Dask cluster) while the block runs here;
+    hand its result. A thread only waits for the worker, so it holds the interpreter lock for next to nothing."""
+
+    def remote() -> tuple[JointEstimate, Consolidated] | None:
+        return next(iter(run_parallel(_run_refine_job, iter([job]), n_jobs=max(2, n_jobs), scheduler=scheduler)))
+
+    with concurrent_futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="fls3d-refine") as pool:
+        future = pool.submit(remote)
+        yield future.result
 
 
 @contextlib.contextmanager
