@@ -253,7 +253,7 @@ def build_frame_context(
         raise FrameSkippedError(
             f"only {selection.xy.shape[0]} cloud points left after selection "
             f"(of {selection.n_input}: {selection.n_range} out of range, {selection.n_floor} on the floor, "
-            f"{selection.n_aperture} outside the FLS's vertical aperture)"
+            f"{selection.n_aperture} outside the FLS's vertical aperture, {selection.n_isolated} isolated)"
         )
 
     stride = settings.losses.mi_stride

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CloudSelectionSettings
@@ -25,6 +26,9 @@ __all__ = ["SelectedCloud", "fit_floor_plane", "select_points"]
 _RANSAC_ITERATIONS = 48
 _MAX_FLOOR_TILT = math.radians(60.0)
 _MAX_BELOW_FRACTION = 0.05
+# An isolated return's k-th neighbour lies farther than both of these (docs/design/calib.md, session 6).
+_ISOLATION_MIN_M = 0.1
+_ISOLATION_MEDIAN_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,8 @@ class SelectedCloud:
             normal pointing up, i.e. towards -z in FRD), or ``None`` when no floor was removed.
         z: ``(N,)`` float64 z of the kept points (FRD, metres), for the full model (``fls3d.calib.rigid6``).
         n_aperture: points dropped as outside the FLS's vertical aperture (``CloudSelectionSettings.elevation_margin``).
+        n_isolated: points dropped as isolated returns above a removed floor
+            (``CloudSelectionSettings.isolation_neighbours``).
     """
 
     xy: NDArray[np.float64]
@@ -49,6 +55,7 @@ class SelectedCloud:
     floor: tuple[float, float, float, float] | None
     z: NDArray[np.float64] | None = None
     n_aperture: int = 0
+    n_isolated: int = 0
 
 
 def fit_floor_plane(
@@ -159,6 +166,11 @@ def select_points(
             above = height > settings.floor_clearance_m
             n_floor = int(xyz.shape[0] - above.sum())
             xyz = xyz[above]
+    n_isolated = 0
+    if floor is not None and settings.isolation_neighbours > 0:
+        surface = _on_surface(xyz, settings.isolation_neighbours)
+        n_isolated = int(xyz.shape[0] - surface.sum())
+        xyz = xyz[surface]
     n_aperture = 0
     if fls_half_aperture is not None and settings.elevation_margin is not None and xyz.shape[0]:
         inside = _inside_fls_beam(
@@ -176,4 +188,26 @@ def select_points(
         floor=floor,
         z=np.ascontiguousarray(xyz[:, 2]),
         n_aperture=n_aperture,
+        n_isolated=n_isolated,
     )
+
+
+def _on_surface(xyz: NDArray[np.float64], neighbours: int) -> NDArray[np.bool_]:
+    """``(N,)`` True for the points of ``xyz`` (``(N, 3)`` metres) that are not isolated returns.
+
+    With the floor removed, what is left is the targets (blocks, debris, a piling) and the returns that belong to
+    no surface the FLS can show: spurious echoes and floor pixels whose range flickered to another echo, which
+    float above the floor along the 3D sonar's beams (the realistic 3D-15 leaves about 30 % of the points above
+    the floor as such returns on the blocks scene; the real recording has 10.5 % isolated points). A point on a
+    target has its ``neighbours``-th nearest neighbour within a few centimetres; an isolated one has not within
+    ``max(0.1 m, 3 x`` the median of that distance). Keeps every point when fewer than half would remain (a
+    cloud too sparse to tell) or when there are too few points to count neighbours.
+    """
+    keep = np.ones(xyz.shape[0], dtype=bool)
+    if xyz.shape[0] <= 2 * neighbours:
+        return keep
+    distance, _ = cKDTree(xyz).query(xyz, k=neighbours + 1)
+    kth = distance[:, -1]
+    limit = max(_ISOLATION_MIN_M, _ISOLATION_MEDIAN_FACTOR * float(np.median(kth)))
+    surface: NDArray[np.bool_] = kth <= limit
+    return surface if surface.mean() >= 0.5 else keep

@@ -75,6 +75,11 @@ class CloudSelectionSettings:
             sonar sees over its whole 40 deg aperture (a piling, a wall) projects onto a longer stretch of the fan
             than the FLS's 20 deg beam draws, and the mismatch biased the optimum (docs/design/calib.md, "Issue
             10 objective, session 4").
+        isolation_neighbours: where a floor was removed, points whose ``isolation_neighbours``-th nearest
+            neighbour (3D) lies farther than max(0.1 m, 3 x the median of that distance) are dropped as isolated
+            returns (spurious echoes, range flicker of floor pixels that the floor removal left floating above
+            the floor); 0 keeps them. Floor-free frames (walls, hulls) are never filtered here. Measured in
+            docs/design/calib.md, "Issue 10 floor scenes, session 6".
     """
 
     range_min_m: float = 0.0
@@ -85,8 +90,15 @@ class CloudSelectionSettings:
     floor_min_fraction: float = 0.3
     max_points: int = 6000
     elevation_margin: float | None = math.radians(2.0)
+    isolation_neighbours: int = 6
 
     def __post_init__(self) -> None:
+        if isinstance(self.isolation_neighbours, bool) or not (
+            isinstance(self.isolation_neighbours, int) and 0 <= self.isolation_neighbours <= 64
+        ):
+            raise CalibrationError(
+                f"isolation_neighbours must be an integer in 0-64 (0: off), got {self.isolation_neighbours!r}"
+            )
         if self.elevation_margin is not None and not (
             math.isfinite(self.elevation_margin) and 0 <= self.elevation_margin < math.pi / 2
         ):
