@@ -40,11 +40,11 @@ from fls3d.calib import calibrate_dataset
 from fls3d.calib.rigid6 import (
     Rigid6Settings,
     alignment_resolution_px,
+    matched_start,
     refine_rigid6,
     rigid6_frames,
     rigid6_start,
 )
-from fls3d.calib.settings import CalibrationSettings
 from fls3d.data import Dataset, PointLabel
 from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
 from fls3d.fusion import elevation_map, sample_fls
@@ -144,6 +144,92 @@ def _true_elevation(
     return np.where(count > 0, mean, np.nan), slant
 
 
+@dataclasses.dataclass(frozen=True)
+class SurfaceTruth:
+    """Per pixel, the box surfaces the true FLS rays of its slant range and azimuth meet.
+
+    A *surface* is a run of consecutive matched elevation rays on one body. ``dominant`` is the echo-weighted
+    mean elevation of the surface that gives the pixel most of its echo (beam pattern x reflectivity x
+    cos(incidence), as :mod:`fls3d.sim.fls` renders it); ``n_surfaces`` how many surfaces there are (1: the
+    pixel's elevation is unambiguous and every truth definition agrees)."""
+
+    dominant: NDArray[np.float64]
+    n_surfaces: NDArray[np.intp]
+    dominant_share: NDArray[np.float64]
+    slant: NDArray[np.float64]
+    nearest: NDArray[np.float64]
+
+
+SIGNIFICANT_SHARE = 0.1
+"""A surface counts in the ``nearest`` truth when it gives the pixel at least this share of its echo."""
+
+
+def _surface_truth(
+    layout: SimulationPlan,
+    fls_index: int,
+    truth: Rigid6,
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
+    estimate: NDArray[np.float64],
+) -> SurfaceTruth:
+    """``nearest``: per pixel, the elevation nearest ``estimate`` (``(n,)`` radians) of the rays that meet a
+    surface giving the pixel at least :data:`SIGNIFICANT_SHARE` of its echo (NaN where none)."""
+    fan = layout.config.fan
+    display_range, display_azimuth = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    slant = display_range / truth.s_r
+    azimuth = display_azimuth / truth.s_alpha
+    span = 1.6 * fan.vfov / 2
+    n_elev = 241
+    elevations = np.linspace(-span, span, n_elev)
+    cos_e = np.cos(elevations)[None, :]
+    directions = np.stack(
+        [
+            cos_e * np.cos(azimuth)[:, None],
+            cos_e * np.sin(azimuth)[:, None],
+            np.broadcast_to(np.sin(elevations)[None, :], (azimuth.size, elevations.size)),
+        ],
+        axis=-1,
+    ).reshape(-1, 3)
+    pose = layout.fls_pose(layout.fls_poses[fls_index])
+    world = directions @ pose[:3, :3].T
+    hits = cast_rays(layout.scene, pose[:3, 3], world)
+    shape = (azimuth.size, n_elev)
+    distance = hits.distance.reshape(shape)
+    body = hits.body.reshape(shape)
+    bin_m = fan.range_max / fan.height / truth.s_r
+    match = (body > 0) & (np.abs(distance - slant[:, None]) <= bin_m)
+    energy = np.zeros(hits.distance.size)
+    flat = match.reshape(-1)
+    if flat.any():
+        points = pose[:3, 3] + world[flat] * hits.distance[flat, None]
+        cos_inc = np.clip(-np.einsum("ij,ij->i", world[flat], hits.normal[flat]), 0.0, 1.0)
+        incidence = layout.config.fls.incidence_exponent
+        energy[flat] = layout.scene.reflectivity(hits.body[flat], points) * cos_inc**incidence
+    energy = energy.reshape(shape) * np.exp(-math.log(2) * (2.0 * elevations / fan.vfov) ** 2)[None, :]
+    # Runs: a matched ray starts a new surface unless its lower neighbour is matched on the same body.
+    starts = match.copy()
+    starts[:, 1:] &= ~(match[:, :-1] & (body[:, :-1] == body[:, 1:]))
+    run_id = np.cumsum(starts, axis=1) * match  # 1.. per row, 0 where unmatched
+    n_surfaces = starts.sum(axis=1)
+    dominant = np.full(azimuth.size, np.nan)
+    share = np.full(azimuth.size, np.nan)
+    nearest = np.full(azimuth.size, np.nan)
+    for i in np.flatnonzero(n_surfaces):
+        ids = run_id[i]
+        totals = np.bincount(ids, weights=energy[i], minlength=int(n_surfaces[i]) + 1)[1:]
+        if totals.sum() <= 0:
+            totals = np.bincount(ids, minlength=int(n_surfaces[i]) + 1)[1:].astype(np.float64)
+        best = int(np.argmax(totals)) + 1
+        on = ids == best
+        w = np.maximum(energy[i][on], 1e-12)
+        dominant[i] = float(np.sum(w * elevations[on]) / np.sum(w))
+        share[i] = float(totals[best - 1] / totals.sum())
+        significant = np.flatnonzero(totals >= SIGNIFICANT_SHARE * totals.sum()) + 1
+        candidates = elevations[np.isin(ids, significant)]
+        nearest[i] = candidates[np.argmin(np.abs(candidates - estimate[i]))]
+    return SurfaceTruth(dominant=dominant, n_surfaces=n_surfaces, dominant_share=share, slant=slant, nearest=nearest)
+
+
 def _auc(scores: NDArray[np.float64], positive: NDArray[np.bool_]) -> float:
     from scipy.stats import rankdata
 
@@ -197,20 +283,32 @@ def run_case(
     theta = result.calibration
     all_frames = data.frames(time_offset_s=result.time_offset_s)
     began = time.perf_counter()
-    chosen, indices = rigid6_frames(all_frames, data.fan, CalibrationSettings(), count=6)
+    chosen, indices = rigid6_frames(all_frames, data.fan, result.settings, count=6)  # as `calibrate` does
     seconds_contexts = time.perf_counter() - began
     stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
-    failed = result.verdict is not None and result.verdict.status == "fail"  # as `fls3d calibrate`: hold all
+    # As `fls3d calibrate`: a 4-parameter result that does not pass its checks is held whole.
+    failed = result.verdict is not None and result.verdict.status != "pass"
     full = refine_rigid6(
         chosen,
-        _tape_measured(theta, truth, tape, index),
+        rigid6_start(theta),
         result.weights,
-        held_source="--mount" if tape is not None else "0",
+        held_source="0",
         settings=stage,
         frame_indices=indices,
         estimate=not failed,
     )
 
+    taped = None
+    if tape is not None:  # the same stage with a tape-measured mount holding what the data cannot see
+        taped = refine_rigid6(
+            chosen,
+            matched_start(chosen, theta, _tape_measured(theta, truth, tape, index)),  # as `calibrate --mount`
+            result.weights,
+            held_source="--mount",
+            settings=stage,
+            frame_indices=indices,
+            estimate=not failed,
+        )
     objects = _object_points(data, truth)
     if objects.shape[0] >= 4:
         try:  # the best fit uses the points inside the nominal aperture; there may be none
@@ -222,9 +320,10 @@ def run_case(
             "4p": _pixel_error(objects, truth, theta, data).mean(),
             "best4p": best,
             "rigid6": _pixel_error(objects, truth, full.model, data).mean(),
+            "tape": _pixel_error(objects, truth, taped.model, data).mean() if taped is not None else math.nan,
         }
     else:  # the mount looks past every object: nothing to score
-        errors = {"4p": math.nan, "best4p": math.nan, "rigid6": math.nan}
+        errors = {"4p": math.nan, "best4p": math.nan, "rigid6": math.nan, "tape": math.nan}
     difference = full.model.as_array() - truth.as_array()
     observable = full.observability.observable
 
@@ -236,6 +335,12 @@ def run_case(
     fusion_true_model, confident_true_model = [], []
     nearest_errors: list[NDArray[np.float64]] = []
     nearest_true_model: list[NDArray[np.float64]] = []
+    dominant_errors: list[NDArray[np.float64]] = []
+    significant_errors: list[NDArray[np.float64]] = []
+    significant_true_model: list[NDArray[np.float64]] = []
+    dominant_true_model: list[NDArray[np.float64]] = []
+    single: list[NDArray[np.bool_]] = []
+    single_true_model: list[NDArray[np.bool_]] = []
     for frame in all_frames[::4]:
         image = frame.ping.image
         points = np.asarray(frame.cloud.points, dtype=np.float64)
@@ -249,6 +354,11 @@ def run_case(
         near_e, _ = _true_elevation(layout, frame.fls_index, truth, rows, cols, nearest_to=fused_e)
         nearest_true_model.append(slant[on_object] * np.abs(fused_e[on_object] - near_e[on_object]))
         confident_true_model.append(exact.confidence[rows, cols][on_object] >= 0.5)
+        surfaces = _surface_truth(layout, frame.fls_index, truth, rows, cols, fused_e)
+        known = np.isfinite(surfaces.dominant)
+        dominant_true_model.append(surfaces.slant[known] * np.abs(fused_e[known] - surfaces.dominant[known]))
+        significant_true_model.append(surfaces.slant[known] * np.abs(fused_e[known] - surfaces.nearest[known]))
+        single_true_model.append(surfaces.n_surfaces[known] == 1)
         fused = elevation_map(image, points, full.model, data.fan)
         rows, cols = np.nonzero(fused.estimated)
         true_e, slant = _true_elevation(layout, frame.fls_index, truth, rows, cols)
@@ -260,6 +370,11 @@ def run_case(
         near_e, _ = _true_elevation(layout, frame.fls_index, truth, rows, cols, nearest_to=seen)
         nearest_errors.append(slant[on_object] * np.abs(seen[on_object] - near_e[on_object]))
         confident.append(fused.confidence[rows, cols][on_object] >= 0.5)
+        surfaces = _surface_truth(layout, frame.fls_index, truth, rows, cols, seen)
+        known = np.isfinite(surfaces.dominant)
+        dominant_errors.append(surfaces.slant[known] * np.abs(seen[known] - surfaces.dominant[known]))
+        significant_errors.append(surfaces.slant[known] * np.abs(seen[known] - surfaces.nearest[known]))
+        single.append(surfaces.n_surfaces[known] == 1)
         samples = sample_fls(image, points, full.model, data.fan)
         inside = samples.inside
         labels = frame.cloud.labels
@@ -276,6 +391,12 @@ def run_case(
         auc_mask.append((tpr + 1 - fpr) / 2)
     fusion = np.concatenate(fusion_errors) if fusion_errors else np.zeros(0)
     return {
+        "dominant": _joined(dominant_errors),
+        "significant": _joined(significant_errors),
+        "significant_true_model": _joined(significant_true_model),
+        "dominant_true_model": _joined(dominant_true_model),
+        "single": _joined(single, dtype=bool),
+        "single_true_model": _joined(single_true_model, dtype=bool),
         "nearest": np.concatenate(nearest_errors) if nearest_errors else np.zeros(0),
         "nearest_true_model": np.concatenate(nearest_true_model) if nearest_true_model else np.zeros(0),
         "fusion_true_model": np.concatenate(fusion_true_model) if fusion_true_model else np.zeros(0),
@@ -285,6 +406,9 @@ def run_case(
         "mount": mount,
         "errors": errors,
         "difference": difference,
+        "tape_difference": taped.model.as_array() - truth.as_array() if taped is not None else None,
+        "tape_observable": taped.observability.observable if taped is not None else None,
+        "verdict": result.verdict.status if result.verdict is not None else "-",
         "observable": observable,
         "sigma": full.observability.sigma,
         "export": _export_round_trip(full.model),
@@ -299,6 +423,10 @@ def run_case(
         "evaluations": full.n_evaluations,
         "resolution": full.resolution_px,
     }
+
+
+def _joined(chunks: list[NDArray[np.float64]] | list[NDArray[np.bool_]], dtype: type = float) -> NDArray[np.generic]:
+    return np.concatenate(chunks) if chunks else np.zeros(0, dtype=dtype)
 
 
 def _fmt_mount(mount: MountPose) -> str:
@@ -319,21 +447,23 @@ def main() -> None:
     parser.add_argument(
         "--tape",
         type=str,
-        default="",
-        help="cm,deg: hold unseen parameters at a tape-measured mount (the truth with Gaussian errors of these "
-        "sizes in x, z, roll, pitch) instead of 0",
+        default="1,0.5",
+        help="cm,deg: also run the stage holding unseen parameters at a tape-measured mount (the truth with "
+        "Gaussian errors of these sizes in x, z, roll, pitch) instead of 0; 'none' skips it",
     )
     args = parser.parse_args()
     rows = []
     print(
-        "| case | mount (x,y,z; roll,pitch,yaw) | 4p est. px | best 4p px | rigid6 px | held | "
-        "observable errors (cm / deg / %) | fusion median / p95 cm | AUC intensity / mask | stage s | resolution px |"
+        "| case | mount (x,y,z; roll,pitch,yaw) | verdict | 4p est. px | best 4p px | rigid6 px | rigid6 tape px | "
+        "held | observable errors (cm / deg / %) | fusion median / p95 cm (nearest significant surface) | "
+        "AUC intensity / mask | stage s | "
+        "resolution px |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     cases = [int(c) for c in args.only.split(",")] if args.only else range(args.first, args.first + args.cases)
     for index in cases:
         tape = None
-        if args.tape:
+        if args.tape and args.tape != "none":
             cm, deg = (float(part) for part in args.tape.split(","))
             tape = (cm / 100, math.radians(deg))
         row = run_case(index, frames=args.frames, jobs=args.jobs, world=args.world, tape=tape)
@@ -354,7 +484,7 @@ def main() -> None:
                 shown.append(f"{name} {math.degrees(value):+.2f}")
             else:
                 shown.append(f"{name} {value * 100:+.2f}")
-        fusion = np.asarray(row["fusion"])
+        fusion = np.asarray(row["significant"])  # the truth of docs/design/fullmodel.md
         fusion_text = (
             f"{np.median(fusion) * 100:.1f} / {np.percentile(fusion, 95) * 100:.1f} (n={fusion.size})"
             if fusion.size
@@ -363,8 +493,9 @@ def main() -> None:
         mount = row["mount"]
         assert isinstance(mount, MountPose)
         print(
-            f"| {index} | {_fmt_mount(mount)} | {errors['4p']:.2f} | {errors['best4p']:.2f} | "
-            f"{errors['rigid6']:.2f} | {','.join(held) or '-'} | {'; '.join(shown)} | {fusion_text} | "
+            f"| {index} | {_fmt_mount(mount)} | {row['verdict']} | {errors['4p']:.2f} | {errors['best4p']:.2f} | "
+            f"{errors['rigid6']:.2f} | {errors['tape']:.2f} | {','.join(held) or '-'} | {'; '.join(shown)} | "
+            f"{fusion_text} | "
             f"{row['auc_intensity']:.3f} / {row['auc_mask']:.3f} | {row['seconds_rigid6']:.1f} | "
             f"{row['resolution']:.2f} |",
             flush=True,
@@ -396,6 +527,27 @@ def _summary(rows: list[dict[str, object]]) -> None:
             f"cases where the best 4p fit leaves >= 0.8 px: {int(hard_best.sum())}; there rigid6 mean "
             f"{full[hard_best].mean():.2f} px, <= 0.5 px in {int(np.sum(full[hard_best] <= 0.5))}"
         )
+    tape = np.array([r["errors"]["tape"] for r in rows])[scored]  # type: ignore[index]
+    estimated = np.array([bool(np.asarray(r["observable"]).any()) for r in rows])[scored]
+    if estimated.any():
+        print(
+            f"cases where the stage estimates (the 4p verdict not fail): {int(estimated.sum())}; there 4p "
+            f"{four[estimated].mean():.2f} px -> rigid6 {full[estimated].mean():.2f} px (<= 0.5 px in "
+            f"{int(np.sum(full[estimated] <= 0.5))}, better than 4p in "
+            f"{int(np.sum(full[estimated] < four[estimated]))})"
+            + (
+                f"; with the tape mount {tape[estimated].mean():.2f} px (<= 0.5 px in "
+                f"{int(np.sum(tape[estimated] <= 0.5))})"
+                if np.isfinite(tape).any()
+                else ""
+            )
+        )
+    if np.isfinite(tape).any():
+        print(
+            f"with a tape-measured mount for the held parameters: rigid6 mean {np.nanmean(tape):.2f} px over all; "
+            f"where the 4p estimate leaves >= 0.8 px: {np.nanmean(tape[hard]):.2f} px, <= 0.5 px in "
+            f"{int(np.sum(tape[hard] <= 0.5))} of {int(hard.sum())}"
+        )
     limits = {
         "x": 0.01,
         "y": 0.01,
@@ -406,19 +558,32 @@ def _summary(rows: list[dict[str, object]]) -> None:
         "s_r": 0.003,
         "s_alpha": 0.003,
     }
+    variants = (("", "difference", "observable"), ("tape ", "tape_difference", "tape_observable"))
+    for prefix, diff_key, seen_key in variants:
+        if any(r[seen_key] is None for r in rows):
+            continue
+        _parameter_summary(rows, limits, prefix, diff_key, seen_key)
+
+
+def _parameter_summary(
+    rows: list[dict[str, object]], limits: dict[str, float], prefix: str, diff_key: str, seen_key: str
+) -> None:
     for i, name in enumerate(RIGID6_NAMES):
-        seen = [abs(float(np.asarray(r["difference"])[i])) for r in rows if np.asarray(r["observable"])[i]]
-        held = sum(1 for r in rows if not np.asarray(r["observable"])[i])
+        seen = [abs(float(np.asarray(r[diff_key])[i])) for r in rows if np.asarray(r[seen_key])[i]]
+        held = sum(1 for r in rows if not np.asarray(r[seen_key])[i])
         if seen:
             within = sum(value <= limits[name] for value in seen)
             scale = 100 if name in ("x", "y", "z", "s_r", "s_alpha") else 180 / math.pi
             print(
-                f"{name}: estimated in {len(seen)}, held in {held}; |error| median {np.median(seen) * scale:.2f}, "
+                f"{prefix}{name}: estimated in {len(seen)}, held in {held}; |error| median "
+                f"{np.median(seen) * scale:.2f}, "
                 f"max {max(seen) * scale:.2f} ({'cm' if name in ('x', 'y', 'z') else 'deg' if scale != 100 else '%'})"
                 f"; within tolerance in {within} of {len(seen)}"
             )
         else:
-            print(f"{name}: held in all {held} cases")
+            print(f"{prefix}{name}: held in all {held} cases")
+    if prefix:
+        return
     fusion = np.concatenate([np.asarray(r["fusion"]) for r in rows])
     sure = np.concatenate([np.asarray(r["confident"]) for r in rows])
     if sure.any():
@@ -450,6 +615,34 @@ def _summary(rows: list[dict[str, object]]) -> None:
                 f"median {np.median(near) * 100:.2f} cm, mean {near.mean() * 100:.2f} cm, p95 "
                 f"{np.percentile(near, 95) * 100:.2f} cm, within 2 cm {np.mean(near <= 0.02) * 100:.0f} %"
             )
+    for label, key in (("estimated model", "significant"), ("TRUE model", "significant_true_model")):
+        near = np.concatenate([np.asarray(r[key]) for r in rows])
+        if near.size:
+            print(
+                f"fusion, {label}, against the nearest point of the surfaces the pixel's arc meets at its slant "
+                f"range that give it >= {SIGNIFICANT_SHARE * 100:.0f} % of its echo (THE TRUTH, "
+                f"docs/design/fullmodel.md): median {np.median(near) * 100:.2f} cm, mean {near.mean() * 100:.2f} "
+                f"cm, p95 {np.percentile(near, 95) * 100:.2f} cm, within 2 cm {np.mean(near <= 0.02) * 100:.0f} %"
+            )
+    for label, key, one in (
+        ("estimated model", "dominant", "single"),
+        ("TRUE model", "dominant_true_model", "single_true_model"),
+    ):
+        errors_m = np.concatenate([np.asarray(r[key]) for r in rows])
+        alone = np.concatenate([np.asarray(r[one]) for r in rows]).astype(bool)
+        if errors_m.size:
+            text = (
+                f"fusion, {label}, against the surface giving the pixel most of its echo: median "
+                f"{np.median(errors_m) * 100:.2f} cm, mean {errors_m.mean() * 100:.2f} cm, within 2 cm "
+                f"{np.mean(errors_m <= 0.02) * 100:.0f} % (n={errors_m.size})"
+            )
+            if alone.any():
+                text += (
+                    f"; on the {alone.mean() * 100:.0f} % of pixels whose arc meets one surface: median "
+                    f"{np.median(errors_m[alone]) * 100:.2f} cm, within 2 cm "
+                    f"{np.mean(errors_m[alone] <= 0.02) * 100:.0f} %"
+                )
+            print(text)
     print(
         f"AUC object vs rest: FLS intensity {np.nanmean([r['auc_intensity'] for r in rows]):.3f}, binary mask "
         f"{np.nanmean([r['auc_mask'] for r in rows]):.3f}"

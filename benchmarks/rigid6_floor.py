@@ -76,7 +76,7 @@ def main() -> None:
         floor = _least_squares_floor(objects, truth, start, [0, 1, 5, 6, 7], data.fan)
         chosen, _ = rigid6_frames(data.frames(time_offset_s=result.time_offset_s), data.fan, result.settings, count=6)
         stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
-        failed = result.verdict is not None and result.verdict.status == "fail"
+        failed = result.verdict is not None and result.verdict.status != "pass"  # as `calibrate`
         from_truth = refine_rigid6(chosen, truth, result.weights, settings=stage)
         began = time.process_time()
         from_start = refine_rigid6(chosen, start, result.weights, settings=stage, estimate=not failed)

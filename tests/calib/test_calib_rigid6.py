@@ -181,3 +181,44 @@ def test_a_failed_start_holds_everything(scene: tuple[list[Rigid6Frame], Rigid6]
     assert result.held == RIGID6_NAMES
     assert result.model == truth
     assert result.n_evaluations == 1
+
+
+def test_a_matched_start_draws_the_points_where_theta_does_and_keeps_the_measured_mount(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    from fls3d.calib.rigid6 import matched_start
+    from fls3d.geometry import fit_theta, project_points, rigid6_from_theta
+
+    frames, truth = scene
+    fan = frames[0].context.fan
+    points = np.concatenate([frame.points for frame in frames])
+    theta, _ = fit_theta(truth, points, fan)  # the best paper model: its scales absorb height and pitch
+    algebraic = rigid6_from_theta(theta, truth.pose)  # the true mount measured exactly
+    matched = matched_start(frames, theta, algebraic)
+    for name in ("x", "z", "roll", "pitch"):
+        assert getattr(matched.pose, name) == getattr(truth.pose, name)
+    imaged = truth.project(points, fan, aperture=APERTURE).inside
+
+    def rms_to_truth(model: Rigid6) -> float:
+        ours, true = model.project(points[imaged], fan), truth.project(points[imaged], fan)
+        return float(np.sqrt(np.mean((ours.u - true.u) ** 2 + (ours.v - true.v) ** 2)))
+
+    paper = project_points(points[imaged], theta, fan)
+    true = truth.project(points[imaged], fan)
+    floor = float(np.sqrt(np.mean((paper.u - true.u) ** 2 + (paper.v - true.v) ** 2)))
+    assert rms_to_truth(matched) < rms_to_truth(algebraic)
+    assert rms_to_truth(matched) <= floor + 0.1  # no worse than theta itself
+
+
+def test_beam_weights_of_one_leave_the_loss_unchanged_and_weights_change_it(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    frames, truth = scene
+    weights = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
+    frame = frames[0]
+    params = truth.as_array()
+    plain = rigid6_loss(frame, params, weights, aperture=APERTURE)
+    ones = dataclasses.replace(frame, weights=np.ones(frame.points.shape[0]))
+    assert rigid6_loss(ones, params, weights, aperture=APERTURE) == plain
+    halves = dataclasses.replace(frame, weights=np.linspace(0.1, 1.0, frame.points.shape[0]))
+    assert rigid6_loss(halves, params, weights, aperture=APERTURE) != plain

@@ -43,7 +43,7 @@ from fls3d.calib.registry import loss_spec
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import LossWeights
 from fls3d.data import Frame
-from fls3d.features import rasterize_points
+from fls3d.features import rasterize_points, splat_weighted
 from fls3d.geometry import (
     RIGID6_NAMES,
     Calibration,
@@ -62,6 +62,7 @@ __all__ = [
     "Rigid6Result",
     "Rigid6Settings",
     "alignment_resolution_px",
+    "matched_start",
     "observability",
     "refine_rigid6",
     "rigid6_frames",
@@ -91,6 +92,12 @@ class Rigid6Settings:
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
         fixed_points: score only the points the start images, whatever the candidate model (else every
             evaluation gates the points by the aperture).
+        beam_weighted: draw each scored point into the loss's raster with the vertical beam pattern's weight
+            ``exp(-ln 2 (2 e / vfov)^2)`` at its elevation ``e`` under the start (fixed per point, as the points
+            are), so that points near the aperture's edge count as weakly as their echo; False: every point
+            weighs 1, as in the 4-parameter loss (which cannot know the elevation). Measured (session 6, started
+            at the truth): the loss's own optimum moved 0.62 -> 0.45 px and 1.00 -> 0.78 px from the truth in
+            two cases, 4.4 -> 7.2 px in a third whose loss is far off anyway (docs/design/fullmodel.md).
     """
 
     n_frames: int = 6
@@ -102,6 +109,7 @@ class Rigid6Settings:
     max_evals: int = 150
     aperture_factor: float = 1.5
     fixed_points: bool = True
+    beam_weighted: bool = True
 
     def __post_init__(self) -> None:
         if self.n_frames < 1:
@@ -123,10 +131,13 @@ class Rigid6Frame:
     Attributes:
         context: the frame's :class:`~fls3d.calib.FrameContext` (crop, FLS features, loss tables).
         points: ``(N, 3)`` float64 selected points in the 3D-sonar frame (FRD, metres).
+        weights: ``(N,)`` raster weights of the points in ``[0, 1]`` (``Rigid6Settings.beam_weighted``), or None
+            (every point weighs 1).
     """
 
     context: FrameContext
     points: NDArray[np.float64]
+    weights: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True)
@@ -245,13 +256,26 @@ def rigid6_loss(frame: Rigid6Frame, params: NDArray[np.float64], weights: LossWe
     """The weighted loss of the full model ``params`` (:data:`RIGID6_NAMES` order) on one frame."""
     context = frame.context
     u, v, inside = _imaged(frame, params, aperture)
-    raster = rasterize_points(u[inside], v[inside], context.crop, subpixel=context.settings.losses.subpixel)
+    if frame.weights is not None and context.settings.losses.subpixel:
+        crop = context.crop
+        raster = splat_weighted(
+            u[inside] - crop.col0 - 0.5, v[inside] - crop.row0 - 0.5, frame.weights[inside], crop.shape
+        )
+    else:
+        raster = rasterize_points(u[inside], v[inside], context.crop, subpixel=context.settings.losses.subpixel)
     inputs = LossInputs(context, u[inside], v[inside], raster)
     value = 0.0
     for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True):
         if weight > 0:
             value += float(weight) * loss_spec(name).compute(inputs) / float(scale)
     return value if math.isfinite(value) else context.settings.losses.penalty
+
+
+def _beam_weights(points: NDArray[np.float64], params: NDArray[np.float64], fan: FanGeometry) -> NDArray[np.float64]:
+    """``(N,)`` the vertical beam pattern ``exp(-ln 2 (2 e / vfov)^2)`` at the points' elevation under ``params``."""
+    elevation = project_rigid6(points, params, fan)[4]
+    weights: NDArray[np.float64] = np.exp(-math.log(2.0) * (2.0 * elevation / fan.vfov) ** 2)
+    return weights
 
 
 _STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5])
@@ -351,6 +375,50 @@ def rigid6_start(theta: Calibration, measured: MountPose | None = None) -> Rigid
     return Rigid6(pose=measured, s_r=theta.s_r, s_alpha=theta.s_alpha)
 
 
+def matched_start(
+    frames: Sequence[Rigid6Frame], theta: Calibration, start: Rigid6, *, aperture_factor: float = 1.5
+) -> Rigid6:
+    """The start with its ``y``, ``yaw`` and scales refitted so that it draws the frames' points where the
+    4-parameter ``theta`` draws them (least squares in pixels; ``x``, ``z``, roll and pitch stay at ``start``'s,
+    e.g. a measured mount).
+
+    :func:`~fls3d.geometry.rigid6_from_theta` converts theta's numbers; but theta's scales and offset absorb the
+    height and pitch the paper's model leaves out, while its *projection* of the targets is what the images
+    support. With a measured mount the algebraic conversion keeps that compensation on top of the measured height
+    and pitch (measured, session 6, 1 cm / 0.5 deg tape mounts: starts 5.86 and 7.07 px from the truth where
+    this fit gives 1.42 and 8.80 px, the second a case whose 4-parameter result is 10.7 px off); matching the
+    projection removes most of it. Points used: those ``start`` images within ``aperture_factor x vfov / 2``.
+    Returns ``start`` unchanged where fewer than 8 points are imaged.
+    """
+    from scipy.optimize import least_squares
+
+    from fls3d.geometry import project_points
+
+    if not frames:
+        raise CalibrationError("matched_start needs frames")
+    fan = frames[0].context.fan
+    aperture = aperture_factor * fan.vfov / 2
+    params = start.as_array()
+    chosen = [frame.points[_imaged(frame, params, aperture)[2]] for frame in frames]
+    points = np.concatenate(chosen) if chosen else np.zeros((0, 3))
+    if points.shape[0] < 8:
+        return start
+    target = project_points(points, theta, fan)
+    free = np.array([1, 5, 6, 7])  # y, yaw, s_r, s_alpha
+
+    def residuals(values: NDArray[np.float64]) -> NDArray[np.float64]:
+        candidate = params.copy()
+        candidate[free] = values
+        u, v, *_ = project_rigid6(points, candidate, fan)
+        return np.concatenate([u - target.u, v - target.v])
+
+    fitted = params.copy()
+    fitted[free] = least_squares(residuals, params[free], x_scale=np.array([0.01, 0.002, 0.002, 0.002])).x
+    if not np.isfinite(fitted).all() or fitted[6] <= 0 or fitted[7] <= 0:
+        return start
+    return Rigid6.from_array(fitted)
+
+
 def refine_rigid6(
     frames: Sequence[Rigid6Frame],
     start: Rigid6,
@@ -390,6 +458,13 @@ def refine_rigid6(
             for frame in frames
         ]
         aperture = math.inf
+    if settings.beam_weighted:
+        frames = [
+            Rigid6Frame(
+                context=frame.context, points=frame.points, weights=_beam_weights(frame.points, start_params, fan)
+            )
+            for frame in frames
+        ]
     seen = observability(
         frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
     )

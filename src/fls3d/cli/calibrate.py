@@ -255,6 +255,7 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
     from fls3d.calib.rigid6 import (
         Rigid6Settings,
         alignment_resolution_px,
+        matched_start,
         refine_rigid6,
         rigid6_frames,
         rigid6_start,
@@ -270,12 +271,18 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
         frames = frames[selection]
     chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=stage.n_frames)
     stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
-    failed = result.verdict is not None and result.verdict.status == "fail"
+    # Refine only a 4-parameter result that passed its checks: one that warns or fails is kept as it is (every
+    # parameter held) rather than dressed in more numbers (docs/design/fullmodel.md, session 6).
+    status = result.verdict.status if result.verdict is not None else "pass"
+    failed = status != "pass"
+    start = rigid6_start(result.calibration, pose)
+    if pose is not None:  # theta's projection, not its numbers, with the measured mount
+        start = matched_start(chosen, result.calibration, start)
     return refine_rigid6(
         chosen,
-        rigid6_start(result.calibration, pose),
+        start,
         result.weights,
-        held_source=("4-parameter result failed its checks; " if failed else "")
+        held_source=(f"4-parameter result did not pass its checks ({status}); " if failed else "")
         + (measured.source if measured is not None else "assumed 0"),
         settings=stage,
         frame_indices=indices,
