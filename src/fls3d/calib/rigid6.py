@@ -95,9 +95,9 @@ class Rigid6Settings:
         beam_weighted: draw each scored point into the loss's raster with the vertical beam pattern's weight
             ``exp(-ln 2 (2 e / vfov)^2)`` at its elevation ``e`` under the start (fixed per point, as the points
             are), so that points near the aperture's edge count as weakly as their echo; False: every point
-            weighs 1, as in the 4-parameter loss (which cannot know the elevation). Measured (session 6, started
-            at the truth): the loss's own optimum moved 0.62 -> 0.45 px and 1.00 -> 0.78 px from the truth in
-            two cases, 4.4 -> 7.2 px in a third whose loss is far off anyway (docs/design/fullmodel.md).
+            weighs 1, as in the 4-parameter loss (which cannot know the elevation). Off by default: measured
+            (session 6, 4 cases started at the truth) the loss's own optimum moved 0.62 -> 0.45, 1.00 -> 0.78,
+            0.00 -> 0.60 and 4.4 -> 7.2 px from the truth: no better on balance (docs/design/fullmodel.md).
     """
 
     n_frames: int = 6
@@ -109,7 +109,7 @@ class Rigid6Settings:
     max_evals: int = 150
     aperture_factor: float = 1.5
     fixed_points: bool = True
-    beam_weighted: bool = True
+    beam_weighted: bool = False
 
     def __post_init__(self) -> None:
         if self.n_frames < 1:
