@@ -222,3 +222,39 @@ def test_beam_weights_of_one_leave_the_loss_unchanged_and_weights_change_it(
     assert rigid6_loss(ones, params, weights, aperture=APERTURE) == plain
     halves = dataclasses.replace(frame, weights=np.linspace(0.1, 1.0, frame.points.shape[0]))
     assert rigid6_loss(halves, params, weights, aperture=APERTURE) != plain
+
+
+def test_held_sensitivity_predicts_how_far_a_wrong_held_height_moves_the_fitted_parameters(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    from scipy.optimize import least_squares
+
+    from fls3d.calib.rigid6 import held_sensitivity
+    from fls3d.geometry import project_rigid6
+
+    frames, truth = scene
+    fan = frames[0].context.fan
+    params = truth.as_array()
+    observable = np.array([name not in ("z", "roll", "pitch") for name in RIGID6_NAMES])
+    sensitivity = held_sensitivity(frames, params, observable, aperture=APERTURE)
+    assert np.all(sensitivity[~observable] == 0)
+    assert np.all(sensitivity[:, observable] == 0)
+    points = np.concatenate([frame.points for frame in frames])
+    points = points[truth.project(points, fan, aperture=APERTURE).inside]
+    target_u, target_v, *_ = project_rigid6(points, params, fan)
+    free = np.flatnonzero(observable)
+    wrong = params.copy()
+    z = RIGID6_NAMES.index("z")
+    wrong[z] += 0.02  # the height held 2 cm off
+
+    def residuals(values: np.ndarray) -> np.ndarray:
+        candidate = wrong.copy()
+        candidate[free] = values
+        u, v, *_ = project_rigid6(points, candidate, fan)
+        return np.concatenate([u - target_u, v - target_v])
+
+    fitted = least_squares(residuals, params[free], x_scale=0.01).x
+    shift = fitted - params[free]
+    predicted = sensitivity[free, z] * 0.02
+    assert np.abs(predicted).max() > 1e-4  # the height does move something
+    np.testing.assert_allclose(shift, predicted, rtol=0.25, atol=2e-4)

@@ -62,6 +62,7 @@ __all__ = [
     "Rigid6Result",
     "Rigid6Settings",
     "alignment_resolution_px",
+    "held_sensitivity",
     "matched_start",
     "observability",
     "refine_rigid6",
@@ -171,6 +172,9 @@ class Rigid6Result:
         seconds: wall time of the stage (observability and refinement, contexts excluded).
         frames: the frames' indices.
         resolution_px: the alignment resolution the observability was read at.
+        held_sensitivity: ``(8, 8)`` change of each estimated parameter (row) per unit error of each held one
+            (column) (:func:`held_sensitivity`; m/m, m/rad, rad/m, ...), zero rows for held parameters; None
+            where not computed.
     """
 
     model: Rigid6
@@ -184,6 +188,7 @@ class Rigid6Result:
     seconds: float
     frames: tuple[int, ...] = field(default=())
     resolution_px: float = 0.5
+    held_sensitivity: NDArray[np.float64] | None = None
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -211,7 +216,17 @@ class Rigid6Result:
                 "n_evaluations": self.n_evaluations,
                 "seconds": self.seconds,
                 "resolution_px": self.resolution_px,
+                "held_sensitivity": self._sensitivity_dict(),
             },
+        }
+
+    def _sensitivity_dict(self) -> dict[str, dict[str, float]]:
+        if self.held_sensitivity is None:
+            return {}
+        seen = self.observability.observable
+        return {
+            RIGID6_NAMES[i]: {RIGID6_NAMES[j]: float(self.held_sensitivity[i, j]) for j in np.flatnonzero(~seen)}
+            for i in np.flatnonzero(seen)
         }
 
 
@@ -342,6 +357,29 @@ def observability(
         free[index[worst]] = False
     observable = free & np.isfinite(sigma) & (n_points > 0)
     return Observability(sigma=sigma, observable=observable, n_points=n_points)
+
+
+def held_sensitivity(
+    frames: Sequence[Rigid6Frame], params: NDArray[np.float64], observable: NDArray[np.bool_], *, aperture: float
+) -> NDArray[np.float64]:
+    """How much an error in a held parameter moves the estimated ones: ``(8, 8)``, row ``i`` estimated, column
+    ``j`` held, ``-(F_ff^-1 F_fh)`` of the pixel information ``F`` at ``params`` (the first-order shift of a
+    pixel fit of the free parameters when a held one is off by one unit; zero elsewhere).
+
+    The Fisher ``sigma`` says how well the data pins a free parameter *given* the held ones; this says how far
+    the free ones follow a held one that is wrong (a height held at 0 that is really 23 cm moved the estimated
+    forward offset by 6 cm in the realistic world, all of it inside a small ``sigma``). With a tape-measured
+    mount it turns the tape's error into the estimates' error."""
+    information, n_points = _information(frames, np.asarray(params, dtype=np.float64), aperture)
+    result = np.zeros((8, 8))
+    free = np.flatnonzero(observable)
+    held = np.flatnonzero(~np.asarray(observable, dtype=bool))
+    if n_points == 0 or free.size == 0 or held.size == 0:
+        return result
+    sub = information[np.ix_(free, free)]
+    coupling = information[np.ix_(free, held)]
+    result[np.ix_(free, held)] = -np.linalg.lstsq(sub, coupling, rcond=None)[0]
+    return result
 
 
 def alignment_resolution_px(
@@ -512,6 +550,7 @@ def refine_rigid6(
     )
     # Report as observable only what was estimated: a parameter held at the start stays held.
     reported = Observability(sigma=final.sigma, observable=final.observable & seen.observable, n_points=final.n_points)
+    sensitivity = held_sensitivity(frames, params, reported.observable, aperture=aperture)
     return Rigid6Result(
         model=Rigid6.from_array(params),
         start=start,
@@ -524,4 +563,5 @@ def refine_rigid6(
         seconds=time.perf_counter() - began,
         frames=tuple(frame_indices),
         resolution_px=settings.resolution_px,
+        held_sensitivity=sensitivity,
     )
