@@ -64,6 +64,21 @@ def test_layouts_are_random_separated_and_never_the_default_field() -> None:
     assert TRAINING_SEED_BASE >= 100_000  # held-out recordings (benchmarks, tests) use seeds far below
 
 
+def test_labelled_extra_boxes_are_never_of_floor_debris_size() -> None:
+    # The simulator's debris (labelled clutter) is at most 0.45 m long (a pipe stub) and 0.24 m across (a
+    # stone); a labelled box that small would teach the network that debris is an object.
+    settings = SimulatedSettings()
+    sizes = []
+    for r in range(60):
+        _, boxes = random_layout(settings, np.random.default_rng(r))
+        sizes += [(length, width, height) for _, _, length, width, height, _ in boxes]
+    assert len(sizes) > 40
+    for length, width, height in sizes:
+        assert max(length, width) >= 0.4
+        assert min(length, width) >= 0.15
+        assert height >= 0.13
+
+
 def test_bad_settings_are_refused() -> None:
     with pytest.raises(SegmentError, match="recordings"):
         simulated_clouds(0)
@@ -71,6 +86,8 @@ def test_bad_settings_are_refused() -> None:
         SimulatedSettings(inputs=("raw", "cleaned"))
     with pytest.raises(SegmentError, match="altitude"):
         SimulatedSettings(altitude=(0.8, 0.5))
+    with pytest.raises(SegmentError, match="debris"):
+        SimulatedSettings(debris=(9, 3))
 
 
 def test_training_clutter_moves_and_keeps_clear_of_every_held_out_clutter_position() -> None:

@@ -118,6 +118,8 @@ class SimulatedSettings:
             an estimated calibration leaves it).
         calibration_jitter: standard deviations of ``(d_y m, psi rad, s_r, s_alpha)`` for ``fls_jitter``.
         extra_boxes: the most boxes of random size added to a layout (0 to this many, uniform).
+        debris: pieces of floor debris (the simulator's stones, fragments and pipe stubs, labelled clutter) per
+            recording, ``(min, max)`` (uniform integers); the simulator's own default is 7 per ``blocks`` scene.
         clutter_pilings: the most unlabelled pilings at random places (0 to this many).
         clutter_boxes: the most unlabelled slabs of quay wall at random places (0 to this many).
         held_out_clearance: training clutter stays this far from every :data:`HELD_OUT_CLUTTER_XY`.
@@ -135,6 +137,7 @@ class SimulatedSettings:
     inputs: tuple[str, ...] = ("raw", "sor", "fls")
     calibration_jitter: tuple[float, float, float, float] = (0.02, math.radians(0.5), 0.01, 0.01)
     extra_boxes: int = 3
+    debris: tuple[int, int] = (7, 14)
     clutter_pilings: int = 2
     clutter_boxes: int = 1
     held_out_clearance: float = 1.0
@@ -150,6 +153,9 @@ class SimulatedSettings:
             raise SegmentError(f"frames per recording must be an integer >= 1, got {self.frames!r}")
         if not (isinstance(self.extra_boxes, int) and self.extra_boxes >= 0):
             raise SegmentError(f"extra_boxes must be an integer >= 0, got {self.extra_boxes!r}")
+        low, high = self.debris
+        if not (isinstance(low, int) and isinstance(high, int) and 0 <= low <= high <= 200):
+            raise SegmentError(f"debris must be (min, max) integers with 0 <= min <= max <= 200, got {self.debris}")
         if not (isinstance(self.n_blocks, int) and self.n_blocks >= 1):
             raise SegmentError(f"n_blocks must be an integer >= 1, got {self.n_blocks!r}")
         for name in ("field_range", "altitude", "tilt", "turbidity", "working_range"):
@@ -189,14 +195,17 @@ def random_layout(
         candidate = centre + rng.uniform(-1.3 * settings.field_spread, 1.3 * settings.field_spread, size=2)
         if candidate[0] > 1.0 and all(np.hypot(*(candidate - other)) > 0.7 for other in placed):
             placed.append(candidate)
+            # Every kind is kept clear of the floor debris's sizes (which the simulator labels CLUTTER: stones
+            # <= 0.24 m across, fragments <= 0.25 x 0.15 x 0.14 m, pipe stubs <= 0.45 m long and 0.1 m thick):
+            # a labelled box of debris size would teach the network that debris is an object.
             kind = int(rng.integers(0, 3))
             if kind == 0:  # a crate or a step
-                length, width, height = rng.uniform(0.2, 0.8), rng.uniform(0.15, 0.5), rng.uniform(0.1, 0.45)
+                length, width, height = rng.uniform(0.5, 0.8), rng.uniform(0.3, 0.5), rng.uniform(0.15, 0.45)
             elif kind == 1:  # long and thin, lying like a pipe or a beam
-                length, width = rng.uniform(0.8, 2.0), rng.uniform(0.1, 0.3)
-                height = width * rng.uniform(0.8, 1.2)
+                length, width = rng.uniform(0.8, 2.0), rng.uniform(0.15, 0.3)
+                height = width * rng.uniform(0.9, 1.1)
             else:  # squat, like a boulder or a tyre
-                length, width, height = rng.uniform(0.3, 0.7), rng.uniform(0.3, 0.7), rng.uniform(0.15, 0.4)
+                length, width, height = rng.uniform(0.4, 0.7), rng.uniform(0.4, 0.7), rng.uniform(0.15, 0.4)
             yaw = rng.uniform(-math.pi, math.pi)
             boxes.append(
                 (float(candidate[0]), float(candidate[1]), float(length), float(width), float(height), float(yaw))
@@ -273,12 +282,18 @@ def simulated_clouds(
         occupied = [(r * math.cos(a), r * math.sin(a)) for r, a, _ in layout] + [(b[0], b[1]) for b in extra]
         pilings, slabs = random_clutter(settings, occupied, rng)
         clutter = tuple(BoxSpec(x, y, length, width, height, yaw=yaw) for x, y, length, width, height, yaw in slabs)
+        debris = int(rng.integers(settings.debris[0], settings.debris[1] + 1))
         config = SimConfig(
             seed=TRAINING_SEED_BASE + 1000 * seed + r,
             frames=settings.frames,
             turbidity=float(rng.uniform(*settings.turbidity)),
             scene=SceneConfig(
-                blocks=blocks, extra_boxes=boxes, kind="blocks", clutter_pilings=tuple(pilings), clutter_boxes=clutter
+                blocks=blocks,
+                extra_boxes=boxes,
+                kind="blocks",
+                clutter_pilings=tuple(pilings),
+                clutter_boxes=clutter,
+                debris=debris,
             ),
             rig=RigConfig(altitude=float(rng.uniform(*settings.altitude)), tilt=float(rng.uniform(*settings.tilt))),
             corner_labels=0,
