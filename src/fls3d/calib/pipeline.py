@@ -45,7 +45,7 @@ from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
 from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context, shows_structure
 from fls3d.calib.errors import CalibrationError
-from fls3d.calib.optimize import JointEstimate, refine_jointly
+from fls3d.calib.optimize import JointEstimate, frame_objective, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
@@ -276,6 +276,60 @@ def _valley_interval(interval: NDArray[np.float64], shift: NDArray[np.float64]) 
     the error of the joint estimate can be as large in either direction, not only towards the median.
     """
     return _joint_interval(interval, shift)
+
+
+_VALLEY_STEPS = 13
+"""Points of the joint loss sampled along the wall's valley (:func:`_valley_search`)."""
+_VALLEY_SPAN = 2.0
+"""They reach this many robust spreads of the frames' estimates either side of the joint estimate."""
+_VALLEY_MIN_PX = 2.0
+"""The sampled stretch reaches at least this far either side, pixel units (frames that agree closely)."""
+
+
+def _valley_search(
+    mean_loss: Callable[[NDArray[np.float64]], float],
+    theta: NDArray[np.float64],
+    estimates: NDArray[np.float64],
+    units: NDArray[np.float64],
+    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
+) -> tuple[NDArray[np.float64], float]:
+    """The minimum of a parabola fitted to the joint loss along the wall's valley, through ``theta``.
+
+    On a wall or hull the frames' estimates scatter along one direction (a slide along the structure that psi,
+    s_r and s_alpha take up) and the mean loss along it is flat and rugged at the 0.1 px scale (the MI's
+    quantisation): Powell stops at the first dip near its start. On the random wall seeds the joint refinement,
+    started at the frames' median several centimetres up the valley, ended 1.0-1.6 cm farther from the truth
+    than the joint optimum found from the truth itself (docs/design/calib.md, "Walls and hulls, session 6"). A
+    least-squares parabola over a stretch of the valley averages the ruggedness out: the direction is the first
+    principal axis of the accepted estimates (``estimates``: ``(n, 4)``) in pixel units (``units``: ``(4,)``,
+    :func:`contexts_units`), the stretch ``_VALLEY_SPAN`` robust spreads along it either side of ``theta`` (at
+    least ``_VALLEY_MIN_PX``). The vertex is kept inside the stretch; a parabola that opens downwards gives the
+    best sampled point. ``mean_loss``: theta -> the mean weighted loss of the joint refinement's frames;
+    ``bounds``: the problem's ``(lower, upper)``.
+
+    Returns:
+        ``(theta, mean loss there)``; ``theta`` itself and NaN with fewer than 3 estimates or a sampled loss
+        that is not finite.
+    """
+    if estimates.shape[0] < 3:
+        return theta, math.nan
+    lower, upper = bounds
+    offsets = (estimates - np.median(estimates, axis=0)) / units
+    _, _, axes = np.linalg.svd(offsets, full_matrices=False)
+    axis = axes[0]
+    along = offsets @ axis
+    spread = 1.4826 * float(np.median(np.abs(along - np.median(along))))
+    reach = max(_VALLEY_SPAN * spread, _VALLEY_MIN_PX)
+    steps = np.linspace(-reach, reach, _VALLEY_STEPS)
+    losses = np.array([mean_loss(np.clip(theta + units * axis * step, lower, upper)) for step in steps])
+    if not np.isfinite(losses).all():
+        return theta, math.nan
+    curvature, slope, _ = np.polyfit(steps, losses, 2)
+    best = float(steps[int(np.argmin(losses))])
+    if curvature > 0:
+        best = float(np.clip(-slope / (2.0 * curvature), -reach, reach))
+    moved: NDArray[np.float64] = np.clip(theta + units * axis * best, lower, upper)
+    return moved, mean_loss(moved)
 
 
 def _image_formation_interval(
@@ -645,6 +699,19 @@ def calibrate_dataset(
             interval = _joint_interval(consolidated.interval95, shift)
             if refine_contexts and all(shows_structure(context) for context in refine_contexts):
                 interval = _valley_interval(interval, shift)
+                accepted_estimates = np.array([result.theta for result in ok])[consolidated.inliers]
+                valley, valley_loss = _valley_search(
+                    lambda theta: float(
+                        np.mean([frame_objective(context, theta, weights) for context in refine_contexts])
+                    ),
+                    joint.theta,
+                    accepted_estimates,
+                    contexts_units(refine_contexts),
+                    (lower, upper),
+                )
+                if math.isfinite(valley_loss):
+                    interval = _joint_interval(interval, valley - joint.theta)
+                    joint = dataclasses.replace(joint, theta=valley, loss=valley_loss)
             interval = _image_formation_interval(refine_contexts, joint.theta, interval, weights, settings)
             consolidated = dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
             progress("joint refinement", 1, 1)
