@@ -45,7 +45,7 @@ from fls3d.calib.coarse import CoarseResult, coarse_search, theta_bounds
 from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context, shows_structure
 from fls3d.calib.errors import CalibrationError
-from fls3d.calib.optimize import JointEstimate, refine_jointly
+from fls3d.calib.optimize import JointEstimate, frame_objective, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
@@ -276,6 +276,60 @@ def _valley_interval(interval: NDArray[np.float64], shift: NDArray[np.float64]) 
     the error of the joint estimate can be as large in either direction, not only towards the median.
     """
     return _joint_interval(interval, shift)
+
+
+_VALLEY_STEPS = 13
+"""Points of the joint loss sampled along the wall's valley (:func:`_valley_search`)."""
+_VALLEY_SPAN = 2.0
+"""They reach this many robust spreads of the frames' estimates either side of the joint estimate."""
+_VALLEY_MIN_PX = 2.0
+"""The sampled stretch reaches at least this far either side, pixel units (frames that agree closely)."""
+
+
+def _valley_search(
+    mean_loss: Callable[[NDArray[np.float64]], float],
+    theta: NDArray[np.float64],
+    estimates: NDArray[np.float64],
+    units: NDArray[np.float64],
+    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
+) -> tuple[NDArray[np.float64], float]:
+    """The minimum of a parabola fitted to the joint loss along the wall's valley, through ``theta``.
+
+    On a wall or hull the frames' estimates scatter along one direction (a slide along the structure that psi,
+    s_r and s_alpha take up) and the mean loss along it is flat and rugged at the 0.1 px scale (the MI's
+    quantisation): Powell stops at the first dip near its start. On the random wall seeds the joint refinement,
+    started at the frames' median several centimetres up the valley, ended 1.0-1.6 cm farther from the truth
+    than the joint optimum found from the truth itself (docs/design/calib.md, "Walls and hulls, session 6"). A
+    least-squares parabola over a stretch of the valley averages the ruggedness out: the direction is the first
+    principal axis of the accepted estimates (``estimates``: ``(n, 4)``) in pixel units (``units``: ``(4,)``,
+    :func:`contexts_units`), the stretch ``_VALLEY_SPAN`` robust spreads along it either side of ``theta`` (at
+    least ``_VALLEY_MIN_PX``). The vertex is kept inside the stretch; a parabola that opens downwards gives the
+    best sampled point. ``mean_loss``: theta -> the mean weighted loss of the joint refinement's frames;
+    ``bounds``: the problem's ``(lower, upper)``.
+
+    Returns:
+        ``(theta, mean loss there)``; ``theta`` itself and NaN with fewer than 3 estimates or a sampled loss
+        that is not finite.
+    """
+    if estimates.shape[0] < 3:
+        return theta, math.nan
+    lower, upper = bounds
+    offsets = (estimates - np.median(estimates, axis=0)) / units
+    _, _, axes = np.linalg.svd(offsets, full_matrices=False)
+    axis = axes[0]
+    along = offsets @ axis
+    spread = 1.4826 * float(np.median(np.abs(along - np.median(along))))
+    reach = max(_VALLEY_SPAN * spread, _VALLEY_MIN_PX)
+    steps = np.linspace(-reach, reach, _VALLEY_STEPS)
+    losses = np.array([mean_loss(np.clip(theta + units * axis * step, lower, upper)) for step in steps])
+    if not np.isfinite(losses).all():
+        return theta, math.nan
+    curvature, slope, _ = np.polyfit(steps, losses, 2)
+    best = float(steps[int(np.argmin(losses))])
+    if curvature > 0:
+        best = float(np.clip(-slope / (2.0 * curvature), -reach, reach))
+    moved: NDArray[np.float64] = np.clip(theta + units * axis * best, lower, upper)
+    return moved, mean_loss(moved)
 
 
 def _image_formation_interval(
@@ -607,6 +661,7 @@ def calibrate_dataset(
         warnings.append(f"only {consolidated.n_inliers} frames entered the median: the spread and interval are rough")
     refine_contexts: list[FrameContext] = []
     refine_job: _RefineJob | None = None
+    accepted_estimates = np.array([result.theta for result in ok], dtype=np.float64)[consolidated.inliers]
     if settings.refine.n_frames > 0:
         # read before the checks start: while both run, only the checks read the recording (a lazy reader's file
         # is not shared between threads)
@@ -614,7 +669,7 @@ def calibrate_dataset(
         if checks and (n_jobs > 1 or scheduler is not None):
             # the refinement goes to a worker process beside the checks (this process): in a second thread the
             # two shared one interpreter lock (docs/design/calib.md, "Issue 8 speed, session 6")
-            refine_job = _refine_job(accepted, dataset, settings, weights, consolidated)
+            refine_job = _refine_job(accepted, dataset, settings, weights, consolidated, accepted_estimates)
         else:
             refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
 
@@ -649,7 +704,7 @@ def calibrate_dataset(
             outcome = refined()
         if outcome is None:  # a frame failed in the worker after all: the in-process path, which searches on
             refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
-            outcome = _refine(refine_contexts, consolidated, weights, settings)
+            outcome = _refine(refine_contexts, consolidated, accepted_estimates, weights, settings)
         joint, consolidated = outcome
         progress("joint refinement", 1, 1)
     else:
@@ -658,7 +713,7 @@ def calibrate_dataset(
                 progress("setup checks", 0, 1)
             if settings.refine.n_frames > 0:
                 progress("joint refinement", 0, 1)
-                joint, consolidated = _refine(refine_contexts, consolidated, weights, settings)
+                joint, consolidated = _refine(refine_contexts, consolidated, accepted_estimates, weights, settings)
                 progress("joint refinement", 1, 1)
             if checks:
                 setup = pending()
@@ -737,14 +792,29 @@ def calibrate_dataset(
 
 
 def _refine(
-    contexts: Sequence[FrameContext], consolidated: Consolidated, weights: LossWeights, settings: CalibrationSettings
+    contexts: Sequence[FrameContext],
+    consolidated: Consolidated,
+    estimates: NDArray[np.float64],
+    weights: LossWeights,
+    settings: CalibrationSettings,
 ) -> tuple[JointEstimate, Consolidated]:
-    """The joint refinement from the consolidated median and the interval it leaves (stage 8)."""
+    """The joint refinement from the consolidated median and the interval it leaves (stage 8); on a wall, the
+    valley search along the accepted frames' ``(K, 4)`` estimates follows it."""
     joint = refine_jointly(contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
     shift = joint.theta - consolidated.theta
     interval = _joint_interval(consolidated.interval95, shift)
     if contexts and all(shows_structure(context) for context in contexts):
         interval = _valley_interval(interval, shift)
+        valley, valley_loss = _valley_search(
+            lambda theta: float(np.mean([frame_objective(context, theta, weights) for context in contexts])),
+            joint.theta,
+            estimates,
+            contexts_units(contexts),
+            theta_bounds(settings.optimizer),
+        )
+        if math.isfinite(valley_loss):
+            interval = _joint_interval(interval, valley - joint.theta)
+            joint = dataclasses.replace(joint, theta=valley, loss=valley_loss)
     interval = _image_formation_interval(contexts, joint.theta, interval, weights, settings)
     return joint, dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
 
@@ -767,6 +837,7 @@ class _RefineJob:
     settings: CalibrationSettings
     weights: LossWeights
     consolidated: Consolidated
+    estimates: NDArray[np.float64]
 
 
 def _refine_job(
@@ -775,6 +846,7 @@ def _refine_job(
     settings: CalibrationSettings,
     weights: LossWeights,
     consolidated: Consolidated,
+    estimates: NDArray[np.float64],
 ) -> _RefineJob:
     frames = [accepted[p] for p in _usable_positions(len(accepted), settings.refine.n_frames)]
     return _RefineJob(
@@ -785,6 +857,7 @@ def _refine_job(
         settings=settings,
         weights=weights,
         consolidated=consolidated,
+        estimates=estimates,
     )
 
 
@@ -798,7 +871,7 @@ def _run_refine_job(job: _RefineJob) -> tuple[JointEstimate, Consolidated] | Non
         ]
     except FrameSkippedError:
         return None
-    return _refine(contexts, job.consolidated, job.weights, job.settings)
+    return _refine(contexts, job.consolidated, job.estimates, job.weights, job.settings)
 
 
 @contextlib.contextmanager
