@@ -417,11 +417,21 @@ def negative_control(
 
 
 def _base_score(contexts: Sequence[FrameContext], normal: CoarseResult, settings: CalibrationSettings) -> float:
-    """The run's coarse theta scored per frame on ``contexts`` with the checks' own point count."""
+    """The run's coarse theta scored per frame on ``contexts`` with the checks' own point count and the same terms
+    as :func:`~fls3d.calib.coarse.coarse_search` (brightness and range profile), so that an alternative's search
+    score and this one are the same objective: leaving the brightness term out made every ratio read ~1.3x too
+    high, and no mirrored image or flipped cloud could fit "clearly better"."""
     if not contexts:
         return math.nan
+    coarse = settings.coarse
     score = cheap_score(
-        contexts, normal.theta[None, :], n_points=settings.coarse.n_points, truncation_m=settings.coarse.truncation_m
+        contexts,
+        normal.theta[None, :],
+        n_points=coarse.n_points,
+        truncation_m=coarse.truncation_m,
+        brightness_weight=coarse.brightness_weight,
+        edge_weight=coarse.edge_weight,
+        edge_points=coarse.edge_points,
     )
     return float(score[0]) / len(contexts)
 
