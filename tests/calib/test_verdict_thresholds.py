@@ -110,16 +110,17 @@ def _with_mirror(mirror_ratio: float, convention_ratio: float) -> tuple[str, tup
 
 
 def test_clouds_of_another_recording_from_a_static_vehicle_never_pass() -> None:
-    # realistic world, static vehicle, unrelated clouds (seed 200): Table II 0.209, target 0.124, control
-    # uninformative: only the mirror / convention ratios (1.31 / 1.05) tell
-    status, reasons = _with_mirror(1.308, 1.053)
-    assert status != "pass"
+    # realistic world, static vehicle, unrelated clouds (seed 200), like-with-like ratios of session 6: the control
+    # is uninformative and only the mirror / convention ratios (0.98 / 0.91) tell
+    status, reasons = _with_mirror(0.98, 0.91)
+    assert status == "fail"
     assert "same recording" in reasons[0]
 
 
 def test_a_good_run_whose_setup_is_specific_passes() -> None:
-    # the least specific good realistic run measured (seed 108): mirror 2.12, convention 1.81
-    assert _with_mirror(2.122, 1.808)[0] == "pass"
+    # the least specific good realistic runs of session 6's exploration (seeds 101, 103): 1.36 / 1.36, 1.28 / 1.42
+    assert _with_mirror(1.36, 1.36)[0] == "pass"
+    assert _with_mirror(1.28, 1.42)[0] == "pass"
 
 
 # Session 5: figures of runs on the merged code (docs/benchmarks.md, "Issue 11 verdict, session 5"): the Table II

@@ -76,6 +76,7 @@ __all__ = [
     "range_check",
     "run_setup_checks",
     "setup_check_settings",
+    "target_contrast",
 ]
 
 
@@ -111,6 +112,17 @@ class MirrorCheck:
         convention_score: coarse score per frame of the clouds in the other convention (y and z negated).
         convention_ratio: ``convention_score / normal score``.
         median_z_m: median z of the clouds' points (3D-sonar frame, metres; FRD puts the floor at z > 0).
+        base_score: the normal score: the run's own setup searched the same way on the same frames (so that
+            every ratio compares two optima of one search; NaN where not measured).
+        contrast, convention_contrast, base_contrast: the target contrast (:func:`target_contrast`) of the
+            mirrored image, of the other convention and of the run's own setup, each at its own optimum. A
+            setup that is right covers the FLS targets far better at its optimum than beside it (8-15 measured);
+            a wrong one that scores well only because its cloud covers everything (z negated: the floor is not
+            removed and blankets the fan) or covers the bright parts anywhere scores 0.6-2.1 (docs/design.md,
+            "Issue 11 verdict, session 6"). NaN where not measured.
+        zflip_score, zflip_ratio, zflip_contrast: the same for the clouds with z negated alone (a driver that
+            reports z up with x and y as FRD's); measured only when the points lie mostly above the sonar
+            (``median_z_m < 0``), NaN otherwise.
     """
 
     score: float
@@ -118,6 +130,13 @@ class MirrorCheck:
     convention_score: float
     convention_ratio: float
     median_z_m: float
+    base_score: float = math.nan
+    contrast: float = math.nan
+    convention_contrast: float = math.nan
+    base_contrast: float = math.nan
+    zflip_score: float = math.nan
+    zflip_ratio: float = math.nan
+    zflip_contrast: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -353,6 +372,7 @@ def negative_control(
     settings: CalibrationSettings,
     *,
     min_motion_m: float = 0.03,
+    true_result: CoarseResult | None = None,
 ) -> ControlResult | None:
     """Score the true pairing of ``frames`` against the same clouds paired with the pings of other frames: cloud
     ``k`` with the ping of frame ``(k + s) mod n``, for the shift ``s`` whose clouds differ most from their own.
@@ -376,6 +396,8 @@ def negative_control(
         min_motion_m: the median scene motion (metres, as above) below which the control is uninformative (0.02 in
             session 3; 0.03 since good slow-drift runs at turbidity 2 reached 0.018-0.021: docs/design.md, "Issue 11
             verdict, session 4").
+        true_result: the true pairing's search on ``contexts`` with ``settings`` when the caller has it already
+            (:func:`run_setup_checks` shares it with the mirror check); searched here otherwise.
 
     Returns:
         The control, or ``None`` with fewer than two usable frames.
@@ -403,9 +425,11 @@ def negative_control(
     if len(usable) < 2:
         return None
     shuffled_result = coarse_search(usable, start, settings.coarse, settings.optimizer)
-    normal = coarse_search(contexts, start, settings.coarse, settings.optimizer)
+    true_search = true_result
+    if true_search is None:
+        true_search = coarse_search(contexts, start, settings.coarse, settings.optimizer)
     motion = float(np.median(excess))
-    true_score, shuffled_score = _per_frame(normal), _per_frame(shuffled_result)
+    true_score, shuffled_score = _per_frame(true_search), _per_frame(shuffled_result)
     return ControlResult(
         true_score=true_score,
         shuffled_score=shuffled_score,
@@ -436,14 +460,41 @@ def _base_score(contexts: Sequence[FrameContext], normal: CoarseResult, settings
     return float(score[0]) / len(contexts)
 
 
+def _covered(context: FrameContext, theta: NDArray[np.float64]) -> float:
+    """Share of ``context``'s filled FLS mask covered by the filled cloud contours at ``theta``."""
+    cloud = loss_inputs(context, theta).cloud.contours.filled
+    return 1.0 - coverage_loss(context.fls.filled, cloud, fls_area=context.fls_area_px)
+
+
+def target_contrast(contexts: Sequence[FrameContext], theta: NDArray[np.float64]) -> float:
+    """The mean share of the FLS mask covered at ``theta`` over its best at the wrong thetas of
+    :data:`CONTRAST_SHIFTS` (d_y moved a twelfth of the range, psi 8 deg, either way), on ``contexts``.
+
+    The same figure as :attr:`Overlap.target_contrast`, on any contexts: the setup checks use it on their own
+    (percentile-mask) contexts to tell an alternative setup that is right (the cloud covers the targets where
+    they are, and not beside them) from one that only scores well. NaN without contexts.
+    """
+    if not contexts:
+        return math.nan
+    theta = np.asarray(theta, dtype=np.float64)
+    at = float(np.mean([_covered(context, theta) for context in contexts]))
+    wrong = []
+    for dy_share, dpsi in CONTRAST_SHIFTS:
+        shifted = theta.copy()
+        shifted[0] += dy_share * contexts[0].fan.range_max
+        shifted[1] += dpsi
+        wrong.append(float(np.mean([_covered(context, shifted) for context in contexts])))
+    return _contrast(at, wrong)
+
+
 def _alternative(
     dataset: Dataset,
     pairs: Sequence[tuple[Frame, NDArray[np.generic], NDArray[np.float32]]],
-    contexts: Sequence[FrameContext],
     start: NDArray[np.float64],
-    normal: CoarseResult,
+    base: float,
     settings: CalibrationSettings,
-) -> tuple[float, float] | None:
+) -> tuple[float, float, float] | None:
+    """``(score per frame, score / base, target contrast at its optimum)`` of one alternative setup."""
     built = []
     for frame, image, points in pairs:
         try:
@@ -452,9 +503,9 @@ def _alternative(
             continue
     if not built:
         return None
-    score = _per_frame(coarse_search(built, start, settings.coarse, settings.optimizer))
-    base = _base_score(contexts, normal, settings)
-    return score, (score / base if base > 0 else math.inf)
+    result = coarse_search(built, start, settings.coarse, settings.optimizer)
+    score = _per_frame(result)
+    return score, (score / base if base > 0 else math.inf), target_contrast(built, result.theta)
 
 
 def mirror_check(
@@ -465,34 +516,56 @@ def mirror_check(
     normal: CoarseResult,
     settings: CalibrationSettings,
 ) -> MirrorCheck | None:
-    """The coarse stage on the images flipped left-right and on the clouds in the other convention (y and z
-    negated), against ``normal`` (the run's coarse theta, scored on ``contexts``, the frames' own contexts)."""
+    """The coarse stage on the images flipped left-right, on the clouds in the other convention (y and z negated)
+    and, when the points lie mostly above the sonar, on the clouds with z negated alone, each against ``normal``:
+    the run's own setup searched with the same ``settings`` on ``contexts`` (the frames' own contexts), so that
+    each ratio compares two optima of one search. Each setup's target contrast at its own optimum comes with it
+    (:class:`MirrorCheck`)."""
+    if not contexts:
+        return None
+    base = _per_frame(normal)
     flip = np.array([1.0, -1.0, -1.0], dtype=np.float32)
     image = _alternative(
         dataset,
         [(frame, np.ascontiguousarray(frame.ping.image[:, ::-1]), frame.cloud.points) for frame in frames],
-        contexts,
         start,
-        normal,
+        base,
         settings,
     )
     cloud = _alternative(
         dataset,
         [(frame, frame.ping.image, (frame.cloud.points * flip).astype(np.float32)) for frame in frames],
-        contexts,
         start,
-        normal,
+        base,
         settings,
     )
     if image is None or cloud is None:
         return None
     z = np.concatenate([np.asarray(frame.cloud.points, dtype=np.float64)[:, 2] for frame in frames])
+    median_z = float(np.median(z)) if z.size else math.nan
+    zflip: tuple[float, float, float] | None = None
+    if math.isfinite(median_z) and median_z < 0:
+        up = np.array([1.0, 1.0, -1.0], dtype=np.float32)
+        zflip = _alternative(
+            dataset,
+            [(frame, frame.ping.image, (frame.cloud.points * up).astype(np.float32)) for frame in frames],
+            start,
+            base,
+            settings,
+        )
     return MirrorCheck(
         score=image[0],
         ratio=image[1],
         convention_score=cloud[0],
         convention_ratio=cloud[1],
-        median_z_m=float(np.median(z)) if z.size else math.nan,
+        median_z_m=median_z,
+        base_score=base,
+        contrast=image[2],
+        convention_contrast=cloud[2],
+        base_contrast=target_contrast(contexts, normal.theta),
+        zflip_score=zflip[0] if zflip is not None else math.nan,
+        zflip_ratio=zflip[1] if zflip is not None else math.nan,
+        zflip_contrast=zflip[2] if zflip is not None else math.nan,
     )
 
 
@@ -677,8 +750,10 @@ def run_setup_checks(
     """Run every check of the module docstring on the coarse stage's ``frames`` and ``contexts``.
 
     To stay near the coarse stage's cost the checks' searches use twice the grid steps in d_y and psi, refine
-    one grid cell instead of ``n_candidates`` and use at most 100 points per frame; the mirror and convention
-    alternatives, which differ from the right setup by a factor of 4-5 in score, run on half the frames.
+    one grid cell instead of ``n_candidates`` and use at most 100 points per frame. The run's own setup is searched
+    the same way once, for the negative control's true pairing and as the base of the mirror, convention and
+    z alternatives (all on the same frames: on half of them, as before session 6, a good realistic run's ratios
+    scattered down to 1.15).
 
     Args:
         dataset: the recording.
@@ -702,9 +777,10 @@ def run_setup_checks(
             psi_step=2 * settings.coarse.psi_step,
         ),
     )
-    control = negative_control(dataset, frames, contexts, start, coarse, light)
-    half = _spread(len(frames), max(2, (len(frames) + 1) // 2))
-    mirror = mirror_check(dataset, [frames[i] for i in half], [contexts[i] for i in half], start, coarse, light)
+    # the run's own setup searched as every alternative is: the control's true pairing and the mirror check's base
+    own = coarse_search(contexts, start, light.coarse, light.optimizer) if contexts else None
+    control = negative_control(dataset, frames, contexts, start, coarse, light, true_result=own)
+    mirror = mirror_check(dataset, frames, contexts, start, own, light) if own is not None else None
     range_scale = range_check(contexts, start, coarse, light)
     azimuth_scale = azimuth_check(contexts, start, coarse, light)
     footprint = fan_footprint([frame.ping.image for frame in frames], dataset.fan)
@@ -754,10 +830,7 @@ def overlap_at(
     ]
     target_contexts = [c for c in _contexts([(f, f.ping.image) for f in frames], dataset, settings) if c is not None]
 
-    def covered(context: FrameContext, at: NDArray[np.float64]) -> float:
-        cloud = loss_inputs(context, at).cloud.contours.filled
-        return 1.0 - coverage_loss(context.fls.filled, cloud, fls_area=context.fls_area_px)
-
+    covered = _covered
     target = float(np.mean([covered(context, theta) for context in target_contexts])) if target_contexts else math.nan
     wrong_target = [
         float(np.mean([covered(context, other) for context in target_contexts])) for other in wrong if target_contexts

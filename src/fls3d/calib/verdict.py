@@ -26,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.checks import CONTRAST_SHIFTS, Overlap, SetupChecks
+from fls3d.calib.checks import CONTRAST_SHIFTS, MirrorCheck, Overlap, SetupChecks
 from fls3d.calib.errors import CalibrationError
 
 __all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
@@ -69,11 +69,18 @@ class VerdictThresholds:
         control_warn, control_fail: negative control ratio (true / shuffled coarse score) above which the
             pairing does not fit clearly better than a shuffled one (warn), or no better at all (fail); only
             counted when the control is informative (the clouds move between the swapped frames).
-        mirror_ratio: the mirrored setup's coarse score over the normal one below which it fits clearly better.
+        mirror_ratio: an alternative setup's (mirrored image, other cloud convention, z negated) coarse score over
+            the run's own setup's, both optima of the same search on the same frames, below which it fits better
+            (session 6: good runs' alternatives >= 1.28; the right alternative of a broken run 0.76-0.89);
+        alternative_contrast: ... and only when the alternative's target contrast at its own optimum reaches this
+            (:attr:`~fls3d.calib.checks.MirrorCheck.contrast`: the right alternative of a broken run 13-15, a
+            wrong one that scores well 0.8-2.1), so that neither an unrelated cloud nor a floor blanketing the fan
+            names a fix.
         specific_warn, specific_fail: the larger of the mirror and convention ratios below which the run's own
             setup fits hardly better than both wrong ones (warn) or no better (fail): the image and the clouds do
             not pin each other down, as with clouds of another recording seen from a static vehicle, where the
-            negative control cannot tell (good runs >= 2.1, such broken runs 1.05-1.58).
+            negative control cannot tell (session 6, like-with-like ratios: good runs >= 1.38, unrelated clouds
+            0.98-1.15; docs/design.md, "Issue 11 verdict, session 6").
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
@@ -103,9 +110,10 @@ class VerdictThresholds:
     frames_warn: float = 5.0
     control_warn: float = 0.8
     control_fail: float = 0.9
-    mirror_ratio: float = 0.6
-    specific_warn: float = 1.8
-    specific_fail: float = 1.2
+    mirror_ratio: float = 1.0
+    alternative_contrast: float = 4.0
+    specific_warn: float = 1.25
+    specific_fail: float = 1.1
     range_ratio: float = 0.8
     range_min_change: float = 0.1
     s_r_warn: float = 0.15
@@ -210,41 +218,7 @@ def judge(
     names = ("d_y", "psi", "s_r", "s_alpha")
 
     if checks is not None and checks.mirror is not None:
-        mirror = checks.mirror
-        figures["mirror_ratio"] = mirror.ratio
-        figures["convention_ratio"] = mirror.convention_ratio
-        figures["median_z_m"] = mirror.median_z_m
-        other = "frd" if cloud_convention == "flu" else "flu" if cloud_convention == "frd" else "flu or frd"
-        convention = (
-            f"the clouds in the other convention (y and z negated) fit clearly better (coarse score ratio "
-            f"{mirror.convention_ratio:.2f} < {limits.mirror_ratio}): re-extract with --cloud-frame {other}"
-        )
-        mirrored = (
-            f"the FLS image mirrored left-right fits clearly better (coarse score ratio {mirror.ratio:.2f} < "
-            f"{limits.mirror_ratio}): starboard is drawn on the left; re-extract with --fls-mirror"
-        )
-        convention_fits = mirror.convention_ratio < limits.mirror_ratio
-        mirror_fits = mirror.ratio < limits.mirror_ratio
-        if convention_fits and mirror_fits:
-            # In the paper's model (no z) the two mistakes look alike (in the realistic world their ratios were
-            # 0.58 and 0.62 on a mirrored run); the clouds' height tells them apart: FRD puts the floor below.
-            if math.isfinite(mirror.median_z_m) and mirror.median_z_m < 0:
-                fails.append(f"{convention} (the points lie mostly above the sonar, z < 0; or --fls-mirror)")
-            else:
-                fails.append(f"{mirrored} (or, if the clouds are in the other convention, --cloud-frame {other})")
-        elif convention_fits:
-            fails.append(convention)
-        elif mirror_fits:
-            fails.append(mirrored)
-        specific = max(mirror.ratio, mirror.convention_ratio)
-        figures["setup_specificity"] = specific
-        if not (convention_fits or mirror_fits) and specific < limits.specific_warn:
-            (fails if specific < limits.specific_fail else warns).append(
-                f"the run's setup fits hardly better than a mirrored image or the other cloud convention (best of "
-                f"the two score ratios {specific:.2f} < {limits.specific_warn}): the image and the clouds do not pin "
-                "each other down. Are they from the same recording? (with a static vehicle the negative control "
-                "cannot check the pairing)"
-            )
+        _judge_setup(checks.mirror, limits, cloud_convention, figures, fails, warns)
     if checks is not None and checks.range_scale is not None:
         wide = checks.range_scale
         figures["range_ratio"] = wide.ratio
@@ -401,3 +375,88 @@ def judge(
         (fails if slide_ratio > limits.slide_fail else warns).append(message)
     status: VerdictStatus = "fail" if fails else ("warn" if warns else "pass")
     return Verdict(status=status, reasons=tuple(fails + warns), figures=figures)
+
+
+def _judge_setup(
+    mirror: MirrorCheck,
+    limits: VerdictThresholds,
+    cloud_convention: str | None,
+    figures: dict[str, float | bool | None],
+    fails: list[str],
+    warns: list[str],
+) -> None:
+    """The mirror, convention and z alternatives (:class:`~fls3d.calib.checks.MirrorCheck`): name the one that
+    fits clearly better, or say that the run's own setup is hardly better than both wrong ones."""
+    figures["mirror_ratio"] = mirror.ratio
+    figures["convention_ratio"] = mirror.convention_ratio
+    figures["zflip_ratio"] = mirror.zflip_ratio
+    figures["mirror_contrast"] = mirror.contrast
+    figures["convention_contrast"] = mirror.convention_contrast
+    figures["zflip_contrast"] = mirror.zflip_contrast
+    figures["setup_contrast"] = mirror.base_contrast
+    figures["median_z_m"] = mirror.median_z_m
+    other = "frd" if cloud_convention == "flu" else "flu" if cloud_convention == "frd" else "flu or frd"
+
+    def fits(ratio: float, contrast: float) -> bool:
+        # a better score alone is no proof (a cloud with its floor left in blankets the fan and scores well
+        # anywhere): the alternative must also cover the targets specifically (a contrast not measured proves nothing)
+        specific = math.isfinite(contrast) and contrast >= limits.alternative_contrast
+        return math.isfinite(ratio) and ratio < limits.mirror_ratio and specific
+
+    def figures_of(ratio: float, contrast: float) -> str:
+        shown = (
+            f", target contrast {contrast:.1f} >= {limits.alternative_contrast:g}" if math.isfinite(contrast) else ""
+        )
+        return f"coarse score ratio {ratio:.2f} < {limits.mirror_ratio:g}{shown}"
+
+    candidates = []
+    if fits(mirror.ratio, mirror.contrast):
+        candidates.append(("mirror", mirror.contrast))
+    if fits(mirror.convention_ratio, mirror.convention_contrast):
+        candidates.append(("convention", mirror.convention_contrast))
+    if fits(mirror.zflip_ratio, mirror.zflip_contrast):
+        candidates.append(("zflip", mirror.zflip_contrast))
+    convention = (
+        f"the clouds in the other convention (y and z negated) fit clearly better "
+        f"({figures_of(mirror.convention_ratio, mirror.convention_contrast)}): re-extract with --cloud-frame {other}"
+    )
+    mirrored = (
+        f"the FLS image mirrored left-right fits clearly better ({figures_of(mirror.ratio, mirror.contrast)}): "
+        "starboard is drawn on the left; re-extract with --fls-mirror"
+    )
+    if candidates:
+        names = {name for name, _ in candidates}
+        best = max(candidates, key=lambda item: item[1] if math.isfinite(item[1]) else -math.inf)[0]
+        contrasts = [value for _, value in candidates if math.isfinite(value)]
+        # In the paper's model (no z) a mirrored image and the other convention are alike; where both fit and
+        # their target contrasts do not tell them apart (no floor to blanket the fan), the clouds' height does:
+        # FRD puts the floor and the targets below the sonar.
+        alike = {"mirror", "convention"} <= names and (len(contrasts) < 2 or max(contrasts) < 2 * min(contrasts))
+        if alike:
+            if math.isfinite(mirror.median_z_m) and mirror.median_z_m < 0:
+                fails.append(f"{convention} (the points lie mostly above the sonar, z < 0; or --fls-mirror)")
+            else:
+                fails.append(f"{mirrored} (or, if the clouds are in the other convention, --cloud-frame {other})")
+        elif best == "convention":
+            fails.append(convention)
+        elif best == "mirror":
+            fails.append(mirrored)
+        else:
+            fails.append(
+                "the clouds with z negated alone fit clearly better "
+                f"({figures_of(mirror.zflip_ratio, mirror.zflip_contrast)}"
+                f"; the points lie mostly above the sonar, median z {mirror.median_z_m:+.2f} m): the clouds' z axis "
+                "points up while x and y are FRD's (a left-handed frame). fls3d reads FRD (z down): negate z in the "
+                "driver or the converter. --cloud-frame flu does not fix this (it also negates y, which mirrors the "
+                "result); use it only if y points to port as well"
+            )
+        return
+    specific = max(mirror.ratio, mirror.convention_ratio)
+    figures["setup_specificity"] = specific
+    if specific < limits.specific_warn:
+        (fails if specific < limits.specific_fail else warns).append(
+            f"the run's setup fits hardly better than a mirrored image or the other cloud convention (best of "
+            f"the two score ratios {specific:.2f} < {limits.specific_warn}): the image and the clouds do not pin "
+            "each other down. Are they from the same recording? (with a static vehicle the negative control "
+            "cannot check the pairing)"
+        )

@@ -1,0 +1,118 @@
+"""The setup checks' verdict on the figures of measured runs (docs/design.md, "Issue 11 verdict, session 6"):
+each alternative setup (mirrored image, other cloud convention, z negated) is named only when it fits better than
+the run's own setup AND covers the FLS targets specifically at its own optimum (its target contrast)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks
+from fls3d.calib.verdict import judge
+
+LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
+UPPER = np.array([1.5, math.radians(45.0), 1.4, 1.4])
+NAN = math.nan
+
+
+def _judge(
+    ratios: tuple[float, float, float], contrasts: tuple[float, float, float], median_z: float
+) -> tuple[str, tuple[str, ...]]:
+    mirror, convention, zflip = ratios
+    checks = SetupChecks(
+        control=None,
+        mirror=MirrorCheck(
+            score=1.0,
+            ratio=mirror,
+            convention_score=1.0,
+            convention_ratio=convention,
+            median_z_m=median_z,
+            base_score=1.0,
+            contrast=contrasts[0],
+            convention_contrast=contrasts[1],
+            zflip_ratio=zflip,
+            zflip_contrast=contrasts[2],
+        ),
+        range_scale=None,
+        offset=None,
+        seconds=0.0,
+    )
+    verdict = judge(
+        theta=np.array([0.1, 0.05, 1.02, 0.98]),
+        lower=LOWER,
+        upper=UPPER,
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=8.0),
+        frames_used=18,
+        frames_estimated=20,
+        loss_start=-5.0,
+        loss_final=-9.0,
+        start_is_identity=True,
+        checks=checks,
+        range_max_m=6.0,
+    )
+    return verdict.status, verdict.reasons
+
+
+# (ratios mirror / convention / z, contrasts mirror / convention / z, median z of the points) measured by the
+# exploration of session 6 on the checks' frames (realistic world unless named)
+@pytest.mark.parametrize(
+    ("case", "ratios", "contrasts", "median_z"),
+    [
+        ("good 100", (1.49, 1.40, NAN), (NAN, NAN, NAN), 0.4),
+        ("good 103 (the lowest mirror ratio)", (1.28, 1.42, NAN), (NAN, NAN, NAN), 0.4),
+        ("good 104", (1.57, 1.63, NAN), (1.19, 0.53, NAN), 0.4),
+        ("clean good 100", (3.88, 5.09, NAN), (NAN, NAN, NAN), 0.4),
+    ],
+)
+def test_good_runs_name_no_alternative(
+    case: str, ratios: tuple[float, float, float], contrasts: tuple[float, float, float], median_z: float
+) -> None:
+    status, reasons = _judge(ratios, contrasts, median_z)
+    assert status == "pass", (case, reasons)
+
+
+def test_a_mirrored_image_names_fls_mirror() -> None:
+    # realistic mirror 200: the mirrored image fits (0.78, contrast 15.3); the convention also scores better (0.88)
+    # but only by blanketing the fan with the floor its flipped z leaves in (contrast 2.1)
+    status, reasons = _judge((0.78, 0.88, NAN), (15.3, 2.1, NAN), 0.4)
+    assert status == "fail"
+    assert "--fls-mirror" in reasons[0], reasons
+    assert "--cloud-frame" not in reasons[0], reasons
+
+
+def test_clouds_in_flu_name_cloud_frame() -> None:
+    # realistic flu 200 is the mirror run's twin: the convention fits specifically, the mirrored image does not
+    status, reasons = _judge((0.86, 0.76, 1.2), (2.1, 15.3, 0.8), -0.4)
+    assert status == "fail"
+    assert "--cloud-frame" in reasons[0], reasons
+    assert "--fls-mirror" not in reasons[0], reasons
+
+
+def test_clouds_with_z_negated_alone_name_the_cause_not_cloud_frame_as_the_fix() -> None:
+    # realistic zflip 200: z negated alone fits (0.89, contrast 13.5); mirror and convention score worse
+    status, reasons = _judge((1.17, 1.14, 0.89), (0.7, 0.9, 13.5), -0.4)
+    assert status == "fail"
+    assert "z negated alone" in reasons[0], reasons
+    assert "z axis points up" in reasons[0], reasons
+    assert "does not fix this" in reasons[0]
+
+
+def test_an_alternative_that_scores_better_without_covering_the_targets_names_nothing() -> None:
+    # unrelated clouds score better mirrored or flipped without covering the targets there (contrasts 1.2-2.4):
+    # no fix is named, and the run's setup being no better than either fails it
+    status, reasons = _judge((0.98, 0.91, 0.95), (2.0, 1.2, 1.0), -0.1)
+    assert status == "fail"
+    assert not any("--fls-mirror" in reason or "--cloud-frame" in reason for reason in reasons), reasons
+    assert "same recording" in reasons[0]
+
+
+def test_both_alike_alternatives_are_told_apart_by_the_clouds_height() -> None:
+    # no floor in view (a hull): mirror and convention fit alike; the points above the sonar say FLU
+    status, reasons = _judge((0.5, 0.5, NAN), (9.0, 10.0, NAN), -0.5)
+    assert status == "fail"
+    assert "--cloud-frame" in reasons[0], reasons
+    assert "z < 0" in reasons[0], reasons
+    status, reasons = _judge((0.5, 0.5, NAN), (9.0, 10.0, NAN), 0.5)
+    assert "--fls-mirror" in reasons[0], reasons
