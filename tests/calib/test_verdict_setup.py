@@ -9,8 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks
+from fls3d.calib import CalibrationSettings
+from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks, setup_check_settings, target_contrast
+from fls3d.calib.context import build_frame_context
 from fls3d.calib.verdict import judge
+from fls3d.geometry import FanGeometry
+from fls3d.sim import SimConfig, simulate
 
 LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
 UPPER = np.array([1.5, math.radians(45.0), 1.4, 1.4])
@@ -116,3 +120,27 @@ def test_both_alike_alternatives_are_told_apart_by_the_clouds_height() -> None:
     assert "z < 0" in reasons[0], reasons
     status, reasons = _judge((0.5, 0.5, NAN), (9.0, 10.0, NAN), 0.5)
     assert "--fls-mirror" in reasons[0], reasons
+
+
+def test_the_target_contrast_tells_a_right_setup_from_a_mirrored_one() -> None:
+    # a real computation on a small clean recording: at the true theta the cloud covers the FLS targets far
+    # better than beside them; on the mirrored images at the mirrored theta (d_y and psi negated: the same
+    # projection drawn the other way round) it covers them where the cloud's own mirror image lies, not where
+    # the targets are
+    data = simulate(SimConfig(frames=3, seed=4, world="clean", fan=FanGeometry(height=240, width=436)))
+    assert data.truth is not None
+    settings = setup_check_settings(CalibrationSettings())
+    truth = data.truth.calibration.as_array()
+    frames = [data.frames()[i] for i in range(3)]
+    right = [build_frame_context(f.ping.image, f.cloud.points, data.fan, settings, index=f.index) for f in frames]
+    flipped = [
+        build_frame_context(
+            np.ascontiguousarray(f.ping.image[:, ::-1]), f.cloud.points, data.fan, settings, index=f.index
+        )
+        for f in frames
+    ]
+    mirrored_theta = truth * np.array([-1.0, -1.0, 1.0, 1.0])
+    right_contrast = target_contrast(right, truth)
+    assert right_contrast >= 4.0, right_contrast
+    assert target_contrast(flipped, mirrored_theta) < right_contrast / 2
+    assert math.isnan(target_contrast([], truth))

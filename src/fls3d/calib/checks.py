@@ -21,7 +21,11 @@ documented there.
   mirrored FLS image and a cloud in the other convention (FLU read as FRD: y and z negated) are the same
   mistake: flipping the cloud's y is flipping the image with d_y and psi negated. The cloud's z tells them
   apart: in FRD the floor and the targets lie below the 3D sonar (z > 0); a cloud whose points lie mostly at
-  z < 0 is probably in FLU.
+  z < 0 is probably in FLU. Where the points lie mostly above the sonar the clouds with z negated alone are tried
+  too (a driver reporting z up with FRD's x and y). Every alternative is compared with the run's own setup searched
+  the same way on the same frames, and each comes with its target contrast at its own optimum
+  (:func:`target_contrast`): a wrong alternative can score better without fitting (a cloud whose floor is left in
+  blankets the fan), a right one covers the targets where they are and not beside them.
 * **Range scale.** The coarse stage with a wide ``s_r`` axis (0.5-2, coarser in d_y and psi): a wrong
   ``--range-max`` scales every range by ``true / stated``, which the normal window (``s_r`` +- 0.12) cannot reach.
   The display range that a scale implies is ``range_max / s_r``.

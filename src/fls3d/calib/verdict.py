@@ -8,7 +8,8 @@ on measured checks (:mod:`fls3d.calib.checks` and the pipeline's own figures):
 * the share of the frames with an estimate that agree with the median (the consolidation's inliers);
 * the held-out check (the result must score better than the start on frames it was not fitted on);
 * the negative control (the true pairing must fit clearly better than a shuffled one);
-* the setup checks: a mirrored image / the other cloud convention, a wrong display range, a wrong time offset.
+* the setup checks: a mirrored image / the other cloud convention / z negated alone, a wrong display range or
+  aperture, a wrong time offset.
 
 A failed check that names its fix (re-extract with ``--fls-mirror``, ``--cloud-frame``, ``--range-max``, give
 ``--time-offset``) makes the verdict ``fail``: the calibration of a wrong setup is wrong, however narrow its
