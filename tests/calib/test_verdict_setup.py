@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fls3d.calib import CalibrationSettings
-from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks, setup_check_settings, target_contrast
+from fls3d.calib.checks import MirrorCheck, Overlap, RangeCheck, SetupChecks, setup_check_settings, target_contrast
 from fls3d.calib.context import build_frame_context
 from fls3d.calib.verdict import judge
 from fls3d.geometry import FanGeometry
@@ -144,3 +144,33 @@ def test_the_target_contrast_tells_a_right_setup_from_a_mirrored_one() -> None:
     assert right_contrast >= 4.0, right_contrast
     assert target_contrast(flipped, mirrored_theta) < right_contrast / 2
     assert math.isnan(target_contrast([], truth))
+
+
+def test_a_named_fix_comes_before_the_setups_lack_of_specificity() -> None:
+    # realistic range8 seed 200 (session 6): the wide range search names --range-max (s_r 1.38) while the run's
+    # own, wrong, setup fits hardly better than the mirrored image or the other convention (0.97 / 0.95)
+    checks = SetupChecks(
+        control=None,
+        mirror=MirrorCheck(
+            score=1.0, ratio=0.965, convention_score=1.0, convention_ratio=0.954, median_z_m=0.4, contrast=1.3
+        ),
+        range_scale=RangeCheck(s_r=1.38, score=1.0, ratio=0.6, implied_range_m=5.8),
+        offset=None,
+        seconds=0.0,
+    )
+    verdict = judge(
+        theta=np.array([0.1, 0.05, 1.25, 0.9]),
+        lower=LOWER,
+        upper=UPPER,
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=8.0),
+        frames_used=18,
+        frames_estimated=20,
+        loss_start=-5.0,
+        loss_final=-9.0,
+        start_is_identity=True,
+        checks=checks,
+        range_max_m=8.0,
+    )
+    assert verdict.status == "fail"
+    assert "--range-max" in verdict.reasons[0], verdict.reasons
+    assert any("hardly better than a mirrored image" in reason for reason in verdict.reasons[1:])
