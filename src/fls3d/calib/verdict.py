@@ -210,6 +210,7 @@ def judge(
     limits = thresholds or VerdictThresholds()
     fails: list[str] = []
     unspecific: list[str] = []
+    unspecific_warns: list[str] = []
     warns: list[str] = []
     figures: dict[str, float | bool | None] = {
         "coverage": overlap.coverage,
@@ -222,7 +223,7 @@ def judge(
     if checks is not None and checks.mirror is not None:
         # the run's setup being hardly specific is the symptom of most broken setups: its reason goes after
         # those of the checks that name a fix (a wrong range, offset, aperture), so the fix is read first
-        _judge_setup(checks.mirror, limits, cloud_convention, figures, fails, warns, unspecific)
+        _judge_setup(checks.mirror, limits, cloud_convention, figures, fails, unspecific, unspecific_warns)
     if checks is not None and checks.range_scale is not None:
         wide = checks.range_scale
         figures["range_ratio"] = wide.ratio
@@ -378,6 +379,7 @@ def judge(
         )
         (fails if slide_ratio > limits.slide_fail else warns).append(message)
     fails += unspecific
+    warns += unspecific_warns
     status: VerdictStatus = "fail" if fails else ("warn" if warns else "pass")
     return Verdict(status=status, reasons=tuple(fails + warns), figures=figures)
 
@@ -388,12 +390,13 @@ def _judge_setup(
     cloud_convention: str | None,
     figures: dict[str, float | bool | None],
     fails: list[str],
-    warns: list[str],
     unspecific: list[str],
+    unspecific_warns: list[str],
 ) -> None:
     """The mirror, convention and z alternatives (:class:`~fls3d.calib.checks.MirrorCheck`): name the one that
     fits clearly better (in ``fails``), or say that the run's own setup is hardly better than both wrong ones (a
-    fail in ``unspecific``, which the verdict lists after the other fails, or a warn)."""
+    fail in ``unspecific`` or a warn in ``unspecific_warns``, which the verdict lists after the other fails and
+    warns)."""
     figures["mirror_ratio"] = mirror.ratio
     figures["convention_ratio"] = mirror.convention_ratio
     figures["zflip_ratio"] = mirror.zflip_ratio
@@ -461,7 +464,7 @@ def _judge_setup(
     specific = max(mirror.ratio, mirror.convention_ratio)
     figures["setup_specificity"] = specific
     if specific < limits.specific_warn:
-        (unspecific if specific < limits.specific_fail else warns).append(
+        (unspecific if specific < limits.specific_fail else unspecific_warns).append(
             f"the run's setup fits hardly better than a mirrored image or the other cloud convention (best of "
             f"the two score ratios {specific:.2f} < {limits.specific_warn}): the image and the clouds do not pin "
             "each other down. Are they from the same recording? (with a static vehicle the negative control "
