@@ -185,7 +185,9 @@ def test_a_low_specificity_does_not_overrule_a_fit_specific_to_the_targets() -> 
     # realistic good seed 111 (session 6): ratios 1.11 / 1.01 (a warn on the ratios alone), yet the result covers
     # the targets 8.6 times better where they are than beside them, and is accurate (d_y -1.4 cm, psi +0.23 deg)
     assert _judge((1.11, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=8.6)[0] == "pass"
-    # where the overlap shows no specific fit, the same ratios still warn
-    status, reasons = _judge((1.11, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=3.0)
-    assert status == "warn"
+    # where the overlap shows no specific fit, ratios below specific_fail still fail
+    status, reasons = _judge((1.05, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=3.0)
+    assert status == "fail"
     assert "same recording" in reasons[-1]
+    # realistic good seed 119: ratios 1.24 / 1.22 with a target contrast of 3.8 (accurate to 0.9 cm): no warn band
+    assert _judge((1.24, 1.22, NAN), (1.1, 1.0, NAN), 0.4, overlap_contrast=3.8)[0] == "pass"

@@ -82,7 +82,9 @@ class VerdictThresholds:
             not pin each other down, as with clouds of another recording seen from a static vehicle, where the
             negative control cannot tell (session 6, like-with-like ratios: good runs 1.11-1.63, unrelated
             clouds 0.90-0.99 realistic; docs/design.md, "Issue 11 verdict, session 6"). Counted only where the
-            result's target contrast is below ``target_contrast_rescue`` (the overlap shows no specific fit).
+            result's target contrast is below ``target_contrast_rescue`` (the overlap shows no specific fit). No
+            warn band by default: the good runs at 1.11-1.25 (seeds 111, 119, 106 at turbidity 2) were accurate,
+            and no broken run measured had it as its only warning sign.
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
@@ -114,7 +116,7 @@ class VerdictThresholds:
     control_fail: float = 0.9
     mirror_ratio: float = 1.0
     alternative_contrast: float = 4.0
-    specific_warn: float = 1.25
+    specific_warn: float = 1.1
     specific_fail: float = 1.1
     range_ratio: float = 0.8
     range_min_change: float = 0.1
