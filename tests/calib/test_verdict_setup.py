@@ -22,11 +22,7 @@ NAN = math.nan
 
 
 def _judge(
-    ratios: tuple[float, float, float],
-    contrasts: tuple[float, float, float],
-    median_z: float,
-    *,
-    overlap_contrast: float = 8.0,
+    ratios: tuple[float, float, float], contrasts: tuple[float, float, float], median_z: float
 ) -> tuple[str, tuple[str, ...]]:
     mirror, convention, zflip = ratios
     checks = SetupChecks(
@@ -51,7 +47,7 @@ def _judge(
         theta=np.array([0.1, 0.05, 1.02, 0.98]),
         lower=LOWER,
         upper=UPPER,
-        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=overlap_contrast),
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=8.0),
         frames_used=18,
         frames_estimated=20,
         loss_start=-5.0,
@@ -110,8 +106,7 @@ def test_clouds_with_z_negated_alone_name_the_cause_not_cloud_frame_as_the_fix()
 def test_an_alternative_that_scores_better_without_covering_the_targets_names_nothing() -> None:
     # unrelated clouds score better mirrored or flipped without covering the targets there (contrasts 1.2-2.4):
     # no fix is named, and the run's setup being no better than either fails it
-    # (the static vehicle's unrelated clouds: the result's target contrast 1.5, the control uninformative)
-    status, reasons = _judge((0.98, 0.91, 0.95), (2.0, 1.2, 1.0), -0.1, overlap_contrast=1.6)
+    status, reasons = _judge((0.98, 0.91, 0.95), (2.0, 1.2, 1.0), -0.1)
     assert status == "fail"
     assert not any("--fls-mirror" in reason or "--cloud-frame" in reason for reason in reasons), reasons
     assert "same recording" in reasons[0]
@@ -167,7 +162,7 @@ def test_a_named_fix_comes_before_the_setups_lack_of_specificity() -> None:
         theta=np.array([0.1, 0.05, 1.25, 0.9]),
         lower=LOWER,
         upper=UPPER,
-        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=1.2),
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=8.0),
         frames_used=18,
         frames_estimated=20,
         loss_start=-5.0,
@@ -181,13 +176,9 @@ def test_a_named_fix_comes_before_the_setups_lack_of_specificity() -> None:
     assert any("hardly better than a mirrored image" in reason for reason in verdict.reasons[1:])
 
 
-def test_a_low_specificity_does_not_overrule_a_fit_specific_to_the_targets() -> None:
-    # realistic good seed 111 (session 6): ratios 1.11 / 1.01 (a warn on the ratios alone), yet the result covers
-    # the targets 8.6 times better where they are than beside them, and is accurate (d_y -1.4 cm, psi +0.23 deg)
-    assert _judge((1.11, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=8.6)[0] == "pass"
-    # where the overlap shows no specific fit, ratios below specific_fail still fail
-    status, reasons = _judge((1.05, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=3.0)
-    assert status == "fail"
+def test_clouds_in_reverse_order_never_pass() -> None:
+    # realistic reversedclouds 200 (session 6): its only sign is the specificity (mirror 1.08, convention 1.15),
+    # with a target contrast of 6.1: gating the specificity on the contrast (tried) let it pass
+    status, reasons = _judge((1.08, 1.15, NAN), (0.8, 0.8, NAN), 0.4)
+    assert status == "warn"
     assert "same recording" in reasons[-1]
-    # realistic good seed 119: ratios 1.24 / 1.22 with a target contrast of 3.8 (accurate to 0.9 cm): no warn band
-    assert _judge((1.24, 1.22, NAN), (1.1, 1.0, NAN), 0.4, overlap_contrast=3.8)[0] == "pass"
