@@ -23,18 +23,17 @@ def test_the_worker_job_refines_exactly_as_this_process(toy_data: Dataset, toy_t
     settings = _quick(CalibrationSettings())
     weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
     start = toy_truth.as_array() + np.array([0.01, 0.004, 0.004, -0.004])
-    consolidated = consolidate(
-        start[None, :] + np.array([[0.0], [0.002], [-0.002]]), settings.consolidation, units=np.full(4, 1e-3)
-    )
+    estimates = start[None, :] + np.array([[0.0], [0.002], [-0.002]])
+    consolidated = consolidate(estimates, settings.consolidation, units=np.full(4, 1e-3))
     frames = toy_data.frames()
-    job = _refine_job(frames, toy_data, settings, weights, consolidated)
+    job = _refine_job(frames, toy_data, settings, weights, consolidated, estimates)
     positions = _usable_positions(len(frames), settings.refine.n_frames)
     assert list(job.indices) == [frames[p].index for p in positions]
     contexts = [
         build_frame_context(frames[p].ping.image, frames[p].cloud.points, toy_data.fan, settings, index=frames[p].index)
         for p in positions
     ]
-    here = _refine(contexts, consolidated, weights, settings)
+    here = _refine(contexts, consolidated, estimates, weights, settings)
     there = _run_refine_job(job)
     assert there is not None
     np.testing.assert_array_equal(there[0].theta, here[0].theta)
@@ -47,7 +46,8 @@ def test_the_worker_job_refines_exactly_as_this_process(toy_data: Dataset, toy_t
 def test_a_frame_without_target_sends_the_refinement_back(toy_data: Dataset, toy_truth: Calibration) -> None:
     settings = _quick(CalibrationSettings())
     weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
-    consolidated = consolidate(np.tile(toy_truth.as_array(), (3, 1)), settings.consolidation, units=np.full(4, 1e-3))
-    job = _refine_job(toy_data.frames(), toy_data, settings, weights, consolidated)
+    estimates = np.tile(toy_truth.as_array(), (3, 1))
+    consolidated = consolidate(estimates, settings.consolidation, units=np.full(4, 1e-3))
+    job = _refine_job(toy_data.frames(), toy_data, settings, weights, consolidated, estimates)
     blank = dataclasses.replace(job, images=(np.zeros_like(job.images[0]), *job.images[1:]))
     assert _run_refine_job(blank) is None
