@@ -22,7 +22,11 @@ NAN = math.nan
 
 
 def _judge(
-    ratios: tuple[float, float, float], contrasts: tuple[float, float, float], median_z: float
+    ratios: tuple[float, float, float],
+    contrasts: tuple[float, float, float],
+    median_z: float,
+    *,
+    overlap_contrast: float = 1.6,
 ) -> tuple[str, tuple[str, ...]]:
     mirror, convention, zflip = ratios
     checks = SetupChecks(
@@ -47,7 +51,7 @@ def _judge(
         theta=np.array([0.1, 0.05, 1.02, 0.98]),
         lower=LOWER,
         upper=UPPER,
-        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=8.0),
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=overlap_contrast),
         frames_used=18,
         frames_estimated=20,
         loss_start=-5.0,
@@ -162,7 +166,7 @@ def test_a_named_fix_comes_before_the_setups_lack_of_specificity() -> None:
         theta=np.array([0.1, 0.05, 1.25, 0.9]),
         lower=LOWER,
         upper=UPPER,
-        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=8.0),
+        overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=1.2),
         frames_used=18,
         frames_estimated=20,
         loss_start=-5.0,
@@ -176,9 +180,18 @@ def test_a_named_fix_comes_before_the_setups_lack_of_specificity() -> None:
     assert any("hardly better than a mirrored image" in reason for reason in verdict.reasons[1:])
 
 
-def test_clouds_in_reverse_order_never_pass() -> None:
-    # realistic reversedclouds 200 (session 6): its only sign is the specificity (mirror 1.08, convention 1.15),
-    # with a target contrast of 6.1: gating the specificity on the contrast (tried) let it pass
-    status, reasons = _judge((1.08, 1.15, NAN), (0.8, 0.8, NAN), 0.4)
-    assert status == "warn"
+def test_a_low_specificity_does_not_overrule_a_fit_specific_to_the_targets() -> None:
+    # realistic good seed 111 (session 6): ratios 1.11 / 1.01 (a warn on the ratios alone), yet the result covers
+    # the targets 8.6 times better where they are than beside them, and is accurate (d_y -1.4 cm, psi +0.23 deg);
+    # realistic reversed clouds of a slow run, seed 200 (ratios 1.08 / 1.15, contrast 6.1) are accurate too
+    # (d_y -0.20 cm, psi -0.18 deg, measured with the truth kept): a pass is right for both
+    assert _judge((1.11, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=8.6)[0] == "pass"
+    assert _judge((1.08, 1.15, NAN), (0.8, 0.8, NAN), 0.4, overlap_contrast=6.1)[0] == "pass"
+    # where the overlap shows no specific fit, the ratios still decide: below specific_fail a fail, ...
+    status, reasons = _judge((1.05, 1.01, NAN), (1.3, 0.8, NAN), 0.4, overlap_contrast=3.0)
+    assert status == "fail"
     assert "same recording" in reasons[-1]
+    # ... in the warn band a warn (realistic good seed 119: 1.24 / 1.22, contrast 3.8; reversed lively clouds
+    # seed 200: 1.18 / 1.11, contrast 2.8, 3 cm and 0.6 deg off)
+    assert _judge((1.24, 1.22, NAN), (1.1, 1.0, NAN), 0.4, overlap_contrast=3.8)[0] == "warn"
+    assert _judge((1.18, 1.11, NAN), (0.8, 0.7, NAN), 0.4, overlap_contrast=2.8)[0] == "warn"

@@ -80,8 +80,9 @@ class VerdictThresholds:
         specific_warn, specific_fail: the larger of the mirror and convention ratios below which the run's own
             setup fits hardly better than both wrong ones (warn) or no better (fail): the image and the clouds do
             not pin each other down, as with clouds of another recording seen from a static vehicle, where the
-            negative control cannot tell (session 6, like-with-like ratios: good runs >= 1.38, unrelated clouds
-            0.98-1.15; docs/design.md, "Issue 11 verdict, session 6").
+            negative control cannot tell (session 6, like-with-like ratios: good runs 1.11-1.63, unrelated
+            clouds 0.90-0.99 realistic; docs/design.md, "Issue 11 verdict, session 6"). Counted only where the
+            result's target contrast is below ``target_contrast_rescue`` (the overlap shows no specific fit).
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
@@ -223,7 +224,16 @@ def judge(
     if checks is not None and checks.mirror is not None:
         # the run's setup being hardly specific is the symptom of most broken setups: its reason goes after
         # those of the checks that name a fix (a wrong range, offset, aperture), so the fix is read first
-        _judge_setup(checks.mirror, limits, cloud_convention, figures, fails, unspecific, unspecific_warns)
+        _judge_setup(
+            checks.mirror,
+            limits,
+            cloud_convention,
+            figures,
+            fails,
+            unspecific,
+            unspecific_warns,
+            overlap_contrast=overlap.target_contrast,
+        )
     if checks is not None and checks.range_scale is not None:
         wide = checks.range_scale
         figures["range_ratio"] = wide.ratio
@@ -392,11 +402,16 @@ def _judge_setup(
     fails: list[str],
     unspecific: list[str],
     unspecific_warns: list[str],
+    *,
+    overlap_contrast: float = math.nan,
 ) -> None:
     """The mirror, convention and z alternatives (:class:`~fls3d.calib.checks.MirrorCheck`): name the one that
     fits clearly better (in ``fails``), or say that the run's own setup is hardly better than both wrong ones (a
     fail in ``unspecific`` or a warn in ``unspecific_warns``, which the verdict lists after the other fails and
-    warns)."""
+    warns). The latter is a fallback for when the overlap cannot show a specific fit: where the result's own
+    target contrast (``overlap_contrast``) reaches ``target_contrast_rescue``, the cloud covers the targets where
+    they are and not beside them, and the cheap scores' ratios do not overrule that (realistic good seed 111:
+    ratios 1.11 / 1.01, target contrast 8.6, accurate to 1.4 cm)."""
     figures["mirror_ratio"] = mirror.ratio
     figures["convention_ratio"] = mirror.convention_ratio
     figures["zflip_ratio"] = mirror.zflip_ratio
@@ -463,7 +478,8 @@ def _judge_setup(
         return
     specific = max(mirror.ratio, mirror.convention_ratio)
     figures["setup_specificity"] = specific
-    if specific < limits.specific_warn:
+    shown_specific = math.isfinite(overlap_contrast) and overlap_contrast >= limits.target_contrast_rescue
+    if specific < limits.specific_warn and not shown_specific:
         (unspecific if specific < limits.specific_fail else unspecific_warns).append(
             f"the run's setup fits hardly better than a mirrored image or the other cloud convention (best of "
             f"the two score ratios {specific:.2f} < {limits.specific_warn}): the image and the clouds do not pin "
