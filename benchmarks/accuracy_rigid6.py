@@ -32,6 +32,7 @@ import argparse
 import dataclasses
 import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -100,19 +101,23 @@ def _export_round_trip(model: Rigid6) -> float:
     return worst
 
 
-def _true_elevation(
-    layout: SimulationPlan,
-    fls_index: int,
-    truth: Rigid6,
-    rows: NDArray[np.intp],
-    cols: NDArray[np.intp],
-    *,
-    nearest_to: NDArray[np.float64] | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per pixel: the elevation of the box surfaces the true FLS rays of that range and azimuth meet (NaN where
-    none), and the slant range. The mean elevation of those hits, or with ``nearest_to`` (an elevation per pixel)
-    the hit elevation nearest it: a pixel's arc may meet two surfaces (a block's face and its top) at the same
-    slant range, and its echo holds both."""
+@dataclasses.dataclass(frozen=True)
+class _PixelRays:
+    """The true FLS rays of each pixel's slant range and azimuth, fanned over 1.6 x the vertical aperture:
+    ``(n, n_elev)`` hit distances and bodies, ``match`` where a ray meets a box at the pixel's slant range."""
+
+    elevations: NDArray[np.float64]
+    slant: NDArray[np.float64]
+    world: NDArray[np.float64]
+    pose: NDArray[np.float64]
+    hits: Any
+    body: NDArray[np.intp]
+    match: NDArray[np.bool_]
+
+
+def _pixel_rays(
+    layout: SimulationPlan, fls_index: int, truth: Rigid6, rows: NDArray[np.intp], cols: NDArray[np.intp]
+) -> _PixelRays:
     fan = layout.config.fan
     display_range, display_azimuth = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
     slant = display_range / truth.s_r
@@ -129,11 +134,31 @@ def _true_elevation(
         axis=-1,
     ).reshape(-1, 3)
     pose = layout.fls_pose(layout.fls_poses[fls_index])
-    hits = cast_rays(layout.scene, pose[:3, 3], directions @ pose[:3, :3].T)
-    distance = hits.distance.reshape(azimuth.size, elevations.size)
-    on_box = (hits.body > 0).reshape(azimuth.size, elevations.size)
+    world = directions @ pose[:3, :3].T
+    hits = cast_rays(layout.scene, pose[:3, 3], world)
+    shape = (azimuth.size, elevations.size)
+    distance = hits.distance.reshape(shape)
+    body = hits.body.reshape(shape)
     bin_m = fan.range_max / fan.height / truth.s_r
-    match = on_box & (np.abs(distance - slant[:, None]) <= bin_m)
+    match = (body > 0) & (np.abs(distance - slant[:, None]) <= bin_m)
+    return _PixelRays(elevations, slant, world, pose, hits, body, match)
+
+
+def _true_elevation(
+    layout: SimulationPlan,
+    fls_index: int,
+    truth: Rigid6,
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
+    *,
+    nearest_to: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per pixel: the elevation of the box surfaces the true FLS rays of that range and azimuth meet (NaN where
+    none), and the slant range. The mean elevation of those hits, or with ``nearest_to`` (an elevation per pixel)
+    the hit elevation nearest it: a pixel's arc may meet two surfaces (a block's face and its top) at the same
+    slant range, and its echo holds both."""
+    rays = _pixel_rays(layout, fls_index, truth, rows, cols)
+    elevations, slant, match = rays.elevations, rays.slant, rays.match
     with np.errstate(invalid="ignore"):
         weights = match.astype(np.float64)
         count = weights.sum(axis=1)
@@ -175,29 +200,18 @@ def _surface_truth(
     """``nearest``: per pixel, the elevation nearest ``estimate`` (``(n,)`` radians) of the rays that meet a
     surface giving the pixel at least :data:`SIGNIFICANT_SHARE` of its echo (NaN where none)."""
     fan = layout.config.fan
-    display_range, display_azimuth = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
-    slant = display_range / truth.s_r
-    azimuth = display_azimuth / truth.s_alpha
-    span = 1.6 * fan.vfov / 2
-    n_elev = 241
-    elevations = np.linspace(-span, span, n_elev)
-    cos_e = np.cos(elevations)[None, :]
-    directions = np.stack(
-        [
-            cos_e * np.cos(azimuth)[:, None],
-            cos_e * np.sin(azimuth)[:, None],
-            np.broadcast_to(np.sin(elevations)[None, :], (azimuth.size, elevations.size)),
-        ],
-        axis=-1,
-    ).reshape(-1, 3)
-    pose = layout.fls_pose(layout.fls_poses[fls_index])
-    world = directions @ pose[:3, :3].T
-    hits = cast_rays(layout.scene, pose[:3, 3], world)
-    shape = (azimuth.size, n_elev)
-    distance = hits.distance.reshape(shape)
-    body = hits.body.reshape(shape)
-    bin_m = fan.range_max / fan.height / truth.s_r
-    match = (body > 0) & (np.abs(distance - slant[:, None]) <= bin_m)
+    rays = _pixel_rays(layout, fls_index, truth, rows, cols)
+    elevations, slant, world, pose, hits, body, match = (
+        rays.elevations,
+        rays.slant,
+        rays.world,
+        rays.pose,
+        rays.hits,
+        rays.body,
+        rays.match,
+    )
+    n_elev = elevations.size
+    shape = (slant.size, n_elev)
     energy = np.zeros(hits.distance.size)
     flat = match.reshape(-1)
     if flat.any():
@@ -211,9 +225,9 @@ def _surface_truth(
     starts[:, 1:] &= ~(match[:, :-1] & (body[:, :-1] == body[:, 1:]))
     run_id = np.cumsum(starts, axis=1) * match  # 1.. per row, 0 where unmatched
     n_surfaces = starts.sum(axis=1)
-    dominant = np.full(azimuth.size, np.nan)
-    share = np.full(azimuth.size, np.nan)
-    nearest = np.full(azimuth.size, np.nan)
+    dominant = np.full(slant.size, np.nan)
+    share = np.full(slant.size, np.nan)
+    nearest = np.full(slant.size, np.nan)
     for i in np.flatnonzero(n_surfaces):
         ids = run_id[i]
         totals = np.bincount(ids, weights=energy[i], minlength=int(n_surfaces[i]) + 1)[1:]
