@@ -144,6 +144,14 @@ def _pixel_rays(
     return _PixelRays(elevations, slant, world, pose, hits, body, match)
 
 
+def _distance_summary(values: NDArray[np.float64]) -> str:
+    """Median, mean, p95 and the share within 2 cm of elevation errors given as distances in metres."""
+    return (
+        f"median {np.median(values) * 100:.2f} cm, mean {values.mean() * 100:.2f} cm, p95 "
+        f"{np.percentile(values, 95) * 100:.2f} cm, within 2 cm {np.mean(values <= 0.02) * 100:.0f} %"
+    )
+
+
 def _true_elevation(
     layout: SimulationPlan,
     fls_index: int,
@@ -626,8 +634,7 @@ def _parameter_summary(
         if near.size:
             print(
                 f"fusion, {label}, against the nearest object surface the pixel's arc meets at its slant range: "
-                f"median {np.median(near) * 100:.2f} cm, mean {near.mean() * 100:.2f} cm, p95 "
-                f"{np.percentile(near, 95) * 100:.2f} cm, within 2 cm {np.mean(near <= 0.02) * 100:.0f} %"
+                + _distance_summary(near)
             )
     for label, key in (("estimated model", "significant"), ("TRUE model", "significant_true_model")):
         near = np.concatenate([np.asarray(r[key]) for r in rows])
@@ -635,8 +642,7 @@ def _parameter_summary(
             print(
                 f"fusion, {label}, against the nearest point of the surfaces the pixel's arc meets at its slant "
                 f"range that give it >= {SIGNIFICANT_SHARE * 100:.0f} % of its echo (THE TRUTH, "
-                f"docs/design/fullmodel.md): median {np.median(near) * 100:.2f} cm, mean {near.mean() * 100:.2f} "
-                f"cm, p95 {np.percentile(near, 95) * 100:.2f} cm, within 2 cm {np.mean(near <= 0.02) * 100:.0f} %"
+                f"docs/design/fullmodel.md): " + _distance_summary(near)
             )
     for label, key, one in (
         ("estimated model", "dominant", "single"),

@@ -156,12 +156,14 @@ def empty_scene(config: SimConfig) -> Dataset:
 
 
 def reversed_clouds(data: Dataset) -> Dataset:
-    """The clouds of the right recording in reverse order, their stamps kept (a bag re-indexed backwards)."""
+    """The clouds of the right recording in reverse order, their stamps kept (a bag re-indexed backwards). The
+    mount is unchanged, so the truth is kept: the benchmark prints how far off the calibration is (a slow run's
+    reversed clouds still pair each ping with nearly its own view)."""
     clouds = [
         dataclasses.replace(cloud, points=data.clouds[len(data.clouds) - 1 - k].points)
         for k, cloud in enumerate(data.clouds)
     ]
-    return dataclasses.replace(data, clouds=clouds, truth=None)
+    return dataclasses.replace(data, clouds=clouds)
 
 
 def thinned_clouds(data: Dataset, keep: int) -> Dataset:
