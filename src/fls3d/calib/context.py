@@ -9,7 +9,11 @@ the cloud contour pipeline once on the crop and compares (:mod:`fls3d.calib.loss
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
+import pickle
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -35,7 +39,15 @@ from fls3d.features import (
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import FanGeometry
 
-__all__ = ["CoarseMaps", "FrameContext", "FrameSkippedError", "build_frame_context", "shows_structure"]
+__all__ = [
+    "CoarseMaps",
+    "FrameContext",
+    "FrameSkippedError",
+    "build_frame_context",
+    "clear_context_cache",
+    "reuse_contexts",
+    "shows_structure",
+]
 
 _MIN_POINTS = 10
 _MAX_QUERY_POINTS = 256
@@ -198,8 +210,10 @@ def build_frame_context(
     index: int = 0,
     coarse: bool = False,
     background: TargetBackground | None = None,
+    reuse: bool = True,
+    keep: bool = True,
 ) -> FrameContext:
-    """Build the :class:`FrameContext` of one frame.
+    """Build the :class:`FrameContext` of one frame (or hand back the one built before from the same inputs).
 
     Args:
         image: ``(H, W)`` uint8 FLS fan image (or ``(H, W, 3)`` BGR) of shape ``fan.shape``.
@@ -210,12 +224,229 @@ def build_frame_context(
         coarse: also build the coarse stage's :class:`CoarseMaps` (the coarse stage and the time-offset scan).
         background: a ping background of the recording for the target detector
             (:func:`fls3d.features.ping_background`); ``None`` estimates it from this image alone.
+        reuse: look the inputs up in the recent contexts of this process first. One calibration builds the
+            same frame's context up to five times (coarse stage, weights, setup checks, joint refinement,
+            held-out frames; docs/design.md, "Issue 8 speed, session 7"); the context is a deterministic
+            function of its inputs, so the kept one is the context a new build would give (a refused frame's
+            reason too), and a hit costs the inputs' digest (about 1 ms) instead of the build (~30 ms).
+        keep: remember this context for later calls (at most ``_CACHE_ENTRIES``, least recently used first
+            out). The per-frame stage looks up without keeping (each of its frames is built once there, and
+            keeping them would push out the few frames the later stages come back to).
 
     Raises:
         FrameSkippedError: the FLS detector refused the frame (its report is the message), no FLS contour
             passes the minimum area, or too few cloud points remain after selection.
         CalibrationError: malformed image or points.
     """
+    caching = _REUSE[0] and (reuse or keep)
+    image_key = _array_digest(np.asarray(image)) if caching else None
+    key = _inputs_key(image_key, points, fan, settings, index, background) if image_key is not None else None
+    built = _CACHE.get(key) if reuse and key is not None else None
+    if built is None:
+        try:
+            context, mask_crop = _build(
+                image, points, fan, settings, index=index, background=background, image_key=image_key
+            )
+            built = _Built(context, mask_crop, None)
+        except FrameSkippedError as skipped:
+            built = _Built(None, None, str(skipped))
+        if keep and key is not None:
+            _CACHE.put(key, built)
+    if built.context is None or built.mask_crop is None:
+        raise FrameSkippedError(built.skipped or "frame skipped")
+    if not coarse:
+        return built.context
+    context = built.context
+    crop = context.crop
+    # the coarse maps from the detector's mask (zero outside the crop, which is the mask's box grown by the
+    # margin) and the same target pixels, in the same order, as a fresh build would take them
+    mask = np.zeros(fan.shape, dtype=bool)
+    mask[crop.slices] = built.mask_crop
+    target_rows, target_cols = np.nonzero(built.mask_crop)
+    target_rows += crop.row0
+    target_cols += crop.col0
+    maps = _coarse_maps(mask, target_rows, target_cols, settings, fan.pixels_per_metre, grey=as_grey(image), fan=fan)
+    return dataclasses.replace(context, coarse=maps)
+
+
+_REUSE = [True]
+
+
+def reuse_contexts(enabled: bool) -> None:
+    """Switch the reuse of contexts and detector masks in this process on or off (off: every call builds, and
+    nothing is kept; a worker process of the per-frame stage, which builds every frame once, turns it off)."""
+    _REUSE[0] = enabled
+    if not enabled:
+        clear_context_cache()
+
+
+def clear_context_cache() -> None:
+    """Forget the contexts and detector masks :func:`build_frame_context` keeps (tests, or to give the memory
+    back at once)."""
+    _CACHE.clear()
+    _MASKS.clear()
+
+
+# Recent contexts of this process: a context holds a few MB at the default fan (crop-sized images and the MI
+# grid), so 16 of them hold a few tens of MB; the stages that come back to frames come back to a few (the coarse
+# stage's 6-18, the refinement's 6, the checks' coarse frames).
+_CACHE_ENTRIES = 16
+
+
+@dataclass(frozen=True)
+class _Built:
+    context: FrameContext | None
+    mask_crop: NDArray[np.bool_] | None
+    skipped: str | None
+
+
+class _ContextCache:
+    """A small thread-safe LRU of built contexts keyed by the digest of their inputs."""
+
+    def __init__(self, entries: int) -> None:
+        self._entries = entries
+        self._items: OrderedDict[bytes, _Built] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: bytes) -> _Built | None:
+        with self._lock:
+            built = self._items.get(key)
+            if built is not None:
+                self._items.move_to_end(key)
+            return built
+
+    def put(self, key: bytes, built: _Built) -> None:
+        with self._lock:
+            self._items[key] = built
+            self._items.move_to_end(key)
+            while len(self._items) > self._entries:
+                self._items.popitem(last=False)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+
+
+_CACHE = _ContextCache(_CACHE_ENTRIES)
+
+
+def _array_digest(array: NDArray[np.generic]) -> bytes:
+    """SHA-1 of an array's shape, dtype and bytes (a cache key, not a security measure: ~0.4 ms a 600 px fan)."""
+    digest = hashlib.sha1(usedforsecurity=False)
+    digest.update(f"{array.shape}{array.dtype.str}".encode())
+    digest.update(np.ascontiguousarray(array).data)
+    return digest.digest()
+
+
+def _inputs_key(
+    image_key: bytes,
+    points: ArrayLike,
+    fan: FanGeometry,
+    settings: CalibrationSettings,
+    index: int,
+    background: TargetBackground | None,
+) -> bytes | None:
+    """A digest of everything a context depends on (``None``: inputs it cannot digest, not cached).
+
+    The image by ``image_key`` (:func:`_array_digest`), the points by theirs; the fan, the settings and the index
+    by their pickles (frozen dataclasses of numbers, strings and tuples: equal settings pickle to the same bytes).
+    """
+    try:
+        parts = [image_key, _array_digest(np.asarray(points)), _background_digest(background)]
+        parts.append(pickle.dumps((fan, settings, int(index)), protocol=pickle.HIGHEST_PROTOCOL))
+    except (TypeError, ValueError, pickle.PicklingError):
+        return None
+    return hashlib.sha1(b"".join(parts), usedforsecurity=False).digest()
+
+
+def _background_digest(background: TargetBackground | None) -> bytes:
+    if background is None:
+        return b"no background"
+    return _array_digest(background.profile) + str(background.n_pings).encode()
+
+
+# The detector's masks of recent images: a calibration runs the detector on the same image with other clouds (the
+# setup checks' shifted pairings) and other settings of the rest of the context; its mask depends on the image,
+# the detector settings and the background alone. A mask is kept as its bounding box (a few hundred kB at most).
+_DETECTOR_ENTRIES = 64
+
+
+class _Masks:
+    """A small thread-safe LRU of detector results: ``(box, mask on the box)`` or the refusal reason."""
+
+    def __init__(self, entries: int) -> None:
+        self._entries = entries
+        self._items: OrderedDict[bytes, tuple[Crop | None, NDArray[np.bool_] | None, str | None]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: bytes) -> tuple[Crop | None, NDArray[np.bool_] | None, str | None] | None:
+        with self._lock:
+            found = self._items.get(key)
+            if found is not None:
+                self._items.move_to_end(key)
+            return found
+
+    def put(self, key: bytes, value: tuple[Crop | None, NDArray[np.bool_] | None, str | None]) -> None:
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self._entries:
+                self._items.popitem(last=False)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+
+
+_MASKS = _Masks(_DETECTOR_ENTRIES)
+
+
+def _detect(
+    grey: NDArray[np.uint8],
+    fan: FanGeometry,
+    targets: TargetSettings,
+    background: TargetBackground | None,
+    image_key: bytes | None,
+) -> tuple[NDArray[np.bool_], str | None]:
+    """:func:`~fls3d.features.detect_targets`' mask and, for a refused frame, its reason (``None`` when kept),
+    from :data:`_MASKS` when this image (``image_key``, the digest of the image ``grey`` was made of; ``None``:
+    no reuse) was seen with these settings: the same mask to the bit."""
+    if image_key is None:
+        mask, report = detect_targets(grey, fan, targets, background=background)
+        return mask, None if report.kept else report.reason
+    key = hashlib.sha1(
+        image_key + _background_digest(background) + pickle.dumps((fan, targets), protocol=pickle.HIGHEST_PROTOCOL),
+        usedforsecurity=False,
+    ).digest()
+    found = _MASKS.get(key)
+    if found is None:
+        mask, report = detect_targets(grey, fan, targets, background=background)
+        box = Crop.around(mask, margin_px=0)
+        found = (
+            box,
+            None if box is None else np.ascontiguousarray(mask[box.slices]),
+            None if report.kept else report.reason,
+        )
+        _MASKS.put(key, found)
+        return mask, found[2]
+    box, inside, reason = found
+    mask = np.zeros(fan.shape, dtype=bool)
+    if box is not None and inside is not None:
+        mask[box.slices] = inside
+    return mask, reason
+
+
+def _build(
+    image: NDArray[np.generic],
+    points: ArrayLike,
+    fan: FanGeometry,
+    settings: CalibrationSettings,
+    *,
+    index: int,
+    background: TargetBackground | None,
+    image_key: bytes | None,
+) -> tuple[FrameContext, NDArray[np.bool_]]:
+    """A new context (without coarse maps) and the detector's mask on its crop (see :func:`build_frame_context`)."""
     range_default = fan.range_max / settings.optimizer.scale_min
     selection = select_points(
         points, settings.selection, range_max_default=range_default, fls_half_aperture=fan.vfov / 2
@@ -225,11 +456,9 @@ def build_frame_context(
         if grey.shape != fan.shape:
             raise CalibrationError(f"frame {index}: FLS image has shape {grey.shape}, the fan says {fan.shape}")
         if settings.fls.detector == "targets":
-            mask, report = detect_targets(
-                grey, fan, _detector_settings(settings, selection, fan), background=background
-            )
-            if not report.kept:
-                raise FrameSkippedError(f"no FLS target (detector {report.reason})")
+            mask, reason = _detect(grey, fan, _detector_settings(settings, selection, fan), background, image_key)
+            if reason is not None:
+                raise FrameSkippedError(f"no FLS target (detector {reason})")
         else:
             mask = bright_mask(grey, fan, settings.fls.mask)
     except FeatureError as error:
@@ -279,9 +508,8 @@ def build_frame_context(
     centre = (float(np.mean(target_x)), float(np.mean(target_y)))
     spread = float(np.sqrt(np.mean((target_x - centre[0]) ** 2 + (target_y - centre[1]) ** 2)))
     azimuth_spread = float(np.sqrt(np.mean((target_azimuth - np.mean(target_azimuth)) ** 2)))
-    maps = _coarse_maps(mask, target_rows, target_cols, settings, ppm, grey=grey, fan=fan) if coarse else None
 
-    return FrameContext(
+    context = FrameContext(
         index=index,
         fan=fan,
         settings=settings,
@@ -301,9 +529,9 @@ def build_frame_context(
         target_centre=centre,
         target_spread_m=max(0.1, spread),
         target_azimuth_spread=max(0.1, azimuth_spread),
-        coarse=maps,
         fls_image=np.ascontiguousarray(grey[crop.slices]),
     )
+    return context, np.ascontiguousarray(mask[crop.slices])
 
 
 def shows_structure(context: FrameContext) -> bool:

@@ -9,6 +9,7 @@ every number of workers, and they come back in job order.
 from __future__ import annotations
 
 import math
+import multiprocessing
 import time
 from collections.abc import Callable, Iterable, Iterator, Sized
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.context import FrameSkippedError, build_frame_context
+from fls3d.calib.context import FrameSkippedError, build_frame_context, reuse_contexts
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.optimize import frame_objective, optimize_frame
 from fls3d.calib.settings import CalibrationSettings
@@ -143,7 +144,9 @@ def run_frame_job(job: FrameJob) -> FrameResult:
     """Build the frame's context and optimise it; a frame without targets comes back ``skipped``."""
     began = time.perf_counter()
     try:
-        context = build_frame_context(job.image, job.points, job.fan, job.settings, index=job.index)
+        # looked up (the coarse stage built some of these frames in this process) but not kept: each frame comes
+        # here once, and keeping them would push out the frames the later stages come back to
+        context = build_frame_context(job.image, job.points, job.fan, job.settings, index=job.index, keep=False)
     except FrameSkippedError as skipped:
         return FrameResult(
             index=job.index,
@@ -205,6 +208,33 @@ def score_frame_job(job: ScoreJob) -> ScoreResult:
     return ScoreResult(index=job.index, losses=values)
 
 
+_IN_WORKER = False
+
+
+@dataclass(frozen=True)
+class _InWorker:
+    """``function`` as a worker process runs it: OpenCV on one thread, no contexts kept.
+
+    A local pool has one worker per core (``--jobs``), and OpenCV's own thread pool would put a second thread on
+    every core (measured: ~14 % more CPU per frame job for the same results; OpenCV's filters give the same
+    pixels on any number of threads). A worker builds each of its frames once, so the reuse of contexts would
+    only cost their digests and hold memory (:func:`~fls3d.calib.context.reuse_contexts`).
+    """
+
+    function: Callable[[Any], Any]
+
+    def __call__(self, job: Any) -> Any:
+        global _IN_WORKER
+        # only in a child process (should joblib ever run the calls here, this process keeps its own settings)
+        if not _IN_WORKER and multiprocessing.parent_process() is not None:
+            import cv2
+
+            cv2.setNumThreads(1)
+            reuse_contexts(False)
+            _IN_WORKER = True
+        return self.function(job)
+
+
 def _dask_client(address: str) -> Any:
     try:
         from distributed import Client
@@ -247,7 +277,11 @@ def run_parallel(
         return
     from joblib import Parallel, delayed, parallel_config
 
-    calls: Iterable[Any] = (delayed(function)(job) for job in jobs)
+    if scheduler is None:
+        in_worker: Callable[[Any], Any] = _InWorker(function)
+        calls: Iterable[Any] = (delayed(in_worker)(job) for job in jobs)
+    else:
+        calls = (delayed(function)(job) for job in jobs)
     if scheduler is not None:
         client = _dask_client(scheduler)
         try:
