@@ -65,13 +65,17 @@ def main() -> None:
     data = simulate(SimConfig(frames=options.frames, seed=0, fan=fan))
     settings = CalibrationSettings()
     frames = data.frames()
+    # the per-frame rows time fresh builds (the pipeline's per-frame stage builds every frame once)
+    fresh = {"reuse": False, "keep": False} if "reuse" in inspect.signature(build_frame_context).parameters else {}
     contexts = []
     build_ms, build_cpu_ms = [], []
     for frame in frames:
         began, began_cpu = time.perf_counter(), time.process_time()
         try:
             contexts.append(
-                build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index)
+                build_frame_context(
+                    frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index, **fresh
+                )
             )
         except FrameSkippedError:
             continue
@@ -179,11 +183,12 @@ def _profile(
     frames: Sequence[Frame], fan: FanGeometry, settings: CalibrationSettings, theta: np.ndarray, weights: LossWeights
 ) -> None:
     """Where the time of the per-frame job goes: cProfile's own time of the heaviest functions."""
+    fresh = {"reuse": False, "keep": False} if "reuse" in inspect.signature(build_frame_context).parameters else {}
     profiler = cProfile.Profile()
     profiler.enable()
     for frame in frames:
         try:
-            context = build_frame_context(frame.ping.image, frame.cloud.points, fan, settings)
+            context = build_frame_context(frame.ping.image, frame.cloud.points, fan, settings, **fresh)
         except FrameSkippedError:
             continue
         optimize_frame(context, theta, weights, settings.optimizer)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
 import os
 import time
 
@@ -30,7 +31,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--search", default="powell", help="the per-frame search (OptimizerSettings.search)")
+    parser.add_argument(
+        "--cv-threads", type=int, default=0, help="OpenCV threads (1: as a --jobs worker runs; 0: OpenCV's default)"
+    )
     options = parser.parse_args()
+    if options.cv_threads > 0:
+        import cv2
+
+        cv2.setNumThreads(options.cv_threads)
     data = simulate(SimConfig(frames=options.frames, seed=0, fan=FanGeometry(height=options.height)))
     assert data.truth is not None
     settings = CalibrationSettings()
@@ -40,13 +48,15 @@ def main() -> None:
         )
     weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
     start = data.truth.calibration.as_array() + np.array([0.01, 0.005, 0.005, -0.005])
+    # every build a fresh one: the rounds repeat the frames, which a tree that reuses contexts would hand back
+    fresh = {"reuse": False, "keep": False} if "reuse" in inspect.signature(build_frame_context).parameters else {}
     context_s, powell_s, evaluations, errors_px, losses = [], [], [], [], []
     for _ in range(options.rounds):
         for frame in data.frames():
             began = time.process_time()
             try:
                 context = build_frame_context(
-                    frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index
+                    frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index, **fresh
                 )
             except FrameSkippedError:
                 continue
@@ -66,7 +76,7 @@ def main() -> None:
         f"{getattr(settings.optimizer, 'search', 'powell')} {1e3 * np.median(powell_s):.1f} ms with "
         f"{np.median(evaluations):.0f} evaluations); "
         f"estimates {np.median(errors_px):.2f} px RMS from the truth (median), mean loss {np.mean(losses):.4f}; "
-        f"load {os.getloadavg()[0]:.1f}"
+        f"load {os.getloadavg()[0]:.1f}; OpenCV threads {options.cv_threads or 'default'}"
     )
 
 

@@ -9,6 +9,7 @@ recording (seed 0), start 1 cm / 0.3 deg / 0.5 % off the truth. Rows the older t
 
 from __future__ import annotations
 
+import inspect
 import os
 import time
 from collections.abc import Callable
@@ -42,13 +43,19 @@ def main() -> None:
     frame = next(iter(data.frames()))
     image, points = frame.ping.image, frame.cloud.points
     context = build_frame_context(image, points, data.fan, settings, index=frame.index)
+    # the whole context's row times a fresh build (a tree that reuses contexts would hand the same one back)
+    fresh = {"reuse": False, "keep": False} if "reuse" in inspect.signature(build_frame_context).parameters else {}
     u, v = project_inside(context, theta)
     raster = rasterize_points(u, v, context.crop, subpixel=True)
     grid = mi.mi_grid(context)
     blurred = context.extractor.blur(raster)
     rows: list[tuple[str, Callable[[], object], int]] = [
         ("target detector", lambda: detect_targets(image, data.fan), 5),
-        ("whole context", lambda: build_frame_context(image, points, data.fan, settings, index=frame.index), 5),
+        (
+            "whole context",
+            lambda: build_frame_context(image, points, data.fan, settings, index=frame.index, **fresh),
+            5,
+        ),
         ("one objective evaluation (MI only)", lambda: weighted_loss(context, theta, weights), 100),
         ("- projection and fan test", lambda: project_inside(context, theta), 100),
         ("- sub-pixel splat", lambda: rasterize_points(u, v, context.crop, subpixel=True), 100),
