@@ -30,10 +30,10 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=600, help="fan height in pixels (the width follows)")
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--search", default="powell", help="the per-frame search (OptimizerSettings.search)")
     parser.add_argument(
         "--cv-threads", type=int, default=0, help="OpenCV threads (1: as a --jobs worker runs; 0: OpenCV's default)"
     )
+    parser.add_argument("--search", default="powell", help="the per-frame search (OptimizerSettings.search)")
     options = parser.parse_args()
     if options.cv_threads > 0:
         import cv2
