@@ -208,6 +208,9 @@ def main() -> None:
     parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
     parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks", help="simulated scene")
     parser.add_argument("--first-seed", type=int, default=100, help="seed of the first random case")
+    parser.add_argument(
+        "--visibility", action="store_true", help="draw the cloud as the FLS hears it (LossSettings.visibility)"
+    )
     options = parser.parse_args()
     global SETTINGS, WORLD, SCENE, FIRST_SEED
     WORLD, SCENE, FIRST_SEED = options.world, options.scene, options.first_seed
@@ -217,7 +220,10 @@ def main() -> None:
     if options.refine_frames is not None:
         refine = dataclasses.replace(refine, n_frames=options.refine_frames)
     fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
-    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls)
+    losses = dataclasses.replace(SETTINGS.losses, visibility=True) if options.visibility else SETTINGS.losses
+    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls, losses=losses)
+    if options.visibility:
+        print("visibility weights on (LossSettings.visibility)")
     sections = set(options.only.split(","))
     if "default" in sections:
         default(options.frames, options.jobs)

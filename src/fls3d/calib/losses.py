@@ -34,7 +34,8 @@ from fls3d.calib.terms.chamfer import chamfer_loss
 from fls3d.calib.terms.coverage import coverage_loss
 from fls3d.calib.terms.iou import iou_loss
 from fls3d.calib.terms.mi import mutual_information
-from fls3d.features import CloudContours, rasterize_points
+from fls3d.calib.visibility import frame_surface, visibility_weights
+from fls3d.features import CloudContours, rasterize_points, splat_weighted
 from fls3d.geometry import inside_fan, project_xy
 
 if TYPE_CHECKING:
@@ -100,8 +101,33 @@ def loss_inputs(context: FrameContext, theta: ArrayLike) -> LossInputs:
     values = as_theta(theta)
     if values[2] <= 0 or values[3] <= 0:
         raise CalibrationError(f"theta scales must be positive, got s_r={values[2]}, s_alpha={values[3]}")
+    if context.settings.losses.visibility:
+        return _visible_inputs(context, values)
     u, v = project_inside(context, values)
     raster = rasterize_points(u, v, context.crop, subpixel=context.settings.losses.subpixel)
+    return LossInputs(context, u, v, raster)
+
+
+def _visible_inputs(context: FrameContext, theta: NDArray[np.float64]) -> LossInputs:
+    """:func:`loss_inputs` with the cloud drawn as the FLS would hear it (``LossSettings.visibility``): every point
+    splatted with its :func:`~fls3d.calib.visibility.visibility_weights` under ``theta``; ``u, v`` keep the points
+    of non-zero weight."""
+    losses = context.settings.losses
+    samples = frame_surface(context, neighbours=losses.visibility_neighbours)
+    weight = visibility_weights(
+        samples,
+        theta,
+        exponent=losses.visibility_exponent,
+        vfov=context.fan.vfov if losses.visibility_beam else None,
+        area=losses.visibility_area,
+    )
+    u, v, display_range, display_azimuth = project_xy(context.x, context.y, theta, context.fan)
+    keep = inside_fan(u, v, display_range, display_azimuth, context.fan) & (weight > 0)
+    u, v, weight = u[keep], v[keep], weight[keep]
+    if losses.visibility_normalise and weight.size:
+        weight = weight / float(np.mean(weight))
+    crop = context.crop
+    raster = splat_weighted(u - crop.col0 - 0.5, v - crop.row0 - 0.5, losses.visibility_gain * weight, crop.shape)
     return LossInputs(context, u, v, raster)
 
 

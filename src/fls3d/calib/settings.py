@@ -143,6 +143,18 @@ class LossSettings:
         psf_tail_decay_m: decay length of that tail, metres (a sensor property; the power absorbs most of a
             mismatch).
         psf_tail_step_m, psf_tail_steps: the tail is drawn as this many copies of the cloud this far apart.
+        visibility: draw the projected cloud as the FLS would hear it (:mod:`fls3d.calib.visibility`): each point
+            splatted with the weight of its incidence seen from the FLS under the current theta (faces turned away
+            from the FLS dropped), the FLS's vertical beam and the surface it stands for. Off by default (measured:
+            docs/design/calib.md, "Issue 10 visibility, session 7").
+        visibility_exponent: ``k`` of the generic backscatter law ``cos(incidence)^k`` (2: Lambert).
+        visibility_beam: weigh by the FLS's vertical beam pattern (a Gaussian of -3 dB width ``fan.vfov``).
+        visibility_area: weigh by the surface each 3D-sonar point stands for (``r^2 / cos`` of its own incidence).
+        visibility_neighbours: neighbours of the per-point normal's principal component analysis.
+        visibility_gain: the weights' scale in the splat (a point of weight 1 puts 255 into the raster).
+        visibility_normalise: divide the weights by their mean over the points inside the fan, so the raster keeps
+            the unweighted one's level (the mutual information's density levels are sensitive to it) and only the
+            weights' shape changes.
     """
 
     crop_margin_m: float = 0.4
@@ -155,6 +167,13 @@ class LossSettings:
     psf_tail_decay_m: float = 0.1
     psf_tail_step_m: float = 0.02
     psf_tail_steps: int = 8
+    visibility: bool = False
+    visibility_exponent: float = 2.0
+    visibility_beam: bool = True
+    visibility_area: bool = True
+    visibility_neighbours: int = 12
+    visibility_gain: float = 1.0
+    visibility_normalise: bool = True
 
     def __post_init__(self) -> None:
         _positive(
@@ -172,6 +191,11 @@ class LossSettings:
         _positive("LossSettings", psf_tail_decay_m=self.psf_tail_decay_m, psf_tail_step_m=self.psf_tail_step_m)
         if self.psf_tail_steps < 1:
             raise CalibrationError(f"psf_tail_steps must be at least 1, got {self.psf_tail_steps}")
+        if not 0 <= self.visibility_exponent < float("inf"):
+            raise CalibrationError(f"visibility_exponent must be a finite number >= 0, got {self.visibility_exponent}")
+        if self.visibility_neighbours < 3:
+            raise CalibrationError(f"visibility_neighbours must be at least 3, got {self.visibility_neighbours}")
+        _positive("LossSettings", visibility_gain=self.visibility_gain)
 
 
 MI_ONLY: Mapping[str, float] = MappingProxyType({"mi": 1.0})
