@@ -46,6 +46,15 @@ VARIANTS: dict[str, dict[str, object]] = {
         "visibility_normalise": False,
     },
     "cull area": {"visibility": True, "visibility_exponent": 0.0, "visibility_beam": False},
+    "k2 lift": {"visibility": True, "visibility_fls_height_m": 0.1},
+    "beam lift": {
+        "visibility": True,
+        "visibility_exponent": 0.0,
+        "visibility_area": False,
+        "visibility_fls_height_m": 0.1,
+    },
+    "beam": {"visibility": True, "visibility_exponent": 0.0, "visibility_area": False},
+    "k2 nobeam lift": {"visibility": True, "visibility_beam": False, "visibility_fls_height_m": 0.1},
 }
 
 

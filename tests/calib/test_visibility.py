@@ -10,6 +10,7 @@ import pytest
 
 from fls3d.calib import CalibrationError, FrameContext
 from fls3d.calib.losses import loss_inputs
+from fls3d.calib.settings import LossSettings
 from fls3d.calib.visibility import (
     SurfaceSamples,
     fls_origin,
@@ -137,3 +138,15 @@ def test_the_weighted_raster_is_the_plain_one_where_every_weight_is_one_and_lose
     u, _, _, _ = project_xy(context.x, context.y, theta, context.fan)
     assert set(np.round(drawn.u, 9)) <= set(np.round(u, 9))
     assert np.isfinite(drawn.v).all()
+
+
+def test_visibility_settings_are_validated() -> None:
+    with pytest.raises(CalibrationError, match="visibility_exponent"):
+        LossSettings(visibility_exponent=float("nan"))
+    with pytest.raises(CalibrationError, match="visibility_neighbours"):
+        LossSettings(visibility_neighbours=2)
+    with pytest.raises(CalibrationError, match="visibility_gain"):
+        LossSettings(visibility_gain=0.0)
+    with pytest.raises(CalibrationError, match="visibility_fls_height_m"):
+        LossSettings(visibility_fls_height_m=float("inf"))
+    assert LossSettings().visibility is False

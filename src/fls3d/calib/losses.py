@@ -120,6 +120,7 @@ def _visible_inputs(context: FrameContext, theta: NDArray[np.float64]) -> LossIn
         exponent=losses.visibility_exponent,
         vfov=context.fan.vfov if losses.visibility_beam else None,
         area=losses.visibility_area,
+        fls_height=losses.visibility_fls_height_m,
     )
     u, v, display_range, display_azimuth = project_xy(context.x, context.y, theta, context.fan)
     keep = inside_fan(u, v, display_range, display_azimuth, context.fan) & (weight > 0)

@@ -148,13 +148,17 @@ class LossSettings:
             from the FLS dropped), the FLS's vertical beam and the surface it stands for. Off by default (measured:
             docs/design/calib.md, "Issue 10 visibility, session 7").
         visibility_exponent: ``k`` of the generic backscatter law ``cos(incidence)^k`` (2: Lambert).
-        visibility_beam: weigh by the FLS's vertical beam pattern (a Gaussian of -3 dB width ``fan.vfov``).
+        visibility_beam: weigh by the FLS's vertical beam pattern (a Gaussian of -3 dB width ``fan.vfov``); off by
+            default: it needs the FLS's pitch and height relative to the 3D sonar, which the paper's model does not
+            hold, and it moved the wall's optimum away from the truth (docs/design/calib.md).
         visibility_area: weigh by the surface each 3D-sonar point stands for (``r^2 / cos`` of its own incidence).
         visibility_neighbours: neighbours of the per-point normal's principal component analysis.
         visibility_gain: the weights' scale in the splat (a point of weight 1 puts 255 into the raster).
         visibility_normalise: divide the weights by their mean over the points inside the fan, so the raster keeps
             the unweighted one's level (the mutual information's density levels are sensitive to it) and only the
             weights' shape changes.
+        visibility_fls_height_m: the FLS's height above the 3D sonar (metres, along the 3D sonar's -z; from the
+            mount drawing: the paper's model drops z and cannot estimate it).
     """
 
     crop_margin_m: float = 0.4
@@ -169,11 +173,12 @@ class LossSettings:
     psf_tail_steps: int = 8
     visibility: bool = False
     visibility_exponent: float = 2.0
-    visibility_beam: bool = True
+    visibility_beam: bool = False
     visibility_area: bool = True
     visibility_neighbours: int = 12
     visibility_gain: float = 1.0
     visibility_normalise: bool = True
+    visibility_fls_height_m: float = 0.0
 
     def __post_init__(self) -> None:
         _positive(
@@ -196,6 +201,8 @@ class LossSettings:
         if self.visibility_neighbours < 3:
             raise CalibrationError(f"visibility_neighbours must be at least 3, got {self.visibility_neighbours}")
         _positive("LossSettings", visibility_gain=self.visibility_gain)
+        if not math.isfinite(self.visibility_fls_height_m):
+            raise CalibrationError(f"visibility_fls_height_m must be finite, got {self.visibility_fls_height_m}")
 
 
 MI_ONLY: Mapping[str, float] = MappingProxyType({"mi": 1.0})

@@ -13,8 +13,9 @@ from the principal axes of its ``k`` nearest neighbours (3D, the 3D sonar's FRD 
 (the only side it can have seen), and the area it stands for: a 3D-15 pixel covers ``r^2 / cos(i_3d)`` of surface
 (``r`` its range, ``i_3d`` the 3D sonar's own incidence, capped); the ``r^2`` cancels against the FLS's time-varied
 gain, so ``1 / cos(i_3d)`` remains. Per theta (cheap: dot products) the FLS's origin
-in the cloud's horizontal frame follows from ``d_y`` and ``psi`` (the paper's model puts both sonars at one height
-and one pitch, so the FLS sits at ``z = 0`` and looks along the 3D sonar's horizontal axis), and the weight is
+in the cloud's horizontal frame follows from ``d_y`` and ``psi`` (the paper's model puts both sonars at one pitch, so the FLS looks along the 3D sonar's horizontal axis; its height
+above the 3D sonar, which the model cannot estimate, is a mount measurement, ``LossSettings.visibility_fls_height_m``,
+0 by default), and the weight is
 
     w = area * max(0, cos i_fls)^k * b(e),   b(e) = exp(-ln 2 (2 e / vfov)^2)
 
@@ -85,11 +86,6 @@ class SurfaceSamples:
         """``(N,)`` ``x^2 + y^2`` of every point."""
         return self.xyz[:, 0] ** 2 + self.xyz[:, 1] ** 2
 
-    @cached_property
-    def z_sq(self) -> NDArray[np.float64]:
-        """``(N,)`` ``z^2`` of every point."""
-        return self.xyz[:, 2] ** 2
-
 
 def surface_normals(xyz: NDArray[np.float64], *, neighbours: int = 12) -> NDArray[np.float64]:
     """``(N, 3)`` unit normals of the surface through each point of ``xyz`` (``(N, 3)`` metres, FRD).
@@ -113,8 +109,13 @@ def surface_normals(xyz: NDArray[np.float64], *, neighbours: int = 12) -> NDArra
     k = min(neighbours, count)
     _, index = cKDTree(points).query(points, k=k)
     local = points[index]  # (N, k, 3)
-    local = local - local.mean(axis=1, keepdims=True)
-    covariance = np.einsum("nki,nkj->nij", local, local)
+    local -= local.mean(axis=1, keepdims=True)
+    # the six distinct products one by one: about twice as fast as one einsum over (N, k, 3) x (N, k, 3)
+    covariance = np.empty((count, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            covariance[:, i, j] = np.einsum("nk,nk->n", local[:, :, i], local[:, :, j])
+            covariance[:, j, i] = covariance[:, i, j]
     _, vectors = np.linalg.eigh(covariance)  # ascending eigenvalues: column 0 is the least spread
     normals = vectors[:, :, 0]
     flip = np.einsum("ni,ni->n", normals, towards_sonar) < 0
@@ -159,6 +160,7 @@ def visibility_weights(
     exponent: float,
     vfov: float | None,
     area: bool = True,
+    fls_height: float = 0.0,
 ) -> NDArray[np.float64]:
     """``(N,)`` non-negative weight of each point: how strongly the FLS under ``theta`` would hear it.
 
@@ -168,6 +170,8 @@ def visibility_weights(
         exponent: ``k`` of the backscatter law ``max(0, cos i)^k`` (0: back-face cull only).
         vfov: the FLS's full vertical aperture (radians, the -3 dB width of its beam); ``None``: no beam pattern.
         area: multiply by the surface area each point stands for (``SurfaceSamples.area``).
+        fls_height: how far the FLS sits above the 3D sonar (metres along the 3D sonar's ``-z``): a mount
+            measurement the paper's model cannot estimate (it drops z); it moves the rays and the beam's centre.
 
     See the module docstring for the law and what a real sensor would need.
     """
@@ -177,14 +181,17 @@ def visibility_weights(
     # |o - p|^2 and n . (o - p) from the frame's cached products (o = (x0, y0, 0)): a few passes over N values
     along = x0 * samples.xyz[:, 0] + y0 * samples.xyz[:, 1]
     horizontal_sq = np.maximum(samples.horizontal_sq - 2.0 * along + (x0 * x0 + y0 * y0), 1e-24)
-    facing = x0 * samples.normals[:, 0] + y0 * samples.normals[:, 1] - samples.normal_dot_point
-    cosine = facing / np.sqrt(horizontal_sq + samples.z_sq)
+    z0 = -fls_height
+    facing = x0 * samples.normals[:, 0] + y0 * samples.normals[:, 1] + z0 * samples.normals[:, 2]
+    facing -= samples.normal_dot_point
+    below = samples.xyz[:, 2] - z0  # the point's depth below the FLS
+    cosine = facing / np.sqrt(horizontal_sq + below * below)
     weight = np.maximum(cosine, 0.0)
     if exponent != 1.0:
         weight **= exponent
     weight[cosine <= 0] = 0.0  # 0^0 is 1: a face turned away weighs nothing whatever the law
     if vfov is not None:
-        elevation = np.arctan2(np.abs(samples.xyz[:, 2]), np.sqrt(horizontal_sq))
+        elevation = np.arctan2(np.abs(below), np.sqrt(horizontal_sq))
         weight *= np.exp((-4.0 * math.log(2.0) / (vfov * vfov)) * elevation * elevation)
     if area:
         weight *= samples.area
