@@ -209,7 +209,10 @@ def main() -> None:
     parser.add_argument("--scene", choices=("blocks", "mixed", "wall"), default="blocks", help="simulated scene")
     parser.add_argument("--first-seed", type=int, default=100, help="seed of the first random case")
     parser.add_argument(
-        "--visibility", action="store_true", help="draw the cloud as the FLS hears it (LossSettings.visibility)"
+        "--visibility",
+        choices=("off", "floor", "all"),
+        default="off",
+        help="draw the cloud as the FLS hears it (LossSettings.visibility)",
     )
     options = parser.parse_args()
     global SETTINGS, WORLD, SCENE, FIRST_SEED
@@ -220,10 +223,10 @@ def main() -> None:
     if options.refine_frames is not None:
         refine = dataclasses.replace(refine, n_frames=options.refine_frames)
     fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
-    losses = dataclasses.replace(SETTINGS.losses, visibility=True) if options.visibility else SETTINGS.losses
+    losses = dataclasses.replace(SETTINGS.losses, visibility=options.visibility)
     SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls, losses=losses)
-    if options.visibility:
-        print("visibility weights on (LossSettings.visibility)")
+    if options.visibility != "off":
+        print(f"visibility weights: {options.visibility} (LossSettings.visibility)")
     sections = set(options.only.split(","))
     if "default" in sections:
         default(options.frames, options.jobs)

@@ -1,7 +1,7 @@
 """CPU time of the per-frame job (frame context + per-frame Powell), for side-by-side runs of two trees (issue 8).
 
     .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3
-    .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3 --visibility &
+    .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3 --visibility all &
     PYTHONPATH=/tmp/base/src .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3 &
 
 CPU time (``time.process_time``) of ``build_frame_context`` and ``optimize_frame`` with the default MI-only weights
@@ -31,7 +31,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--search", default="powell", help="the per-frame search (OptimizerSettings.search)")
-    parser.add_argument("--visibility", action="store_true", help="LossSettings.visibility on (calib.visibility)")
+    parser.add_argument("--visibility", default="off", help="LossSettings.visibility (off, floor, all)")
     options = parser.parse_args()
     data = simulate(SimConfig(frames=options.frames, seed=0, fan=FanGeometry(height=options.height)))
     assert data.truth is not None
@@ -40,8 +40,10 @@ def main() -> None:
         settings = dataclasses.replace(
             settings, optimizer=dataclasses.replace(settings.optimizer, search=options.search)
         )
-    if options.visibility:  # only then: an older tree without the option still runs this script
-        settings = dataclasses.replace(settings, losses=dataclasses.replace(settings.losses, visibility=True))
+    if options.visibility != "off":  # only then: an older tree without the option still runs this script
+        settings = dataclasses.replace(
+            settings, losses=dataclasses.replace(settings.losses, visibility=options.visibility)
+        )
     weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
     start = data.truth.calibration.as_array() + np.array([0.01, 0.005, 0.005, -0.005])
     context_s, powell_s, evaluations, errors_px, losses = [], [], [], [], []

@@ -19,7 +19,8 @@ from fls3d.calib.visibility import (
     surface_samples,
     visibility_weights,
 )
-from fls3d.geometry import Calibration, project_xy
+from fls3d.features import rasterize_points
+from fls3d.geometry import Calibration, inside_fan, project_xy
 
 
 def _plane_x(distance: float, ys: np.ndarray, zs: np.ndarray, noise: float = 0.0, seed: int = 0) -> np.ndarray:
@@ -117,30 +118,35 @@ def test_the_weighted_raster_is_the_plain_one_where_every_weight_is_one_and_lose
     theta = toy_truth.as_array()
     losses = context.settings.losses
     flat = dataclasses.replace(
-        losses, visibility=True, visibility_exponent=0.0, visibility_beam=False, visibility_area=False
+        losses, visibility="all", visibility_exponent=0.0, visibility_beam=False, visibility_area=False
     )
     flat_context = dataclasses.replace(context, settings=dataclasses.replace(context.settings, losses=flat))
     plain = loss_inputs(context, theta)
     weighted = loss_inputs(flat_context, theta)
-    # exponent 0, no beam, no area: every point the FLS faces weighs 1; the culled ones are missing from u, v
-    kept = weighted.u.size
-    assert 0.5 * plain.u.size <= kept <= plain.u.size
-    if kept == plain.u.size:
-        np.testing.assert_array_equal(weighted.raster, plain.raster)
-    else:
-        assert int(weighted.raster.astype(np.int64).sum()) < int(plain.raster.astype(np.int64).sum())
+    # exponent 0, no beam, no area: every point the FLS faces weighs 1, the others 0, so the raster is the plain
+    # raster of the points it faces
+    samples = surface_samples(np.column_stack([context.x, context.y, context.selection.z]))
+    x0, y0 = fls_origin(theta)
+    faced = incidence_cosine(samples, (x0, y0, 0.0)) > 0
+    u, v, display_range, display_azimuth = project_xy(context.x, context.y, theta, context.fan)
+    inside = inside_fan(u, v, display_range, display_azimuth, context.fan)
+    expected = rasterize_points(u[inside & faced], v[inside & faced], context.crop, subpixel=True)
+    np.testing.assert_array_equal(weighted.raster, expected)
+    assert weighted.u.size == np.count_nonzero(inside & faced)
+    assert 0.5 * plain.u.size <= weighted.u.size <= plain.u.size
     # the law's weights change the drawn density, and the drawn points are a subset of the plain ones
     lambert = dataclasses.replace(
-        context, settings=dataclasses.replace(context.settings, losses=dataclasses.replace(losses, visibility=True))
+        context, settings=dataclasses.replace(context.settings, losses=dataclasses.replace(losses, visibility="all"))
     )
     drawn = loss_inputs(lambert, theta)
     assert not np.array_equal(drawn.raster, plain.raster)
-    u, _, _, _ = project_xy(context.x, context.y, theta, context.fan)
     assert set(np.round(drawn.u, 9)) <= set(np.round(u, 9))
     assert np.isfinite(drawn.v).all()
 
 
 def test_visibility_settings_are_validated() -> None:
+    with pytest.raises(CalibrationError, match="visibility must be one of"):
+        LossSettings(visibility="on")
     with pytest.raises(CalibrationError, match="visibility_exponent"):
         LossSettings(visibility_exponent=float("nan"))
     with pytest.raises(CalibrationError, match="visibility_neighbours"):
@@ -149,4 +155,20 @@ def test_visibility_settings_are_validated() -> None:
         LossSettings(visibility_gain=0.0)
     with pytest.raises(CalibrationError, match="visibility_fls_height_m"):
         LossSettings(visibility_fls_height_m=float("inf"))
-    assert LossSettings().visibility is False
+    assert LossSettings().visibility == "off"
+
+
+def test_the_floor_mode_weighs_only_frames_whose_floor_was_removed(
+    toy_contexts: list[FrameContext], toy_truth: Calibration
+) -> None:
+    theta = toy_truth.as_array()
+    for context in toy_contexts[:2]:
+        base = context.without_coarse()
+        rasters = {}
+        for mode in ("off", "floor", "all"):
+            losses = dataclasses.replace(base.settings.losses, visibility=mode)
+            changed = dataclasses.replace(base, settings=dataclasses.replace(base.settings, losses=losses))
+            rasters[mode] = loss_inputs(changed, theta).raster
+        same_as = "all" if context.selection.floor is not None else "off"
+        np.testing.assert_array_equal(rasters["floor"], rasters[same_as])
+        assert not np.array_equal(rasters["off"], rasters["all"])

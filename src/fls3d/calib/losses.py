@@ -101,7 +101,8 @@ def loss_inputs(context: FrameContext, theta: ArrayLike) -> LossInputs:
     values = as_theta(theta)
     if values[2] <= 0 or values[3] <= 0:
         raise CalibrationError(f"theta scales must be positive, got s_r={values[2]}, s_alpha={values[3]}")
-    if context.settings.losses.visibility:
+    visibility = context.settings.losses.visibility
+    if visibility == "all" or (visibility == "floor" and context.selection.floor is not None):
         return _visible_inputs(context, values)
     u, v = project_inside(context, values)
     raster = rasterize_points(u, v, context.crop, subpixel=context.settings.losses.subpixel)

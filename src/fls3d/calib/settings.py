@@ -122,6 +122,9 @@ class CloudSelectionSettings:
             raise CalibrationError(f"max_points must be at least 10, got {self.max_points}")
 
 
+_VISIBILITY_MODES = ("off", "floor", "all")
+
+
 @dataclass(frozen=True)
 class LossSettings:
     """The four losses of paper III.C.
@@ -145,8 +148,9 @@ class LossSettings:
         psf_tail_step_m, psf_tail_steps: the tail is drawn as this many copies of the cloud this far apart.
         visibility: draw the projected cloud as the FLS would hear it (:mod:`fls3d.calib.visibility`): each point
             splatted with the weight of its incidence seen from the FLS under the current theta (faces turned away
-            from the FLS dropped), the FLS's vertical beam and the surface it stands for. Off by default (measured:
-            docs/design/calib.md, "Issue 10 visibility, session 7").
+            from the FLS dropped), the FLS's vertical beam and the surface it stands for. ``"off"`` (the default;
+            measured: docs/design/calib.md, "Issue 10 visibility, session 7"), ``"floor"`` (only on frames whose
+            floor was removed: compact bodies on a seabed, where the faces each sonar sees differ) or ``"all"``.
         visibility_exponent: ``k`` of the generic backscatter law ``cos(incidence)^k`` (2: Lambert).
         visibility_beam: weigh by the FLS's vertical beam pattern (a Gaussian of -3 dB width ``fan.vfov``); off by
             default: it needs the FLS's pitch and height relative to the 3D sonar, which the paper's model does not
@@ -171,7 +175,7 @@ class LossSettings:
     psf_tail_decay_m: float = 0.1
     psf_tail_step_m: float = 0.02
     psf_tail_steps: int = 8
-    visibility: bool = False
+    visibility: str = "off"
     visibility_exponent: float = 2.0
     visibility_beam: bool = False
     visibility_area: bool = True
@@ -196,6 +200,8 @@ class LossSettings:
         _positive("LossSettings", psf_tail_decay_m=self.psf_tail_decay_m, psf_tail_step_m=self.psf_tail_step_m)
         if self.psf_tail_steps < 1:
             raise CalibrationError(f"psf_tail_steps must be at least 1, got {self.psf_tail_steps}")
+        if self.visibility not in _VISIBILITY_MODES:
+            raise CalibrationError(f"visibility must be one of {_VISIBILITY_MODES}, got {self.visibility!r}")
         if not 0 <= self.visibility_exponent < float("inf"):
             raise CalibrationError(f"visibility_exponent must be a finite number >= 0, got {self.visibility_exponent}")
         if self.visibility_neighbours < 3:

@@ -12,10 +12,10 @@ Per frame (theta-independent, cached while the frame's context lives) every sele
 from the principal axes of its ``k`` nearest neighbours (3D, the 3D sonar's FRD frame), turned towards the 3D sonar
 (the only side it can have seen), and the area it stands for: a 3D-15 pixel covers ``r^2 / cos(i_3d)`` of surface
 (``r`` its range, ``i_3d`` the 3D sonar's own incidence, capped); the ``r^2`` cancels against the FLS's time-varied
-gain, so ``1 / cos(i_3d)`` remains. Per theta (cheap: dot products) the FLS's origin
-in the cloud's horizontal frame follows from ``d_y`` and ``psi`` (the paper's model puts both sonars at one pitch, so the FLS looks along the 3D sonar's horizontal axis; its height
-above the 3D sonar, which the model cannot estimate, is a mount measurement, ``LossSettings.visibility_fls_height_m``,
-0 by default), and the weight is
+gain, so ``1 / cos(i_3d)`` remains. Per theta (cheap: dot products with cached products) the FLS's origin in the
+cloud's horizontal frame follows from ``d_y`` and ``psi`` (the paper's model puts both sonars at one pitch, so the
+FLS looks along the 3D sonar's horizontal axis; its height above the 3D sonar, which the model cannot estimate, is
+a mount measurement, ``LossSettings.visibility_fls_height_m``, 0 by default), and the weight is
 
     w = area * max(0, cos i_fls)^k * b(e),   b(e) = exp(-ln 2 (2 e / vfov)^2)
 
@@ -24,7 +24,8 @@ weight 0) and ``e`` the point's elevation seen from the FLS. ``cos^k`` is a gene
 Lambert's law for backscatter, intensity ``mu cos^2 i``); a real sensor and seabed would need their measured
 angular response (the law of the material: rough rock flatter, smooth steel steeper) and the FLS's measured
 vertical beam pattern, which the vendor's data sheet gives only as a -3 dB width. Every factor lies in [0, 1]
-except the area's (at most ``_MAX_AREA_FACTOR``), so the raster's overall level does not move with theta.
+except the area's (at most ``_MAX_AREA_FACTOR``); the loss hook (:func:`fls3d.calib.losses.loss_inputs`)
+normalises them to mean 1 over the points inside the fan, so the raster keeps the unweighted one's level.
 """
 
 from __future__ import annotations
