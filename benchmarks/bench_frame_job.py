@@ -1,6 +1,7 @@
 """CPU time of the per-frame job (frame context + per-frame Powell), for side-by-side runs of two trees (issue 8).
 
     .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3
+    .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3 --visibility all &
     PYTHONPATH=/tmp/base/src .venv/bin/python benchmarks/bench_frame_job.py --height 600 --frames 10 --rounds 3 &
 
 CPU time (``time.process_time``) of ``build_frame_context`` and ``optimize_frame`` with the default MI-only weights
@@ -34,6 +35,7 @@ def main() -> None:
         "--cv-threads", type=int, default=0, help="OpenCV threads (1: as a --jobs worker runs; 0: OpenCV's default)"
     )
     parser.add_argument("--search", default="powell", help="the per-frame search (OptimizerSettings.search)")
+    parser.add_argument("--visibility", default="off", help="LossSettings.visibility (off, floor, all)")
     options = parser.parse_args()
     if options.cv_threads > 0:
         import cv2
@@ -45,6 +47,10 @@ def main() -> None:
     if options.search != "powell":  # only then: an older tree without the option still runs this script
         settings = dataclasses.replace(
             settings, optimizer=dataclasses.replace(settings.optimizer, search=options.search)
+        )
+    if options.visibility != "off":  # only then: an older tree without the option still runs this script
+        settings = dataclasses.replace(
+            settings, losses=dataclasses.replace(settings.losses, visibility=options.visibility)
         )
     weights = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
     start = data.truth.calibration.as_array() + np.array([0.01, 0.005, 0.005, -0.005])
