@@ -39,9 +39,12 @@ from numpy.typing import NDArray
 
 from fls3d.calib import calibrate_dataset
 from fls3d.calib.rigid6 import (
+    HELD_AT_ZERO_UNCERTAINTY,
     Rigid6Settings,
     alignment_resolution_px,
+    aperture_search,
     matched_start,
+    recover_start,
     refine_rigid6,
     rigid6_frames,
     rigid6_start,
@@ -263,20 +266,29 @@ def _auc(scores: NDArray[np.float64], positive: NDArray[np.bool_]) -> float:
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
-def _tape_measured(theta: object, truth: Rigid6, tape: tuple[float, float] | None, index: int) -> Rigid6:
-    """The start of the full-model stage: theta alone (x, z, roll, pitch at 0), or with ``tape = (sigma_m,
-    sigma_rad)`` theta plus a tape-measured mount: the true x, z, roll and pitch with Gaussian errors of those
-    sizes (what ``calibrate --mount`` gives; y and yaw still come from theta)."""
-    assert isinstance(theta, Calibration)
-    if tape is None:
-        return rigid6_start(theta)
+def _tape_pose(truth: Rigid6, tape: tuple[float, float], index: int) -> MountPose:
+    """A tape-measured mount: the true x, z, roll and pitch with Gaussian errors of ``tape = (sigma_m,
+    sigma_rad)`` (what ``calibrate --mount`` gives), seeded per case; y and yaw 0 (the data estimates them)."""
     rng = np.random.default_rng([index, 77])
     error = rng.normal(0.0, [tape[0], tape[0], tape[1], tape[1]])
     pose = truth.pose
-    measured = MountPose(
-        x=pose.x + error[0], z=pose.z + error[1], roll=pose.roll + error[2], pitch=pose.pitch + error[3]
-    )
-    return rigid6_from_theta(theta, measured)
+    return MountPose(x=pose.x + error[0], z=pose.z + error[1], roll=pose.roll + error[2], pitch=pose.pitch + error[3])
+
+
+def _tape_measured(theta: object, truth: Rigid6, tape: tuple[float, float] | None, index: int) -> Rigid6:
+    """The start of the full-model stage: theta alone (x, z, roll, pitch at 0), or with ``tape`` theta plus a
+    tape-measured mount (:func:`_tape_pose`; y and yaw still come from theta)."""
+    assert isinstance(theta, Calibration)
+    if tape is None:
+        return rigid6_start(theta)
+    return rigid6_from_theta(theta, _tape_pose(truth, tape, index))
+
+
+def _tape_uncertainty(tape: tuple[float, float]) -> tuple[float, ...]:
+    """One-sigma uncertainty of held parameters with a tape-measured mount: the tape's for x, z, roll, pitch."""
+    values = list(HELD_AT_ZERO_UNCERTAINTY)
+    values[0], values[2], values[3], values[4] = tape[0], tape[0], tape[1], tape[1]
+    return tuple(values)
 
 
 def case_dataset(index: int, *, frames: int, world: str) -> tuple[MountPose, SimConfig, Dataset]:
@@ -308,28 +320,50 @@ def run_case(
     chosen, indices = rigid6_frames(all_frames, data.fan, result.settings, count=6)  # as `calibrate` does
     seconds_contexts = time.perf_counter() - began
     stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
-    # As `fls3d calibrate`: a 4-parameter result that does not pass its checks is held whole.
+    # As `fls3d calibrate`: a 4-parameter result that does not pass its checks is held whole, unless the
+    # vertical aperture recovers a start (the coarse pitch / height search, then the gated in-plane grid) whose
+    # own check passes.
     failed = result.verdict is not None and result.verdict.status != "pass"
+    start, held_source, estimate = rigid6_start(theta), "0", not failed
+    uncertainty = HELD_AT_ZERO_UNCERTAINTY
+    search = recovery = None
+    if failed:
+        search = aperture_search(all_frames, data.fan, result.settings)
+        if search.found:
+            recovery = recover_start(chosen, search.pose, result.weights)
+            start, held_source, estimate = recovery.start, "aperture search", recovery.status == "pass"
+            spread_pitch, spread_z = search.spread()
+            values = list(HELD_AT_ZERO_UNCERTAINTY)
+            values[2], values[4] = spread_z, spread_pitch
+            uncertainty = tuple(values)
     full = refine_rigid6(
         chosen,
-        rigid6_start(theta),
+        start,
         result.weights,
-        held_source="0",
+        held_source=held_source,
         settings=stage,
         frame_indices=indices,
-        estimate=not failed,
+        estimate=estimate,
+        held_uncertainty=uncertainty,
     )
 
-    taped = None
+    taped = tape_recovery = None
     if tape is not None:  # the same stage with a tape-measured mount holding what the data cannot see
+        if failed:
+            tape_recovery = recover_start(chosen, _tape_pose(truth, tape, index), result.weights)
+            tape_start, tape_estimate = tape_recovery.start, tape_recovery.status == "pass"
+        else:
+            tape_start = matched_start(chosen, theta, _tape_measured(theta, truth, tape, index))  # calibrate --mount
+            tape_estimate = True
         taped = refine_rigid6(
             chosen,
-            matched_start(chosen, theta, _tape_measured(theta, truth, tape, index)),  # as `calibrate --mount`
+            tape_start,
             result.weights,
             held_source="--mount",
             settings=stage,
             frame_indices=indices,
-            estimate=not failed,
+            estimate=tape_estimate,
+            held_uncertainty=_tape_uncertainty(tape),
         )
     objects = _object_points(data, truth)
     if objects.shape[0] >= 4:
@@ -340,12 +374,13 @@ def run_case(
             best = math.nan
         errors = {
             "4p": _pixel_error(objects, truth, theta, data).mean(),
+            "start": _pixel_error(objects, truth, full.start, data).mean(),
             "best4p": best,
             "rigid6": _pixel_error(objects, truth, full.model, data).mean(),
             "tape": _pixel_error(objects, truth, taped.model, data).mean() if taped is not None else math.nan,
         }
     else:  # the mount looks past every object: nothing to score
-        errors = {"4p": math.nan, "best4p": math.nan, "rigid6": math.nan, "tape": math.nan}
+        errors = {"4p": math.nan, "start": math.nan, "best4p": math.nan, "rigid6": math.nan, "tape": math.nan}
     difference = full.model.as_array() - truth.as_array()
     observable = full.observability.observable
 
@@ -431,6 +466,12 @@ def run_case(
         "tape_difference": taped.model.as_array() - truth.as_array() if taped is not None else None,
         "tape_observable": taped.observability.observable if taped is not None else None,
         "verdict": result.verdict.status if result.verdict is not None else "-",
+        "search": search,
+        "recovery": recovery.status if recovery is not None else "-",
+        "tape_recovery": tape_recovery.status if tape_recovery is not None else "-",
+        "interval": full.interval,
+        "tape_interval": taped.interval if taped is not None else None,
+        "seconds_recovery": (recovery.seconds if recovery is not None else 0.0),
         "observable": observable,
         "sigma": full.observability.sigma,
         "export": _export_round_trip(full.model),
@@ -476,12 +517,12 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     print(
-        "| case | mount (x,y,z; roll,pitch,yaw) | verdict | 4p est. px | best 4p px | rigid6 px | rigid6 tape px | "
-        "held | observable errors (cm / deg / %) | fusion median / p95 cm (nearest significant surface) | "
-        "AUC intensity / mask | stage s | "
-        "resolution px |"
+        "| case | mount (x,y,z; roll,pitch,yaw) | 4p verdict | recovery (0 / tape) | 4p est. px | best 4p px | "
+        "rigid6 start px | rigid6 px | rigid6 tape px | held (at 0) | observable errors +- interval (held at 0; cm / "
+        "deg / %) | tape: observable errors +- interval | fusion median / p95 cm (nearest significant surface) | "
+        "AUC intensity / mask | stage s | resolution px |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     cases = [int(c) for c in args.only.split(",")] if args.only else range(args.first, args.first + args.cases)
     for index in cases:
         tape = None
@@ -492,20 +533,14 @@ def main() -> None:
         rows.append(row)
         errors = row["errors"]
         assert isinstance(errors, dict)
-        difference = np.asarray(row["difference"])
         observable = np.asarray(row["observable"])
         held = [name for name, seen in zip(RIGID6_NAMES, observable, strict=True) if not seen]
-        shown = []
-        for i, name in enumerate(RIGID6_NAMES):
-            if not observable[i]:
-                continue
-            value = difference[i]
-            if name in ("x", "y", "z"):
-                shown.append(f"{name} {value * 100:+.1f}")
-            elif name in ("roll", "pitch", "yaw"):
-                shown.append(f"{name} {math.degrees(value):+.2f}")
-            else:
-                shown.append(f"{name} {value * 100:+.2f}")
+        shown = _shown(np.asarray(row["difference"]), observable, row["interval"])
+        tape_shown = (
+            _shown(np.asarray(row["tape_difference"]), np.asarray(row["tape_observable"]), row["tape_interval"])
+            if row["tape_observable"] is not None
+            else "-"
+        )
         fusion = np.asarray(row["significant"])  # the truth of docs/design/fullmodel.md
         fusion_text = (
             f"{np.median(fusion) * 100:.1f} / {np.percentile(fusion, 95) * 100:.1f} (n={fusion.size})"
@@ -514,15 +549,33 @@ def main() -> None:
         )
         mount = row["mount"]
         assert isinstance(mount, MountPose)
+        search = row["search"]
+        recovery = f"{row['recovery']} / {row['tape_recovery']}"
+        if search is not None:
+            recovery += f" (search pitch {math.degrees(search.pitch):+.0f} deg, z {search.z * 100:+.0f} cm)"  # type: ignore[attr-defined]
         print(
-            f"| {index} | {_fmt_mount(mount)} | {row['verdict']} | {errors['4p']:.2f} | {errors['best4p']:.2f} | "
-            f"{errors['rigid6']:.2f} | {errors['tape']:.2f} | {','.join(held) or '-'} | {'; '.join(shown)} | "
-            f"{fusion_text} | "
+            f"| {index} | {_fmt_mount(mount)} | {row['verdict']} | {recovery} | {errors['4p']:.2f} | "
+            f"{errors['best4p']:.2f} | {errors['start']:.2f} | "
+            f"{errors['rigid6']:.2f} | {errors['tape']:.2f} | {','.join(held) or '-'} | {shown or '-'} | "
+            f"{tape_shown or '-'} | {fusion_text} | "
             f"{row['auc_intensity']:.3f} / {row['auc_mask']:.3f} | {row['seconds_rigid6']:.1f} | "
             f"{row['resolution']:.2f} |",
             flush=True,
         )
     _summary(rows)
+
+
+def _shown(difference: NDArray[np.float64], observable: NDArray[np.bool_], interval: object) -> str:
+    """``name error +- interval`` of the estimated parameters (cm, deg, % of scale)."""
+    widths = np.asarray(interval, dtype=np.float64) if interval is not None else np.full(8, np.nan)
+    shown = []
+    for i, name in enumerate(RIGID6_NAMES):
+        if not observable[i]:
+            continue
+        scale, unit = (100.0, "") if name in ("x", "y", "z", "s_r", "s_alpha") else (180 / math.pi, "")
+        digits = 2 if name in ("roll", "pitch", "yaw", "s_r", "s_alpha") else 1
+        shown.append(f"{name} {difference[i] * scale:+.{digits}f}+-{widths[i] * scale:.{digits}f}{unit}")
+    return "; ".join(shown)
 
 
 def _summary(rows: list[dict[str, object]]) -> None:
@@ -580,11 +633,31 @@ def _summary(rows: list[dict[str, object]]) -> None:
         "s_r": 0.003,
         "s_alpha": 0.003,
     }
-    variants = (("", "difference", "observable"), ("tape ", "tape_difference", "tape_observable"))
-    for prefix, diff_key, seen_key in variants:
+    recovered = [r for r in rows if r["recovery"] != "-"]
+    if recovered:
+        print(
+            "recovery (4p not pass; aperture search then gated in-plane grid): "
+            + ", ".join(f"case {r['case']} {r['recovery']} / tape {r['tape_recovery']}" for r in recovered)
+        )
+    variants = (
+        ("", "difference", "observable", "interval"),
+        ("tape ", "tape_difference", "tape_observable", "tape_interval"),
+    )
+    for prefix, diff_key, seen_key, interval_key in variants:
         if any(r[seen_key] is None for r in rows):
             continue
         _parameter_summary(rows, limits, prefix, diff_key, seen_key)
+        inside = total = 0
+        for r in rows:
+            seen = np.asarray(r[seen_key])
+            width = np.asarray(r[interval_key], dtype=float)
+            error = np.abs(np.asarray(r[diff_key], dtype=float))
+            total += int(seen.sum())
+            inside += int(np.sum(seen & (error <= 2 * width)))
+        print(
+            f"{prefix}estimated parameters within 2 x their interval (held values' uncertainty included): "
+            f"{inside} of {total}"
+        )
 
 
 def _parameter_summary(

@@ -42,8 +42,8 @@ from fls3d.calib.lossbase import LossInputs
 from fls3d.calib.registry import loss_spec
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import LossWeights
-from fls3d.data import Frame
-from fls3d.features import rasterize_points, splat_weighted
+from fls3d.data import Cloud, Dataset, Frame, LazyStream
+from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask, rasterize_points, splat_weighted
 from fls3d.geometry import (
     RIGID6_NAMES,
     Calibration,
@@ -56,15 +56,21 @@ from fls3d.geometry import (
 )
 
 __all__ = [
+    "HELD_AT_ZERO_UNCERTAINTY",
     "VISIBLE_DEFAULT",
+    "ApertureSearch",
     "Observability",
+    "Recovery",
     "Rigid6Frame",
     "Rigid6Result",
     "Rigid6Settings",
     "alignment_resolution_px",
+    "aperture_search",
+    "gate_dataset",
     "held_sensitivity",
     "matched_start",
     "observability",
+    "recover_start",
     "refine_rigid6",
     "rigid6_frames",
     "rigid6_loss",
@@ -76,6 +82,21 @@ VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(1.0), math.radians(1.0), math.
 a number known no better than 5 cm, 2 degrees or 2 % of scale is better taken from a tape measure; roll and pitch
 1 degree (estimated at a 1.5-3 degree sigma, roll ended up to 2.8 degrees off while a held roll costs the object
 points a fraction of a pixel)."""
+
+
+HELD_AT_ZERO_UNCERTAINTY = (
+    0.1 / math.sqrt(3),
+    0.3 / math.sqrt(3),
+    0.3 / math.sqrt(3),
+    math.radians(5.0) / math.sqrt(3),
+    math.radians(15.0) / math.sqrt(3),
+    math.radians(5.0) / math.sqrt(3),
+    0.05 / math.sqrt(3),
+    0.05 / math.sqrt(3),
+)
+"""One-sigma uncertainty of a parameter held at 0 without a measured mount (m, m, m, rad, rad, rad, -, -): the
+standard deviation of a uniform spread over the mounts the issue names (forward 0.1 m, lateral and height 0.3 m,
+roll 5 deg, pitch 15 deg, yaw 5 deg, scales 5 %)."""
 
 
 @dataclass(frozen=True)
@@ -175,6 +196,11 @@ class Rigid6Result:
         held_sensitivity: ``(8, 8)`` change of each estimated parameter (row) per unit error of each held one
             (column) (:func:`held_sensitivity`; m/m, m/rad, rad/m, ...), zero rows for held parameters; None
             where not computed.
+        interval: ``(8,)`` one-sigma interval of each estimated parameter with the held values' uncertainty
+            included: ``sqrt(sigma_i^2 + sum_j (S_ij u_j)^2)`` for the held sensitivity ``S`` and the held
+            parameters' uncertainties ``u`` (``held_uncertainty`` of :func:`refine_rigid6`); ``sigma`` alone where
+            none was given, NaN for held parameters. A free parameter that follows a held one is only as well
+            known as the held value: its ``sigma`` (the data's noise) hides that bias, this does not.
     """
 
     model: Rigid6
@@ -189,6 +215,7 @@ class Rigid6Result:
     frames: tuple[int, ...] = field(default=())
     resolution_px: float = 0.5
     held_sensitivity: NDArray[np.float64] | None = None
+    interval: NDArray[np.float64] | None = None
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -217,7 +244,16 @@ class Rigid6Result:
                 "seconds": self.seconds,
                 "resolution_px": self.resolution_px,
                 "held_sensitivity": self._sensitivity_dict(),
+                "interval": self._interval_dict(),
             },
+        }
+
+    def _interval_dict(self) -> dict[str, float]:
+        if self.interval is None:
+            return {}
+        seen = self.observability.observable
+        return {
+            RIGID6_NAMES[i]: float(self.interval[i]) for i in np.flatnonzero(seen) if math.isfinite(self.interval[i])
         }
 
     def _sensitivity_dict(self) -> dict[str, dict[str, float]]:
@@ -466,6 +502,7 @@ def refine_rigid6(
     settings: Rigid6Settings | None = None,
     frame_indices: Sequence[int] = (),
     estimate: bool = True,
+    held_uncertainty: Sequence[float] | None = None,
 ) -> Rigid6Result:
     """The full-model stage from ``start`` (module docstring).
 
@@ -478,6 +515,9 @@ def refine_rigid6(
         frame_indices: the frames' indices, recorded in the result.
         estimate: False holds every parameter at the start (the 4-parameter result failed its checks: refining
             from it would only dress a wrong answer in more numbers).
+        held_uncertainty: ``(8,)`` one-sigma uncertainty of each parameter's start value where it is held (m,
+            rad, -; e.g. :data:`HELD_AT_ZERO_UNCERTAINTY` without a mount, the tape's accuracy with one), widening
+            the estimated parameters' ``interval`` by what they absorb of a wrong held value.
     """
     settings = settings or Rigid6Settings()
     if not frames:
@@ -551,6 +591,13 @@ def refine_rigid6(
     # Report as observable only what was estimated: a parameter held at the start stays held.
     reported = Observability(sigma=final.sigma, observable=final.observable & seen.observable, n_points=final.n_points)
     sensitivity = held_sensitivity(frames, params, reported.observable, aperture=aperture)
+    interval = np.where(reported.observable, reported.sigma, np.nan)
+    if held_uncertainty is not None:
+        uncertainty = np.asarray(held_uncertainty, dtype=np.float64).reshape(-1)
+        if uncertainty.shape != (8,) or not np.all(np.isfinite(uncertainty) & (uncertainty >= 0)):
+            raise CalibrationError(f"held_uncertainty needs 8 non-negative numbers, got {held_uncertainty!r}")
+        absorbed = np.sqrt(((sensitivity * uncertainty[None, :]) ** 2).sum(axis=1))
+        interval = np.where(reported.observable, np.hypot(reported.sigma, absorbed), np.nan)
     return Rigid6Result(
         model=Rigid6.from_array(params),
         start=start,
@@ -564,4 +611,349 @@ def refine_rigid6(
         frames=tuple(frame_indices),
         resolution_px=settings.resolution_px,
         held_sensitivity=sensitivity,
+        interval=interval,
+    )
+
+
+APERTURE_PITCHES = tuple(math.radians(d) for d in range(-15, 16))
+"""Pitch candidates of :func:`aperture_search`, radians: the issue's mount range (+-15 deg) in 1 deg steps."""
+
+APERTURE_HEIGHTS = tuple(round(0.05 * k, 2) for k in range(-6, 7))
+"""Height candidates (FLS below the 3D sonar, FRD ``z``), metres: +-0.3 m in 5 cm steps."""
+
+
+@dataclass(frozen=True)
+class ApertureSearch:
+    """Where the FLS's vertical aperture points: the coarse pitch and height search (:func:`aperture_search`).
+
+    Attributes:
+        pitch, z: the best candidate (rad, m): the pose whose vertical aperture, applied to the cloud, leaves
+            the slant ranges the FLS images.
+        score: its mean correlation of range profiles (in ``[-1, 1]``).
+        level_score: the same score of the level mount (pitch 0, z 0), what the 4-parameter model assumes.
+        pitches, heights: the grid.
+        scores: ``(len(heights), len(pitches))`` the grid's scores.
+        n_frames: frames scored.
+        margin: the gain over the level mount below which the search says it found nothing.
+    """
+
+    pitch: float
+    z: float
+    score: float
+    level_score: float
+    pitches: NDArray[np.float64]
+    heights: NDArray[np.float64]
+    scores: NDArray[np.float64]
+    n_frames: int
+    margin: float = 0.1
+
+    @property
+    def found(self) -> bool:
+        """True when the best candidate explains the FLS's ranges clearly better than a level mount."""
+        return bool(math.isfinite(self.score) and self.score - self.level_score >= self.margin)
+
+    @property
+    def pose(self) -> MountPose:
+        """The best candidate as a pose (x, y, roll, yaw 0: the search does not see them)."""
+        return MountPose(z=self.z, pitch=self.pitch)
+
+    def spread(self) -> tuple[float, float]:
+        """``(pitch, z)`` half-widths (rad, m) of the grid cells scoring within 10 % of the gain of the best,
+        at least one grid step: the pitch-height ridge along which the ranges cannot tell candidates apart."""
+        gain = self.score - self.level_score
+        near = self.scores >= self.score - 0.1 * max(gain, 0.0)
+        rows, cols = np.nonzero(near)
+        step_p = float(np.min(np.diff(self.pitches))) if self.pitches.size > 1 else math.radians(1.0)
+        step_z = float(np.min(np.diff(self.heights))) if self.heights.size > 1 else 0.05
+        pitch = max(step_p, float(np.max(np.abs(self.pitches[cols] - self.pitch))))
+        height = max(step_z, float(np.max(np.abs(self.heights[rows] - self.z))))
+        return pitch, height
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible summary (radians, metres)."""
+        pitch_spread, z_spread = self.spread()
+        return {
+            "found": self.found,
+            "pitch": self.pitch,
+            "z": self.z,
+            "score": self.score,
+            "level_score": self.level_score,
+            "margin": self.margin,
+            "pitch_spread": pitch_spread,
+            "z_spread": z_spread,
+            "n_frames": self.n_frames,
+        }
+
+
+def _range_profile(values: NDArray[np.float64], edges: NDArray[np.float64]) -> NDArray[np.float64]:
+    histogram = np.histogram(values, edges)[0].astype(np.float64)
+    kernel = np.exp(-0.5 * (np.arange(-6, 7) / 2.0) ** 2)
+    smoothed: NDArray[np.float64] = np.convolve(histogram, kernel / kernel.sum(), mode="same")
+    centred: NDArray[np.float64] = smoothed - float(smoothed.mean())
+    return centred
+
+
+def aperture_search(
+    frames: Sequence[Frame],
+    fan: FanGeometry,
+    settings: CalibrationSettings,
+    *,
+    count: int = 6,
+    pitches: Sequence[float] = APERTURE_PITCHES,
+    heights: Sequence[float] = APERTURE_HEIGHTS,
+    aperture_factor: float = 1.5,
+    margin: float = 0.1,
+) -> ApertureSearch:
+    """Coarse search of the FLS's pitch and height from what its vertical aperture lets it image.
+
+    The paper's four parameters project every cloud point, but an FLS pitched 12-14 deg against the 3D sonar
+    images only the part of the cloud inside its vertical aperture (``aperture_factor x vfov / 2`` about its own
+    plane): the rest (in the realistic world ~40 % of the selected points, 75 % of the object points beyond the
+    nominal aperture) is drawn where the FLS shows nothing, and the 4-parameter registration then matches the
+    wrong echoes. Which points are imaged depends on the pitch and height, hardly on the in-plane offset, yaw or
+    scales (elevation is measured about the FLS plane), and so does the *slant range* of what is imaged, which
+    the yaw and lateral offset do not change: per frame, the range profile of the FLS's bright (whole-target)
+    pixels is compared (correlation of smoothed histograms, 5 cm bins) with the slant-range profile of the
+    selected cloud points inside the candidate's aperture, over a grid of pitches and heights (x, y, roll, yaw
+    0, scales 1). The mean over ``count`` frames is the score.
+
+    Args:
+        frames: the recording's frames (pings and clouds, 3D-sonar frame FRD, metres).
+        fan: the FLS fan geometry.
+        settings: the calibration settings (the target selection of the contexts).
+        count: frames with targets to score, spread over the recording.
+        pitches, heights: the grid (rad, m; FLS pitch nose up positive, z down positive).
+        aperture_factor: the gate, as a multiple of ``vfov / 2``.
+        margin: the gain over the level mount needed to report a finding.
+
+    Raises:
+        CalibrationError: no frame with targets, or an empty grid.
+    """
+    pitch_grid = np.asarray(pitches, dtype=np.float64).reshape(-1)
+    height_grid = np.asarray(heights, dtype=np.float64).reshape(-1)
+    if pitch_grid.size == 0 or height_grid.size == 0 or not np.isfinite(pitch_grid).all():
+        raise CalibrationError("aperture_search needs a non-empty, finite grid of pitches and heights")
+    if not np.isfinite(height_grid).all():
+        raise CalibrationError("aperture_search needs finite heights")
+    chosen, indices = rigid6_frames(frames, fan, settings, count=count)
+    by_index = {frame.index: frame for frame in frames}
+    bin_m = max(0.05, 2.0 * fan.range_max / fan.height)
+    edges = np.arange(0.0, fan.range_max + bin_m, bin_m)
+    mask_settings = MaskSettings(percentile=WHOLE_TARGET_PERCENTILE)
+    profiles = []
+    for index in indices:
+        mask = bright_mask(by_index[index].ping.image, fan, mask_settings)
+        rows, cols = np.nonzero(mask)
+        display_range, _ = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+        profiles.append(_range_profile(np.asarray(display_range, dtype=np.float64), edges))
+    aperture = aperture_factor * fan.vfov / 2
+    scores = np.full((height_grid.size, pitch_grid.size), -1.0)
+    for row, z in enumerate(height_grid):
+        for col, pitch in enumerate(pitch_grid):
+            params = np.array([0.0, 0.0, z, 0.0, pitch, 0.0, 1.0, 1.0])
+            values = []
+            for frame, profile in zip(chosen, profiles, strict=True):
+                _, _, display_range, _, elevation = project_rigid6(frame.points, params, fan)
+                model = _range_profile(display_range[np.abs(elevation) <= aperture], edges)
+                norm = float(np.linalg.norm(profile) * np.linalg.norm(model))
+                values.append(float(profile @ model) / norm if norm > 0 else 0.0)
+            scores[row, col] = float(np.mean(values))
+    best_row, best_col = np.unravel_index(int(np.argmax(scores)), scores.shape)
+    level = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0])
+    level_values = []
+    for frame, profile in zip(chosen, profiles, strict=True):
+        _, _, display_range, _, elevation = project_rigid6(frame.points, level, fan)
+        model = _range_profile(display_range[np.abs(elevation) <= aperture], edges)
+        norm = float(np.linalg.norm(profile) * np.linalg.norm(model))
+        level_values.append(float(profile @ model) / norm if norm > 0 else 0.0)
+    return ApertureSearch(
+        pitch=float(pitch_grid[best_col]),
+        z=float(height_grid[best_row]),
+        score=float(scores[best_row, best_col]),
+        level_score=float(np.mean(level_values)),
+        pitches=pitch_grid,
+        heights=height_grid,
+        scores=scores,
+        n_frames=len(chosen),
+        margin=margin,
+    )
+
+
+class _GatedClouds:
+    """Loads cloud ``index`` of a dataset keeping only the points a pose's vertical aperture images."""
+
+    def __init__(self, clouds: Sequence[Cloud], pose: MountPose, fan: FanGeometry, aperture: float) -> None:
+        self._clouds = clouds
+        self._params = Rigid6(pose=pose).as_array()
+        self._fan = fan
+        self._aperture = aperture
+
+    def __call__(self, index: int) -> Cloud:
+        cloud = self._clouds[index]
+        points = np.asarray(cloud.points, dtype=np.float64)
+        if points.shape[0] == 0:
+            return cloud
+        elevation = project_rigid6(points, self._params, self._fan)[4]
+        keep = np.abs(elevation) <= self._aperture
+        return Cloud(
+            stamp_ns=cloud.stamp_ns,
+            points=cloud.points[keep],
+            intensity=None if cloud.intensity is None else cloud.intensity[keep],
+            labels=None if cloud.labels is None else cloud.labels[keep],
+            dropped_nonfinite=cloud.dropped_nonfinite,
+            source=cloud.source,
+        )
+
+
+def gate_dataset(dataset: Dataset, pose: MountPose, *, aperture_factor: float = 1.5) -> Dataset:
+    """``dataset`` with every cloud cut to the points inside the vertical aperture (``aperture_factor x vfov /
+    2``, elevation about the FLS plane) of an FLS at ``pose`` (3D-sonar frame FRD): what the FLS can image.
+    The clouds are cut when read (a lazy stream), the pings and everything else are shared."""
+    if not (math.isfinite(aperture_factor) and aperture_factor > 0):
+        raise CalibrationError(f"gate_dataset aperture_factor must be a positive number, got {aperture_factor!r}")
+    aperture = aperture_factor * dataset.fan.vfov / 2
+    clouds: LazyStream[Cloud] = LazyStream(
+        dataset.cloud_stamps_ns, _GatedClouds(dataset.clouds, pose, dataset.fan, aperture)
+    )
+    return Dataset(
+        fan=dataset.fan,
+        pings=dataset.pings,
+        clouds=clouds,
+        sonar3d=dataset.sonar3d,
+        truth=dataset.truth,
+        corner_labels=dataset.corner_labels,
+        source=dataset.source,
+        kind=dataset.kind,
+        provenance={**dataset.provenance, "gated_by_aperture": pose.to_dict()},
+    )
+
+
+RECOVERY_SCALES = (0.9, 0.95, 1.0, 1.05, 1.1)
+"""Range-scale candidates of :func:`recover_start` (the azimuth scale starts at 1)."""
+
+RECOVERY_OFFSETS = tuple(round(0.1 * k, 1) for k in range(-5, 6))
+"""Lateral-offset candidates (FRD ``y``), metres."""
+
+RECOVERY_YAWS = tuple(math.radians(d) for d in range(-10, 11))
+"""Yaw candidates, radians."""
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """A full-model start found where the 4-parameter result failed (:func:`recover_start`).
+
+    Attributes:
+        start: the best grid candidate (the held part of the pose as given, ``y``, yaw and ``s_r`` from the grid).
+        loss: its mean loss over the frames.
+        rival: the best candidate that draws the points more than ``rival_px`` RMS elsewhere (another basin).
+        rival_loss: its mean loss.
+        frame_wins: frames on which ``start`` scores better than ``rival``.
+        n_frames: frames scored.
+        status: ``"pass"`` (the start wins on at least 80 % of the frames), ``"warn"`` (on most) or ``"fail"``.
+        n_candidates: grid candidates scored.
+        seconds: wall time.
+    """
+
+    start: Rigid6
+    loss: float
+    rival: Rigid6 | None
+    rival_loss: float
+    frame_wins: int
+    n_frames: int
+    status: str
+    n_candidates: int
+    seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible summary (radians, metres)."""
+        return {
+            "start": {**self.start.pose.to_dict(), "s_r": self.start.s_r, "s_alpha": self.start.s_alpha},
+            "loss": self.loss,
+            "rival_loss": self.rival_loss if math.isfinite(self.rival_loss) else None,
+            "frame_wins": self.frame_wins,
+            "n_frames": self.n_frames,
+            "status": self.status,
+            "n_candidates": self.n_candidates,
+            "seconds": self.seconds,
+        }
+
+
+def recover_start(
+    frames: Sequence[Rigid6Frame],
+    pose: MountPose,
+    weights: LossWeights,
+    *,
+    scales: Sequence[float] = RECOVERY_SCALES,
+    offsets: Sequence[float] = RECOVERY_OFFSETS,
+    yaws: Sequence[float] = RECOVERY_YAWS,
+    aperture_factor: float = 1.5,
+    rival_px: float = 5.0,
+) -> Recovery:
+    """A start for the full-model stage where the 4-parameter result failed, from the vertical aperture.
+
+    ``pose`` gives what the in-plane parameters cannot: the height and pitch (:func:`aperture_search`, or a
+    tape-measured mount with its forward offset and roll). Every candidate of a grid over the lateral offset,
+    yaw and range scale (the x, z, roll and pitch of ``pose``, azimuth scale 1) is scored with the 4-parameter
+    run's loss on the full-model projection of the points *that candidate's* vertical aperture images
+    (``aperture_factor x vfov / 2``). Gating is what the paper's model cannot do: measured on a 13.4 deg pitch
+    (docs/design/fullmodel.md, session 7) its loss prefers a wrong basin (46 px, range scale 0.84) to the best
+    4-parameter fit, while the gated full-model loss prefers the truth's basin.
+
+    The check: the best candidate against the best *rival* (a candidate drawing the frames' points more than
+    ``rival_px`` RMS elsewhere) frame by frame; ``"pass"`` where the best wins on at least 80 % of the frames,
+    ``"warn"`` on more than half, else ``"fail"`` (the stage then holds everything, as after a failed
+    4-parameter result).
+
+    Raises:
+        CalibrationError: no frames, or an empty grid.
+    """
+    if not frames:
+        raise CalibrationError("recover_start needs frames with targets")
+    grid = [(s_r, y, yaw) for s_r in scales for y in offsets for yaw in yaws]
+    if not grid:
+        raise CalibrationError("recover_start needs a non-empty grid")
+    began = time.perf_counter()
+    fan = frames[0].context.fan
+    aperture = aperture_factor * fan.vfov / 2
+    base = Rigid6(pose=pose).as_array()
+    candidates = []
+    for s_r, y, yaw in grid:
+        params = base.copy()
+        params[1], params[5], params[6], params[7] = y, yaw, s_r, 1.0
+        candidates.append(params)
+    losses = np.array(
+        [[rigid6_loss(frame, params, weights, aperture=aperture) for frame in frames] for params in candidates]
+    )
+    mean = losses.mean(axis=1)
+    best = int(np.argmin(mean))
+    # Pixel distance between candidates over the frames' points (imaged by the best), for the rival.
+    points = np.concatenate([frame.points[_imaged(frame, candidates[best], aperture)[2]] for frame in frames])
+    rival_index = -1
+    if points.shape[0]:
+        u0, v0, *_ = project_rigid6(points, candidates[best], fan)
+        for index in np.argsort(mean):
+            if index == best:
+                continue
+            u1, v1, *_ = project_rigid6(points, candidates[int(index)], fan)
+            if float(np.sqrt(np.mean((u1 - u0) ** 2 + (v1 - v0) ** 2))) > rival_px:
+                rival_index = int(index)
+                break
+    if rival_index >= 0:
+        wins = int(np.sum(losses[best] < losses[rival_index]))
+        rival_loss = float(mean[rival_index])
+        rival: Rigid6 | None = Rigid6.from_array(candidates[rival_index])
+    else:
+        wins, rival_loss, rival = len(frames), math.nan, None
+    share = wins / len(frames)
+    status = "pass" if share >= 0.8 else "warn" if share > 0.5 else "fail"
+    return Recovery(
+        start=Rigid6.from_array(candidates[best]),
+        loss=float(mean[best]),
+        rival=rival,
+        rival_loss=rival_loss,
+        frame_wins=wins,
+        n_frames=len(frames),
+        status=status,
+        n_candidates=len(candidates),
+        seconds=time.perf_counter() - began,
     )
