@@ -201,6 +201,8 @@ class Rigid6Result:
             parameters' uncertainties ``u`` (``held_uncertainty`` of :func:`refine_rigid6`); ``sigma`` alone where
             none was given, NaN for held parameters. A free parameter that follows a held one is only as well
             known as the held value: its ``sigma`` (the data's noise) hides that bias, this does not.
+        search, recovery: where the 4-parameter result failed, the aperture search and the recovered start
+            (:func:`aperture_search`, :func:`recover_start`) the stage ran from; None otherwise.
     """
 
     model: Rigid6
@@ -216,6 +218,8 @@ class Rigid6Result:
     resolution_px: float = 0.5
     held_sensitivity: NDArray[np.float64] | None = None
     interval: NDArray[np.float64] | None = None
+    search: ApertureSearch | None = None
+    recovery: Recovery | None = None
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -245,6 +249,8 @@ class Rigid6Result:
                 "resolution_px": self.resolution_px,
                 "held_sensitivity": self._sensitivity_dict(),
                 "interval": self._interval_dict(),
+                "aperture_search": self.search.to_dict() if self.search is not None else None,
+                "recovery": self.recovery.to_dict() if self.recovery is not None else None,
             },
         }
 

@@ -253,9 +253,12 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
     import dataclasses
 
     from fls3d.calib.rigid6 import (
+        HELD_AT_ZERO_UNCERTAINTY,
         Rigid6Settings,
         alignment_resolution_px,
+        aperture_search,
         matched_start,
+        recover_start,
         refine_rigid6,
         rigid6_frames,
         rigid6_start,
@@ -278,16 +281,57 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
     start = rigid6_start(result.calibration, pose)
     if pose is not None:  # theta's projection, not its numbers, with the measured mount
         start = matched_start(chosen, result.calibration, start)
-    return refine_rigid6(
+    # Held values' one-sigma uncertainty: a tape-measured mount to 1 cm / 0.5 deg, else the issue's mount spread.
+    uncertainty = list(HELD_AT_ZERO_UNCERTAINTY)
+    if pose is not None:
+        uncertainty[0], uncertainty[2], uncertainty[3], uncertainty[4] = 0.01, 0.01, 0.0087, 0.0087
+    held_source = (f"4-parameter result did not pass its checks ({status}); " if failed else "") + (
+        measured.source if measured is not None else "assumed 0"
+    )
+    estimate = not failed
+    search = recovery = None
+    if failed:
+        # A failed 4-parameter result at a large pitch: find where the vertical aperture points (or take the
+        # measured mount), then a start from a grid scored on the points that aperture images; refine only if
+        # that start passes its own per-frame check (docs/design/fullmodel.md, session 7).
+        held = pose
+        if held is None:
+            search = aperture_search(frames, data.fan, result.settings, count=stage.n_frames)
+            if search.found:
+                held = search.pose
+                uncertainty[4], uncertainty[2] = search.spread()
+        if held is not None:
+            recovery = recover_start(chosen, held, result.weights)
+            start, estimate = recovery.start, recovery.status == "pass"
+            held_source += (
+                f"; recovered start ({recovery.status}: wins {recovery.frame_wins} of {recovery.n_frames} frames) "
+                + (
+                    f"from the aperture search (pitch, z at {search.pitch:+.3f} rad, {search.z:+.2f} m)"
+                    if search
+                    else ""
+                )
+            )
+    full = refine_rigid6(
         chosen,
         start,
         result.weights,
-        held_source=(f"4-parameter result did not pass its checks ({status}); " if failed else "")
-        + (measured.source if measured is not None else "assumed 0"),
+        held_source=held_source,
         settings=stage,
         frame_indices=indices,
-        estimate=not failed,
+        estimate=estimate,
+        held_uncertainty=uncertainty,
     )
+    return dataclasses.replace(full, search=search, recovery=recovery)
+
+
+def _interval_text(full: Rigid6Result, index: int, angle: bool) -> str:
+    """The estimated parameter's interval with the held values' uncertainty included ("-" where held)."""
+    import math
+
+    if full.interval is None or not math.isfinite(full.interval[index]):
+        return "-"
+    value = float(full.interval[index])
+    return f"{math.degrees(value):.4f}" if angle else f"{value:.4f}"
 
 
 def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
@@ -301,6 +345,7 @@ def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
     table.add_column("parameter")
     table.add_column("value")
     table.add_column("sigma")
+    table.add_column("interval")
     table.add_column("status")
     truth = None
     if data.truth is not None and data.truth.geometry_mode == "physical":
@@ -319,6 +364,7 @@ def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
             name,
             f"{shown:+.4f}{unit}",
             f"{sigma_shown:.4f}" if math.isfinite(sigma) else "-",
+            _interval_text(full, i, angle),
             "estimated" if full.observability.observable[i] else f"HELD ({full.held_source})",
         ]
         if truth is not None:
