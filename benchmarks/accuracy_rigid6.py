@@ -331,7 +331,8 @@ def run_case(
         search = aperture_search(all_frames, data.fan, result.settings)
         if search.found:
             recovery = recover_start(chosen, search.pose, result.weights)
-            start, held_source, estimate = recovery.start, "aperture search", recovery.status == "pass"
+            if recovery.status == "pass":  # else keep the 4-parameter start: an unchecked start is no better
+                start, held_source, estimate = recovery.start, "aperture search", True
             spread_pitch, spread_z = search.spread()
             values = list(HELD_AT_ZERO_UNCERTAINTY)
             values[2], values[4] = spread_z, spread_pitch
@@ -351,7 +352,12 @@ def run_case(
     if tape is not None:  # the same stage with a tape-measured mount holding what the data cannot see
         if failed:
             tape_recovery = recover_start(chosen, _tape_pose(truth, tape, index), result.weights)
-            tape_start, tape_estimate = tape_recovery.start, tape_recovery.status == "pass"
+            tape_estimate = tape_recovery.status == "pass"
+            tape_start = (
+                tape_recovery.start
+                if tape_estimate
+                else matched_start(chosen, theta, _tape_measured(theta, truth, tape, index))
+            )
         else:
             tape_start = matched_start(chosen, theta, _tape_measured(theta, truth, tape, index))  # calibrate --mount
             tape_estimate = True
@@ -375,12 +381,22 @@ def run_case(
         errors = {
             "4p": _pixel_error(objects, truth, theta, data).mean(),
             "start": _pixel_error(objects, truth, full.start, data).mean(),
+            "recovered": (
+                _pixel_error(objects, truth, recovery.start, data).mean() if recovery is not None else math.nan
+            ),
             "best4p": best,
             "rigid6": _pixel_error(objects, truth, full.model, data).mean(),
             "tape": _pixel_error(objects, truth, taped.model, data).mean() if taped is not None else math.nan,
         }
     else:  # the mount looks past every object: nothing to score
-        errors = {"4p": math.nan, "start": math.nan, "best4p": math.nan, "rigid6": math.nan, "tape": math.nan}
+        errors = {
+            "4p": math.nan,
+            "start": math.nan,
+            "recovered": math.nan,
+            "best4p": math.nan,
+            "rigid6": math.nan,
+            "tape": math.nan,
+        }
     difference = full.model.as_array() - truth.as_array()
     observable = full.observability.observable
 
@@ -518,11 +534,11 @@ def main() -> None:
     rows = []
     print(
         "| case | mount (x,y,z; roll,pitch,yaw) | 4p verdict | recovery (0 / tape) | 4p est. px | best 4p px | "
-        "rigid6 start px | rigid6 px | rigid6 tape px | held (at 0) | observable errors +- interval (held at 0; cm / "
-        "deg / %) | tape: observable errors +- interval | fusion median / p95 cm (nearest significant surface) | "
-        "AUC intensity / mask | stage s | resolution px |"
+        "recovered start px | rigid6 start px | rigid6 px | rigid6 tape px | held (at 0) | "
+        "observable errors +- interval (held at 0; cm / deg / %) | tape: observable errors +- interval | "
+        "fusion median / p95 cm (nearest significant surface) | AUC intensity / mask | stage s | resolution px |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     cases = [int(c) for c in args.only.split(",")] if args.only else range(args.first, args.first + args.cases)
     for index in cases:
         tape = None
@@ -555,7 +571,7 @@ def main() -> None:
             recovery += f" (search pitch {math.degrees(search.pitch):+.0f} deg, z {search.z * 100:+.0f} cm)"  # type: ignore[attr-defined]
         print(
             f"| {index} | {_fmt_mount(mount)} | {row['verdict']} | {recovery} | {errors['4p']:.2f} | "
-            f"{errors['best4p']:.2f} | {errors['start']:.2f} | "
+            f"{errors['best4p']:.2f} | {errors['recovered']:.2f} | {errors['start']:.2f} | "
             f"{errors['rigid6']:.2f} | {errors['tape']:.2f} | {','.join(held) or '-'} | {shown or '-'} | "
             f"{tape_shown or '-'} | {fusion_text} | "
             f"{row['auc_intensity']:.3f} / {row['auc_mask']:.3f} | {row['seconds_rigid6']:.1f} | "

@@ -17,7 +17,7 @@ import numpy as np
 
 from fls3d.calib import CalibrationSettings, LossWeights
 from fls3d.calib.losses import weighted_loss
-from fls3d.calib.rigid6 import refine_rigid6, rigid6_frames, rigid6_loss, rigid6_start
+from fls3d.calib.rigid6 import aperture_search, recover_start, refine_rigid6, rigid6_frames, rigid6_loss, rigid6_start
 from fls3d.geometry import MountPose
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.mounts import true_model
@@ -65,6 +65,21 @@ def main() -> None:
         f"full-model stage: {result.n_frames} frames, {result.n_evaluations} evaluations, {result.seconds:.2f} s "
         f"(CPU {cpu:.2f} s) + {contexts_s:.2f} s contexts = {total:.2f} s, {total / len(frames) * 1000:.0f} ms per "
         f"frame of a {len(frames)}-frame recording; {per_evaluation_ms:.2f} ms per frame-evaluation"
+    )
+
+    # The recovery of a failed 4-parameter start (session 7): only where the 4-parameter verdict is not pass.
+    cpu_began = time.process_time()
+    search = aperture_search(frames, data.fan, CalibrationSettings())
+    search_cpu = time.process_time() - cpu_began
+    cpu_began = time.process_time()
+    recovery = recover_start(chosen, search.pose, weights)
+    recovery_cpu = time.process_time() - cpu_began
+    print(
+        f"recovery of a failed start: aperture search CPU {search_cpu:.2f} s ({search.n_frames} frames, "
+        f"{search.scores.size} candidates), gated grid CPU {recovery_cpu:.2f} s ({recovery.n_candidates} candidates "
+        f"x {recovery.n_frames} frames); with the stage {cpu + search_cpu + recovery_cpu:.2f} s CPU = "
+        f"{(cpu + search_cpu + recovery_cpu + contexts_s) / len(frames) * 1000:.0f} ms per frame of a "
+        f"{len(frames)}-frame recording"
     )
 
 

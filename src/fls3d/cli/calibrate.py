@@ -302,7 +302,8 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
                 uncertainty[4], uncertainty[2] = search.spread()
         if held is not None:
             recovery = recover_start(chosen, held, result.weights)
-            start, estimate = recovery.start, recovery.status == "pass"
+            if recovery.status == "pass":  # else keep the 4-parameter start, everything held
+                start, estimate = recovery.start, True
             held_source += (
                 f"; recovered start ({recovery.status}: wins {recovery.frame_wins} of {recovery.n_frames} frames) "
                 + (
