@@ -16,6 +16,12 @@ Stages, after the 4-parameter calibration (:func:`~fls3d.calib.calibrate_dataset
    of ``F`` (a unit moves the points one pixel RMS along decorrelated directions), within ``box_px`` of the
    start; the start is kept if nothing scores better. The observability is reported at the result.
 
+Where the 4-parameter result does not pass its checks (an FLS pitched 10-14 deg against the 3D sonar images only
+part of the cloud, and the paper's model then prefers a wrong basin), :func:`aperture_search` finds where the
+vertical aperture points (pitch and height, from the range profile of what it images) and :func:`recover_start`
+a start from a grid scored on the points each candidate's aperture images, with a per-frame check against the best
+rival; the stage refines from it only when that check passes (docs/design/fullmodel.md, session 7).
+
 The resolution ``r`` comes from the 4-parameter run (:func:`alignment_resolution_px`: its per-frame spread over
 the square root of the frames averaged). Measured limits (docs/design/fullmodel.md): in the realistic world the
 loss's own optimum lies 0.3-0.9 px from the truth and the unseen height and pitch held at 0 cost up to 1.6 px, so
