@@ -166,6 +166,18 @@ def reversed_clouds(data: Dataset) -> Dataset:
     return dataclasses.replace(data, clouds=clouds)
 
 
+def clock_drift(data: Dataset, rate: float) -> Dataset:
+    """The clouds' stamps drifting against the pings' by ``rate`` seconds a second from the first cloud on (a
+    3D-sonar clock running fast, never synchronised): the pairing goes wrong more and more over the recording.
+    The mount is unchanged, so the truth is kept."""
+    first = data.clouds[0].stamp_ns
+    clouds = [
+        dataclasses.replace(cloud, stamp_ns=int(cloud.stamp_ns + round(rate * (cloud.stamp_ns - first))))
+        for cloud in data.clouds
+    ]
+    return dataclasses.replace(data, clouds=clouds)
+
+
 def thinned_clouds(data: Dataset, keep: int) -> Dataset:
     """Every ``keep``-th point of each cloud (a subsampled export): a legitimate, sparser recording."""
     clouds = [dataclasses.replace(cloud, points=np.ascontiguousarray(cloud.points[::keep])) for cloud in data.clouds]
@@ -262,6 +274,14 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
         0.0,
     ),
     "zflip": lambda seed, frames: (flipped_z(simulate(_config(seed, frames))), 0.0),
+    # session 7: a 3D-sonar clock drifting against the FLS's (truth kept): 50 ms a second, and a drift that reaches
+    # 1 s by the end of the recording (frames / 5 Hz seconds), both on a lively run, and 50 ms a second on a slow one
+    "clockdrift": lambda seed, frames: (clock_drift(simulate(_config(seed, frames, trajectory=LIVELY)), 0.05), 0.0),
+    "clockdriftslow": lambda seed, frames: (clock_drift(simulate(_config(seed, frames)), 0.05), 0.0),
+    "clockdrift1s": lambda seed, frames: (
+        clock_drift(simulate(_config(seed, frames, trajectory=LIVELY)), 1.0 / max(frames / 5.0 - 0.2, 0.2)),
+        0.0,
+    ),
 }
 
 FIGURES = (
@@ -286,6 +306,17 @@ FIGURES = (
     "offset_best_s",
     "footprint_hfov_deg",
     "slide_ratio",
+    "trend_frames",
+    "trend_rho_d_y",
+    "trend_rho_psi",
+    "trend_rho_s_r",
+    "trend_rho_s_alpha",
+    "trend_drift_sigma_d_y",
+    "trend_drift_sigma_psi",
+    "trend_drift_interval_d_y",
+    "trend_drift_interval_psi",
+    "trend_drift_d_y",
+    "trend_drift_psi",
 )
 
 

@@ -49,6 +49,7 @@ from fls3d.calib.optimize import JointEstimate, frame_objective, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
+from fls3d.calib.trend import frame_trend
 from fls3d.calib.verdict import SLIDE_NEAR_SHARE, Verdict, judge
 from fls3d.calib.weights import LossWeights, estimate_weights
 from fls3d.data import Dataset, Frame, FrameSequence
@@ -745,6 +746,13 @@ def calibrate_dataset(
         consolidated.theta,
         settings,
     )
+    # the accepted frames' estimates against their pings' time: a pairing that drifts shows as a trend
+    inlier_results = [result for result in ok if inlier_of.get(result.index, False)]
+    trend = frame_trend(
+        accepted_estimates,
+        np.asarray(dataset.fls_stamps_ns, dtype=np.int64)[[result.fls_index for result in inlier_results]],
+        consolidated.interval95,
+    )
     convention = dataset.provenance.get("cloud_convention")
     if isinstance(convention, dict):  # the bag readers record {"frame": "FRD" | "FLU", "reason": ..., "other": ...}
         convention = convention.get("frame")
@@ -764,6 +772,7 @@ def calibrate_dataset(
         hfov=dataset.fan.hfov,
         cloud_convention=convention,
         slide_ratio=slide_ratio,
+        trend=trend,
     )
     progress("verdict", 1, 1)
     return CalibrationResult(

@@ -9,7 +9,9 @@ on measured checks (:mod:`fls3d.calib.checks` and the pipeline's own figures):
 * the held-out check (the result must score better than the start on frames it was not fitted on);
 * the negative control (the true pairing must fit clearly better than a shuffled one);
 * the setup checks: a mirrored image / the other cloud convention / z negated alone, a wrong display range or
-  aperture, a wrong time offset.
+  aperture, a wrong time offset;
+* the drift of the per-frame estimates with time (:mod:`fls3d.calib.trend`): a pairing that goes wrong over the
+  recording (clock drift, clouds out of order, a wrong offset) or a mount that moved.
 
 A failed check that names its fix (re-extract with ``--fls-mirror``, ``--cloud-frame``, ``--range-max``, give
 ``--time-offset``) makes the verdict ``fail``: the calibration of a wrong setup is wrong, however narrow its
@@ -29,6 +31,7 @@ from numpy.typing import NDArray
 
 from fls3d.calib.checks import CONTRAST_SHIFTS, MirrorCheck, Overlap, SetupChecks
 from fls3d.calib.errors import CalibrationError
+from fls3d.calib.trend import TREND_MIN_FRAMES, TREND_PARAMETERS, FrameTrend
 
 __all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
 
@@ -96,6 +99,15 @@ class VerdictThresholds:
         slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
             d_y moved :data:`SLIDE_NEAR_SHARE` of the range either way, on the held-out frames) above which d_y is
             poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
+        trend_rho_warn, trend_sigma_warn, trend_interval_warn: the per-frame estimates of d_y or psi drift with
+            time (:class:`~fls3d.calib.trend.FrameTrend`) when all three hold: ``|rho|`` against the frames'
+            stamps at least ``trend_rho_warn``, the drift across the recording at least ``trend_sigma_warn``
+            times the per-frame scatter about the trend, and at least ``trend_interval_warn`` times the width of
+            the reported 95 % interval (a significant but tiny trend does not warn); ``trend_interval_fail``:
+            from this many interval widths the drift fails. Only d_y and psi (the mount's pose) are tested: the
+            scales follow the image formation, which changes with the range the targets are seen at. Measured in
+            docs/benchmarks.md, "Issue 11 verdict, session 7".
+        trend_min_frames: with fewer frames in the median the trend is not tested (no power) and the figures say so.
     """
 
     coverage_fail: float = 0.2
@@ -127,6 +139,11 @@ class VerdictThresholds:
     offset_min_change_s: float = 0.25
     slide_warn: float = 0.45
     slide_fail: float = 0.6
+    trend_rho_warn: float = 0.6
+    trend_sigma_warn: float = 3.0
+    trend_interval_warn: float = 1.0
+    trend_interval_fail: float = 3.0
+    trend_min_frames: float = float(TREND_MIN_FRAMES)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -141,6 +158,7 @@ class VerdictThresholds:
             or self.agree_fail > self.agree_warn
             or self.slide_warn > self.slide_fail
             or self.specific_fail > self.specific_warn
+            or self.trend_interval_warn > self.trend_interval_fail
         ):
             raise CalibrationError("VerdictThresholds: each fail threshold must not exceed its warn threshold")
 
@@ -188,6 +206,7 @@ def judge(
     hfov: float = math.radians(130.0),
     cloud_convention: str | None = None,
     slide_ratio: float = math.nan,
+    trend: FrameTrend | None = None,
     thresholds: VerdictThresholds | None = None,
 ) -> Verdict:
     """Combine the checks of a run into a verdict (module docstring).
@@ -206,6 +225,7 @@ def judge(
         hfov: the FLS azimuth field of view the run used, radians.
         cloud_convention: the clouds' convention as the reader recorded it (``"flu"``/``"frd"``), if known.
         slide_ratio: the lateral-slide ratio of the held-out frames (:class:`VerdictThresholds`; NaN: not measured).
+        trend: the per-frame estimates against time (:func:`~fls3d.calib.trend.frame_trend`; ``None``: not measured).
         thresholds: the thresholds (defaults: :class:`VerdictThresholds`).
     """
     limits = thresholds or VerdictThresholds()
@@ -388,6 +408,8 @@ def judge(
             "frames with distinct objects in view or give a measured --init"
         )
         (fails if slide_ratio > limits.slide_fail else warns).append(message)
+    if trend is not None:
+        _judge_trend(trend, limits, figures, fails, warns)
     fails += unspecific
     warns += unspecific_warns
     status: VerdictStatus = "fail" if fails else ("warn" if warns else "pass")
@@ -485,4 +507,47 @@ def _judge_setup(
             f"the two score ratios {specific:.2f} < {limits.specific_warn}): the image and the clouds do not pin "
             "each other down. Are they from the same recording? (with a static vehicle the negative control "
             "cannot check the pairing)"
+        )
+
+
+def _judge_trend(
+    trend: FrameTrend,
+    limits: VerdictThresholds,
+    figures: dict[str, float | bool | None],
+    fails: list[str],
+    warns: list[str],
+) -> None:
+    """The drift of the per-frame estimates with time (:mod:`fls3d.calib.trend`): its figures, and a warn or a
+    fail where d_y or psi drifts clearly (:class:`VerdictThresholds`)."""
+    figures["trend_frames"] = float(trend.n_frames)
+    tested = trend.measured and trend.n_frames >= limits.trend_min_frames
+    figures["trend_tested"] = tested
+    for k, name in enumerate(TREND_PARAMETERS):
+        figures[f"trend_rho_{name}"] = float(trend.rho[k])
+        figures[f"trend_drift_{name}"] = float(trend.drift[k])
+        figures[f"trend_drift_sigma_{name}"] = float(trend.drift_sigma[k])
+        figures[f"trend_drift_interval_{name}"] = float(trend.drift_interval[k])
+    if not tested:
+        return
+    drifting = []
+    worst = 0.0
+    for k, name in enumerate(TREND_PARAMETERS[:2]):
+        rho, sigma, widths = float(trend.rho[k]), float(trend.drift_sigma[k]), float(trend.drift_interval[k])
+        clear = abs(rho) >= limits.trend_rho_warn and sigma >= limits.trend_sigma_warn
+        if clear and widths >= limits.trend_interval_warn:
+            change = float(trend.drift[k])
+            shown = f"{math.degrees(change):+.1f} deg" if name == "psi" else f"{100 * change:+.1f} cm"
+            drifting.append(
+                f"{name} by {shown} (rank correlation {rho:+.2f}, {sigma:.1f} x the per-frame scatter, "
+                f"{widths:.1f} x the 95 % interval's width)"
+            )
+            worst = max(worst, widths)
+    if drifting:
+        (fails if worst >= limits.trend_interval_fail else warns).append(
+            f"the per-frame estimates drift over the {trend.span_s:.1f} s of the recording ({trend.n_frames} frames): "
+            + " and ".join(drifting)
+            + ": a rigid mount gives one theta at every time, so the pairing of pings and clouds is probably wrong "
+            "or drifts (a 3D-sonar clock running fast or slow against the FLS's, clouds in the wrong order, a wrong "
+            "time offset: check the stamps and the order of the clouds, and the offset with --time-offset auto or a "
+            "measured --time-offset), or the mount moved during the recording. The result averages over the drift"
         )
