@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from fls3d.calib import CalibrationResult, CalibrationSettings, calibrate_dataset
+from fls3d.calib.trend import frame_trend
 from fls3d.calib.verdict import Verdict, VerdictThresholds
 from fls3d.data import Dataset
 from fls3d.geometry import FanGeometry
@@ -57,6 +58,17 @@ def test_a_good_run_passes_and_the_verdict_is_in_the_document(clean: Dataset) ->
     assert document["verdict"]["figures"]["slide_ratio"] < VerdictThresholds().slide_warn
     # the fit covers the targets far better where they are than with d_y or psi moved (checks.CONTRAST_SHIFTS)
     assert document["verdict"]["figures"]["target_contrast"] > 2 * VerdictThresholds().target_contrast_fail
+    # the drift check ran on the accepted frames' own estimates and stamps (tests/calib/test_verdict_trend.py)
+    accepted = [record.result for record in result.frames if record.accepted]
+    trend = frame_trend(
+        np.array([r.theta for r in accepted]), clean.fls_stamps_ns[[r.fls_index for r in accepted]], result.interval95
+    )
+    figures = document["verdict"]["figures"]
+    assert figures["trend_tested"] is True
+    assert figures["trend_frames"] == len(accepted)
+    assert figures["trend_rho_psi"] == pytest.approx(trend.rho[1])
+    assert figures["trend_drift_sigma_d_y"] == pytest.approx(trend.drift_sigma[0])
+    assert abs(figures["trend_rho_d_y"]) < VerdictThresholds().trend_rho_warn
 
 
 def test_wrong_range_fails_and_quotes_the_implied_range(clean: Dataset) -> None:

@@ -15,6 +15,7 @@ import pytest
 
 from fls3d.calib import CalibrationError, CalibrationResult, CalibrationSettings, calibrate_dataset
 from fls3d.calib.checks import cloud_units_hint, fan_footprint
+from fls3d.calib.trend import TREND_MIN_FRAMES
 from fls3d.data import Dataset
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
@@ -64,6 +65,11 @@ def test_three_frames_never_pass_and_ask_for_more_frames() -> None:
     assert result.verdict is not None
     assert result.verdict.status != "pass"
     assert any("more frames" in reason for reason in result.verdict.reasons), result.verdict.reasons
+    # too few frames for a rank correlation against time: the drift check is skipped, and the figures say so
+    figures = result.to_dict()["verdict"]["figures"]
+    assert figures["trend_tested"] is False
+    assert figures["trend_frames"] == result.frames_used < TREND_MIN_FRAMES
+    assert figures["trend_rho_d_y"] is None
 
 
 def test_a_130_degree_fan_read_as_70_fails_and_names_fls_hfov(clean: Dataset) -> None:

@@ -356,6 +356,16 @@ def _print_verdict(console: Any, result: CalibrationResult) -> None:
         shown.append("negative control not informative (the scene hardly moves between the frames compared)")
     elif isinstance(figures.get("control_ratio"), float):
         shown.append(f"negative control ratio {figures['control_ratio']:.2f}")
+    rho_dy, rho_psi = figures.get("trend_rho_d_y"), figures.get("trend_rho_psi")
+    if figures.get("trend_tested") is False:
+        from fls3d.calib.trend import TREND_MIN_FRAMES
+
+        shown.append(
+            f"drift with time not tested ({figures.get('trend_frames') or 0:.0f} frames in the median, fewer than "
+            f"{TREND_MIN_FRAMES})"
+        )
+    elif isinstance(rho_dy, float) and isinstance(rho_psi, float):
+        shown.append(f"drift with time: rank correlation d_y {rho_dy:+.2f}, psi {rho_psi:+.2f}")
     if shown:
         console.print(f"  [dim]({'; '.join(shown)})[/dim]")
 
