@@ -21,7 +21,10 @@ Setups the verdict was not tuned on (``--broken unseen``), to check that none ge
 Session 4 and 5 added more (``--broken unseen`` runs them all; see ``UNSEEN``): wrong apertures, ranges and units,
 time offsets, a static vehicle, three frames, an empty scene, two dives, a wall; and (session 5) the range given
 in feet, the clouds in reverse order (slow and lively), thinned to a third of their points or at half the rate
-(legitimate), a wrong ``--fls-hfov`` by 15 % with the beams re-drawn, and the clouds' z negated alone.
+(legitimate), a wrong ``--fls-hfov`` by 15 % with the beams re-drawn, and the clouds' z negated alone; (session 7)
+a 3D-sonar clock drifting against the FLS's (50 ms a second on a lively and a slow run, and a drift that reaches 1 s
+by the end of a lively run) and an FLS mount knocked halfway through (d_y +15 cm, psi +4 deg). The ``trend_*``
+columns are the drift check's figures (:mod:`fls3d.calib.trend`).
 
 ``--world`` picks the simulator's clean or realistic world.
 
@@ -42,7 +45,7 @@ import numpy as np
 
 from fls3d.calib import CalibrationError, calibrate_dataset
 from fls3d.data import Cloud, Dataset, FlsPing
-from fls3d.geometry import FanGeometry
+from fls3d.geometry import Calibration, FanGeometry
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BlockPlacement, SceneConfig, TrajectoryConfig
 from fls3d.sim.mistakes import redrawn_with_hfov as wrong_fov
@@ -178,6 +181,17 @@ def clock_drift(data: Dataset, rate: float) -> Dataset:
     return dataclasses.replace(data, clouds=clouds)
 
 
+def mount_moved(config: SimConfig, shift: tuple[float, float]) -> Dataset:
+    """The FLS mount knocked halfway through the recording: the second half of the pings rendered with d_y and psi
+    moved by ``shift`` (m, rad), the same vehicle path, scene and noise. No single theta is right: no truth."""
+    first = simulate(config)
+    theta = config.theta.as_array() + np.array([shift[0], shift[1], 0.0, 0.0])
+    moved = simulate(dataclasses.replace(config, theta=Calibration.from_array(theta)))
+    half = len(first.pings) // 2
+    pings = [ping if k < half else moved.pings[k] for k, ping in enumerate(first.pings)]
+    return dataclasses.replace(first, pings=pings, truth=None)
+
+
 def thinned_clouds(data: Dataset, keep: int) -> Dataset:
     """Every ``keep``-th point of each cloud (a subsampled export): a legitimate, sparser recording."""
     clouds = [dataclasses.replace(cloud, points=np.ascontiguousarray(cloud.points[::keep])) for cloud in data.clouds]
@@ -277,6 +291,7 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
     # session 7: a 3D-sonar clock drifting against the FLS's (truth kept): 50 ms a second, and a drift that reaches
     # 1 s by the end of the recording (frames / 5 Hz seconds), both on a lively run, and 50 ms a second on a slow one
     "clockdrift": lambda seed, frames: (clock_drift(simulate(_config(seed, frames, trajectory=LIVELY)), 0.05), 0.0),
+    "mountmoved": lambda seed, frames: (mount_moved(_config(seed, frames), (0.15, math.radians(4.0))), 0.0),
     "clockdriftslow": lambda seed, frames: (clock_drift(simulate(_config(seed, frames)), 0.05), 0.0),
     "clockdrift1s": lambda seed, frames: (
         clock_drift(simulate(_config(seed, frames, trajectory=LIVELY)), 1.0 / max(frames / 5.0 - 0.2, 0.2)),

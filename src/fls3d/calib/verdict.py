@@ -139,9 +139,9 @@ class VerdictThresholds:
     offset_min_change_s: float = 0.25
     slide_warn: float = 0.45
     slide_fail: float = 0.6
-    trend_rho_warn: float = 0.55
+    trend_rho_warn: float = 0.65
     trend_sigma_warn: float = 2.5
-    trend_interval_warn: float = 0.3
+    trend_interval_warn: float = 0.45
     trend_interval_fail: float = 1.0
     trend_min_frames: float = float(TREND_MIN_FRAMES)
 
