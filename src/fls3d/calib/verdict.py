@@ -105,8 +105,10 @@ class VerdictThresholds:
             times the per-frame scatter about the trend, and at least ``trend_interval_warn`` times the width of
             the reported 95 % interval (a significant but tiny trend does not warn); ``trend_interval_fail``:
             from this many interval widths the drift fails. Only d_y and psi (the mount's pose) are tested: the
-            scales follow the image formation, which changes with the range the targets are seen at. Measured in
-            docs/benchmarks.md, "Issue 11 verdict, session 7".
+            scales follow the image formation, which changes with the range the targets are seen at. Measured on
+            90 good runs of both worlds (largest |rho| 0.58, drift 0.448 x the interval: clean t2 seed 109) and the
+            clean world's reversed lively clouds (0.74 / 0.51, 20 cm off): docs/benchmarks.md, "Issue 11 verdict,
+            session 7".
         trend_min_frames: with fewer frames in the median the trend is not tested (no power) and the figures say so.
     """
 
