@@ -174,7 +174,7 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--source", default="simulated", choices=("synthetic", "simulated", "both"))
     parser.add_argument("--clouds", type=int, default=300, help="synthetic (paper IV.A) training clouds")
     parser.add_argument("--recordings", type=int, default=40, help="simulated training recordings")
-    parser.add_argument("--epochs", type=int, default=12)
+    parser.add_argument("--epochs", type=int, default=10, help="session 6 stopped at its best epoch, 10 of 12")
     parser.add_argument("--width", type=float, default=1.0)
     parser.add_argument("--tnets", action="store_true")
     parser.add_argument("--frames", type=int, default=20, help="clouds per held-out recording")

@@ -61,11 +61,16 @@ def test_evaluate_writes_table_metrics_and_pictures(workspace: Path, capsys: pyt
     assert "raw < SOR < FLS" in printed
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 2
-    assert set(metrics["scores"]) == {"pointnet", "baseline", "all-object"}
+    assert set(metrics["scores"]) == {"pointnet", "pointnet-height", "baseline", "all-object"}
     assert set(metrics["scores"]["pointnet"]) == {"raw", "sor", "fls"}
+    # The height check only relabels the network's object points background: never more true positives.
+    for name in ("raw", "sor", "fls"):
+        network, checked = metrics["scores"]["pointnet"][name], metrics["scores"]["pointnet-height"][name]
+        assert checked["tp"] <= network["tp"] and checked["fp"] <= network["fp"]
+        assert checked["tp"] + checked["fn"] == network["tp"] + network["fn"]
     raw = metrics["scores"]["baseline"]["raw"]
     assert raw["tp"] + raw["fn"] > 0  # the recording's blocks are labelled
-    for name in ("table.md", "confusion_pointnet.png", "confusion_baseline.png", "segmentation.png"):
+    for name in ("table.md", "confusion_pointnet.png", "confusion_pointnet-height.png", "segmentation.png"):
         assert (out / name).read_bytes()[:4] in (b"\x89PNG", b"## S")
 
 

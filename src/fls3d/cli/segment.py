@@ -49,6 +49,8 @@ MODEL_WEIGHTS = "model.pt"
 MODEL_JSON = "model.json"
 CHECKPOINT = "checkpoint.pt"
 REFERENCE = "all-object"
+CHECKED = "pointnet-height"
+"""PointNet, then :func:`fls3d.segment.shape.drop_low_blobs` (blobs lower than half the lowest object dropped)."""
 """The reference row of every table: every point labelled object."""
 WORKING_RANGE_HELP = "Crop every input to the displayed range MIN:MAX METRES (the FLS working range)."
 
@@ -313,7 +315,20 @@ def _segmenters(model: PointNetSeg | None, document: dict[str, Any], *, baseline
 
         chunk = int(document.get("training", {}).get("n_points", 1024))
         threshold = float(document.get("threshold", 0.5))
-        segmenters["pointnet"] = lambda points: predict(model, points, n_points=chunk, threshold=threshold)[0]
+        from fls3d.segment.shape import drop_low_blobs
+
+        last: list[tuple[NDArray[np.float32], NDArray[np.uint8]]] = []
+
+        def network(points: NDArray[np.float32]) -> NDArray[np.uint8]:
+            # The height check relabels the network's own output: the same input is not segmented twice.
+            if last and last[0][0].shape == points.shape and bool((last[0][0] == points).all()):
+                return last[0][1]
+            labels = predict(model, points, n_points=chunk, threshold=threshold)[0]
+            last[:] = [(points, labels)]
+            return labels
+
+        segmenters["pointnet"] = network
+        segmenters[CHECKED] = lambda points: drop_low_blobs(points, network(points))
     if baseline:
         segmenters["baseline"] = segment_baseline
     # What labelling every point "object" scores: on a well-filtered cloud it is already high, so a segmenter
@@ -407,6 +422,8 @@ def _write_pictures(out: Path, table: SegmentationTable, kept: list[Any], *, tit
         panels.append(("PointNet on SOR", keep["sor"], frame.predicted["pointnet"]["sor"]))
         if "fls" in keep:
             panels.append(("PointNet on FLS-filtered", keep["fls"], frame.predicted["pointnet"]["fls"]))
+            if CHECKED in frame.predicted:
+                panels.append(("PointNet + height check, FLS", keep["fls"], frame.predicted[CHECKED]["fls"]))
         path = out / "segmentation.png"
         atomic_write_bytes(path, segmentation_png(frame.points, panels))
         written.append(path)
