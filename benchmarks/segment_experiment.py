@@ -91,6 +91,11 @@ def run(arguments: argparse.Namespace) -> None:
     else:
         model = arguments.model
     recordings = [VALIDATION] if arguments.validation_only else [VALIDATION, *HELD_OUT]
+    only = None if arguments.only is None else {name.strip() for name in arguments.only.split(",")}
+    if only is not None:
+        # A share of the experiment, for running it in several processes side by side on a loaded machine.
+        recordings = [recording for recording in recordings if recording[0] in only]
+        arguments.skip_sweep = arguments.skip_sweep or "sweep" not in only
     for name, scene, seed in recordings:
         dataset = out / f"sim_{name}"
         if dataset.exists():
@@ -182,6 +187,11 @@ def parse() -> argparse.Namespace:
     parser.add_argument("--levels", default="0,0.5,1,2,3")
     parser.add_argument("--sweep-frames", type=int, default=10)
     parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument(
+        "--only",
+        default=None,
+        help="comma-separated recording names (blocks_801, ...) and/or 'sweep': run only those (with --model)",
+    )
     parser.add_argument(
         "--validation-only", action="store_true", help="development: the validation recording only (no held-out set)"
     )
