@@ -66,7 +66,8 @@ def test_evaluate_writes_table_metrics_and_pictures(workspace: Path, capsys: pyt
     # The height check only relabels the network's object points background: never more true positives.
     for name in ("raw", "sor", "fls"):
         network, checked = metrics["scores"]["pointnet"][name], metrics["scores"]["pointnet-height"][name]
-        assert checked["tp"] <= network["tp"] and checked["fp"] <= network["fp"]
+        assert checked["tp"] <= network["tp"]
+        assert checked["fp"] <= network["fp"]
         assert checked["tp"] + checked["fn"] == network["tp"] + network["fn"]
     raw = metrics["scores"]["baseline"]["raw"]
     assert raw["tp"] + raw["fn"] > 0  # the recording's blocks are labelled
