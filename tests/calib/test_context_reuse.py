@@ -143,3 +143,14 @@ def test_frame_jobs_give_the_same_results_in_workers_and_here(data: Dataset) -> 
         if a.theta is not None and b.theta is not None:
             np.testing.assert_array_equal(a.theta, b.theta)
             assert a.loss == b.loss
+
+
+def test_an_equal_fan_is_the_same_fan_whether_or_not_it_has_cached_its_mask(data: Dataset) -> None:
+    settings = CalibrationSettings()
+    frame = data.frames()[0]
+    fields = {field.name: getattr(data.fan, field.name) for field in dataclasses.fields(FanGeometry)}
+    used, fresh = FanGeometry(**fields), FanGeometry(**fields)
+    assert used.fan_mask.any()  # cached on the instance: an equal fan that has not been asked for it differs in state
+    first = build_frame_context(frame.ping.image, frame.cloud.points, used, settings, index=frame.index)
+    again = build_frame_context(frame.ping.image, frame.cloud.points, fresh, settings, index=frame.index)
+    assert again is first

@@ -353,10 +353,16 @@ def _inputs_key(
     """
     try:
         parts = [image_key, _array_digest(np.asarray(points)), _background_digest(background)]
-        parts.append(pickle.dumps((fan, settings, int(index)), protocol=pickle.HIGHEST_PROTOCOL))
+        parts.append(pickle.dumps((_fan_fields(fan), settings, int(index)), protocol=pickle.HIGHEST_PROTOCOL))
     except (TypeError, ValueError, pickle.PicklingError):
         return None
     return hashlib.sha1(b"".join(parts), usedforsecurity=False).digest()
+
+
+def _fan_fields(fan: FanGeometry) -> tuple[object, ...]:
+    """The fan's defining fields: pickling the fan itself would also pickle the masks it caches on first use
+    (``FanGeometry.fan_mask``), so the same fan would give another key once any code had asked for its mask."""
+    return tuple(getattr(fan, field.name) for field in dataclasses.fields(fan))
 
 
 def _background_digest(background: TargetBackground | None) -> bytes:
@@ -415,7 +421,9 @@ def _detect(
         mask, report = detect_targets(grey, fan, targets, background=background)
         return mask, None if report.kept else report.reason
     key = hashlib.sha1(
-        image_key + _background_digest(background) + pickle.dumps((fan, targets), protocol=pickle.HIGHEST_PROTOCOL),
+        image_key
+        + _background_digest(background)
+        + pickle.dumps((_fan_fields(fan), targets), protocol=pickle.HIGHEST_PROTOCOL),
         usedforsecurity=False,
     ).digest()
     found = _MASKS.get(key)
