@@ -58,7 +58,10 @@ def test_results_do_not_depend_on_the_number_of_workers(toy_data: Dataset) -> No
     assert one.checks is not None
     assert two.checks is not None
     assert dataclasses.replace(one.checks, seconds=0.0) == dataclasses.replace(two.checks, seconds=0.0)
-    assert one.verdict == two.verdict
+    # as plain JSON: a figure that was not measured is NaN, and NaN never equals itself
+    assert one.verdict is not None
+    assert two.verdict is not None
+    assert one.verdict.to_dict() == two.verdict.to_dict()
     assert one.joint is not None
     assert two.joint is not None
     np.testing.assert_array_equal(one.joint.theta, two.joint.theta)
