@@ -210,6 +210,17 @@ def flipped_z(data: Dataset) -> Dataset:
     return dataclasses.replace(data, clouds=clouds, truth=None)
 
 
+def fov_redrawn(data: Dataset, stated: float) -> Dataset:
+    """``data``'s images re-drawn for a stated horizontal aperture of ``stated`` radians (``redrawn_with_hfov``), the
+    truth kept with its azimuth scale times ``stated / true``: a target at display azimuth ``a`` of the true fan
+    shows at ``a * stated / true`` of the stated one, which is what s_alpha is there to absorb, so the benchmark
+    can print how far off the calibration is."""
+    assert data.truth is not None
+    truth = data.truth.calibration
+    kept = dataclasses.replace(truth, s_alpha=truth.s_alpha * stated / data.fan.hfov)
+    return dataclasses.replace(wrong_fov(data, stated), truth=dataclasses.replace(data.truth, calibration=kept))
+
+
 def _no_truth(data: Dataset) -> Dataset:
     """A broken run whose calibration error is not the question (the benchmark then prints no error)."""
     return dataclasses.replace(data, truth=None)
@@ -280,11 +291,11 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
     "thinnedclouds": lambda seed, frames: (thinned_clouds(simulate(_config(seed, frames)), 3), 0.0),
     "halfrateclouds": lambda seed, frames: (every_other_cloud(simulate(_config(seed, frames))), 0.0),
     "hfov110for130": lambda seed, frames: (
-        wrong_fov(simulate(_config(seed, frames)), math.radians(110.0)),
+        fov_redrawn(simulate(_config(seed, frames)), math.radians(110.0)),
         0.0,
     ),
     "hfov150for130": lambda seed, frames: (
-        wrong_fov(simulate(_config(seed, frames)), math.radians(150.0)),
+        fov_redrawn(simulate(_config(seed, frames)), math.radians(150.0)),
         0.0,
     ),
     "zflip": lambda seed, frames: (flipped_z(simulate(_config(seed, frames))), 0.0),
@@ -352,9 +363,10 @@ def _line(name: str, data: Dataset, offset: float, jobs: int) -> tuple[str, str]
     reasons = "; ".join(reason.split(":")[0][:60] for reason in result.verdict.reasons)
     if data.truth is not None:  # good runs: is the calibration itself right? (a fail of a wrong result is right)
         error = result.calibration.as_array() - data.truth.calibration.as_array()
-        reasons = f"error d_y {100 * error[0]:+.1f} cm, psi {math.degrees(error[1]):+.2f} deg" + (
-            f"; {reasons}" if reasons else ""
-        )
+        reasons = (
+            f"error d_y {100 * error[0]:+.1f} cm, psi {math.degrees(error[1]):+.2f} deg, "
+            f"s_r {100 * error[2]:+.1f} %, s_alpha {100 * error[3]:+.1f} %"
+        ) + (f"; {reasons}" if reasons else "")
     row = (
         f"| {name} | {result.verdict.status} | " + " | ".join(cells) + f" | {checks:.1f} | {seconds:.1f} | {reasons} |"
     )
