@@ -16,6 +16,7 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Generic, TypeVar
 
 import cv2
 import numpy as np
@@ -300,24 +301,27 @@ class _Built:
     skipped: str | None
 
 
-class _ContextCache:
-    """A small thread-safe LRU of built contexts keyed by the digest of their inputs."""
+_Value = TypeVar("_Value")
+
+
+class _Lru(Generic[_Value]):
+    """A small thread-safe LRU keyed by digests (the contexts' and the detector masks' caches)."""
 
     def __init__(self, entries: int) -> None:
         self._entries = entries
-        self._items: OrderedDict[bytes, _Built] = OrderedDict()
+        self._items: OrderedDict[bytes, _Value] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, key: bytes) -> _Built | None:
+    def get(self, key: bytes) -> _Value | None:
         with self._lock:
-            built = self._items.get(key)
-            if built is not None:
+            found = self._items.get(key)
+            if found is not None:
                 self._items.move_to_end(key)
-            return built
+            return found
 
-    def put(self, key: bytes, built: _Built) -> None:
+    def put(self, key: bytes, value: _Value) -> None:
         with self._lock:
-            self._items[key] = built
+            self._items[key] = value
             self._items.move_to_end(key)
             while len(self._items) > self._entries:
                 self._items.popitem(last=False)
@@ -327,7 +331,7 @@ class _ContextCache:
             self._items.clear()
 
 
-_CACHE = _ContextCache(_CACHE_ENTRIES)
+_CACHE: _Lru[_Built] = _Lru(_CACHE_ENTRIES)
 
 
 def _array_digest(array: NDArray[np.generic]) -> bytes:
@@ -377,34 +381,8 @@ def _background_digest(background: TargetBackground | None) -> bytes:
 _DETECTOR_ENTRIES = 64
 
 
-class _Masks:
-    """A small thread-safe LRU of detector results: ``(box, mask on the box)`` or the refusal reason."""
-
-    def __init__(self, entries: int) -> None:
-        self._entries = entries
-        self._items: OrderedDict[bytes, tuple[Crop | None, NDArray[np.bool_] | None, str | None]] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def get(self, key: bytes) -> tuple[Crop | None, NDArray[np.bool_] | None, str | None] | None:
-        with self._lock:
-            found = self._items.get(key)
-            if found is not None:
-                self._items.move_to_end(key)
-            return found
-
-    def put(self, key: bytes, value: tuple[Crop | None, NDArray[np.bool_] | None, str | None]) -> None:
-        with self._lock:
-            self._items[key] = value
-            self._items.move_to_end(key)
-            while len(self._items) > self._entries:
-                self._items.popitem(last=False)
-
-    def clear(self) -> None:
-        with self._lock:
-            self._items.clear()
-
-
-_MASKS = _Masks(_DETECTOR_ENTRIES)
+# a detector result: ``(box, mask on the box)``, or the refusal reason
+_MASKS: _Lru[tuple[Crop | None, NDArray[np.bool_] | None, str | None]] = _Lru(_DETECTOR_ENTRIES)
 
 
 def _detect(
