@@ -11,6 +11,7 @@ they reach scipy.
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -18,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from fls3d.calib.boxed_mi import boxed_objective
 from fls3d.calib.coarse import theta_bounds
 from fls3d.calib.context import FrameContext
 from fls3d.calib.losses import loss_inputs, weighted_loss
@@ -77,9 +79,27 @@ def _remembered(known: dict[bytes, float], theta: NDArray[np.float64], compute: 
     return value
 
 
+_Objective = Callable[[NDArray[np.float64]], float]
+_OBJECTIVES: dict[int, tuple[weakref.ref[FrameContext], LossWeights, _Objective | None]] = {}
+
+
 def frame_objective(context: FrameContext, theta: NDArray[np.float64], weights: LossWeights) -> float:
-    """The combined loss of ``theta`` on one frame (finite: non-finite values become the penalty)."""
-    return weighted_loss(context, theta, weights)
+    """The combined loss of ``theta`` on one frame (finite: non-finite values become the penalty).
+
+    At the default settings (mutual information alone) the value comes from
+    :func:`fls3d.calib.boxed_mi.boxed_objective`, which works on the projected points' box instead of the whole
+    crop and gives :func:`~fls3d.calib.losses.weighted_loss`'s value to the bit; elsewhere from that function.
+    """
+    key = id(context)
+    cached = _OBJECTIVES.get(key)
+    if cached is not None and cached[0]() is context and cached[1] is weights:
+        boxed = cached[2]
+    else:
+        boxed = boxed_objective(context, weights)
+        _OBJECTIVES[key] = (weakref.ref(context, lambda _ref: _OBJECTIVES.pop(key, None)), weights, boxed)
+    if boxed is None:
+        return weighted_loss(context, theta, weights)
+    return boxed(np.asarray(theta, dtype=np.float64))
 
 
 def weighted_loss_vector(

@@ -1,0 +1,175 @@
+"""The default objective (mutual information alone) evaluated on the projected points' box: the same value.
+
+Powell scores ~70 thetas a frame, and at the default settings the objective is ``mi`` alone
+(:mod:`fls3d.calib.terms.mi`): project the selected points, splat them on the frame's crop, blur the raster onto
+the MI grid with ``cv2.pyrDown`` and correct the frame's FLS histogram at the grid cells the cloud reaches. The
+generic path (:func:`fls3d.calib.losses.weighted_loss`) allocates, splats into and blurs the whole
+~480 x 780 px crop, while the points cover a box of 40-80 % of it and the blur reaches only 2 px beyond them.
+
+:func:`boxed_objective` does the same arithmetic on the points' box only: the bilinear sums are taken exactly as
+:func:`fls3d.features.rasterize_points` takes them (the same ``np.add.at`` in the same order), the box is widened
+by blank pixels past the blur's reach and aligned to the grid's rows and columns, so the blur of the box is the
+blur of the crop at those cells (the filter reads only zeros across the box's edge, or the crop's own reflect-101
+border where the box reaches the crop's edge), and the cells outside the box are at density 0, which the frame's
+base histogram already counts. The joint table is the same integers, hence the value is bit-identical to the
+generic path's (tests/calib/test_boxed_mi.py holds it equal on many thetas, both fans).
+
+It applies only where that holds: ``mi`` the only weighted loss and the registry's own ``mi``, the sub-pixel
+raster, visibility weighting off, and a grid whose density level 0 is the blank raster's. The blur is the
+generic path's: ``pyrDown`` for the 5 px kernel on a stride-2 grid (the 600 px Oculus fan's defaults), else the
+extractor's Gaussian blur of the box, sampled (the 800 px fan's 7 px kernel). Anywhere else
+:func:`boxed_objective` returns ``None`` and the caller uses the generic path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from fls3d.calib.context import FrameContext
+from fls3d.calib.losses import project_inside
+from fls3d.calib.registry import loss_spec
+from fls3d.calib.terms import mi
+from fls3d.calib.weights import LossWeights
+from fls3d.features.contours import _splat_buffer
+from fls3d.geometry import inside_fan
+
+__all__ = ["boxed_objective"]
+
+
+def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[NDArray[np.float64]], float] | None:
+    """``theta -> weighted loss`` of ``context`` on the points' box, or ``None`` where it would not be exact.
+
+    Args:
+        context: the frame.
+        weights: loss weights and scales; only ``mi`` may carry weight.
+
+    Returns:
+        A function of a ``(4,)`` theta ``[d_y m, psi rad, s_r, s_alpha]`` (scales positive) giving the value of
+        :func:`fls3d.calib.losses.weighted_loss` to the bit, or ``None`` when the settings or weights are not the
+        ones this form reproduces (see the module docstring).
+    """
+    weighted = [
+        (name, float(weight), float(scale))
+        for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True)
+        if weight > 0
+    ]
+    losses = context.settings.losses
+    if (
+        len(weighted) != 1
+        or weighted[0][0] != "mi"
+        or loss_spec("mi").compute is not mi.SPEC.compute
+        or not losses.subpixel
+        or losses.visibility != "off"
+    ):
+        return None
+    grid = mi.mi_grid(context)
+    if grid.threshold < 1:
+        return None
+    _, weight, scale = weighted[0]
+    stride = grid.stride
+    extractor = context.extractor
+    pyramid = stride == 2 and extractor.blur_px == 5  # what CloudContourExtractor.blur_sampled does there
+    # Blank pixels kept around the splatted points: a k x k blur reads k // 2 px across the box's edge and, by
+    # reflect-101, as many inside it, so k // 2 + 1 blank rows and columns make the box's blur the crop's;
+    # rounded up to the grid's stride, so that the box's origin is a grid cell.
+    margin = -(-(extractor.blur_px // 2 + 1) // stride) * stride
+    crop = context.crop
+    height, width = crop.shape
+    bins = grid.bins
+    size = bins * bins
+    fls_row = grid.fls_row
+    penalty = losses.penalty
+    project = _projection(context)
+
+    def objective(theta: NDArray[np.float64]) -> float:
+        if not (theta[2] > 0 and theta[3] > 0):
+            raise ValueError("theta scales must be positive")  # the generic path's check; callers clip to bounds
+        u, v = project(theta)
+        # fls3d.features.contours._splat, step for step, up to where it writes the whole padded crop
+        cols = u - crop.col0 - 0.5
+        rows = v - crop.row0 - 0.5
+        keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
+        cols, rows = cols[keep], rows[keep]
+        counts = grid.base
+        if cols.size:
+            col0 = np.floor(cols)
+            row0 = np.floor(rows)
+            fc, fr = cols - col0, rows - row0
+            top = row0.astype(np.intp)
+            left = col0.astype(np.intp)
+            # the raster pixels a point touches are (top..top + 1, left..left + 1), those inside the crop drawn
+            row_lo = max(0, int(top.min()) - margin) // stride * stride
+            col_lo = max(0, int(left.min()) - margin) // stride * stride
+            row_hi = min(height, int(top.max()) + 2 + margin)
+            col_hi = min(width, int(left.max()) + 2 + margin)
+            # the box with a one-pixel ring, as _splat pads the crop: a point's four pixels always have an index
+            box_height, box_width = row_hi - row_lo, col_hi - col_lo
+            ring_width = box_width + 2
+            flat = (top - (row_lo - 1)) * ring_width + (left - (col_lo - 1))
+            index = np.concatenate([flat, flat + 1, flat + ring_width, flat + ring_width + 1])
+            share = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
+            # the same sums in the same order as _splat's (np.add.at adds each pixel's shares in input order)
+            total = _splat_buffer((box_height + 2) * ring_width)
+            try:
+                np.add.at(total, index, share)
+                values = np.minimum(total[index] * 255.0, 255.0).astype(np.uint8)
+            finally:
+                total[index] = 0.0
+            ringed = np.zeros((box_height + 2) * ring_width, dtype=np.uint8)
+            ringed[index] = values
+            box = ringed.reshape(box_height + 2, ring_width)[1:-1, 1:-1]
+            if box.size:
+                if pyramid:
+                    sampled = np.asarray(cv2.pyrDown(box), dtype=np.uint8)
+                else:
+                    sampled = np.ascontiguousarray(extractor.blur(box)[::stride, ::stride])
+                box_columns = sampled.shape[1]
+                hot = np.flatnonzero(sampled >= grid.threshold)
+                if hot.size:
+                    hot_row, hot_col = np.divmod(hot, box_columns)
+                    table_row = fls_row[hot_row + row_lo // stride, hot_col + col_lo // stride]
+                    on_grid = table_row >= 0
+                    table_row = table_row[on_grid]
+                    density = grid.levels[sampled.reshape(-1)[hot[on_grid]]]
+                    counts = grid.base + np.bincount(table_row + density, minlength=size)
+                    counts -= np.bincount(table_row, minlength=size)
+        value = 0.0
+        value += weight * -mi.information_of_counts(counts, bins) / scale
+        return value if math.isfinite(value) else penalty
+
+    return objective
+
+
+def _projection(
+    context: FrameContext,
+) -> Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """:func:`fls3d.calib.losses.project_inside` of ``context`` for one theta at a time, without the block
+    machinery of :func:`fls3d.geometry.project_many`: the same float operations on the same operands in the same
+    order (a float64 cloud; any other dtype takes ``project_inside`` itself)."""
+    x, y, fan = context.x, context.y, context.fan
+    if x.dtype != np.float64 or y.dtype != np.float64:
+        return lambda theta: project_inside(context, theta)
+    pixels_per_metre = np.float64(fan.pixels_per_metre)
+    centre = np.float64(fan.w / 2)
+    bottom = np.float64(fan.height)
+
+    def project(theta: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        dy, yaw, s_r, s_alpha = (float(value) for value in theta)
+        c, s = math.cos(yaw), math.sin(yaw)
+        x_f = c * x - s * y
+        y_f = s * x + c * y + dy
+        radius = np.hypot(x_f, y_f)
+        angle = s_alpha * np.arctan2(y_f, x_f)
+        display_range = s_r * radius
+        r_px = display_range * pixels_per_metre
+        u = centre + r_px * np.sin(angle)
+        v = bottom - r_px * np.cos(angle)
+        inside = inside_fan(u, v, display_range, angle, fan)
+        return u[inside], v[inside]
+
+    return project

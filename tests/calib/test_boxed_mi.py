@@ -1,0 +1,101 @@
+"""The default objective on the points' box (calib.boxed_mi) gives the generic weighted loss's values to the bit."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fls3d.calib import CalibrationSettings, FrameContext, LossWeights, build_frame_context, optimize
+from fls3d.calib.boxed_mi import boxed_objective
+from fls3d.calib.losses import weighted_loss
+from fls3d.calib.optimize import frame_objective, optimize_frame
+from fls3d.data import Dataset
+from fls3d.geometry import FanGeometry
+from fls3d.sim import SimConfig, simulate
+
+MI_ONLY = LossWeights(("mi",), np.ones(1), np.array([0.05]), np.full(1, np.nan), n_samples=0)
+
+
+def _frames(height: int, seed: int) -> tuple[Dataset, list[FrameContext]]:
+    data = simulate(SimConfig(frames=2, seed=seed, fan=FanGeometry(height=height)))
+    settings = CalibrationSettings()
+    contexts = [
+        build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings, index=frame.index)
+        for frame in data.frames()
+    ]
+    return data, contexts
+
+
+@pytest.fixture(scope="module")
+def small() -> tuple[Dataset, list[FrameContext]]:
+    return _frames(300, 4)
+
+
+def _thetas(data: Dataset, count: int) -> list[np.ndarray]:
+    assert data.truth is not None
+    truth = data.truth.calibration.as_array()
+    rng = np.random.default_rng(11)
+    near = [truth + rng.normal(0.0, [0.05, 0.02, 0.02, 0.02]) for _ in range(count)]
+    # far off: most of the cloud beside the crop, and the points off the fan altogether
+    return [*near, truth + np.array([0.8, 0.3, 0.2, -0.2]), np.array([0.0, 0.0, 1.0, 1.0]), truth * [1, 1, 9, 1]]
+
+
+@pytest.mark.parametrize("height", [300, 800])
+def test_the_boxed_objective_equals_the_weighted_loss_to_the_bit(height: int) -> None:
+    # 300 px: the 5 px blur on the stride-2 grid (pyrDown); 800 px: the 7 px Gaussian blur, sampled
+    data, contexts = _frames(height, 4)
+    for context in contexts:
+        boxed = boxed_objective(context, MI_ONLY)
+        assert boxed is not None
+        for theta in _thetas(data, 40):
+            assert boxed(theta) == weighted_loss(context, theta, MI_ONLY)
+
+
+def test_points_at_the_crop_edge_and_a_blank_raster_give_the_same_value(
+    small: tuple[Dataset, list[FrameContext]],
+) -> None:
+    data, contexts = small
+    assert data.truth is not None
+    truth = data.truth.calibration.as_array()
+    context = contexts[0]
+    boxed = boxed_objective(context, MI_ONLY)
+    assert boxed is not None
+    # shifts that push the cloud across each edge of the crop (the box then ends on the crop's own border)
+    for shift in np.linspace(-1.5, 1.5, 31):
+        moves = (np.array([shift, 0, 0, 0]), np.array([0, shift / 3, 0, 0]), np.array([0, 0, shift / 3, 0]))
+        for theta in (truth + move for move in moves):
+            assert boxed(theta) == weighted_loss(context, theta, MI_ONLY)
+
+
+def test_other_objectives_take_the_generic_path(small: tuple[Dataset, list[FrameContext]]) -> None:
+    _, contexts = small
+    context = contexts[0]
+    two = LossWeights(("mi", "coverage"), np.array([0.5, 0.5]), np.array([0.05, 0.1]), np.full(2, np.nan), n_samples=0)
+    assert boxed_objective(context, two) is None
+    losses = context.settings.losses
+    for changed in (dataclasses.replace(losses, subpixel=False), dataclasses.replace(losses, visibility="all")):
+        settings = dataclasses.replace(context.settings, losses=changed)
+        assert boxed_objective(dataclasses.replace(context, settings=settings), MI_ONLY) is None
+    # a weight of zero on another loss keeps the boxed form
+    zero = LossWeights(("mi", "coverage"), np.array([1.0, 0.0]), np.array([0.05, 0.1]), np.full(2, np.nan), n_samples=0)
+    assert boxed_objective(context, zero) is not None
+
+
+def test_the_per_frame_search_takes_the_same_path(
+    small: tuple[Dataset, list[FrameContext]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    data, contexts = small
+    assert data.truth is not None
+    start = data.truth.calibration.as_array() + np.array([0.01, 0.005, 0.005, -0.005])
+    settings = CalibrationSettings().optimizer
+    boxed = [optimize_frame(context, start, MI_ONLY, settings) for context in contexts]
+    assert frame_objective(contexts[0], start, MI_ONLY) == weighted_loss(contexts[0], start, MI_ONLY)
+    monkeypatch.setattr(optimize, "boxed_objective", lambda context, weights: None)
+    monkeypatch.setattr(optimize, "_OBJECTIVES", {})
+    generic = [optimize_frame(context, start, MI_ONLY, settings) for context in contexts]
+    for fast, slow in zip(boxed, generic, strict=True):
+        np.testing.assert_array_equal(fast.theta, slow.theta)
+        assert fast.loss == slow.loss
+        assert fast.n_evaluations == slow.n_evaluations
