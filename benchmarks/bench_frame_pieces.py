@@ -9,6 +9,8 @@ recording (seed 0), start 1 cm / 0.3 deg / 0.5 % off the truth. Rows the older t
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import inspect
 import os
 import time
@@ -56,12 +58,18 @@ def main() -> None:
             lambda: build_frame_context(image, points, data.fan, settings, index=frame.index, **fresh),
             5,
         ),
-        ("one objective evaluation (MI only)", lambda: weighted_loss(context, theta, weights), 100),
+        ("one objective evaluation (MI only, `weighted_loss`)", lambda: weighted_loss(context, theta, weights), 100),
         ("- projection and fan test", lambda: project_inside(context, theta), 100),
         ("- sub-pixel splat", lambda: rasterize_points(u, v, context.crop, subpixel=True), 100),
         ("- GaussianBlur of the crop", lambda: context.extractor.blur(raster), 100),
         ("- sparse joint table from the blurred crop", lambda: mi.sparse_joint_counts(grid, blurred), 100),
     ]
+    if importlib.util.find_spec("fls3d.calib.boxed_mi") is not None:  # session 8's form; older trees lack it
+        boxed = importlib.import_module("fls3d.calib.boxed_mi").boxed_objective(context, weights)
+        rows.insert(
+            3,
+            ("one objective evaluation on the points' box (`boxed_mi`, what Powell calls)", lambda: boxed(theta), 100),
+        )
     if hasattr(context.extractor, "blur_sampled"):
         rows.append(("- the grid's blur (blur_sampled)", lambda: context.extractor.blur_sampled(raster, 2), 100))
     print(f"crop {context.crop.height} x {context.crop.width} px, {context.x.size} points")

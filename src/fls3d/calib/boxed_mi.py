@@ -159,7 +159,7 @@ def _projection(
     bottom = np.float64(fan.height)
 
     def project(theta: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        dy, yaw, s_r, s_alpha = (float(value) for value in theta)
+        dy, yaw, s_r, s_alpha = theta.tolist()
         c, s = math.cos(yaw), math.sin(yaw)
         x_f = c * x - s * y
         y_f = s * x + c * y + dy
