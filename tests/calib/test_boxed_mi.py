@@ -9,6 +9,7 @@ import pytest
 
 from fls3d.calib import CalibrationSettings, FrameContext, LossWeights, build_frame_context, optimize
 from fls3d.calib.boxed_mi import boxed_objective
+from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import weighted_loss
 from fls3d.calib.optimize import frame_objective, optimize_frame
 from fls3d.data import Dataset
@@ -99,3 +100,17 @@ def test_the_per_frame_search_takes_the_same_path(
         np.testing.assert_array_equal(fast.theta, slow.theta)
         assert fast.loss == slow.loss
         assert fast.n_evaluations == slow.n_evaluations
+
+
+def test_bad_thetas_are_refused_as_the_generic_path_refuses_them(small: tuple[Dataset, list[FrameContext]]) -> None:
+    _, contexts = small
+    context = contexts[0]
+    for bad, message in (
+        (np.array([0.0, np.nan, 1.0, 1.0]), "4 finite numbers"),
+        (np.array([0.0, 0.0, 1.0]), "4 finite numbers"),
+        (np.array([0.0, 0.0, -1.0, 1.0]), "scales must be positive"),
+    ):
+        with pytest.raises(CalibrationError, match=message):
+            weighted_loss(context, bad, MI_ONLY)
+        with pytest.raises(CalibrationError, match=message):
+            frame_objective(context, bad, MI_ONLY)

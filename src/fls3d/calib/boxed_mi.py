@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fls3d.calib.context import FrameContext
+from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import project_inside
 from fls3d.calib.registry import loss_spec
 from fls3d.calib.terms import mi
@@ -87,9 +88,13 @@ def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[ND
     project = _projection(context)
 
     def objective(theta: NDArray[np.float64]) -> float:
-        if not (theta[2] > 0 and theta[3] > 0):
-            raise ValueError("theta scales must be positive")  # the generic path's check; callers clip to bounds
-        u, v = project(theta)
+        values = theta.tolist()
+        # the generic path's checks (fls3d.calib.losses.as_theta and loss_inputs), with its messages
+        if len(values) != 4 or not all(math.isfinite(value) for value in values):
+            raise CalibrationError(f"theta must be 4 finite numbers (dy m, psi rad, s_r, s_alpha), got {theta!r}")
+        if values[2] <= 0 or values[3] <= 0:
+            raise CalibrationError(f"theta scales must be positive, got s_r={values[2]}, s_alpha={values[3]}")
+        u, v = project(values, theta)
         # fls3d.features.contours._splat, step for step, up to where it writes the whole padded crop
         cols = u - crop.col0 - 0.5
         rows = v - crop.row0 - 0.5
@@ -145,21 +150,22 @@ def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[ND
     return objective
 
 
-def _projection(
-    context: FrameContext,
-) -> Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]:
-    """:func:`fls3d.calib.losses.project_inside` of ``context`` for one theta at a time, without the block
+_Projection = Callable[[list[float], NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
+
+
+def _projection(context: FrameContext) -> _Projection:
+    """:func:`fls3d.calib.losses.project_inside` of ``context`` for one theta (``values`` its floats), without the block
     machinery of :func:`fls3d.geometry.project_many`: the same float operations on the same operands in the same
     order (a float64 cloud; any other dtype takes ``project_inside`` itself)."""
     x, y, fan = context.x, context.y, context.fan
     if x.dtype != np.float64 or y.dtype != np.float64:
-        return lambda theta: project_inside(context, theta)
+        return lambda values, theta: project_inside(context, theta)
     pixels_per_metre = np.float64(fan.pixels_per_metre)
     centre = np.float64(fan.w / 2)
     bottom = np.float64(fan.height)
 
-    def project(theta: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        dy, yaw, s_r, s_alpha = theta.tolist()
+    def project(values: list[float], theta: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        dy, yaw, s_r, s_alpha = values
         c, s = math.cos(yaw), math.sin(yaw)
         x_f = c * x - s * y
         y_f = s * x + c * y + dy

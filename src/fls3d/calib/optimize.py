@@ -90,6 +90,11 @@ def frame_objective(context: FrameContext, theta: NDArray[np.float64], weights: 
     :func:`fls3d.calib.boxed_mi.boxed_objective`, which works on the projected points' box instead of the whole
     crop and gives :func:`~fls3d.calib.losses.weighted_loss`'s value to the bit; elsewhere from that function.
     """
+    return _objective_of(context, weights)(np.asarray(theta, dtype=np.float64).reshape(-1))
+
+
+def _objective_of(context: FrameContext, weights: LossWeights) -> _Objective:
+    """``theta -> frame_objective(context, theta, weights)``: the boxed form when it applies (kept per context)."""
     key = id(context)
     cached = _OBJECTIVES.get(key)
     if cached is not None and cached[0]() is context and cached[1] is weights:
@@ -98,8 +103,8 @@ def frame_objective(context: FrameContext, theta: NDArray[np.float64], weights: 
         boxed = boxed_objective(context, weights)
         _OBJECTIVES[key] = (weakref.ref(context, lambda _ref: _OBJECTIVES.pop(key, None)), weights, boxed)
     if boxed is None:
-        return weighted_loss(context, theta, weights)
-    return boxed(np.asarray(theta, dtype=np.float64))
+        return lambda theta: weighted_loss(context, theta, weights)
+    return boxed
 
 
 def weighted_loss_vector(
@@ -145,13 +150,16 @@ def optimize_frame(
     evaluations = 0
     known: dict[bytes, float] = {}
 
+    loss_of = _objective_of(context, weights)
+
     def objective(z: NDArray[np.float64]) -> float:
         nonlocal evaluations
         evaluations += 1
-        if not np.all(np.isfinite(z)):
+        if not np.isfinite(z).all():
             return penalty
-        theta = np.clip(start + basis @ np.clip(z, z_low, z_high), lower, upper)
-        return _remembered(known, theta, lambda: frame_objective(context, theta, weights))
+        # np.clip's own arithmetic (maximum, then minimum) without its Python-level dispatch, ~10 us a call
+        theta = np.minimum(np.maximum(start + basis @ np.minimum(np.maximum(z, z_low), z_high), lower), upper)
+        return _remembered(known, theta, lambda: loss_of(theta))
 
     loss_start = objective(np.zeros(4))
     z_first, loss_first = np.zeros(4), loss_start
@@ -289,13 +297,14 @@ def refine_jointly(
     evaluations = 0
     known: dict[bytes, float] = {}
 
+    losses_of = [_objective_of(context, weights) for context in contexts]
+    low_box = -box
+
     def objective(z: NDArray[np.float64]) -> float:
         nonlocal evaluations
         evaluations += 1
-        theta = np.clip(start + basis @ np.clip(z, -box, box), lower, upper)
-        return _remembered(
-            known, theta, lambda: float(np.mean([frame_objective(context, theta, weights) for context in contexts]))
-        )
+        theta = np.minimum(np.maximum(start + basis @ np.minimum(np.maximum(z, low_box), box), lower), upper)
+        return _remembered(known, theta, lambda: float(np.mean([loss_of(theta) for loss_of in losses_of])))
 
     loss_start = objective(np.zeros(4))
     result = minimize(
