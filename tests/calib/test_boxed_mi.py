@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
+import weakref
 
 import numpy as np
 import pytest
@@ -114,3 +116,26 @@ def test_bad_thetas_are_refused_as_the_generic_path_refuses_them(small: tuple[Da
             weighted_loss(context, bad, MI_ONLY)
         with pytest.raises(CalibrationError, match=message):
             frame_objective(context, bad, MI_ONLY)
+
+
+def test_the_kept_objective_does_not_keep_its_context_alive() -> None:
+    data = simulate(SimConfig(frames=1, seed=4, fan=FanGeometry(height=300)))
+    frame = next(iter(data.frames()))
+    context = build_frame_context(
+        frame.ping.image,
+        frame.cloud.points,
+        data.fan,
+        CalibrationSettings(),
+        index=frame.index,
+        reuse=False,
+        keep=False,
+    )
+    assert data.truth is not None
+    frame_objective(context, data.truth.calibration.as_array(), MI_ONLY)
+    assert id(context) in optimize._OBJECTIVES
+    alive = weakref.ref(context)
+    key = id(context)
+    del context
+    gc.collect()
+    assert alive() is None
+    assert key not in optimize._OBJECTIVES

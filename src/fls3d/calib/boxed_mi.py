@@ -32,7 +32,6 @@ from numpy.typing import NDArray
 
 from fls3d.calib.context import FrameContext
 from fls3d.calib.errors import CalibrationError
-from fls3d.calib.losses import project_inside
 from fls3d.calib.registry import loss_spec
 from fls3d.calib.terms import mi
 from fls3d.calib.weights import LossWeights
@@ -67,6 +66,8 @@ def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[ND
         or not losses.subpixel
         or losses.visibility != "off"
     ):
+        return None
+    if context.x.dtype != np.float64 or context.y.dtype != np.float64:
         return None
     grid = mi.mi_grid(context)
     if grid.threshold < 1:
@@ -156,10 +157,9 @@ _Projection = Callable[[list[float], NDArray[np.float64]], tuple[NDArray[np.floa
 def _projection(context: FrameContext) -> _Projection:
     """:func:`fls3d.calib.losses.project_inside` of ``context`` for one theta (``values`` its floats), without the block
     machinery of :func:`fls3d.geometry.project_many`: the same float operations on the same operands in the same
-    order (a float64 cloud; any other dtype takes ``project_inside`` itself)."""
+    order (a float64 cloud, which :func:`boxed_objective` checks). It holds the cloud, not the context, so that
+    the objective kept beside a context does not keep the context alive."""
     x, y, fan = context.x, context.y, context.fan
-    if x.dtype != np.float64 or y.dtype != np.float64:
-        return lambda values, theta: project_inside(context, theta)
     pixels_per_metre = np.float64(fan.pixels_per_metre)
     centre = np.float64(fan.w / 2)
     bottom = np.float64(fan.height)
