@@ -185,3 +185,20 @@ def test_bad_inputs_are_rejected() -> None:
         render_cloud(SCENE, POSE, turbidity=float("nan"), rng=np.random.default_rng(0))
     with pytest.raises(SimulationError, match="subrays"):
         Sonar3DSettings(subrays=0)
+
+
+def test_a_realistic_cloud_without_isolated_returns_renders() -> None:
+    """``SeaCloudSettings.isolated = 0`` is a valid setting (an ideal sensor): no spurious run, no crash, and the
+    cloud's surface points are the realistic cloud's less the spurious ones (same streams otherwise)."""
+    from fls3d.sim import SeaCloudSettings
+
+    def render(isolated: float) -> Cloud:
+        return render_cloud(
+            SCENE, POSE, info=INFO, rng=np.random.default_rng(3), sea=SeaCloudSettings(isolated=isolated, flicker=0.0)
+        )
+
+    ideal, realistic = render(0.0), render(0.06)
+    assert ideal.points.shape[0] > 1000
+    assert ideal.points.shape[0] == realistic.points.shape[0]
+    moved = np.any(ideal.points != realistic.points, axis=1)
+    assert 0.01 < moved.mean() < 0.2  # about the 6 % of spurious returns, nothing else

@@ -146,6 +146,9 @@ class LossSettings:
         psf_tail_decay_m: decay length of that tail, metres (a sensor property; the power absorbs most of a
             mismatch).
         psf_tail_step_m, psf_tail_steps: the tail is drawn as this many copies of the cloud this far apart.
+        psf_beam_width: the FLS's horizontal -3 dB beam width, radians, for ``mi_sensor``
+            (:mod:`fls3d.calib.terms.mi_sensor`): a sensor property (Oculus M750d at 1.2 MHz: about 1 deg; the
+            receive beam widths of a ``ProjectedSonarImage``'s ping info where a recording carries them).
         visibility: draw the projected cloud as the FLS would hear it (:mod:`fls3d.calib.visibility`): each point
             splatted with the weight of its incidence seen from the FLS under the current theta (faces turned away
             from the FLS dropped), the FLS's vertical beam and the surface it stands for. ``"off"`` (the default;
@@ -175,6 +178,7 @@ class LossSettings:
     psf_tail_decay_m: float = 0.1
     psf_tail_step_m: float = 0.02
     psf_tail_steps: int = 8
+    psf_beam_width: float = math.radians(1.0)
     visibility: str = "off"
     visibility_exponent: float = 2.0
     visibility_beam: bool = False
@@ -197,7 +201,12 @@ class LossSettings:
             raise CalibrationError(f"mi_stride must be at least 1, got {self.mi_stride}")
         if not 0 <= self.psf_tail_power < float("inf"):
             raise CalibrationError(f"psf_tail_power must be a finite number >= 0, got {self.psf_tail_power}")
-        _positive("LossSettings", psf_tail_decay_m=self.psf_tail_decay_m, psf_tail_step_m=self.psf_tail_step_m)
+        _positive(
+            "LossSettings",
+            psf_tail_decay_m=self.psf_tail_decay_m,
+            psf_tail_step_m=self.psf_tail_step_m,
+            psf_beam_width=self.psf_beam_width,
+        )
         if self.psf_tail_steps < 1:
             raise CalibrationError(f"psf_tail_steps must be at least 1, got {self.psf_tail_steps}")
         if self.visibility not in _VISIBILITY_MODES:

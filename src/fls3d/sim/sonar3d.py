@@ -297,7 +297,8 @@ def _sea_ranges(
     base[run_of[spurious][::-1]] = result[spurious][::-1]
     near_range = info.range_min + fraction * np.maximum(base - 0.4 - info.range_min, 0.0)
     run_range = np.where(far, base + extra, near_range)
-    result = np.where(spurious, run_range[np.maximum(run_of, 0)], result)
+    if run_range.size:  # no spurious run at all (``isolated`` 0) leaves the ranges as they are
+        result = np.where(spurious, run_range[np.maximum(run_of, 0)], result)
     result = result + np.where(spurious, isolated_rng.standard_normal(rows.size) * 0.01, 0.0)
     result = np.clip(result, info.range_min, info.range_max)
     if sea.range_step_m > 0:
