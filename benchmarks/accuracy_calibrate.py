@@ -200,7 +200,12 @@ def main() -> None:
     parser.add_argument("--cases", type=int, default=20)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--only", default="default,turbidity,random,random2,physical,snapshot,profile")
-    parser.add_argument("--weights", choices=("mi", "spearman"), default="mi", help="loss weights to calibrate with")
+    parser.add_argument(
+        "--weights",
+        choices=("mi", "spearman", "mi_sensor"),
+        default="mi",
+        help="loss weights to calibrate with (mi_sensor: the cloud through the sensor PSF, registered here, --jobs 1)",
+    )
     parser.add_argument("--refine-frames", type=int, default=None, help="joint-refinement frames (0: off)")
     parser.add_argument(
         "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
@@ -219,6 +224,13 @@ def main() -> None:
     WORLD, SCENE, FIRST_SEED = options.world, options.scene, options.first_seed
     print(f"world {WORLD}, scene {SCENE}, detector {options.detector}")
     weights = dataclasses.replace(SETTINGS.weights, fixed=None) if options.weights == "spearman" else SETTINGS.weights
+    if options.weights == "mi_sensor":
+        from fls3d.calib.registry import LOSSES
+        from fls3d.calib.terms import mi_sensor
+
+        LOSSES[mi_sensor.SPEC.name] = mi_sensor.SPEC  # not a default loss: this process only (workers lack it)
+        weights = dataclasses.replace(SETTINGS.weights, fixed={"mi_sensor": 1.0})
+        print("objective: mi_sensor (the cloud through the sensor's beam and pulse, fls3d.calib.terms.mi_sensor)")
     refine = SETTINGS.refine
     if options.refine_frames is not None:
         refine = dataclasses.replace(refine, n_frames=options.refine_frames)

@@ -240,6 +240,10 @@ def main() -> None:
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--joint", choices=("yes", "no"), default="yes", help="no: the parabolas only")
     parser.add_argument("--loss", default="mi", help="the objective: a registered loss (mi_psf: the pulse tail's)")
+    parser.add_argument("--quadratic", choices=("yes", "no"), default="yes", help="no: skip the 4-D quadratic")
+    parser.add_argument(
+        "--set", default="", help="LossSettings changes, e.g. psf_tail_power=0,psf_beam_width=0.0175 (numbers)"
+    )
     args = parser.parse_args()
     global MI
     MI = LossWeights((args.loss,), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
@@ -250,6 +254,10 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     settings = CalibrationSettings()
+    if args.set:
+        changes = {key: float(value) for key, value in (item.split("=") for item in args.set.split(","))}
+        settings = dataclasses.replace(settings, losses=dataclasses.replace(settings.losses, **changes))
+        print(f"LossSettings changes: {changes}")
     for case in args.cases.split(","):
         scene, seed_text = case.split(":")
         default = seed_text.endswith("d")
@@ -263,7 +271,7 @@ def main() -> None:
             contexts, truth = contexts_of(change(base), patch, settings)
             joint = joint_offset(contexts, truth) if args.joint == "yes" else np.full(4, np.nan)
             vertex = parabola_vertices(contexts, truth)
-            quadratic = quadratic_vertex(contexts, truth)
+            quadratic = quadratic_vertex(contexts, truth) if args.quadratic == "yes" else np.full(4, np.nan)
             cells = " | ".join(f"{v:+.2f}" for v in (*joint, *vertex, *quadratic))
             label = f"{scene} {'default' if default else 'seed'} {seed} ({len(contexts)} frames)"
             print(f"| {label} | {name} | {cells} | {time.perf_counter() - start:.0f} |", flush=True)
