@@ -48,6 +48,7 @@ from fls3d.calib.rigid6 import (
     refine_rigid6,
     rigid6_frames,
     rigid6_start,
+    rigid6_verdict,
 )
 from fls3d.data import Dataset, PointLabel
 from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
@@ -371,6 +372,11 @@ def run_case(
             estimate=tape_estimate,
             held_uncertainty=_tape_uncertainty(tape),
         )
+    status = result.verdict.status if result.verdict is not None else "pass"
+    full_verdict = rigid6_verdict(status, dataclasses.replace(full, search=search, recovery=recovery)).status
+    tape_verdict = (
+        rigid6_verdict(status, dataclasses.replace(taped, recovery=tape_recovery)).status if taped is not None else "-"
+    )
     objects = _object_points(data, truth)
     if objects.shape[0] >= 4:
         try:  # the best fit uses the points inside the nominal aperture; there may be none
@@ -484,6 +490,7 @@ def run_case(
         "verdict": result.verdict.status if result.verdict is not None else "-",
         "search": search,
         "recovery": recovery.status if recovery is not None else "-",
+        "rigid6_verdict": f"{full_verdict} / {tape_verdict}",
         "tape_recovery": tape_recovery.status if tape_recovery is not None else "-",
         "interval": full.interval,
         "tape_interval": taped.interval if taped is not None else None,
@@ -533,12 +540,13 @@ def main() -> None:
     args = parser.parse_args()
     rows = []
     print(
-        "| case | mount (x,y,z; roll,pitch,yaw) | 4p verdict | recovery (0 / tape) | 4p est. px | best 4p px | "
+        "| case | mount (x,y,z; roll,pitch,yaw) | 4p verdict | recovery (0 / tape) | rigid6 verdict (0 / tape) | "
+        "4p est. px | best 4p px | "
         "recovered start px | rigid6 start px | rigid6 px | rigid6 tape px | held (at 0) | "
         "observable errors +- interval (held at 0; cm / deg / %) | tape: observable errors +- interval | "
         "fusion median / p95 cm (nearest significant surface) | AUC intensity / mask | stage s | resolution px |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     cases = [int(c) for c in args.only.split(",")] if args.only else range(args.first, args.first + args.cases)
     for index in cases:
         tape = None
@@ -570,7 +578,8 @@ def main() -> None:
         if search is not None:
             recovery += f" (search pitch {math.degrees(search.pitch):+.0f} deg, z {search.z * 100:+.0f} cm)"  # type: ignore[attr-defined]
         print(
-            f"| {index} | {_fmt_mount(mount)} | {row['verdict']} | {recovery} | {errors['4p']:.2f} | "
+            f"| {index} | {_fmt_mount(mount)} | {row['verdict']} | {recovery} | {row['rigid6_verdict']} | "
+            f"{errors['4p']:.2f} | "
             f"{errors['best4p']:.2f} | {errors['recovered']:.2f} | {errors['start']:.2f} | "
             f"{errors['rigid6']:.2f} | {errors['tape']:.2f} | {','.join(held) or '-'} | {shown or '-'} | "
             f"{tape_shown or '-'} | {fusion_text} | "

@@ -70,6 +70,7 @@ __all__ = [
     "Rigid6Frame",
     "Rigid6Result",
     "Rigid6Settings",
+    "Rigid6Verdict",
     "alignment_resolution_px",
     "aperture_search",
     "gate_dataset",
@@ -81,6 +82,7 @@ __all__ = [
     "rigid6_frames",
     "rigid6_loss",
     "rigid6_start",
+    "rigid6_verdict",
 ]
 
 VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(1.0), math.radians(1.0), math.radians(2.0), 0.02, 0.02)
@@ -209,6 +211,7 @@ class Rigid6Result:
             known as the held value: its ``sigma`` (the data's noise) hides that bias, this does not.
         search, recovery: where the 4-parameter result failed, the aperture search and the recovered start
             (:func:`aperture_search`, :func:`recover_start`) the stage ran from; None otherwise.
+        verdict: the full model's own verdict (:func:`rigid6_verdict`), None where not judged.
     """
 
     model: Rigid6
@@ -226,6 +229,7 @@ class Rigid6Result:
     interval: NDArray[np.float64] | None = None
     search: ApertureSearch | None = None
     recovery: Recovery | None = None
+    verdict: Rigid6Verdict | None = None
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -257,6 +261,7 @@ class Rigid6Result:
                 "interval": self._interval_dict(),
                 "aperture_search": self.search.to_dict() if self.search is not None else None,
                 "recovery": self.recovery.to_dict() if self.recovery is not None else None,
+                "verdict": self.verdict.to_dict() if self.verdict is not None else None,
             },
         }
 
@@ -968,4 +973,77 @@ def recover_start(
         status=status,
         n_candidates=len(candidates),
         seconds=time.perf_counter() - began,
+    )
+
+
+@dataclass(frozen=True)
+class Rigid6Verdict:
+    """The full model's verdict, beside the 4-parameter one (``calibrate --model rigid6`` exits on it).
+
+    Attributes:
+        status: ``"pass"``, ``"warn"`` or ``"fail"``.
+        reasons: why, in words (for ``pass`` what was held and at what).
+    """
+
+    status: str
+    reasons: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"status": ..., "reasons": [...]}``."""
+        return {"status": self.status, "reasons": list(self.reasons)}
+
+
+def rigid6_verdict(four_parameter_status: str, result: Rigid6Result) -> Rigid6Verdict:
+    """The full model's verdict from the 4-parameter verdict and what the stage did.
+
+    * The 4-parameter result passed: the full model refined it, ``pass`` (the held parameters named).
+    * It did not pass, but the recovery (:func:`recover_start`) passed its own per-frame check and the stage
+      estimated from the recovered start: ``warn``, never ``pass``: the 4-parameter checks (coverage, negative
+      control, time offset) were run on the failed theta, not on the recovered model, and the recovery's check
+      compares grid candidates only (session 7: every recovery that passed ended 1.5-4.1 px from the truth where
+      the 4-parameter result was 4-52 px off, none wrong; few cases).
+    * Otherwise everything is held at the 4-parameter result and its status stands (a ``fail`` stays ``fail``).
+
+    Args:
+        four_parameter_status: the 4-parameter verdict's status (``"pass"``, ``"warn"``, ``"fail"``).
+        result: the stage's result (with ``recovery`` and ``search`` where they ran).
+    """
+    if four_parameter_status not in ("pass", "warn", "fail"):
+        raise CalibrationError(f"a verdict status is pass, warn or fail, got {four_parameter_status!r}")
+    held = ", ".join(result.held) or "nothing"
+    estimated = bool(np.any(result.observability.observable))
+    if four_parameter_status == "pass":
+        return Rigid6Verdict("pass", (f"held (not seen by the data): {held}, at {result.held_source}",))
+    recovery = result.recovery
+    if recovery is not None and recovery.status == "pass" and estimated:
+        where = (
+            f" (aperture search: pitch {math.degrees(result.search.pitch):+.0f} deg, z {result.search.z:+.2f} m)"
+            if result.search is not None and result.search.found
+            else " (from the measured mount)"
+        )
+        return Rigid6Verdict(
+            "warn",
+            (
+                f"the 4-parameter result did not pass its checks ({four_parameter_status}); the full model was "
+                f"estimated from a start recovered from the vertical aperture{where}, which beat its best rival "
+                f"on {recovery.frame_wins} of {recovery.n_frames} frames",
+                "the 4-parameter checks were not rerun on the recovered model and the 4-parameter theta "
+                "([calibration_params]) is the one that failed: use the full pose, and check the overlays",
+                f"held (not seen by the data): {held}",
+            ),
+        )
+    why = (
+        "no recovery ran"
+        if recovery is None
+        else f"the recovered start did not pass its own check ({recovery.status}: it beat its best rival on "
+        f"{recovery.frame_wins} of {recovery.n_frames} frames)"
+    )
+    if recovery is None and result.search is not None and not result.search.found:
+        why = "the aperture search found no pitch that images the targets better than a level mount"
+    return Rigid6Verdict(
+        four_parameter_status,
+        (
+            f"the 4-parameter result did not pass its checks ({four_parameter_status}) and {why}: every "
+            "parameter is held at the 4-parameter result, nothing of the full pose is estimated",
+        ),
     )

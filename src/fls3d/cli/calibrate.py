@@ -244,6 +244,12 @@ def calibrate(
     if data.truth is not None:
         _truth_table(console, result, data.truth.calibration, data.truth.time_offset_s)
     _print_verdict(console, result)
+    if full is not None and full.verdict is not None:
+        # --model rigid6: the exit code follows the full model's verdict (a recovered pitched mount warns).
+        _print_rigid6_verdict(console, full.verdict)
+        if full.verdict.status == "fail":
+            raise typer.Exit(1)
+        return
     if result.verdict is not None and result.verdict.status == "fail":
         raise typer.Exit(1)
 
@@ -262,6 +268,7 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
         refine_rigid6,
         rigid6_frames,
         rigid6_start,
+        rigid6_verdict,
     )
     from fls3d.geometry import MountPose
     from fls3d.io.mount import full_pose_frd, parse_mount
@@ -322,7 +329,10 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
         estimate=estimate,
         held_uncertainty=uncertainty,
     )
-    return dataclasses.replace(full, search=search, recovery=recovery)
+    full = dataclasses.replace(full, search=search, recovery=recovery)
+    if result.verdict is None:  # --no-checks: nothing to judge the full model by either
+        return full
+    return dataclasses.replace(full, verdict=rigid6_verdict(status, full))
 
 
 def _interval_text(full: Rigid6Result, index: int, angle: bool) -> str:
@@ -377,6 +387,14 @@ def _rigid6_summary(console: Any, full: Rigid6Result, data: Dataset) -> None:
         f"observability read at {full.resolution_px:.2f} px (the 4-parameter frames' spread); "
         f"loss {full.loss_start:.4g} -> {full.loss:.4g}"
     )
+
+
+def _print_rigid6_verdict(console: Any, verdict: Any) -> None:
+    """The full model's verdict (``fls3d.calib.rigid6.rigid6_verdict``), printed after the 4-parameter one."""
+    colour = {"pass": "green", "warn": "yellow", "fail": "red"}[verdict.status]
+    console.print(f"[bold {colour}]full-model (rigid6) verdict: {verdict.status.upper()}[/bold {colour}]")
+    for reason in verdict.reasons:
+        console.print(f"  [{colour}]-[/{colour}] {reason}")
 
 
 def _print_verdict(console: Any, result: CalibrationResult) -> None:
@@ -452,6 +470,8 @@ def _write_outputs(
             "held": list(rigid6.held),
             "held_source": rigid6.held_source,
         }
+        if rigid6.verdict is not None:
+            extra["rigid6"]["verdict"] = rigid6.verdict.to_dict()
     write_calibration_toml(out / CALIBRATION_TOML, result.calibration, extra_tables=extra)
     header, rows = _frames_table(result)
     folder.write_csv(FRAMES_CSV, header, rows)
