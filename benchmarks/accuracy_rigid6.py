@@ -328,7 +328,7 @@ def run_case(
     start, held_source, estimate = rigid6_start(theta), "0", not failed
     uncertainty = HELD_AT_ZERO_UNCERTAINTY
     search = recovery = None
-    if failed:
+    if result.verdict is not None and result.verdict.status == "fail":  # as `calibrate`: a warn is held whole
         search = aperture_search(all_frames, data.fan, result.settings)
         if search.found:
             recovery = recover_start(chosen, search.pose, result.weights)
@@ -351,7 +351,7 @@ def run_case(
 
     taped = tape_recovery = None
     if tape is not None:  # the same stage with a tape-measured mount holding what the data cannot see
-        if failed:
+        if result.verdict is not None and result.verdict.status == "fail":
             tape_recovery = recover_start(chosen, _tape_pose(truth, tape, index), result.weights)
             tape_estimate = tape_recovery.status == "pass"
             tape_start = (
@@ -361,7 +361,7 @@ def run_case(
             )
         else:
             tape_start = matched_start(chosen, theta, _tape_measured(theta, truth, tape, index))  # calibrate --mount
-            tape_estimate = True
+            tape_estimate = not failed  # a warned 4-parameter result is held whole
         taped = refine_rigid6(
             chosen,
             tape_start,

@@ -71,9 +71,9 @@ def main() -> None:
     parser.add_argument("--no-objective", action="store_true", help="skip the objective's optimum (the slow part)")
     args = parser.parse_args()
     print(
-        "| case | mount (x,y,z; roll,pitch,yaw) | scene | selected-point height span m (p5-p95) | sigma z cm / roll "
-        "deg / pitch deg | estimated (Fisher) | held at 0: LS x, y cm, yaw deg errors (px) | objective free from "
-        "truth: z cm, pitch deg errors (px) |"
+        "| case | mount (x,y,z; roll,pitch,yaw) | scene | selected points' elevation spread deg (p5-p95) | "
+        "sigma z cm / roll deg / pitch deg | estimated (Fisher) | held at 0: LS x, y cm, yaw deg errors (px) | "
+        "objective free from truth: z cm, pitch deg errors (px) |"
     )
     print("|---|---|---|---|---|---|---|---|")
     weights = LossWeights.equal(("mi",))
@@ -96,7 +96,8 @@ def main() -> None:
             points = np.concatenate(
                 [f.points[np.abs(truth.project(f.points, data.fan).elevation) <= aperture] for f in frames]  # type: ignore[operator]
             )
-            span = np.percentile(points[:, 2], 95) - np.percentile(points[:, 2], 5)
+            elevation = np.degrees(truth.project(points, data.fan).elevation)  # type: ignore[arg-type]
+            span = np.percentile(elevation, 95) - np.percentile(elevation, 5)
             # The Fisher sigma of z, roll, pitch with everything free (observability drops the worst first).
             full = observability(
                 frames, truth.as_array(), resolution_px=args.resolution, visible=FREE_ALL, aperture=aperture
@@ -115,7 +116,7 @@ def main() -> None:
                     f"({float(_pixel_error(objects, truth, free, data).mean()):.2f})"
                 )
             print(
-                f"| {index} | {_fmt_mount(mount)} | {kind} | {span:.2f} | {full.sigma[2] * 100:.1f} / "
+                f"| {index} | {_fmt_mount(mount)} | {kind} | {span:.1f} | {full.sigma[2] * 100:.1f} / "
                 f"{math.degrees(full.sigma[3]):.2f} / {math.degrees(full.sigma[4]):.2f} | {estimated} | "
                 f"{d[0] * 100:+.1f}, {d[1] * 100:+.1f}, {math.degrees(d[5]):+.2f} ({px0:.2f}) | {objective} |",
                 flush=True,

@@ -127,3 +127,22 @@ def test_intervals_widen_by_what_the_free_parameters_absorb_of_the_held_ones(
     assert set(widened.to_dict()["rigid6"]["interval"]) == {n for n, s in zip(RIGID6_NAMES, seen, strict=True) if s}
     with pytest.raises(Exception, match="held_uncertainty"):
         refine_rigid6(frames, truth, MI, settings=settings, held_uncertainty=(0.1,) * 3)
+
+
+def test_a_recovered_start_on_the_edge_of_its_grid_fails_whatever_its_wins(pitched: tuple[Dataset, Rigid6]) -> None:
+    data, truth = pitched
+    frames, _ = rigid6_frames(data.frames(), data.fan, CalibrationSettings(), count=3)
+    held = MountPose(x=truth.pose.x, z=truth.pose.z, roll=truth.pose.roll, pitch=truth.pose.pitch)
+    kwargs = {"offsets": (-0.5, -0.2), "yaws": tuple(math.radians(d) for d in (-10, 3))}
+    # The true range scale (1.03) inside the grid: the best is inside, the check is the frame wins alone.
+    inside = recover_start(frames, held, MI, scales=(0.95, 1.05, 1.15), **kwargs)  # type: ignore[arg-type]
+    assert inside.start.s_r == pytest.approx(1.05)
+    assert inside.on_edge == ()
+    share = inside.frame_wins / inside.n_frames
+    assert inside.status == ("pass" if share >= 0.8 else "warn" if share > 0.5 else "fail")
+    # The truth (1.03) below the grid's first value: the best sits on that end, and that fails the recovery.
+    beyond = recover_start(frames, held, MI, scales=(1.05, 1.1, 1.15), **kwargs)  # type: ignore[arg-type]
+    assert beyond.start.s_r == pytest.approx(1.05)
+    assert beyond.on_edge == ("s_r",)
+    assert beyond.status == "fail"
+    assert beyond.to_dict()["on_edge"] == ["s_r"]

@@ -44,7 +44,7 @@ def _pitched_recording(folder: Path) -> tuple[Path, Rigid6]:
     return write_native(data, folder / "pitched"), true_model(data.truth)
 
 
-def test_calibrate_rigid6_on_a_pitched_recording_says_what_it_recovered_and_exits_on_its_verdict(
+def test_calibrate_rigid6_on_a_pitched_recording_fails_honestly_and_says_what_it_held_or_recovered(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     dataset, truth = _pitched_recording(tmp_path)
@@ -54,11 +54,12 @@ def test_calibrate_rigid6_on_a_pitched_recording_says_what_it_recovered_and_exit
     document = json.loads((out / "calibration.json").read_text())
     rigid6 = document["rigid6"]
     verdict = rigid6["verdict"]
-    # The 4-parameter result fails on this mount; the full model's verdict decides the exit code.
+    # The 4-parameter result fails on this mount, and so does the full model: a recovered start is a candidate,
+    # never an answer (rigid6_verdict); the exit code follows.
     assert document["verdict"]["status"] == "fail"
-    assert verdict["status"] in ("warn", "fail")
-    assert code == (1 if verdict["status"] == "fail" else 0)
-    assert f"full-model (rigid6) verdict: {verdict['status'].upper()}" in printed
+    assert verdict["status"] == "fail"
+    assert code == 1
+    assert "full-model (rigid6) verdict: FAIL" in printed
     # The aperture search sees the FLS looking down, and the recovery ran from it.
     search = rigid6["aperture_search"]
     assert search["found"] is True
@@ -69,15 +70,12 @@ def test_calibrate_rigid6_on_a_pitched_recording_says_what_it_recovered_and_exit
     assert f"{recovery['frame_wins']} of {recovery['n_frames']} frames" in printed
     pose = document["pose"]
     if recovery["status"] == "pass":
-        # Recovered: estimated from the recovered start, never more than a warn, and nearer the truth than the
-        # failed 4-parameter start (it was 27 px off).
-        assert verdict["status"] == "warn"
+        # Recovered: the pose is estimated from the recovered start and written, labelled a candidate.
         assert any(document["observable"].values())
-        assert "recovered from the vertical aperture" in printed
+        assert "CANDIDATE" in printed
         assert abs(pose["pitch"] - truth.pose.pitch) < math.radians(6.0)
     else:
         # Not recovered: the honest answer is that nothing of the full pose is estimated.
-        assert verdict["status"] == "fail"
         assert rigid6["held"] == list(RIGID6_NAMES)
         assert not any(document["observable"].values())
         assert "nothing of the full pose is estimated" in printed
@@ -119,12 +117,13 @@ def _result(observable: bool, recovery_status: str | None) -> Rigid6Result:
     )
 
 
-def test_the_full_model_verdict_follows_the_four_parameter_one_unless_a_checked_recovery_estimated() -> None:
+def test_the_full_model_verdict_follows_the_four_parameter_one_and_a_recovery_stays_a_candidate() -> None:
     passed = rigid6_verdict("pass", _result(True, None))
     assert passed.status == "pass"
     assert "z, roll, pitch" in passed.reasons[0]
     recovered = rigid6_verdict("fail", _result(True, "pass"))
-    assert recovered.status == "warn"  # never a pass: the 4-parameter checks ran on the failed theta
+    assert recovered.status == "fail"  # a candidate: the 4-parameter checks ran on the failed theta
+    assert "CANDIDATE" in recovered.reasons[0]
     assert "5 of 5 frames" in recovered.reasons[0]
     assert rigid6_verdict("fail", _result(False, "warn")).status == "fail"
     assert "2 of 5 frames" in rigid6_verdict("fail", _result(False, "fail")).reasons[0]

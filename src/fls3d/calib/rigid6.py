@@ -869,6 +869,8 @@ class Recovery:
         status: ``"pass"`` (the start wins on at least 80 % of the frames), ``"warn"`` (on most) or ``"fail"``.
         n_candidates: grid candidates scored.
         seconds: wall time.
+        on_edge: the grid's parameters (``"y"``, ``"yaw"``, ``"s_r"``) at whose first or last value the best
+            candidate lies; any makes the status ``"fail"``.
     """
 
     start: Rigid6
@@ -880,6 +882,7 @@ class Recovery:
     status: str
     n_candidates: int
     seconds: float
+    on_edge: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-compatible summary (radians, metres)."""
@@ -892,6 +895,7 @@ class Recovery:
             "status": self.status,
             "n_candidates": self.n_candidates,
             "seconds": self.seconds,
+            "on_edge": list(self.on_edge),
         }
 
 
@@ -919,7 +923,11 @@ def recover_start(
     The check: the best candidate against the best *rival* (a candidate drawing the frames' points more than
     ``rival_px`` RMS elsewhere) frame by frame; ``"pass"`` where the best wins on at least 80 % of the frames,
     ``"warn"`` on more than half, else ``"fail"`` (the stage then holds everything, as after a failed
-    4-parameter result).
+    4-parameter result). A best candidate on the first or last value of the lateral offset, yaw or range scale
+    grid (of three values or more) fails whatever its wins: the grid spans twice the mounts the issue names, so the
+    loss is then preferring something outside it, a wrong basin (session 8, 12 frames: the two recoveries that
+    passed on their wins but ended 24 and 34 px off had s_r at 1.10 and 0.90, the grid's ends, against a true
+    1.03; docs/design/fullmodel.md).
 
     Raises:
         CalibrationError: no frames, or an empty grid.
@@ -963,6 +971,14 @@ def recover_start(
         wins, rival_loss, rival = len(frames), math.nan, None
     share = wins / len(frames)
     status = "pass" if share >= 0.8 else "warn" if share > 0.5 else "fail"
+    best_s_r, best_y, best_yaw = grid[best]
+    on_edge = tuple(
+        name
+        for name, value, values in (("y", best_y, offsets), ("yaw", best_yaw, yaws), ("s_r", best_s_r, scales))
+        if len(set(values)) > 2 and value in (min(values), max(values))
+    )
+    if on_edge:
+        status = "fail"
     return Recovery(
         start=Rigid6.from_array(candidates[best]),
         loss=float(mean[best]),
@@ -973,6 +989,7 @@ def recover_start(
         status=status,
         n_candidates=len(candidates),
         seconds=time.perf_counter() - began,
+        on_edge=on_edge,
     )
 
 
@@ -997,12 +1014,13 @@ def rigid6_verdict(four_parameter_status: str, result: Rigid6Result) -> Rigid6Ve
     """The full model's verdict from the 4-parameter verdict and what the stage did.
 
     * The 4-parameter result passed: the full model refined it, ``pass`` (the held parameters named).
-    * It did not pass, but the recovery (:func:`recover_start`) passed its own per-frame check and the stage
-      estimated from the recovered start: ``warn``, never ``pass``: the 4-parameter checks (coverage, negative
-      control, time offset) were run on the failed theta, not on the recovered model, and the recovery's check
-      compares grid candidates only (session 7: every recovery that passed ended 1.5-4.1 px from the truth where
-      the 4-parameter result was 4-52 px off, none wrong; few cases).
-    * Otherwise everything is held at the 4-parameter result and its status stands (a ``fail`` stays ``fail``).
+    * It failed, and the recovery (:func:`recover_start`) passed its own check so that the stage estimated from the
+      recovered start: still ``fail``. The recovered pose is written as a candidate, never as an answer: the
+      4-parameter checks (coverage, negative control, time offset) ran on the failed theta, not on it, and the
+      recovery's frame-by-frame check does not protect against a loss that prefers the same wrong basin in every
+      frame (session 8, 12 frames: of 8 recoveries that passed it, 3 ended 1.4-7.5 px from the truth, one 24,
+      one 34 and one 120 px; docs/design/fullmodel.md).
+    * Otherwise everything is held at the 4-parameter result and its status stands (a ``warn`` stays ``warn``).
 
     Args:
         four_parameter_status: the 4-parameter verdict's status (``"pass"``, ``"warn"``, ``"fail"``).
@@ -1022,13 +1040,14 @@ def rigid6_verdict(four_parameter_status: str, result: Rigid6Result) -> Rigid6Ve
             else " (from the measured mount)"
         )
         return Rigid6Verdict(
-            "warn",
+            "fail",
             (
-                f"the 4-parameter result did not pass its checks ({four_parameter_status}); the full model was "
-                f"estimated from a start recovered from the vertical aperture{where}, which beat its best rival "
-                f"on {recovery.frame_wins} of {recovery.n_frames} frames",
-                "the 4-parameter checks were not rerun on the recovered model and the 4-parameter theta "
-                "([calibration_params]) is the one that failed: use the full pose, and check the overlays",
+                f"the 4-parameter result did not pass its checks ({four_parameter_status}); the full pose written "
+                f"is a CANDIDATE estimated from a start recovered from the vertical aperture{where}, which beat its "
+                f"best rival on {recovery.frame_wins} of {recovery.n_frames} frames: not an answer",
+                "the 4-parameter checks were not rerun on the recovered model, and the recovery's own check does not "
+                "catch a loss that prefers the same wrong basin in every frame (measured: some recoveries that "
+                "passed it were 24-120 px off); confirm it with a measured mount (--mount) and the overlays",
                 f"held (not seen by the data): {held}",
             ),
         )
@@ -1036,7 +1055,13 @@ def rigid6_verdict(four_parameter_status: str, result: Rigid6Result) -> Rigid6Ve
         "no recovery ran"
         if recovery is None
         else f"the recovered start did not pass its own check ({recovery.status}: it beat its best rival on "
-        f"{recovery.frame_wins} of {recovery.n_frames} frames)"
+        f"{recovery.frame_wins} of {recovery.n_frames} frames"
+        + (
+            f"; it lies on the edge of its grid in {', '.join(recovery.on_edge)}, where the loss prefers a start "
+            "the grid does not hold: most likely a wrong basin)"
+            if recovery.on_edge
+            else ")"
+        )
     )
     if recovery is None and result.search is not None and not result.search.found:
         why = "the aperture search found no pitch that images the targets better than a level mount"

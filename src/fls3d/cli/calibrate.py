@@ -245,7 +245,7 @@ def calibrate(
         _truth_table(console, result, data.truth.calibration, data.truth.time_offset_s)
     _print_verdict(console, result)
     if full is not None and full.verdict is not None:
-        # --model rigid6: the exit code follows the full model's verdict (a recovered pitched mount warns).
+        # --model rigid6: the exit code follows the full model's verdict (a recovered candidate still fails).
         _print_rigid6_verdict(console, full.verdict)
         if full.verdict.status == "fail":
             raise typer.Exit(1)
@@ -297,7 +297,7 @@ def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, s
     )
     estimate = not failed
     search = recovery = None
-    if failed:
+    if status == "fail":  # a warned result is held whole: the recovery once made a 2 px warn 6 px (session 8)
         # A failed 4-parameter result at a large pitch: find where the vertical aperture points (or take the
         # measured mount), then a start from a grid scored on the points that aperture images; refine only if
         # that start passes its own per-frame check (docs/design/fullmodel.md, session 7).
