@@ -1018,8 +1018,8 @@ def rigid6_verdict(four_parameter_status: str, result: Rigid6Result) -> Rigid6Ve
       recovered start: still ``fail``. The recovered pose is written as a candidate, never as an answer: the
       4-parameter checks (coverage, negative control, time offset) ran on the failed theta, not on it, and the
       recovery's frame-by-frame check does not protect against a loss that prefers the same wrong basin in every
-      frame (session 8, 12 frames: of 8 recoveries that passed it, 3 ended 1.4-7.5 px from the truth, one 24,
-      one 34 and one 120 px; docs/design/fullmodel.md).
+      frame (session 8, 12 frames: of 9 recoveries that passed it, 4 ended 0.6-3.2 px from the truth, 2 at 6-7.5
+      px, 3 at 24, 34 and 120 px; docs/design/fullmodel.md).
     * Otherwise everything is held at the 4-parameter result and its status stands (a ``warn`` stays ``warn``).
 
     Args:
