@@ -20,7 +20,9 @@ Where the 4-parameter result does not pass its checks (an FLS pitched 10-14 deg 
 part of the cloud, and the paper's model then prefers a wrong basin), :func:`aperture_search` finds where the
 vertical aperture points (pitch and height, from the range profile of what it images) and :func:`recover_start`
 a start from a grid scored on the points each candidate's aperture images, with a per-frame check against the best
-rival; the stage refines from it only when that check passes (docs/design/fullmodel.md, session 7).
+rival; the stage refines from it only when that check passes (docs/design/fullmodel.md, session 7). The full model's
+own verdict (:func:`rigid6_verdict`) keeps such a recovered pose a candidate: it fails with the 4-parameter result
+(session 8).
 
 The resolution ``r`` comes from the 4-parameter run (:func:`alignment_resolution_px`: its per-frame spread over
 the square root of the frames averaged). Measured limits (docs/design/fullmodel.md): in the realistic world the
