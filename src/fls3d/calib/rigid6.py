@@ -20,7 +20,9 @@ Where the 4-parameter result does not pass its checks (an FLS pitched 10-14 deg 
 part of the cloud, and the paper's model then prefers a wrong basin), :func:`aperture_search` finds where the
 vertical aperture points (pitch and height, from the range profile of what it images) and :func:`recover_start`
 a start from a grid scored on the points each candidate's aperture images, with a per-frame check against the best
-rival; the stage refines from it only when that check passes (docs/design/fullmodel.md, session 7).
+rival; the stage refines from it only when that check passes (docs/design/fullmodel.md, session 7). The full model's
+own verdict (:func:`rigid6_verdict`) keeps such a recovered pose a candidate: it fails with the 4-parameter result
+(session 8).
 
 The resolution ``r`` comes from the 4-parameter run (:func:`alignment_resolution_px`: its per-frame spread over
 the square root of the frames averaged). Measured limits (docs/design/fullmodel.md): in the realistic world the
@@ -70,6 +72,7 @@ __all__ = [
     "Rigid6Frame",
     "Rigid6Result",
     "Rigid6Settings",
+    "Rigid6Verdict",
     "alignment_resolution_px",
     "aperture_search",
     "gate_dataset",
@@ -81,6 +84,7 @@ __all__ = [
     "rigid6_frames",
     "rigid6_loss",
     "rigid6_start",
+    "rigid6_verdict",
 ]
 
 VISIBLE_DEFAULT = (0.05, 0.05, 0.05, math.radians(1.0), math.radians(1.0), math.radians(2.0), 0.02, 0.02)
@@ -209,6 +213,7 @@ class Rigid6Result:
             known as the held value: its ``sigma`` (the data's noise) hides that bias, this does not.
         search, recovery: where the 4-parameter result failed, the aperture search and the recovered start
             (:func:`aperture_search`, :func:`recover_start`) the stage ran from; None otherwise.
+        verdict: the full model's own verdict (:func:`rigid6_verdict`), None where not judged.
     """
 
     model: Rigid6
@@ -226,6 +231,7 @@ class Rigid6Result:
     interval: NDArray[np.float64] | None = None
     search: ApertureSearch | None = None
     recovery: Recovery | None = None
+    verdict: Rigid6Verdict | None = None
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -257,6 +263,7 @@ class Rigid6Result:
                 "interval": self._interval_dict(),
                 "aperture_search": self.search.to_dict() if self.search is not None else None,
                 "recovery": self.recovery.to_dict() if self.recovery is not None else None,
+                "verdict": self.verdict.to_dict() if self.verdict is not None else None,
             },
         }
 
@@ -864,6 +871,8 @@ class Recovery:
         status: ``"pass"`` (the start wins on at least 80 % of the frames), ``"warn"`` (on most) or ``"fail"``.
         n_candidates: grid candidates scored.
         seconds: wall time.
+        on_edge: the grid's parameters (``"y"``, ``"yaw"``, ``"s_r"``) at whose first or last value the best
+            candidate lies; any makes the status ``"fail"``.
     """
 
     start: Rigid6
@@ -875,6 +884,7 @@ class Recovery:
     status: str
     n_candidates: int
     seconds: float
+    on_edge: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-compatible summary (radians, metres)."""
@@ -887,6 +897,7 @@ class Recovery:
             "status": self.status,
             "n_candidates": self.n_candidates,
             "seconds": self.seconds,
+            "on_edge": list(self.on_edge),
         }
 
 
@@ -914,7 +925,11 @@ def recover_start(
     The check: the best candidate against the best *rival* (a candidate drawing the frames' points more than
     ``rival_px`` RMS elsewhere) frame by frame; ``"pass"`` where the best wins on at least 80 % of the frames,
     ``"warn"`` on more than half, else ``"fail"`` (the stage then holds everything, as after a failed
-    4-parameter result).
+    4-parameter result). A best candidate on the first or last value of the lateral offset, yaw or range scale
+    grid (of three values or more) fails whatever its wins: the grid spans twice the mounts the issue names, so the
+    loss is then preferring something outside it, a wrong basin (session 8, 12 frames: the two recoveries that
+    passed on their wins but ended 24 and 34 px off had s_r at 1.10 and 0.90, the grid's ends, against a true
+    1.03; docs/design/fullmodel.md).
 
     Raises:
         CalibrationError: no frames, or an empty grid.
@@ -958,6 +973,14 @@ def recover_start(
         wins, rival_loss, rival = len(frames), math.nan, None
     share = wins / len(frames)
     status = "pass" if share >= 0.8 else "warn" if share > 0.5 else "fail"
+    best_s_r, best_y, best_yaw = grid[best]
+    on_edge = tuple(
+        name
+        for name, value, values in (("y", best_y, offsets), ("yaw", best_yaw, yaws), ("s_r", best_s_r, scales))
+        if len(set(values)) > 2 and value in (min(values), max(values))
+    )
+    if on_edge:
+        status = "fail"
     return Recovery(
         start=Rigid6.from_array(candidates[best]),
         loss=float(mean[best]),
@@ -968,4 +991,86 @@ def recover_start(
         status=status,
         n_candidates=len(candidates),
         seconds=time.perf_counter() - began,
+        on_edge=on_edge,
+    )
+
+
+@dataclass(frozen=True)
+class Rigid6Verdict:
+    """The full model's verdict, beside the 4-parameter one (``calibrate --model rigid6`` exits on it).
+
+    Attributes:
+        status: ``"pass"``, ``"warn"`` or ``"fail"``.
+        reasons: why, in words (for ``pass`` what was held and at what).
+    """
+
+    status: str
+    reasons: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"status": ..., "reasons": [...]}``."""
+        return {"status": self.status, "reasons": list(self.reasons)}
+
+
+def rigid6_verdict(four_parameter_status: str, result: Rigid6Result) -> Rigid6Verdict:
+    """The full model's verdict from the 4-parameter verdict and what the stage did.
+
+    * The 4-parameter result passed: the full model refined it, ``pass`` (the held parameters named).
+    * It failed, and the recovery (:func:`recover_start`) passed its own check so that the stage estimated from the
+      recovered start: still ``fail``. The recovered pose is written as a candidate, never as an answer: the
+      4-parameter checks (coverage, negative control, time offset) ran on the failed theta, not on it, and the
+      recovery's frame-by-frame check does not protect against a loss that prefers the same wrong basin in every
+      frame (session 8, 12 frames: of 9 recoveries that passed it, 4 ended 0.6-3.2 px from the truth, 2 at 6-7.5
+      px, 3 at 24, 34 and 120 px; docs/design/fullmodel.md).
+    * Otherwise everything is held at the 4-parameter result and its status stands (a ``warn`` stays ``warn``).
+
+    Args:
+        four_parameter_status: the 4-parameter verdict's status (``"pass"``, ``"warn"``, ``"fail"``).
+        result: the stage's result (with ``recovery`` and ``search`` where they ran).
+    """
+    if four_parameter_status not in ("pass", "warn", "fail"):
+        raise CalibrationError(f"a verdict status is pass, warn or fail, got {four_parameter_status!r}")
+    held = ", ".join(result.held) or "nothing"
+    estimated = bool(np.any(result.observability.observable))
+    if four_parameter_status == "pass":
+        return Rigid6Verdict("pass", (f"held (not seen by the data): {held}, at {result.held_source}",))
+    recovery = result.recovery
+    if recovery is not None and recovery.status == "pass" and estimated:
+        where = (
+            f" (aperture search: pitch {math.degrees(result.search.pitch):+.0f} deg, z {result.search.z:+.2f} m)"
+            if result.search is not None and result.search.found
+            else " (from the measured mount)"
+        )
+        return Rigid6Verdict(
+            "fail",
+            (
+                f"the 4-parameter result did not pass its checks ({four_parameter_status}); the full pose written "
+                f"is a CANDIDATE estimated from a start recovered from the vertical aperture{where}, which beat its "
+                f"best rival on {recovery.frame_wins} of {recovery.n_frames} frames: not an answer",
+                "the 4-parameter checks were not rerun on the recovered model, and the recovery's own check does not "
+                "catch a loss that prefers the same wrong basin in every frame (measured: some recoveries that "
+                "passed it were 24-120 px off); confirm it with a measured mount (--mount) and the overlays",
+                f"held (not seen by the data): {held}",
+            ),
+        )
+    why = (
+        "no recovery ran"
+        if recovery is None
+        else f"the recovered start did not pass its own check ({recovery.status}: it beat its best rival on "
+        f"{recovery.frame_wins} of {recovery.n_frames} frames"
+        + (
+            f"; it lies on the edge of its grid in {', '.join(recovery.on_edge)}, where the loss prefers a start "
+            "the grid does not hold: most likely a wrong basin)"
+            if recovery.on_edge
+            else ")"
+        )
+    )
+    if recovery is None and result.search is not None and not result.search.found:
+        why = "the aperture search found no pitch that images the targets better than a level mount"
+    return Rigid6Verdict(
+        four_parameter_status,
+        (
+            f"the 4-parameter result did not pass its checks ({four_parameter_status}) and {why}: every "
+            "parameter is held at the 4-parameter result, nothing of the full pose is estimated",
+        ),
     )
