@@ -147,8 +147,9 @@ def _simulate_moved(dataset: Path, *, frames: int, seed: int, validation: bool =
 def _summary(out: Path, *, skip_sweep: bool, recordings: list[tuple[str, str, int]]) -> None:
     """The held-out table: Dice raw / SOR / FLS of PointNet, the baseline and all-object on every recording."""
     rows = [
-        "| recording | segmenter | Dice raw | Dice SOR | Dice FLS | raw < SOR < FLS | FLS >= 0.85 |",
-        "|---|---|---|---|---|---|---|",
+        "| recording | segmenter | Dice raw | Dice SOR | Dice SOR range-normalised | Dice FLS | raw < SOR < FLS | "
+        "raw < SOR-range < FLS | FLS >= 0.85 |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     records = [
         (name, json.loads((out / f"eval_{name}" / "metrics.json").read_text())["scores"]) for name, _, _ in recordings
@@ -164,8 +165,10 @@ def _summary(out: Path, *, skip_sweep: bool, recordings: list[tuple[str, str, in
     for name, scores in records:
         for segmenter, row in scores.items():
             raw, sor, fls = (row[i]["dice"] for i in ("raw", "sor", "fls"))
+            ranged = row["sor_range"]["dice"] if "sor_range" in row else float("nan")
             rows.append(
-                f"| {name} | {segmenter} | {raw:.3f} | {sor:.3f} | {fls:.3f} | {'yes' if raw < sor < fls else 'NO'} | "
+                f"| {name} | {segmenter} | {raw:.3f} | {sor:.3f} | {ranged:.3f} | {fls:.3f} | "
+                f"{'yes' if raw < sor < fls else 'NO'} | {'yes' if raw < ranged < fls else 'NO'} | "
                 f"{'yes' if fls >= 0.85 else 'NO'} |"
             )
     (out / "summary.md").write_text("\n".join(rows) + "\n", encoding="utf-8")

@@ -42,3 +42,46 @@ def test_small_clouds_are_kept_and_bad_input_is_refused() -> None:
         sor_keep(np.zeros((10, 2)))
     with pytest.raises(DenoiseError, match="finite"):
         sor_keep(np.full((30, 3), np.nan))
+
+
+def _angular_patch(range_m: float, step: float, n: int) -> np.ndarray:
+    # A patch facing the sensor, sampled on an n x n angular grid of `step` radians (as a beam-grid sonar does).
+    angles = (np.arange(n) - (n - 1) / 2) * step
+    yaw, pitch = np.meshgrid(angles, angles)
+    return range_m * np.column_stack(
+        [np.cos(pitch.ravel()) * np.cos(yaw.ravel()), np.sin(yaw.ravel()), np.sin(pitch.ravel())]
+    )
+
+
+def test_range_normalised_sor_removes_a_near_stray_point_that_the_global_threshold_keeps() -> None:
+    from fls3d.denoise import WATERLINKED_3D15_ANGULAR_STEP
+
+    near = _angular_patch(1.5, WATERLINKED_3D15_ANGULAR_STEP, 20)
+    far = _angular_patch(5.5, WATERLINKED_3D15_ANGULAR_STEP, 20)
+    # 5 cm in front of the near patch: 4.4 grid steps at 1.5 m, but no farther than the far patch's own spacing.
+    stray = near[len(near) // 2] + np.array([-0.05, 0.0, 0.0])
+    points = np.vstack([near, far, stray[None, :]])
+    metric = sor_keep(points, k=8, std_ratio=2.0)
+    ranged = sor_keep(points, k=8, std_ratio=2.0, scale="range")
+    assert metric[-1], "the global threshold (set by the sparse far patch) keeps the near stray point"
+    assert not ranged[-1]
+    # In grid steps the two patches are the same patch: the same points are kept in both (only corners go).
+    np.testing.assert_array_equal(ranged[:400], ranged[400:800])
+    assert ranged[:-1].mean() > 0.95
+    assert metric[:400].all()
+    assert not metric[400:800].all(), "the global threshold judges the far patch alone"
+    # The angular step only sets the unit: the keep mask does not depend on it.
+    np.testing.assert_array_equal(ranged, sor_keep(points, k=8, std_ratio=2.0, scale="range", angular_step=0.02))
+
+
+def test_sor_scale_is_checked() -> None:
+    from fls3d.denoise import DenoiseSettings
+
+    with pytest.raises(DenoiseError, match="scale"):
+        sor_keep(np.zeros((30, 3)), scale="log")
+    with pytest.raises(DenoiseError, match="angular_step"):
+        sor_keep(np.zeros((30, 3)), scale="range", angular_step=0.0)
+    with pytest.raises(DenoiseError, match="sor_scale"):
+        DenoiseSettings(method="sor", sor_scale="log")  # type: ignore[arg-type]
+    assert "sor_scale" not in DenoiseSettings(method="sor").to_dict()
+    assert DenoiseSettings(method="sor", sor_scale="range").to_dict()["sor_scale"] == "range"

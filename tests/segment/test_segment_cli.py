@@ -62,9 +62,15 @@ def test_evaluate_writes_table_metrics_and_pictures(workspace: Path, capsys: pyt
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 2
     assert set(metrics["scores"]) == {"pointnet", "pointnet-height", "baseline", "all-object"}
-    assert set(metrics["scores"]["pointnet"]) == {"raw", "sor", "fls"}
+    assert set(metrics["scores"]["pointnet"]) == {"raw", "sor", "sor_range", "fls"}
+    assert "range-normalised SOR" in printed
+    # Both SORs are subsets of the raw crop; the range-normalised one is a different subset.
+    kept = metrics["kept_fraction"]
+    assert kept["sor"] < kept["raw"]
+    assert kept["sor_range"] < kept["raw"]
+    assert kept["sor"] != kept["sor_range"]
     # The height check only relabels the network's object points background: never more true positives.
-    for name in ("raw", "sor", "fls"):
+    for name in ("raw", "sor", "sor_range", "fls"):
         network, checked = metrics["scores"]["pointnet"][name], metrics["scores"]["pointnet-height"][name]
         assert checked["tp"] <= network["tp"]
         assert checked["fp"] <= network["fp"]
@@ -122,6 +128,7 @@ def test_sweep_writes_the_table_plot_and_verdict(workspace: Path, capsys: pytest
     assert main(argv) == 0
     table = (out / "sweep.md").read_text()
     assert "| 0 | pointnet |" in table
+    assert "range-normalised SOR" in table
     assert "| 2 | pointnet |" in table
     assert "turbidity" in table
     assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"

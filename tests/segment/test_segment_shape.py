@@ -50,3 +50,17 @@ def test_bad_input_named() -> None:
         drop_low_blobs(points, is_block[:-1])
     with pytest.raises(SegmentError, match="min_top"):
         drop_low_blobs(points, is_block, min_top=-1.0)
+
+
+def test_the_network_s_floor_frame_is_reused_not_refitted() -> None:
+    from fls3d.segment.inputs import floor_frame
+
+    points, is_block, is_slab = _scene()
+    labels = (is_block | is_slab).astype(np.uint8)
+    aligned = floor_frame(points)[0]
+    np.testing.assert_array_equal(drop_low_blobs(points, labels, aligned=aligned), drop_low_blobs(points, labels))
+    # The frame given is the one used: a floor lifted by 0.15 m puts the block's top below the bar too.
+    lifted = aligned + np.array([0.0, 0.0, 0.15], dtype=np.float32)
+    assert not drop_low_blobs(points, labels, aligned=lifted)[is_block].any()
+    with pytest.raises(SegmentError, match="aligned"):
+        drop_low_blobs(points, labels, aligned=aligned[:-1])

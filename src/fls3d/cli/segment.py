@@ -315,20 +315,29 @@ def _segmenters(model: PointNetSeg | None, document: dict[str, Any], *, baseline
 
         chunk = int(document.get("training", {}).get("n_points", 1024))
         threshold = float(document.get("threshold", 0.5))
+        from fls3d.segment.inputs import floor_frame
         from fls3d.segment.shape import drop_low_blobs
 
-        last: list[tuple[NDArray[np.float32], NDArray[np.uint8]]] = []
+        last: list[tuple[NDArray[np.float32], NDArray[np.uint8], NDArray[np.float32]]] = []
 
-        def network(points: NDArray[np.float32]) -> NDArray[np.uint8]:
-            # The height check relabels the network's own output: the same input is not segmented twice.
+        def network(points: NDArray[np.float32]) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+            # The height check relabels the network's own output in the floor frame the network's input was
+            # put in: the same input is neither segmented nor floor-fitted twice (RANSAC is seeded, so a second
+            # fit would give the same plane at the cost of a second search).
             if last and last[0][0].shape == points.shape and bool((last[0][0] == points).all()):
-                return last[0][1]
-            labels = predict(model, points, n_points=chunk, threshold=threshold)[0]
-            last[:] = [(points, labels)]
-            return labels
+                return last[0][1], last[0][2]
+            aligned = floor_frame(points)[0]
+            given = aligned if model.config.input_frame == "floor" else None
+            labels = predict(model, points, n_points=chunk, threshold=threshold, aligned=given)[0]
+            last[:] = [(points, labels, aligned)]
+            return labels, aligned
 
-        segmenters["pointnet"] = network
-        segmenters[CHECKED] = lambda points: drop_low_blobs(points, network(points))
+        def checked(points: NDArray[np.float32]) -> NDArray[np.uint8]:
+            labels, aligned = network(points)
+            return drop_low_blobs(points, labels, aligned=aligned)
+
+        segmenters["pointnet"] = lambda points: network(points)[0]
+        segmenters[CHECKED] = checked
     if baseline:
         segmenters["baseline"] = segment_baseline
     # What labelling every point "object" scores: on a well-filtered cloud it is already high, so a segmenter
@@ -344,9 +353,14 @@ def _all_object(points: NDArray[np.float32]) -> NDArray[np.uint8]:
 
 
 def _table_markdown(table: SegmentationTable, *, title: str) -> str:
-    from fls3d.segment import INPUTS
+    from fls3d.segment import INPUTS, SOR_RANGE
 
-    names = {"raw": "No filter (raw, cropped)", "sor": "SOR", "fls": "FLS-filtered"}
+    names = {
+        "raw": "No filter (raw, cropped)",
+        "sor": "SOR",
+        SOR_RANGE: "SOR, range-normalised",
+        "fls": "FLS-filtered",
+    }
     lines = [f"## {title}", "", f"{table.frames} frames; Dice and IoU of the object class, pooled over points.", ""]
     lines += [
         "| segmenter | input | Dice | IoU | Dice end-to-end | frame Dice median [p10, p90] | points kept |",
@@ -354,7 +368,7 @@ def _table_markdown(table: SegmentationTable, *, title: str) -> str:
     ]
     summary = table.to_dict()
     for segmenter, row in table.scores.items():
-        for name in INPUTS:
+        for name in (*INPUTS[:2], SOR_RANGE, *INPUTS[2:]):
             if name not in row:
                 continue
             score, whole = row[name], table.end_to_end[segmenter][name]
@@ -383,10 +397,15 @@ def _verdict(table: SegmentationTable, segmenter: str) -> str:
         return f"{segmenter}: no FLS input, no ordering to check"
     raw, sor, fls = (row[name].dice for name in ("raw", "sor", "fls"))
     ordered = raw < sor < fls
-    return (
+    text = (
         f"{segmenter}: Dice raw {raw:.3f}, SOR {sor:.3f}, FLS {fls:.3f}: "
         f"{'raw < SOR < FLS holds' if ordered else 'raw < SOR < FLS does NOT hold'}"
     )
+    if "sor_range" in row:
+        ranged = row["sor_range"].dice
+        holds = "holds" if raw < ranged < fls else "does NOT hold"
+        text += f"; range-normalised SOR {ranged:.3f}: raw < it < FLS {holds}"
+    return text
 
 
 def _labelcloud_truth(labels_dir: Path, index: int, points: NDArray[np.float32], rotations: str) -> NDArray[np.uint8]:
@@ -442,6 +461,7 @@ def _evaluate_dataset(
     time_offset: float,
     max_gap: float | None,
     description: str,
+    range_sor: bool = True,
 ) -> tuple[SegmentationTable, list[Any]]:
     import numpy as np
 
@@ -482,6 +502,7 @@ def _evaluate_dataset(
             fan=data.fan,
             calibration=calibration,
             working_range=working_range,
+            range_sor=range_sor,
             keep_frames=1,
             on_frame=lambda done: progress.update(task, completed=done),
         )
@@ -507,6 +528,14 @@ def evaluate(
         str | None, typer.Option("--frames", help="Frames to evaluate, START:STOP:STEP (Python slice) or an index.")
     ] = None,
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
+    range_sor: Annotated[
+        bool,
+        typer.Option(
+            "--range-sor/--no-range-sor",
+            help="Also score the range-normalised SOR (neighbour distances over the spacing the 3D sonar's "
+            "angular grid gives at each point's range), beside PCL's SOR.",
+        ),
+    ] = True,
     range_max: Annotated[
         float | None, typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).")
     ] = None,
@@ -543,6 +572,7 @@ def evaluate(
         time_offset=offset,
         max_gap=max_gap,
         description="segmenting",
+        range_sor=range_sor,
     )
     console = Console()
     markdown = _table_markdown(table, title=f"Segmentation of {dataset}")
@@ -585,6 +615,14 @@ def sweep(
     seed: Annotated[int, typer.Option("--seed", help="Simulator seed (held out: not the training seed).")] = 1000,
     working_range: Annotated[str, typer.Option("--working-range", help=WORKING_RANGE_HELP)] = "0:6",
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
+    range_sor: Annotated[
+        bool,
+        typer.Option(
+            "--range-sor/--no-range-sor",
+            help="Also score the range-normalised SOR (neighbour distances over the spacing the 3D sonar's "
+            "angular grid gives at each point's range), beside PCL's SOR.",
+        ),
+    ] = True,
     world: Annotated[str, typer.Option("--world", help="Simulator world: realistic (default) or clean.")] = "realistic",
     scene: Annotated[str, typer.Option("--scene", help="Simulator scene: blocks (default), mixed or wall.")] = "blocks",
 ) -> None:
@@ -614,7 +652,10 @@ def sweep(
             world=world,  # type: ignore[arg-type]
             scene=SceneConfig(kind=scene),  # type: ignore[arg-type]
         )
-        key = _run_key({"sim": config.to_dict(), "model": model_key, "range": list(limits), "baseline": baseline})
+        settings = {"sim": config.to_dict(), "model": model_key, "range": list(limits), "baseline": baseline}
+        if range_sor:  # only when on, so the levels of earlier sweeps (without it) keep their keys
+            settings["range_sor"] = True
+        key = _run_key(settings)
         path = out / "levels" / f"turbidity_{level:g}.json"
         if path.is_file():
             previous = json.loads(path.read_text(encoding="utf-8"))
@@ -635,6 +676,7 @@ def sweep(
             time_offset=data.truth.time_offset_s,
             max_gap=None,
             description=f"turbidity {level:g}",
+            range_sor=range_sor,
         )
         record = {"key": key, "turbidity": level, "seed": seed, "frames": frames, **table.to_dict()}
         atomic_write_text(path, json.dumps(record, indent=2) + "\n")
@@ -652,12 +694,18 @@ def sweep(
             for name, value in row.items():
                 entry = value["dice"]
                 dice.setdefault(segmenter, {}).setdefault(name, []).append(math.nan if entry is None else entry)
-    lines = ["| turbidity | segmenter | Dice raw | Dice SOR | Dice FLS | FLS - SOR |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| turbidity | segmenter | Dice raw | Dice SOR | Dice range-normalised SOR | Dice FLS | FLS - SOR |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for i, record in enumerate(results):
         for segmenter, rows in dice.items():
-            raw, sor, fls = (rows.get(name, [math.nan] * len(results))[i] for name in ("raw", "sor", "fls"))
+            raw, sor, ranged, fls = (
+                rows.get(name, [math.nan] * len(results))[i] for name in ("raw", "sor", "sor_range", "fls")
+            )
             lines.append(
-                f"| {record['turbidity']:g} | {segmenter} | {raw:.3f} | {sor:.3f} | {fls:.3f} | {fls - sor:+.3f} |"
+                f"| {record['turbidity']:g} | {segmenter} | {raw:.3f} | {sor:.3f} | {ranged:.3f} | {fls:.3f} | "
+                f"{fls - sor:+.3f} |"
             )
     verdicts = []
     for segmenter, rows in dice.items():

@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fls3d.denoise.errors import DenoiseError
 from fls3d.denoise.fls_mask import fls_mask_keep
-from fls3d.denoise.sor import sor_keep
+from fls3d.denoise.sor import SOR_SCALES, SorScale, sor_keep
 from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
 from fls3d.features.errors import FeatureError
 from fls3d.geometry import Calibration, FanGeometry, project_xy
@@ -65,6 +65,8 @@ class DenoiseSettings:
             every point is removed.
         sor_k: neighbours per point of SOR (PCL ``setMeanK``).
         sor_std_ratio: SOR threshold in standard deviations (PCL ``setStddevMulThresh``).
+        sor_scale: ``"metric"`` (PCL / Open3D, the default) or ``"range"`` (neighbour distances divided by the
+            spacing the 3D sonar's angular grid gives at each point's range: :func:`~fls3d.denoise.sor_keep`).
     """
 
     method: DenoiseMethod = "fls"
@@ -73,6 +75,7 @@ class DenoiseSettings:
     working_range: tuple[float, float] | None = None
     sor_k: int = 20
     sor_std_ratio: float = 2.0
+    sor_scale: SorScale = "metric"
 
     def __post_init__(self) -> None:
         if self.method not in DENOISE_METHODS:
@@ -91,6 +94,8 @@ class DenoiseSettings:
             raise DenoiseError(f"sor_k must be an integer >= 1, got {self.sor_k!r}")
         if not (math.isfinite(self.sor_std_ratio)):
             raise DenoiseError(f"sor_std_ratio must be finite, got {self.sor_std_ratio}")
+        if self.sor_scale not in SOR_SCALES:
+            raise DenoiseError(f"sor_scale must be one of {', '.join(SOR_SCALES)}, got {self.sor_scale!r}")
 
     @property
     def uses_fls(self) -> bool:
@@ -98,8 +103,11 @@ class DenoiseSettings:
         return self.method in ("fls", "fls+sor")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-compatible settings (lists for tuples)."""
+        """JSON-compatible settings (lists for tuples; ``sor_scale`` only when not the default, so the run keys
+        of earlier runs stay the same)."""
         plain = dataclasses.asdict(self)
+        if self.sor_scale == "metric":
+            del plain["sor_scale"]
         if self.working_range is not None:
             plain["working_range"] = list(self.working_range)
         if self.mask.range_crop is not None:
@@ -186,7 +194,11 @@ def denoise_frame(
         candidates = np.flatnonzero(keep)
         if candidates.size:
             sor[candidates] = sor_keep(
-                array[candidates], k=settings.sor_k, std_ratio=settings.sor_std_ratio, workers=sor_workers
+                array[candidates],
+                k=settings.sor_k,
+                std_ratio=settings.sor_std_ratio,
+                scale=settings.sor_scale,
+                workers=sor_workers,
             )
         keep &= sor
     return DenoiseResult(keep=keep, in_range=in_range, fls_keep=fls, sor_keep=sor, mask=mask)

@@ -1,10 +1,22 @@
-"""Statistical outlier removal (Rusu et al. 2008), with the definition PCL and Open3D use.
+"""Statistical outlier removal (Rusu et al. 2008), with the definition PCL and Open3D use, and a range-normalised
+variant for a sensor that samples in angle.
 
 For each point, d_i is the mean distance to its ``k`` nearest neighbours (the point itself excluded). A point is
 an outlier when ``d_i > mean(d) + std_ratio * std(d)`` (population std over all points).
+
+A beam-grid sonar such as the Water Linked 3D-15 samples its scene on a fixed angular grid (its range image is
+256 x 64 pixels over 90 x 40 deg: 0.353 deg between columns, 0.635 deg between rows, as read from a real
+recording through ``wlsonar``'s pixel-to-angle mapping), so the spacing between neighbouring returns grows
+linearly with range: a surface at 5 m is sampled 2.5 times as coarsely as one at 2 m. One global threshold on
+``d_i`` then judges far structure as outlying and near noise as inlying. :data:`SOR_SCALES` ``"range"`` divides
+each ``d_i`` by the spacing expected at the point's range from the sensor, ``range_i * angular_step``, before the
+same statistics (``d_i`` in units of "grid steps"); the default ``"metric"`` is PCL's and Open3D's SOR unchanged.
 """
 
 from __future__ import annotations
+
+import math
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -12,7 +24,23 @@ from scipy.spatial import cKDTree
 
 from fls3d.denoise.errors import DenoiseError
 
-__all__ = ["mean_neighbour_distances", "sor_keep"]
+__all__ = [
+    "SOR_SCALES",
+    "WATERLINKED_3D15_ANGULAR_STEP",
+    "SorScale",
+    "mean_neighbour_distances",
+    "sor_keep",
+]
+
+SorScale = Literal["metric", "range"]
+SOR_SCALES: tuple[SorScale, ...] = ("metric", "range")
+"""``metric``: PCL's / Open3D's SOR on distances in metres; ``range``: distances divided by the grid spacing
+expected at each point's range (module docstring)."""
+
+WATERLINKED_3D15_ANGULAR_STEP = math.sqrt(math.radians(90.0 / 255) * math.radians(40.0 / 63))
+"""Radians: the geometric mean of the 3D-15's column and row steps (0.353 and 0.635 deg; 256 x 64 pixels over
+90 x 40 deg, ``wlsonar``'s ``yaw = x / (width - 1) * fov_h - fov_h / 2``). The keep mask of ``"range"`` does not
+depend on it (a constant factor scales the mean and std alike); it only makes the distances read as grid steps."""
 
 
 def mean_neighbour_distances(points: ArrayLike, k: int, *, workers: int = -1) -> NDArray[np.float64]:
@@ -29,13 +57,24 @@ def mean_neighbour_distances(points: ArrayLike, k: int, *, workers: int = -1) ->
     return result
 
 
-def sor_keep(points: ArrayLike, *, k: int = 20, std_ratio: float = 2.0, workers: int = -1) -> NDArray[np.bool_]:
+def sor_keep(
+    points: ArrayLike,
+    *,
+    k: int = 20,
+    std_ratio: float = 2.0,
+    scale: str = "metric",
+    angular_step: float = WATERLINKED_3D15_ANGULAR_STEP,
+    workers: int = -1,
+) -> NDArray[np.bool_]:
     """Statistical outlier removal: which points to keep.
 
     Args:
-        points: ``(N, 3)`` points in metres (any frame).
+        points: ``(N, 3)`` points in metres; with ``scale="range"`` in the sensor's own frame (origin at the
+            sonar, any axes), since the range of each point from the origin sets its expected spacing.
         k: neighbours per point (PCL ``setMeanK``, Open3D ``nb_neighbors``).
         std_ratio: threshold in standard deviations (PCL ``setStddevMulThresh``, Open3D ``std_ratio``).
+        scale: ``"metric"`` (PCL / Open3D) or ``"range"`` (range-normalised; module docstring).
+        angular_step: radians between neighbouring beams, for ``"range"`` (default: the Water Linked 3D-15).
         workers: threads for the KD-tree query (-1, the default: all cores; the result does not depend on it).
 
     Returns:
@@ -44,9 +83,17 @@ def sor_keep(points: ArrayLike, *, k: int = 20, std_ratio: float = 2.0, workers:
     array = _as_cloud(points)
     if not np.isfinite(std_ratio):
         raise DenoiseError(f"std_ratio must be finite, got {std_ratio}")
+    if scale not in SOR_SCALES:
+        raise DenoiseError(f"SOR scale must be one of {', '.join(SOR_SCALES)}, got {scale!r}")
+    if not (math.isfinite(angular_step) and angular_step > 0):
+        raise DenoiseError(f"angular_step must be a positive number of radians, got {angular_step}")
     if array.shape[0] <= k:
         return np.ones(array.shape[0], dtype=bool)
     distances = mean_neighbour_distances(array, k, workers=workers)
+    if scale == "range":
+        # A point at the sensor itself has no expected spacing; 1 cm keeps the division finite.
+        spacing = np.maximum(np.linalg.norm(array, axis=1), 0.01) * angular_step
+        distances = distances / spacing
     threshold = distances.mean() + std_ratio * distances.std()
     keep: NDArray[np.bool_] = distances <= threshold
     return keep

@@ -10,6 +10,7 @@ from fls3d.segment.baseline import BaselineSettings, FloorPlane, fit_floor, segm
 from fls3d.segment.errors import SegmentError
 from fls3d.segment.evaluate import (
     INPUTS,
+    SOR_RANGE,
     FrameInputs,
     FrameSegmentation,
     SegmentationTable,
@@ -23,6 +24,7 @@ from fls3d.segment.synthetic import SyntheticCloud, SyntheticSettings, synthetic
 
 __all__ = [
     "INPUTS",
+    "SOR_RANGE",
     "BaselineSettings",
     "BinaryScores",
     "FloorPlane",

@@ -35,6 +35,7 @@ from fls3d.segment.metrics import BinaryScores, binary_scores
 
 __all__ = [
     "INPUTS",
+    "SOR_RANGE",
     "FrameInputs",
     "FrameSegmentation",
     "SegmentationTable",
@@ -45,6 +46,10 @@ __all__ = [
 
 INPUTS = ("raw", "sor", "fls")
 """The three inputs of Table III, in the paper's order."""
+SOR_RANGE = "sor_range"
+"""The optional fourth input: the raw crop after the range-normalised SOR (:func:`fls3d.denoise.sor_keep` with
+``scale="range"``, the same k and std ratio as ``sor``): the 3D-15 samples in angle, so its point spacing grows
+with range and a global SOR threshold judges far structure as outlying and near noise as inlying."""
 
 Segmenter = Callable[[NDArray[np.float32]], NDArray[np.uint8]]
 """``(N, 3)`` sensor-frame points -> ``(N,)`` labels (1 block)."""
@@ -66,6 +71,7 @@ def frame_inputs(
     working_range: tuple[float, float] = (0.0, 6.0),
     fls_settings: DenoiseSettings | None = None,
     sor_settings: DenoiseSettings | None = None,
+    range_sor: bool = False,
 ) -> FrameInputs:
     """The raw crop, SOR and FLS keep masks of one frame (module docstring).
 
@@ -77,12 +83,16 @@ def frame_inputs(
         working_range: displayed range ``(min, max)`` in metres of the crop.
         fls_settings, sor_settings: the filters (defaults: :class:`DenoiseSettings` with method ``fls`` and
             ``sor``); their ``working_range`` is replaced by ``working_range``.
+        range_sor: also give the input :data:`SOR_RANGE` (``sor_settings`` with ``sor_scale="range"``).
     """
     import dataclasses
 
     sor = dataclasses.replace(sor_settings or DenoiseSettings(method="sor"), working_range=working_range)
     result = denoise_frame(points, image=None, fan=fan, calibration=calibration, settings=sor)
     keep = {"raw": result.in_range, "sor": result.keep}
+    if range_sor:
+        ranged = dataclasses.replace(sor, sor_scale="range")
+        keep[SOR_RANGE] = denoise_frame(points, image=None, fan=fan, calibration=calibration, settings=ranged).keep
     if image is not None:
         fls = dataclasses.replace(fls_settings or DenoiseSettings(method="fls"), working_range=working_range)
         keep["fls"] = denoise_frame(points, image=image, fan=fan, calibration=calibration, settings=fls).keep
@@ -139,6 +149,7 @@ def evaluate_frames(
     working_range: tuple[float, float] = (0.0, 6.0),
     fls_settings: DenoiseSettings | None = None,
     sor_settings: DenoiseSettings | None = None,
+    range_sor: bool = False,
     keep_frames: int = 0,
     on_frame: Callable[[int], None] | None = None,
 ) -> tuple[SegmentationTable, list[FrameSegmentation]]:
@@ -148,7 +159,7 @@ def evaluate_frames(
         frames: ``(index, points, truth, image)``: the cloud ``(N, 3)`` (FRD, metres), its ``(N,)`` truth
             labels (non-zero = block), and the paired FLS image (``None`` for a cloud without one).
         segmenters: name -> callable labelling a cloud.
-        fan, calibration, working_range, fls_settings, sor_settings: as :func:`frame_inputs`.
+        fan, calibration, working_range, fls_settings, sor_settings, range_sor: as :func:`frame_inputs`.
         keep_frames: return the segmentations of the first this-many frames (for the pictures).
         on_frame: called after each frame with the number of frames done.
 
@@ -178,6 +189,7 @@ def evaluate_frames(
             working_range=working_range,
             fls_settings=fls_settings,
             sor_settings=sor_settings,
+            range_sor=range_sor,
         )
         raw = inputs.keep["raw"]
         raw_points += int(raw.sum())

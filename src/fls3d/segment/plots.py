@@ -18,7 +18,12 @@ from fls3d.segment.metrics import BinaryScores
 
 __all__ = ["confusion_png", "segmentation_png", "sweep_png"]
 
-_TITLES = {"raw": "raw (cropped to 6 m)", "sor": "SOR-filtered", "fls": "FLS-filtered"}
+_TITLES = {
+    "raw": "raw (cropped to 6 m)",
+    "sor": "SOR-filtered",
+    "sor_range": "range-normalised SOR",
+    "fls": "FLS-filtered",
+}
 
 
 def _figure(width: float, height: float) -> tuple[Any, Any]:

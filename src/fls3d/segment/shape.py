@@ -38,6 +38,7 @@ def drop_low_blobs(
     *,
     min_top: float = MIN_OBJECT_TOP,
     radius: float = BLOB_RADIUS,
+    aligned: ArrayLike | None = None,
 ) -> NDArray[np.uint8]:
     """Relabel background every blob of object points whose top stands below ``min_top`` (module docstring).
 
@@ -47,6 +48,8 @@ def drop_low_blobs(
         labels: ``(N,)`` labels, nonzero for object.
         min_top: minimum height in metres of a blob's :data:`TOP_QUANTILE` height above the floor; 0 keeps all.
         radius: blob linking distance in metres.
+        aligned: ``points`` already in their floor frame (:func:`fls3d.segment.inputs.floor_frame`'s first output,
+            ``(N, 3)``), when the caller has it (PointNet's input frame): the floor is then not fitted again.
 
     Returns:
         ``(N,)`` uint8 labels, 1 object, 0 background.
@@ -68,9 +71,14 @@ def drop_low_blobs(
     chosen = np.flatnonzero(result)
     if min_top == 0.0 or chosen.size == 0:
         return result
-    aligned = floor_frame(array)[0]
-    height = -aligned[chosen, 2].astype(np.float64)
-    pairs = cKDTree(aligned[chosen]).query_pairs(radius, output_type="ndarray")
+    if aligned is None:
+        frame = floor_frame(array)[0]
+    else:
+        frame = as_points(aligned, np.float32)
+        if frame.shape != array.shape:
+            raise SegmentError(f"aligned points must have the shape {array.shape} of the cloud, got {frame.shape}")
+    height = -frame[chosen, 2].astype(np.float64)
+    pairs = cKDTree(frame[chosen]).query_pairs(radius, output_type="ndarray")
     size = chosen.size
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(size, size))
     count, blob = connected_components(graph, directed=False)

@@ -166,13 +166,20 @@ def _normalise(points: NDArray[np.floating[Any]], frame: str) -> NDArray[np.floa
     return np.ascontiguousarray(shifted, dtype=np.float32)
 
 
-def network_input(points: NDArray[np.floating[Any]], config: PointNetConfig) -> NDArray[np.float32]:
+def network_input(
+    points: NDArray[np.floating[Any]], config: PointNetConfig, *, aligned: NDArray[np.float32] | None = None
+) -> NDArray[np.float32]:
     """A whole sensor-frame cloud ``(N, 3)`` (FRD, metres) as the network's ``(N, config.in_channels)`` inputs:
     put in its input frame, normalised (``_normalise``) and, with ``point_features`` ``column``, given its
     column features (:func:`fls3d.segment.inputs.column_features`: top height / ``COLUMN_SCALE``, ``log1p``
     of the count / ``COLUMN_COUNT_SCALE``). Computed on the whole cloud, before any sampling or chunking, in
-    training and inference alike."""
-    aligned = to_input_frame(points, config.input_frame)
+    training and inference alike. ``aligned``: the cloud already in the input frame (``(N, 3)``, e.g.
+    :func:`fls3d.segment.inputs.floor_frame`'s first output), so a caller that needs the floor frame itself
+    fits the floor once."""
+    if aligned is None:
+        aligned = to_input_frame(points, config.input_frame)
+    elif aligned.shape != np.shape(points):
+        raise SegmentError(f"aligned points must have the shape {np.shape(points)} of the cloud, got {aligned.shape}")
     coordinates = _normalise(aligned, config.input_frame)
     if config.point_features == "xyz":
         return coordinates
@@ -379,7 +386,13 @@ def best_threshold(probability: NDArray[np.floating[Any]], labels: NDArray[np.in
 
 
 def predict(
-    model: PointNetSeg, points: ArrayLike, *, n_points: int = 1024, seed: int = 0, threshold: float = 0.5
+    model: PointNetSeg,
+    points: ArrayLike,
+    *,
+    n_points: int = 1024,
+    seed: int = 0,
+    threshold: float = 0.5,
+    aligned: NDArray[np.float32] | None = None,
 ) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
     """Segment one cloud.
 
@@ -392,6 +405,7 @@ def predict(
         seed: seeds the split into chunks.
         threshold: a point is labelled block when its block probability is at least this
             (:attr:`TrainResult.threshold`).
+        aligned: the cloud already in the model's input frame (:func:`network_input`), or ``None``.
 
     Returns:
         ``(N,)`` uint8 predicted labels (1 block) and ``(N,)`` float32 block probabilities, in input order.
@@ -400,7 +414,8 @@ def predict(
     count = array.shape[0]
     if count == 0:
         return np.zeros(0, dtype=np.uint8), np.zeros(0, dtype=np.float32)
-    features = network_input(array, model.config)  # floor and columns from the whole cloud, before it is split
+    # Floor and columns from the whole cloud, before it is split.
+    features = network_input(array, model.config, aligned=aligned)
     n_chunks = math.ceil(count / n_points)
     order = _rng(seed, 3).permutation(count)
     chunks = np.array_split(order, n_chunks)
