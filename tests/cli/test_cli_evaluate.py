@@ -202,3 +202,19 @@ def test_denoise_sor_and_bad_options(workspace: Path, tmp_path: Path, capsys: py
     bad = ["denoise", str(workspace / "sim"), "-c", manual, "--out", str(tmp_path / "x"), "--working-range", "5:1"]
     assert main(bad) == 2
     assert "--working-range" in capsys.readouterr().err
+
+
+def test_denoise_range_normalised_sor(workspace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+
+    args = ["denoise", str(workspace / "sim"), "--method", "sor", "--frames", "1:2"]
+    assert main([*args, "--out", str(tmp_path / "metric")]) == 0
+    assert main([*args, "--out", str(tmp_path / "range"), "--sor-scale", "range"]) == 0
+    assert json.loads((tmp_path / "range" / "summary.json").read_text())["settings"]["sor_scale"] == "range"
+    assert "sor_scale" not in json.loads((tmp_path / "metric" / "summary.json").read_text())["settings"]
+    metric, ranged = (np.load(tmp_path / name / "keep" / "000001.npy") for name in ("metric", "range"))
+    assert metric.shape == ranged.shape
+    assert (metric != ranged).any()
+    capsys.readouterr()
+    assert main([*args, "--out", str(tmp_path / "bad"), "--sor-scale", "log"]) == 2
+    assert "--sor-scale" in capsys.readouterr().err

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from numpy.typing import NDArray
 
     from fls3d.data import Cloud, FlsPing
-    from fls3d.denoise import DenoiseSettings
+    from fls3d.denoise import DenoiseSettings, SorScale
     from fls3d.evaluate import LabelCounts
 
 __all__ = ["denoise", "parse_working_range"]
@@ -158,6 +158,14 @@ def denoise(
     ] = None,
     sor_k: Annotated[int, typer.Option("--sor-k", min=1, help="SOR neighbours per point.")] = 20,
     sor_std: Annotated[float, typer.Option("--sor-std", help="SOR threshold in standard deviations.")] = 2.0,
+    sor_scale: Annotated[
+        str,
+        typer.Option(
+            "--sor-scale",
+            help="metric (PCL / Open3D SOR) or range (neighbour distances divided by the spacing the 3D sonar's "
+            "angular grid gives at each point's range).",
+        ),
+    ] = "metric",
     frames: Annotated[
         str | None, typer.Option("--frames", help="Frames to denoise, START:STOP:STEP (Python slice) or an index.")
     ] = None,
@@ -198,6 +206,7 @@ def denoise(
         working_range=parse_working_range(working_range) if working_range is not None else None,
         sor_k=sor_k,
         sor_std_ratio=sor_std,
+        sor_scale=_sor_scale(sor_scale),
     )
     if calibration is None and settings.uses_fls:
         raise Fls3dError(f"--method {method.value} projects the cloud into the FLS image: give --calibration FILE")
@@ -335,3 +344,12 @@ def _print_summary(console: Any, summary: dict[str, Any], counts: LabelCounts | 
         )
     console.print(table)
     console.print(f"wrote {out / 'clouds'}, {out / 'keep'}, {out / SUMMARY_JSON}")
+
+
+def _sor_scale(text: str) -> SorScale:
+    from fls3d.denoise import SOR_SCALES
+
+    for scale in SOR_SCALES:
+        if text == scale:
+            return scale
+    raise typer.BadParameter(f"--sor-scale must be one of {', '.join(SOR_SCALES)}, got {text!r}")
