@@ -34,7 +34,6 @@ import time
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from accuracy_rigid6 import _fmt_mount, _object_points, _pixel_error, _tape_pose, case_dataset
 from fls3d.calib import calibrate_dataset
@@ -50,28 +49,14 @@ from fls3d.calib.rigid6 import (
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import LossWeights
 from fls3d.data import Dataset
-from fls3d.geometry import Rigid6, project_rigid6, rigid6_from_theta
+from fls3d.geometry import Rigid6, rigid6_from_theta
 from fls3d.sim.mounts import true_model
+from rigid6_floor import _least_squares_floor
 
 TAPE = (0.01, math.radians(0.5))
 FREE_ALL = (1e6,) * 8
 HELD_ZRP = (1e6, 1e6, 1e-12, 1e-12, 1e-12, 1e6, 1e6, 1e6)  # z, roll, pitch always held, the rest always free
 """``visible`` thresholds that force the held set: a threshold of 1e-12 drops the parameter, 1e6 keeps it."""
-
-
-def _least_squares(points: NDArray[np.float64], truth: Rigid6, start: Rigid6, free: list[int], fan: object) -> Rigid6:
-    target = truth.project(points, fan)  # type: ignore[arg-type]
-    initial = start.as_array()
-
-    def residuals(values: NDArray[np.float64]) -> NDArray[np.float64]:
-        params = initial.copy()
-        params[free] = values
-        u, v, *_ = project_rigid6(points, params, fan)  # type: ignore[arg-type]
-        return np.concatenate([u - target.u, v - target.v])
-
-    params = initial.copy()
-    params[free] = least_squares(residuals, initial[free]).x
-    return Rigid6.from_array(params)
 
 
 def _with(model: Rigid6, **values: float) -> Rigid6:
@@ -109,8 +94,8 @@ def budget_case(
         tape_pose = _tape_pose(truth, TAPE, index)
         at_zero = _with(truth, z=0.0, roll=0.0, pitch=0.0)
         at_tape = _with(truth, x=tape_pose.x, z=tape_pose.z, roll=tape_pose.roll, pitch=tape_pose.pitch)
-        ls0 = _least_squares(objects, truth, at_zero, [0, 1, 5, 6, 7], data.fan)
-        ls_tape = _least_squares(objects, truth, at_tape, [0, 1, 5, 6, 7], data.fan)
+        ls0 = _least_squares_floor(objects, truth, at_zero, [0, 1, 5, 6, 7], data.fan)
+        ls_tape = _least_squares_floor(objects, truth, at_tape, [0, 1, 5, 6, 7], data.fan)
         began = time.process_time()
         frames, _ = rigid6_frames(data.frames(), data.fan, CalibrationSettings(), count=n)
         free, loss_truth, loss_free = _optimum(frames, truth, weights, FREE_ALL)

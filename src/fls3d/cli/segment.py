@@ -53,6 +53,14 @@ CHECKED = "pointnet-height"
 """PointNet, then :func:`fls3d.segment.shape.drop_low_blobs` (blobs lower than half the lowest object dropped)."""
 """The reference row of every table: every point labelled object."""
 WORKING_RANGE_HELP = "Crop every input to the displayed range MIN:MAX METRES (the FLS working range)."
+RangeSorOption = Annotated[
+    bool,
+    typer.Option(
+        "--range-sor/--no-range-sor",
+        help="Also score the range-normalised SOR (neighbour distances over the spacing the 3D sonar's "
+        "angular grid gives at each point's range), beside PCL's SOR.",
+    ),
+]
 
 
 class TrainingSource(enum.StrEnum):
@@ -528,14 +536,7 @@ def evaluate(
         str | None, typer.Option("--frames", help="Frames to evaluate, START:STOP:STEP (Python slice) or an index.")
     ] = None,
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
-    range_sor: Annotated[
-        bool,
-        typer.Option(
-            "--range-sor/--no-range-sor",
-            help="Also score the range-normalised SOR (neighbour distances over the spacing the 3D sonar's "
-            "angular grid gives at each point's range), beside PCL's SOR.",
-        ),
-    ] = True,
+    range_sor: RangeSorOption = True,
     range_max: Annotated[
         float | None, typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).")
     ] = None,
@@ -615,14 +616,7 @@ def sweep(
     seed: Annotated[int, typer.Option("--seed", help="Simulator seed (held out: not the training seed).")] = 1000,
     working_range: Annotated[str, typer.Option("--working-range", help=WORKING_RANGE_HELP)] = "0:6",
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
-    range_sor: Annotated[
-        bool,
-        typer.Option(
-            "--range-sor/--no-range-sor",
-            help="Also score the range-normalised SOR (neighbour distances over the spacing the 3D sonar's "
-            "angular grid gives at each point's range), beside PCL's SOR.",
-        ),
-    ] = True,
+    range_sor: RangeSorOption = True,
     world: Annotated[str, typer.Option("--world", help="Simulator world: realistic (default) or clean.")] = "realistic",
     scene: Annotated[str, typer.Option("--scene", help="Simulator scene: blocks (default), mixed or wall.")] = "blocks",
 ) -> None:
