@@ -72,26 +72,13 @@ class FrameTrend:
     drift_interval: NDArray[np.float64]
 
 
-def _ranks(values: NDArray[np.float64]) -> NDArray[np.float64]:
-    from scipy.stats import rankdata
-
-    return np.asarray(rankdata(values), dtype=np.float64)
-
-
 def _spearman(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
-    rx, ry = _ranks(x), _ranks(y)
-    rx -= rx.mean()
-    ry -= ry.mean()
-    norm = math.sqrt(float(rx @ rx) * float(ry @ ry))
-    return float(rx @ ry) / norm if norm > 0 else 0.0
+    """Spearman's rho; 0 where either side is constant (scipy's NaN there would poison the figures)."""
+    from scipy.stats import spearmanr
 
-
-def _theil_sen(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float]:
-    i, j = np.triu_indices(x.size, k=1)
-    dx = x[j] - x[i]
-    keep = dx != 0
-    slope = float(np.median((y[j] - y[i])[keep] / dx[keep]))
-    return slope, float(np.median(y - slope * x))
+    if np.ptp(x) == 0 or np.ptp(y) == 0:
+        return 0.0
+    return float(spearmanr(x, y).statistic)
 
 
 def frame_trend(
@@ -113,6 +100,8 @@ def frame_trend(
     Returns:
         The :class:`FrameTrend`.
     """
+    from scipy.stats import theilslopes
+
     values = np.asarray(estimates, dtype=np.float64)
     stamps = np.asarray(stamps_ns)
     bounds = np.asarray(interval95, dtype=np.float64)
@@ -142,7 +131,8 @@ def frame_trend(
     for k in range(4):
         column = values[:, k]
         rho[k] = _spearman(seconds, column)
-        slope, intercept = _theil_sen(seconds, column)
+        fit = theilslopes(column, seconds, method="joint")  # intercept: median of column - slope * seconds
+        slope, intercept = float(fit.slope), float(fit.intercept)
         drift[k] = slope * span
         residuals = column - (intercept + slope * seconds)
         scatter[k] = 1.4826 * float(np.median(np.abs(residuals - np.median(residuals))))
