@@ -766,30 +766,28 @@ def aperture_search(
         display_range, _ = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
         profiles.append(_range_profile(np.asarray(display_range, dtype=np.float64), edges))
     aperture = aperture_factor * fan.vfov / 2
+
+    def score(z: float, pitch: float) -> float:
+        """Mean correlation over the frames of the FLS's range profile with the gated cloud's at this pose."""
+        params = np.array([0.0, 0.0, z, 0.0, pitch, 0.0, 1.0, 1.0])
+        values = []
+        for frame, profile in zip(chosen, profiles, strict=True):
+            _, _, display_range, _, elevation = project_rigid6(frame.points, params, fan)
+            model = _range_profile(display_range[np.abs(elevation) <= aperture], edges)
+            norm = float(np.linalg.norm(profile) * np.linalg.norm(model))
+            values.append(float(profile @ model) / norm if norm > 0 else 0.0)
+        return float(np.mean(values))
+
     scores = np.full((height_grid.size, pitch_grid.size), -1.0)
     for row, z in enumerate(height_grid):
         for col, pitch in enumerate(pitch_grid):
-            params = np.array([0.0, 0.0, z, 0.0, pitch, 0.0, 1.0, 1.0])
-            values = []
-            for frame, profile in zip(chosen, profiles, strict=True):
-                _, _, display_range, _, elevation = project_rigid6(frame.points, params, fan)
-                model = _range_profile(display_range[np.abs(elevation) <= aperture], edges)
-                norm = float(np.linalg.norm(profile) * np.linalg.norm(model))
-                values.append(float(profile @ model) / norm if norm > 0 else 0.0)
-            scores[row, col] = float(np.mean(values))
+            scores[row, col] = score(float(z), float(pitch))
     best_row, best_col = np.unravel_index(int(np.argmax(scores)), scores.shape)
-    level = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0])
-    level_values = []
-    for frame, profile in zip(chosen, profiles, strict=True):
-        _, _, display_range, _, elevation = project_rigid6(frame.points, level, fan)
-        model = _range_profile(display_range[np.abs(elevation) <= aperture], edges)
-        norm = float(np.linalg.norm(profile) * np.linalg.norm(model))
-        level_values.append(float(profile @ model) / norm if norm > 0 else 0.0)
     return ApertureSearch(
         pitch=float(pitch_grid[best_col]),
         z=float(height_grid[best_row]),
         score=float(scores[best_row, best_col]),
-        level_score=float(np.mean(level_values)),
+        level_score=score(0.0, 0.0),
         pitches=pitch_grid,
         heights=height_grid,
         scores=scores,
