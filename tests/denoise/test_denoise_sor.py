@@ -1,5 +1,7 @@
 """Statistical outlier removal against a brute-force version of the PCL / Open3D definition."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial.distance import cdist
@@ -44,6 +46,10 @@ def test_small_clouds_are_kept_and_bad_input_is_refused() -> None:
         sor_keep(np.full((30, 3), np.nan))
 
 
+# the Water Linked 3D-15's beam spacing (geometric mean of 0.353 and 0.635 deg: 256 x 64 pixels over 90 x 40 deg)
+WATERLINKED_3D15_STEP = math.sqrt(math.radians(90.0 / 255) * math.radians(40.0 / 63))
+
+
 def _angular_patch(range_m: float, step: float, n: int) -> np.ndarray:
     # A patch facing the sensor, sampled on an n x n angular grid of `step` radians (as a beam-grid sonar does).
     angles = (np.arange(n) - (n - 1) / 2) * step
@@ -54,10 +60,8 @@ def _angular_patch(range_m: float, step: float, n: int) -> np.ndarray:
 
 
 def test_range_normalised_sor_removes_a_near_stray_point_that_the_global_threshold_keeps() -> None:
-    from fls3d.denoise import WATERLINKED_3D15_ANGULAR_STEP
-
-    near = _angular_patch(1.5, WATERLINKED_3D15_ANGULAR_STEP, 20)
-    far = _angular_patch(5.5, WATERLINKED_3D15_ANGULAR_STEP, 20)
+    near = _angular_patch(1.5, WATERLINKED_3D15_STEP, 20)
+    far = _angular_patch(5.5, WATERLINKED_3D15_STEP, 20)
     # 5 cm in front of the near patch: 4.4 grid steps at 1.5 m, but no farther than the far patch's own spacing.
     stray = near[len(near) // 2] + np.array([-0.05, 0.0, 0.0])
     points = np.vstack([near, far, stray[None, :]])
@@ -70,8 +74,6 @@ def test_range_normalised_sor_removes_a_near_stray_point_that_the_global_thresho
     assert ranged[:-1].mean() > 0.95
     assert metric[:400].all()
     assert not metric[400:800].all(), "the global threshold judges the far patch alone"
-    # The angular step only sets the unit: the keep mask does not depend on it.
-    np.testing.assert_array_equal(ranged, sor_keep(points, k=8, std_ratio=2.0, scale="range", angular_step=0.02))
 
 
 def test_sor_scale_is_checked() -> None:
@@ -79,8 +81,6 @@ def test_sor_scale_is_checked() -> None:
 
     with pytest.raises(DenoiseError, match="scale"):
         sor_keep(np.zeros((30, 3)), scale="log")
-    with pytest.raises(DenoiseError, match="angular_step"):
-        sor_keep(np.zeros((30, 3)), scale="range", angular_step=0.0)
     with pytest.raises(DenoiseError, match="sor_scale"):
         DenoiseSettings(method="sor", sor_scale="log")  # type: ignore[arg-type]
     assert "sor_scale" not in DenoiseSettings(method="sor").to_dict()

@@ -10,13 +10,12 @@ from fls3d.denoise.pipeline import (
     DenoiseSettings,
     denoise_frame,
 )
-from fls3d.denoise.sor import SOR_SCALES, WATERLINKED_3D15_ANGULAR_STEP, SorScale, mean_neighbour_distances, sor_keep
+from fls3d.denoise.sor import SOR_SCALES, SorScale, mean_neighbour_distances, sor_keep
 
 __all__ = [
     "DEFAULT_PERCENTILE",
     "DENOISE_METHODS",
     "SOR_SCALES",
-    "WATERLINKED_3D15_ANGULAR_STEP",
     "DenoiseError",
     "DenoiseMethod",
     "DenoiseResult",

@@ -9,13 +9,13 @@ A beam-grid sonar such as the Water Linked 3D-15 samples its scene on a fixed an
 recording through ``wlsonar``'s pixel-to-angle mapping), so the spacing between neighbouring returns grows
 linearly with range: a surface at 5 m is sampled 2.5 times as coarsely as one at 2 m. One global threshold on
 ``d_i`` then judges far structure as outlying and near noise as inlying. :data:`SOR_SCALES` ``"range"`` divides
-each ``d_i`` by the spacing expected at the point's range from the sensor, ``range_i * angular_step``, before the
-same statistics (``d_i`` in units of "grid steps"); the default ``"metric"`` is PCL's and Open3D's SOR unchanged.
+each ``d_i`` by the point's range from the sensor, to which the expected spacing is proportional, before the same
+statistics; the keep mask is then the same for any angular step, so no sensor constant enters. The default
+``"metric"`` is PCL's and Open3D's SOR unchanged.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import numpy as np
@@ -26,7 +26,6 @@ from fls3d.denoise.errors import DenoiseError
 
 __all__ = [
     "SOR_SCALES",
-    "WATERLINKED_3D15_ANGULAR_STEP",
     "SorScale",
     "mean_neighbour_distances",
     "sor_keep",
@@ -36,11 +35,6 @@ SorScale = Literal["metric", "range"]
 SOR_SCALES: tuple[SorScale, ...] = ("metric", "range")
 """``metric``: PCL's / Open3D's SOR on distances in metres; ``range``: distances divided by the grid spacing
 expected at each point's range (module docstring)."""
-
-WATERLINKED_3D15_ANGULAR_STEP = math.sqrt(math.radians(90.0 / 255) * math.radians(40.0 / 63))
-"""Radians: the geometric mean of the 3D-15's column and row steps (0.353 and 0.635 deg; 256 x 64 pixels over
-90 x 40 deg, ``wlsonar``'s ``yaw = x / (width - 1) * fov_h - fov_h / 2``). The keep mask of ``"range"`` does not
-depend on it (a constant factor scales the mean and std alike); it only makes the distances read as grid steps."""
 
 
 def mean_neighbour_distances(points: ArrayLike, k: int, *, workers: int = -1) -> NDArray[np.float64]:
@@ -63,7 +57,6 @@ def sor_keep(
     k: int = 20,
     std_ratio: float = 2.0,
     scale: str = "metric",
-    angular_step: float = WATERLINKED_3D15_ANGULAR_STEP,
     workers: int = -1,
 ) -> NDArray[np.bool_]:
     """Statistical outlier removal: which points to keep.
@@ -74,7 +67,6 @@ def sor_keep(
         k: neighbours per point (PCL ``setMeanK``, Open3D ``nb_neighbors``).
         std_ratio: threshold in standard deviations (PCL ``setStddevMulThresh``, Open3D ``std_ratio``).
         scale: ``"metric"`` (PCL / Open3D) or ``"range"`` (range-normalised; module docstring).
-        angular_step: radians between neighbouring beams, for ``"range"`` (default: the Water Linked 3D-15).
         workers: threads for the KD-tree query (-1, the default: all cores; the result does not depend on it).
 
     Returns:
@@ -85,15 +77,13 @@ def sor_keep(
         raise DenoiseError(f"std_ratio must be finite, got {std_ratio}")
     if scale not in SOR_SCALES:
         raise DenoiseError(f"SOR scale must be one of {', '.join(SOR_SCALES)}, got {scale!r}")
-    if not (math.isfinite(angular_step) and angular_step > 0):
-        raise DenoiseError(f"angular_step must be a positive number of radians, got {angular_step}")
     if array.shape[0] <= k:
         return np.ones(array.shape[0], dtype=bool)
     distances = mean_neighbour_distances(array, k, workers=workers)
     if scale == "range":
-        # A point at the sensor itself has no expected spacing; 1 cm keeps the division finite.
-        spacing = np.maximum(np.linalg.norm(array, axis=1), 0.01) * angular_step
-        distances = distances / spacing
+        # The spacing is range x the angular step; a constant step scales mean and std alike, so range alone
+        # decides. A point at the sensor itself has no expected spacing: 1 cm keeps the division finite.
+        distances = distances / np.maximum(np.linalg.norm(array, axis=1), 0.01)
     threshold = distances.mean() + std_ratio * distances.std()
     keep: NDArray[np.bool_] = distances <= threshold
     return keep
