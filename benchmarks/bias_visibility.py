@@ -26,18 +26,19 @@ from fls3d.calib.settings import RefineSettings
 from fls3d.calib.weights import LossWeights
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
-# name -> LossSettings changes
+# name -> LossSettings changes (the beam named where a variant has it: the option is off by default since
+# 65aad50, and the session-7 figures of these variants were taken with it on)
 VARIANTS: dict[str, dict[str, object]] = {
     "off": {},
-    "k2": {"visibility": "all"},
+    "k2": {"visibility": "all", "visibility_beam": True},
     "k2 nobeam": {"visibility": "all", "visibility_beam": False},
-    "k2 noarea": {"visibility": "all", "visibility_area": False},
-    "k1": {"visibility": "all", "visibility_exponent": 1.0},
-    "k4": {"visibility": "all", "visibility_exponent": 4.0},
+    "k2 noarea": {"visibility": "all", "visibility_beam": True, "visibility_area": False},
+    "k1": {"visibility": "all", "visibility_beam": True, "visibility_exponent": 1.0},
+    "k4": {"visibility": "all", "visibility_beam": True, "visibility_exponent": 4.0},
     "cull": {"visibility": "all", "visibility_exponent": 0.0, "visibility_beam": False, "visibility_area": False},
-    "k2 gain0.3": {"visibility": "all", "visibility_gain": 0.3},
-    "k2 gain3": {"visibility": "all", "visibility_gain": 3.0},
-    "k2 raw": {"visibility": "all", "visibility_normalise": False},
+    "k2 gain0.3": {"visibility": "all", "visibility_beam": True, "visibility_gain": 0.3},
+    "k2 gain3": {"visibility": "all", "visibility_beam": True, "visibility_gain": 3.0},
+    "k2 raw": {"visibility": "all", "visibility_beam": True, "visibility_normalise": False},
     "cull raw": {
         "visibility": "all",
         "visibility_exponent": 0.0,
@@ -46,14 +47,15 @@ VARIANTS: dict[str, dict[str, object]] = {
         "visibility_normalise": False,
     },
     "cull area": {"visibility": "all", "visibility_exponent": 0.0, "visibility_beam": False},
-    "k2 lift": {"visibility": "all", "visibility_fls_height_m": 0.1},
+    "k2 lift": {"visibility": "all", "visibility_beam": True, "visibility_fls_height_m": 0.1},
     "beam lift": {
         "visibility": "all",
+        "visibility_beam": True,
         "visibility_exponent": 0.0,
         "visibility_area": False,
         "visibility_fls_height_m": 0.1,
     },
-    "beam": {"visibility": "all", "visibility_exponent": 0.0, "visibility_area": False},
+    "beam": {"visibility": "all", "visibility_beam": True, "visibility_exponent": 0.0, "visibility_area": False},
     "k2 nobeam lift": {"visibility": "all", "visibility_beam": False, "visibility_fls_height_m": 0.1},
 }
 

@@ -39,7 +39,8 @@ from fls3d.geometry import RIGID6_NAMES
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.config import BoxSpec
 from fls3d.sim.mounts import random_mount, true_model, varied_height_boxes
-from rigid6_budget import FREE_ALL, _least_squares, _optimum, _with
+from rigid6_budget import FREE_ALL, _optimum, _with
+from rigid6_floor import _least_squares_floor
 
 
 def _boxes(kind: str, rng: np.random.Generator) -> tuple[BoxSpec, ...]:
@@ -103,7 +104,9 @@ def main() -> None:
                 frames, truth.as_array(), resolution_px=args.resolution, visible=FREE_ALL, aperture=aperture
             )
             estimated = ",".join(n for n, s in zip(RIGID6_NAMES, seen.observable, strict=True) if s) or "-"
-            held0 = _least_squares(points, truth, _with(truth, z=0.0, roll=0.0, pitch=0.0), [0, 1, 5, 6, 7], data.fan)
+            held0 = _least_squares_floor(
+                points, truth, _with(truth, z=0.0, roll=0.0, pitch=0.0), [0, 1, 5, 6, 7], data.fan
+            )
             objects = _object_points(data, truth)
             d = held0.as_array() - truth.as_array()
             px0 = float(_pixel_error(objects, truth, held0, data).mean())
