@@ -255,84 +255,19 @@ def calibrate(
 
 
 def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, selection: slice | None) -> Rigid6Result:
-    """The full-model stage after the 4-parameter result (``fls3d.calib.rigid6``)."""
-    import dataclasses
-
-    from fls3d.calib.rigid6 import (
-        HELD_AT_ZERO_UNCERTAINTY,
-        Rigid6Settings,
-        alignment_resolution_px,
-        aperture_search,
-        matched_start,
-        recover_start,
-        refine_rigid6,
-        rigid6_frames,
-        rigid6_start,
-        rigid6_verdict,
-    )
+    """The full-model stage after the 4-parameter result (:func:`fls3d.calib.rigid6_stage.run_rigid6_stage`)."""
+    from fls3d.calib.rigid6_stage import run_rigid6_stage
     from fls3d.geometry import MountPose
     from fls3d.io.mount import full_pose_frd, parse_mount
 
     measured = parse_mount(mount) if mount is not None else None
     pose = MountPose.from_sonar3d_to_fls(full_pose_frd(result.calibration, measured)) if measured else None
-    stage = Rigid6Settings()
     frames = data.frames(time_offset_s=result.time_offset_s)
     if selection is not None:
         frames = frames[selection]
-    chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=stage.n_frames)
-    stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
-    # Refine only a 4-parameter result that passed its checks: one that warns or fails is kept as it is (every
-    # parameter held) rather than dressed in more numbers (docs/design/fullmodel.md, session 6).
-    status = result.verdict.status if result.verdict is not None else "pass"
-    failed = status != "pass"
-    start = rigid6_start(result.calibration, pose)
-    if pose is not None:  # theta's projection, not its numbers, with the measured mount
-        start = matched_start(chosen, result.calibration, start)
-    # Held values' one-sigma uncertainty: a tape-measured mount to 1 cm / 0.5 deg, else the issue's mount spread.
-    uncertainty = list(HELD_AT_ZERO_UNCERTAINTY)
-    if pose is not None:
-        uncertainty[0], uncertainty[2], uncertainty[3], uncertainty[4] = 0.01, 0.01, 0.0087, 0.0087
-    held_source = (f"4-parameter result did not pass its checks ({status}); " if failed else "") + (
-        measured.source if measured is not None else "assumed 0"
+    return run_rigid6_stage(
+        frames, data.fan, result, mount=pose, mount_source=measured.source if measured is not None else "assumed 0"
     )
-    estimate = not failed
-    search = recovery = None
-    if status == "fail":  # a warned result is held whole: the recovery once made a 2 px warn 6 px (session 8)
-        # A failed 4-parameter result at a large pitch: find where the vertical aperture points (or take the
-        # measured mount), then a start from a grid scored on the points that aperture images; refine only if
-        # that start passes its own per-frame check (docs/design/fullmodel.md, session 7).
-        held = pose
-        if held is None:
-            search = aperture_search(frames, data.fan, result.settings, count=stage.n_frames)
-            if search.found:
-                held = search.pose
-                uncertainty[4], uncertainty[2] = search.spread()
-        if held is not None:
-            recovery = recover_start(chosen, held, result.weights)
-            if recovery.status == "pass":  # else keep the 4-parameter start, everything held
-                start, estimate = recovery.start, True
-            held_source += (
-                f"; recovered start ({recovery.status}: wins {recovery.frame_wins} of {recovery.n_frames} frames) "
-                + (
-                    f"from the aperture search (pitch, z at {search.pitch:+.3f} rad, {search.z:+.2f} m)"
-                    if search
-                    else ""
-                )
-            )
-    full = refine_rigid6(
-        chosen,
-        start,
-        result.weights,
-        held_source=held_source,
-        settings=stage,
-        frame_indices=indices,
-        estimate=estimate,
-        held_uncertainty=uncertainty,
-    )
-    full = dataclasses.replace(full, search=search, recovery=recovery)
-    if result.verdict is None:  # --no-checks: nothing to judge the full model by either
-        return full
-    return dataclasses.replace(full, verdict=rigid6_verdict(status, full))
 
 
 def _interval_text(full: Rigid6Result, index: int, angle: bool) -> str:

@@ -1,0 +1,116 @@
+"""The full-model stage after a 4-parameter calibration: what ``calibrate --model rigid6`` runs.
+
+It chains the pieces of :mod:`fls3d.calib.rigid6`: the frames the stage uses, the start from the 4-parameter
+result (matched to a measured mount where one is given), the held values' uncertainty, the recovery of a
+failed 4-parameter result from the vertical aperture (:func:`~fls3d.calib.rigid6.aperture_search`,
+:func:`~fls3d.calib.rigid6.recover_start`), the refinement, and the full model's own verdict
+(:func:`~fls3d.calib.rigid6.rigid6_verdict`). A 4-parameter result that warns or fails is not refined (every
+parameter held) unless a recovery passes its check; only a failed one is recovered (docs/design/fullmodel.md,
+sessions 6-8).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+from fls3d.calib.pipeline import CalibrationResult
+from fls3d.calib.rigid6 import (
+    HELD_AT_ZERO_UNCERTAINTY,
+    Rigid6Result,
+    Rigid6Settings,
+    alignment_resolution_px,
+    aperture_search,
+    matched_start,
+    recover_start,
+    refine_rigid6,
+    rigid6_frames,
+    rigid6_start,
+    rigid6_verdict,
+)
+from fls3d.data import Frame
+from fls3d.geometry import FanGeometry, MountPose
+
+__all__ = ["TAPE_UNCERTAINTY", "run_rigid6_stage"]
+
+TAPE_UNCERTAINTY = {0: 0.01, 2: 0.01, 3: 0.0087, 4: 0.0087}
+"""One-sigma uncertainty of a tape-measured mount's held values by full-model index (x, z in metres; roll, pitch
+in radians: 1 cm and about 0.5 deg); the other held values keep :data:`HELD_AT_ZERO_UNCERTAINTY`."""
+
+
+def run_rigid6_stage(
+    frames: Sequence[Frame],
+    fan: FanGeometry,
+    result: CalibrationResult,
+    *,
+    mount: MountPose | None = None,
+    mount_source: str = "assumed 0",
+) -> Rigid6Result:
+    """The full-model stage from a 4-parameter ``result`` (module docstring).
+
+    Args:
+        frames: the recording's frames (pings and clouds, 3D-sonar frame FRD, metres), paired with the result's
+            time offset, in the selection the 4-parameter run used.
+        fan: the FLS fan geometry.
+        result: the 4-parameter calibration (its verdict decides what the stage may estimate).
+        mount: the measured FLS pose relative to the 3D sonar (FRD, metres and radians), or None.
+        mount_source: where ``mount`` came from, for the held values' provenance (``"assumed 0"`` without one).
+
+    Returns:
+        The :class:`~fls3d.calib.rigid6.Rigid6Result`, with its search, recovery and (where the 4-parameter run
+        was judged) verdict.
+    """
+    stage = Rigid6Settings()
+    chosen, indices = rigid6_frames(frames, fan, result.settings, count=stage.n_frames)
+    stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
+    # Refine only a 4-parameter result that passed its checks: one that warns or fails is kept as it is (every
+    # parameter held) rather than dressed in more numbers (docs/design/fullmodel.md, session 6).
+    status = result.verdict.status if result.verdict is not None else "pass"
+    failed = status != "pass"
+    start = rigid6_start(result.calibration, mount)
+    if mount is not None:  # theta's projection, not its numbers, with the measured mount
+        start = matched_start(chosen, result.calibration, start)
+    # Held values' one-sigma uncertainty: a tape-measured mount, else the issue's mount spread.
+    uncertainty = list(HELD_AT_ZERO_UNCERTAINTY)
+    if mount is not None:
+        for index, value in TAPE_UNCERTAINTY.items():
+            uncertainty[index] = value
+    held_source = (f"4-parameter result did not pass its checks ({status}); " if failed else "") + mount_source
+    estimate = not failed
+    search = recovery = None
+    if status == "fail":  # a warned result is held whole: the recovery once made a 2 px warn 6 px (session 8)
+        # A failed 4-parameter result at a large pitch: find where the vertical aperture points (or take the
+        # measured mount), then a start from a grid scored on the points that aperture images; refine only if
+        # that start passes its own per-frame check (docs/design/fullmodel.md, session 7).
+        held = mount
+        if held is None:
+            search = aperture_search(frames, fan, result.settings, count=stage.n_frames)
+            if search.found:
+                held = search.pose
+                uncertainty[4], uncertainty[2] = search.spread()
+        if held is not None:
+            recovery = recover_start(chosen, held, result.weights)
+            if recovery.status == "pass":  # else keep the 4-parameter start, everything held
+                start, estimate = recovery.start, True
+            held_source += (
+                f"; recovered start ({recovery.status}: wins {recovery.frame_wins} of {recovery.n_frames} frames) "
+                + (
+                    f"from the aperture search (pitch, z at {search.pitch:+.3f} rad, {search.z:+.2f} m)"
+                    if search
+                    else ""
+                )
+            )
+    full = refine_rigid6(
+        chosen,
+        start,
+        result.weights,
+        held_source=held_source,
+        settings=stage,
+        frame_indices=indices,
+        estimate=estimate,
+        held_uncertainty=uncertainty,
+    )
+    full = dataclasses.replace(full, search=search, recovery=recovery)
+    if result.verdict is None:  # --no-checks: nothing to judge the full model by either
+        return full
+    return dataclasses.replace(full, verdict=rigid6_verdict(status, full))
