@@ -12,6 +12,7 @@ import pytest
 
 from fls3d.calib import CalibrationSettings, LossWeights
 from fls3d.calib.rigid6 import (
+    HELD_AT_ZERO_UNCERTAINTY,
     Rigid6Frame,
     Rigid6Settings,
     observability,
@@ -20,6 +21,7 @@ from fls3d.calib.rigid6 import (
     rigid6_loss,
     rigid6_start,
 )
+from fls3d.calib.rigid6_stage import TAPE_UNCERTAINTY, held_uncertainty
 from fls3d.cli.app import main
 from fls3d.geometry import RIGID6_NAMES, MountPose, Rigid6
 from fls3d.io.calibration_file import read_calibration
@@ -258,3 +260,35 @@ def test_held_sensitivity_predicts_how_far_a_wrong_held_height_moves_the_fitted_
     predicted = sensitivity[free, z] * 0.02
     assert np.abs(predicted).max() > 1e-4  # the height does move something
     np.testing.assert_allclose(shift, predicted, rtol=0.25, atol=2e-4)
+
+
+def test_a_measured_mount_holds_its_parts_at_its_own_accuracy_and_the_rest_at_the_mount_spread() -> None:
+    spread = held_uncertainty(None)
+    assert spread == HELD_AT_ZERO_UNCERTAINTY
+    tape = held_uncertainty(TAPE_UNCERTAINTY)
+    surveyed = held_uncertainty((0.002, math.radians(0.1)))
+    for index, name in enumerate(RIGID6_NAMES):
+        if name in ("x", "z"):
+            assert (tape[index], surveyed[index]) == (0.01, 0.002)
+        elif name in ("roll", "pitch"):
+            assert tape[index] == 0.0087
+            assert surveyed[index] == pytest.approx(math.radians(0.1))
+        else:  # what a tape cannot measure keeps the spread it is held with at 0
+            assert tape[index] == surveyed[index] == spread[index]
+    with pytest.raises(ValueError, match="positive"):
+        held_uncertainty((0.0, 0.01))
+
+
+def test_calibrate_refuses_a_mount_accuracy_without_a_mount_or_that_is_not_two_numbers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["calibrate", str(tmp_path / "absent"), "--out", str(tmp_path / "cal"), "--model", "rigid6"]
+    for extra, says in (
+        (["--mount-accuracy", "0.01,0.5"], "give --mount too"),
+        (["--mount", "0,0,0,0", "--mount-accuracy", "0.01"], "two numbers"),
+        (["--mount", "0,0,0,0", "--mount-accuracy", "0.01,-1"], "positive and finite"),
+    ):
+        assert main([*base, *extra]) == 2
+        printed = " ".join(capsys.readouterr().err.split())
+        assert says in printed  # refused before the (absent) dataset is read
+    assert not (tmp_path / "cal").exists()

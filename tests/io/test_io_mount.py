@@ -16,7 +16,7 @@ from fls3d.io import DatasetError
 from fls3d.io import export as export_module
 from fls3d.io.calibration_file import write_calibration_toml
 from fls3d.io.export import EXPORT_FORMATS, ExportTarget, RosTransform, export_calibration, parse_export
-from fls3d.io.mount import Mount, full_pose_frd, parse_mount
+from fls3d.io.mount import TAPE_ANGLE_ACCURACY, TAPE_LENGTH_ACCURACY, Mount, full_pose_frd, parse_mount
 
 THETA = Calibration(dy=-0.2645, psi=math.radians(-1.7), s_r=1.03, s_alpha=0.98)
 MOUNT = Mount(x=0.12, z=0.08, roll=math.radians(1.5), pitch=math.radians(-4.0), source="measured (test)")
@@ -66,6 +66,25 @@ def test_mount_sources(tmp_path: Path) -> None:
         parse_mount(bad)
     with pytest.raises(DatasetError, match="beyond"):
         parse_mount("0,0,0,120")
+
+
+def test_a_mount_says_how_well_it_was_measured(tmp_path: Path) -> None:
+    assert (parse_mount("0.12,0.08,1.5,-4").length_accuracy, parse_mount("0,0,0,0").angle_accuracy) == (
+        TAPE_LENGTH_ACCURACY,
+        TAPE_ANGLE_ACCURACY,
+    )
+    surveyed = tmp_path / "surveyed.yaml"
+    surveyed.write_text(
+        "mount: {x_m: 0.12, z_m: 0.08, roll_deg: 0, pitch_deg: -3, accuracy_m: 0.002, accuracy_deg: 0.1}\n"
+    )
+    mount = parse_mount(surveyed)
+    assert mount.length_accuracy == 0.002
+    assert mount.angle_accuracy == pytest.approx(math.radians(0.1))
+    assert mount.pitch == pytest.approx(math.radians(-3.0))
+    zero = tmp_path / "zero.yaml"
+    zero.write_text("x_m: 0.1\naccuracy_m: 0\n")
+    with pytest.raises(DatasetError, match="length_accuracy must be positive"):
+        parse_mount(zero)
 
 
 def test_cli_export_with_mount_round_trips(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -12,6 +12,7 @@ sessions 6-8).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 from fls3d.calib.pipeline import CalibrationResult
@@ -31,11 +32,42 @@ from fls3d.calib.rigid6 import (
 from fls3d.data import Frame
 from fls3d.geometry import FanGeometry, MountPose
 
-__all__ = ["TAPE_UNCERTAINTY", "run_rigid6_stage"]
+__all__ = ["TAPE_UNCERTAINTY", "held_uncertainty", "run_rigid6_stage"]
 
-TAPE_UNCERTAINTY = {0: 0.01, 2: 0.01, 3: 0.0087, 4: 0.0087}
-"""One-sigma uncertainty of a tape-measured mount's held values by full-model index (x, z in metres; roll, pitch
-in radians: 1 cm and about 0.5 deg); the other held values keep :data:`HELD_AT_ZERO_UNCERTAINTY`."""
+TAPE_UNCERTAINTY = (0.01, 0.0087)
+"""One-sigma accuracy of a tape-measured mount: its offsets x, z (metres) and its roll, pitch (radians: about
+0.5 deg), the default of ``run_rigid6_stage(mount_accuracy=...)``; the other held values keep
+:data:`HELD_AT_ZERO_UNCERTAINTY`."""
+
+_LENGTH_INDICES = (0, 2)  # x, z in the full model's order
+_ANGLE_INDICES = (3, 4)  # roll, pitch
+
+
+def held_uncertainty(mount_accuracy: tuple[float, float] | None) -> tuple[float, ...]:
+    """The held values' one-sigma uncertainty in the full model's order (x, y, z, roll, pitch, yaw, s_r, s_alpha).
+
+    Args:
+        mount_accuracy: a measured mount's one-sigma accuracy, (offset in metres for x and z, angle in radians
+            for roll and pitch), or None without a measured mount.
+
+    Returns:
+        :data:`~fls3d.calib.rigid6.HELD_AT_ZERO_UNCERTAINTY` (the issue's mount spread) with x, z, roll and pitch
+        replaced by the mount's accuracy where one is given.
+
+    Raises:
+        ValueError: an accuracy that is not two positive finite numbers.
+    """
+    uncertainty = list(HELD_AT_ZERO_UNCERTAINTY)
+    if mount_accuracy is None:
+        return tuple(uncertainty)
+    length, angle = (float(value) for value in mount_accuracy)
+    if not all(math.isfinite(value) and value > 0 for value in (length, angle)):
+        raise ValueError(f"mount_accuracy must be two positive finite numbers (m, rad), got {mount_accuracy}")
+    for index in _LENGTH_INDICES:
+        uncertainty[index] = length
+    for index in _ANGLE_INDICES:
+        uncertainty[index] = angle
+    return tuple(uncertainty)
 
 
 def run_rigid6_stage(
@@ -45,6 +77,7 @@ def run_rigid6_stage(
     *,
     mount: MountPose | None = None,
     mount_source: str = "assumed 0",
+    mount_accuracy: tuple[float, float] = TAPE_UNCERTAINTY,
 ) -> Rigid6Result:
     """The full-model stage from a 4-parameter ``result`` (module docstring).
 
@@ -55,11 +88,17 @@ def run_rigid6_stage(
         result: the 4-parameter calibration (its verdict decides what the stage may estimate).
         mount: the measured FLS pose relative to the 3D sonar (FRD, metres and radians), or None.
         mount_source: where ``mount`` came from, for the held values' provenance (``"assumed 0"`` without one).
+        mount_accuracy: the measured mount's one-sigma accuracy (offsets x and z in metres, roll and pitch in
+            radians), carried by its held values into the estimated ones' intervals; unused without ``mount``.
+
+    Raises:
+        ValueError: a ``mount_accuracy`` that is not two positive finite numbers.
 
     Returns:
         The :class:`~fls3d.calib.rigid6.Rigid6Result`, with its search, recovery and (where the 4-parameter run
         was judged) verdict.
     """
+    uncertainty = list(held_uncertainty(mount_accuracy if mount is not None else None))
     stage = Rigid6Settings()
     chosen, indices = rigid6_frames(frames, fan, result.settings, count=stage.n_frames)
     stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
@@ -70,11 +109,6 @@ def run_rigid6_stage(
     start = rigid6_start(result.calibration, mount)
     if mount is not None:  # theta's projection, not its numbers, with the measured mount
         start = matched_start(chosen, result.calibration, start)
-    # Held values' one-sigma uncertainty: a tape-measured mount, else the issue's mount spread.
-    uncertainty = list(HELD_AT_ZERO_UNCERTAINTY)
-    if mount is not None:
-        for index, value in TAPE_UNCERTAINTY.items():
-            uncertainty[index] = value
     held_source = (f"4-parameter result did not pass its checks ({status}); " if failed else "") + mount_source
     estimate = not failed
     search = recovery = None

@@ -126,6 +126,15 @@ def calibrate(
             "(FRD; as fls3d export --mount) or a YAML / URDF snippet file; the start and the held values.",
         ),
     ] = None,
+    mount_accuracy: Annotated[
+        str | None,
+        typer.Option(
+            "--mount-accuracy",
+            help="With --mount: how well it was measured, one sigma, as offset_m,angle_deg (x and z; roll and "
+            "pitch); default 0.01,0.5 (a tape measure) or the mount file's accuracy_m / accuracy_deg. The held "
+            "values carry it into the estimated ones' intervals.",
+        ),
+    ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace the run OUT holds (another dataset or other options).")
     ] = False,
@@ -151,6 +160,9 @@ def calibrate(
         raise typer.BadParameter(f"--model must be paper or rigid6, got {model!r}")
     if mount is not None and model != "rigid6":
         raise typer.BadParameter("--mount is used by --model rigid6 (for export, give it to fls3d export --mount)")
+    if mount_accuracy is not None and mount is None:
+        raise typer.BadParameter("--mount-accuracy says how well --mount was measured: give --mount too")
+    accuracy = _parse_mount_accuracy(mount_accuracy) if mount_accuracy is not None else None
     settings = _settings_with_weights(weights)
     start = parse_theta(init, option="--init") if init is not None else None
     offset = _parse_time_offset(time_offset)
@@ -173,6 +185,8 @@ def calibrate(
             checks=checks,
             model=model,
             mount=mount,
+            # only when given, so that run folders written before the option existed still resume
+            **({"mount_accuracy": mount_accuracy} if mount_accuracy is not None else {}),
         ),
     }
     state = folder.claim(identity, overwrite=overwrite)
@@ -235,7 +249,7 @@ def calibrate(
         if len(known) + written == 0:
             folder.discard_if_empty()
         raise
-    full = _rigid6_stage(data, result, mount, selection) if model == "rigid6" else None
+    full = _rigid6_stage(data, result, mount, selection, accuracy) if model == "rigid6" else None
     _write_outputs(folder, data, result, overlays=overlays, rigid6=full)
     folder.compact_journal([record.result.to_dict() for record in result.frames])
     _summary(console, result, out)
@@ -254,19 +268,50 @@ def calibrate(
         raise typer.Exit(1)
 
 
-def _rigid6_stage(data: Dataset, result: CalibrationResult, mount: str | None, selection: slice | None) -> Rigid6Result:
+def _parse_mount_accuracy(text: str) -> tuple[float, float]:
+    """``offset_m,angle_deg`` -> (metres, radians), both positive and finite, or a BadParameter naming the option."""
+    import math
+
+    parts = text.split(",")
+    try:
+        length, angle = (float(part) for part in parts)
+    except ValueError:
+        raise typer.BadParameter(f"--mount-accuracy {text!r}: expected offset_m,angle_deg (two numbers)") from None
+    if not all(math.isfinite(value) and value > 0 for value in (length, angle)):
+        raise typer.BadParameter(f"--mount-accuracy {text!r}: both numbers must be positive and finite")
+    return length, math.radians(angle)
+
+
+def _rigid6_stage(
+    data: Dataset,
+    result: CalibrationResult,
+    mount: str | None,
+    selection: slice | None,
+    accuracy: tuple[float, float] | None = None,
+) -> Rigid6Result:
     """The full-model stage after the 4-parameter result (:func:`fls3d.calib.rigid6_stage.run_rigid6_stage`)."""
+    import dataclasses
+
     from fls3d.calib.rigid6_stage import run_rigid6_stage
     from fls3d.geometry import MountPose
     from fls3d.io.mount import full_pose_frd, parse_mount
 
     measured = parse_mount(mount) if mount is not None else None
+    if measured is not None and accuracy is not None:
+        measured = dataclasses.replace(measured, length_accuracy=accuracy[0], angle_accuracy=accuracy[1])
     pose = MountPose.from_sonar3d_to_fls(full_pose_frd(result.calibration, measured)) if measured else None
     frames = data.frames(time_offset_s=result.time_offset_s)
     if selection is not None:
         frames = frames[selection]
+    if measured is None:
+        return run_rigid6_stage(frames, data.fan, result)
     return run_rigid6_stage(
-        frames, data.fan, result, mount=pose, mount_source=measured.source if measured is not None else "assumed 0"
+        frames,
+        data.fan,
+        result,
+        mount=pose,
+        mount_source=measured.source,
+        mount_accuracy=(measured.length_accuracy, measured.angle_accuracy),
     )
 
 

@@ -8,13 +8,18 @@ metres, radians). :func:`parse_mount` reads them from
 * a CLI string ``x,z,roll,pitch`` (metres, metres, degrees, degrees; FRD: z down, pitch nose up positive about
   the starboard axis), e.g. ``--mount 0.12,0.08,0,-3``;
 * a YAML file with a ``mount`` map (or top-level keys) ``x_m, z_m, roll_deg, pitch_deg`` (FRD), e.g.
-  ``mount: {x_m: 0.12, z_m: 0.08, roll_deg: 0, pitch_deg: -3}``;
+  ``mount: {x_m: 0.12, z_m: 0.08, roll_deg: 0, pitch_deg: -3}``, and optionally the measurement's one-sigma
+  accuracy ``accuracy_m`` (of x and z) and ``accuracy_deg`` (of roll and pitch);
 * a URDF snippet (a file holding ``<origin xyz="x y z" rpy="roll pitch yaw"/>``, REP-103 FLU, radians, the pose
   of the 3D sonar in the FLS frame): converted to FRD (``z``, ``pitch`` negated); its ``y`` and ``yaw`` are
   ignored, as theta estimates them.
 
 :func:`full_pose_frd` merges a mount with an estimated theta into the 6-DoF pose ``[R | t]`` with
 ``R = Rz(psi) Ry(pitch) Rx(roll)`` and ``t = (x, d_y, z)``; ``calibrate --mount`` can reuse :func:`parse_mount`.
+
+A mount also carries how well it was measured (:attr:`Mount.length_accuracy`, :attr:`Mount.angle_accuracy`:
+one sigma; a tape measure's 1 cm and about 0.5 deg unless the user says otherwise): the full model's held values
+carry that uncertainty into the estimated ones' intervals.
 """
 
 from __future__ import annotations
@@ -31,24 +36,38 @@ from numpy.typing import NDArray
 from fls3d.geometry import Calibration, rotation_rpy
 from fls3d.io.errors import DatasetError
 
-__all__ = ["Mount", "full_pose_frd", "parse_mount"]
+__all__ = ["TAPE_ANGLE_ACCURACY", "TAPE_LENGTH_ACCURACY", "Mount", "full_pose_frd", "parse_mount"]
+
+TAPE_LENGTH_ACCURACY = 0.01
+"""One-sigma accuracy of a tape-measured offset, metres (the default of :attr:`Mount.length_accuracy`)."""
+TAPE_ANGLE_ACCURACY = 0.0087
+"""One-sigma accuracy of a tape- or level-measured roll or pitch, radians (about 0.5 deg)."""
 
 
 @dataclass(frozen=True)
 class Mount:
-    """Measured pose parts of the 3D sonar in the FLS frame (FRD, metres, radians) and where they came from."""
+    """Measured pose parts of the 3D sonar in the FLS frame (FRD, metres, radians) and where they came from.
+
+    ``length_accuracy`` (metres, of x and z) and ``angle_accuracy`` (radians, of roll and pitch) are the
+    measurement's one-sigma accuracy, positive.
+    """
 
     x: float = 0.0
     z: float = 0.0
     roll: float = 0.0
     pitch: float = 0.0
     source: str = "assumed 0"
+    length_accuracy: float = TAPE_LENGTH_ACCURACY
+    angle_accuracy: float = TAPE_ANGLE_ACCURACY
 
     def __post_init__(self) -> None:
-        for name in ("x", "z", "roll", "pitch"):
+        for name in ("x", "z", "roll", "pitch", "length_accuracy", "angle_accuracy"):
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise DatasetError(f"mount {self.source}: {name} must be a finite number, got {value}")
+        for name in ("length_accuracy", "angle_accuracy"):
+            if getattr(self, name) <= 0:
+                raise DatasetError(f"mount {self.source}: {name} must be positive, got {getattr(self, name)}")
         for name in ("roll", "pitch"):
             if abs(getattr(self, name)) > math.pi / 2:
                 raise DatasetError(
@@ -106,19 +125,28 @@ def _from_yaml(text: str, where: str) -> Mount:
     table = document.get("mount", document) if isinstance(document, dict) else None
     if not isinstance(table, dict):
         raise DatasetError(f"{where}: expected a map with x_m, z_m, roll_deg, pitch_deg (optionally under 'mount')")
-    known = {"x_m", "z_m", "roll_deg", "pitch_deg"}
+    known = {"x_m", "z_m", "roll_deg", "pitch_deg", "accuracy_m", "accuracy_deg"}
     unknown = sorted(set(table) - known)
     if unknown:
         raise DatasetError(
             f"{where}: unknown mount keys {', '.join(map(str, unknown))} (known: {', '.join(sorted(known))})"
         )
-    values = {key: _number(table.get(key, 0.0), what=key, where=where) for key in known}
+    values = {
+        key: _number(table.get(key, 0.0), what=key, where=where) for key in known - {"accuracy_m", "accuracy_deg"}
+    }
+    accuracy = {
+        "length_accuracy": _number(table.get("accuracy_m", TAPE_LENGTH_ACCURACY), what="accuracy_m", where=where),
+        "angle_accuracy": math.radians(
+            _number(table.get("accuracy_deg", math.degrees(TAPE_ANGLE_ACCURACY)), what="accuracy_deg", where=where)
+        ),
+    }
     return Mount(
         x=values["x_m"],
         z=values["z_m"],
         roll=math.radians(values["roll_deg"]),
         pitch=math.radians(values["pitch_deg"]),
         source=f"measured ({where})",
+        **accuracy,
     )
 
 
