@@ -102,8 +102,8 @@ def test_the_gated_grid_recovers_the_in_plane_basin_and_checks_it_frame_by_frame
     assert recovery.start.pose.pitch == truth.pose.pitch  # the held part is the given pose's
     assert recovery.rival is not None
     assert recovery.rival_loss >= recovery.loss
-    share = recovery.frame_wins / recovery.n_frames
-    assert recovery.status == ("pass" if share >= 0.8 else "warn" if share > 0.5 else "fail")
+    # Measured: the winner is best on two of the three frames: more than half, under the 80 % a pass needs.
+    assert (recovery.frame_wins, recovery.n_frames, recovery.status) == (2, 3, "warn")
     assert recovery.to_dict()["n_candidates"] == 8
 
 
@@ -138,8 +138,7 @@ def test_a_recovered_start_on_the_edge_of_its_grid_fails_whatever_its_wins(pitch
     inside = recover_start(frames, held, MI, scales=(0.95, 1.05, 1.15), **kwargs)  # type: ignore[arg-type]
     assert inside.start.s_r == pytest.approx(1.05)
     assert inside.on_edge == ()
-    share = inside.frame_wins / inside.n_frames
-    assert inside.status == ("pass" if share >= 0.8 else "warn" if share > 0.5 else "fail")
+    assert (inside.frame_wins, inside.n_frames, inside.status) == (3, 3, "pass")  # measured: best on every frame
     # The truth (1.03) below the grid's first value: the best sits on that end, and that fails the recovery.
     beyond = recover_start(frames, held, MI, scales=(1.05, 1.1, 1.15), **kwargs)  # type: ignore[arg-type]
     assert beyond.start.s_r == pytest.approx(1.05)

@@ -66,22 +66,18 @@ def test_calibrate_rigid6_on_a_pitched_recording_fails_honestly_and_says_what_it
     assert search["pitch"] <= math.radians(-8.0)
     recovery = rigid6["recovery"]
     assert recovery is not None
-    assert recovery["status"] in ("pass", "warn", "fail")
-    assert f"{recovery['frame_wins']} of {recovery['n_frames']} frames" in printed
+    # Measured on this recording: the recovered start is best on 3 of its 4 frames, under the 80 % a pass needs,
+    # so nothing of the full pose may be estimated (a passed recovery's CANDIDATE path: the verdict test below).
+    assert (recovery["status"], recovery["frame_wins"], recovery["n_frames"]) == ("warn", 3, 4)
+    assert "3 of 4 frames" in printed
     pose = document["pose"]
-    if recovery["status"] == "pass":
-        # Recovered: the pose is estimated from the recovered start and written, labelled a candidate.
-        assert any(document["observable"].values())
-        assert "CANDIDATE" in printed
-        assert abs(pose["pitch"] - truth.pose.pitch) < math.radians(6.0)
-    else:
-        # Not recovered: the honest answer is that nothing of the full pose is estimated.
-        assert rigid6["held"] == list(RIGID6_NAMES)
-        assert not any(document["observable"].values())
-        assert "nothing of the full pose is estimated" in printed
-        assert pose == {key: rigid6["start"][key] for key in pose}  # held at the 4-parameter start
-        assert rigid6["held_source"].startswith("4-parameter result did not pass its checks (fail)")
-        assert printed.count("HELD") >= len(RIGID6_NAMES)  # the table marks every row held
+    assert rigid6["held"] == list(RIGID6_NAMES)
+    assert not any(document["observable"].values())
+    assert "nothing of the full pose is estimated" in printed
+    assert pose == {key: rigid6["start"][key] for key in pose}  # held at the 4-parameter start
+    assert rigid6["held_source"].startswith("4-parameter result did not pass its checks (fail)")
+    assert printed.count("HELD") >= len(RIGID6_NAMES)  # the table marks every row held
+    assert abs(search["pitch"] - truth.pose.pitch) < math.radians(6.0)
     assert verdict["reasons"]
 
 
