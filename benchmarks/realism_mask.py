@@ -203,7 +203,7 @@ def _composition(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 3, 7, 11])
-    parser.add_argument("--composition", action="store_true", help="also classify the 99.5 % mask's pixels")
+    parser.add_argument("--composition", action="store_true", help="also classify the 99.5 %% mask's pixels")
     parser.add_argument(
         "--height", type=int, default=None, help="fan height in px (beams scaled with it; default: the Oculus fan)"
     )
