@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +48,7 @@ from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_con
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.lossbase import LossInputs
 from fls3d.calib.registry import loss_spec
+from fls3d.calib.rigid6_boxed import boxed_pixel_loss
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import LossWeights
 from fls3d.data import Cloud, Dataset, Frame, LazyStream
@@ -341,6 +342,64 @@ def rigid6_loss(frame: Rigid6Frame, params: NDArray[np.float64], weights: LossWe
     return value if math.isfinite(value) else context.settings.losses.penalty
 
 
+def _generic_pixel_loss(frame: Rigid6Frame, weights: LossWeights) -> Callable[..., float]:
+    """``(u, v, inside) -> loss``: :func:`rigid6_loss` of already projected pixels (``inside`` the imaged ones)."""
+    context = frame.context
+
+    def loss(u: NDArray[np.float64], v: NDArray[np.float64], inside: NDArray[np.bool_]) -> float:
+        if frame.weights is not None and context.settings.losses.subpixel:
+            crop = context.crop
+            raster = splat_weighted(
+                u[inside] - crop.col0 - 0.5, v[inside] - crop.row0 - 0.5, frame.weights[inside], crop.shape
+            )
+        else:
+            raster = rasterize_points(u[inside], v[inside], context.crop, subpixel=context.settings.losses.subpixel)
+        inputs = LossInputs(context, u[inside], v[inside], raster)
+        value = 0.0
+        for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True):
+            if weight > 0:
+                value += float(weight) * loss_spec(name).compute(inputs) / float(scale)
+        return value if math.isfinite(value) else context.settings.losses.penalty
+
+    return loss
+
+
+class _FramesLoss:
+    """Per-frame :func:`rigid6_loss` of many models on fixed frames, the same values to the bit, faster.
+
+    The frames' points are projected in one call per model (the projection is row by row, so each frame's pixels
+    are those of its own call), and where :func:`~fls3d.calib.rigid6_boxed.boxed_pixel_loss` applies (the default
+    objective) each frame's loss is computed on its points' box instead of its whole crop.
+    """
+
+    def __init__(self, frames: Sequence[Rigid6Frame], weights: LossWeights, aperture: float) -> None:
+        self._fan = frames[0].context.fan
+        self._aperture = aperture
+        self._points = np.concatenate([frame.points for frame in frames]) if frames else np.zeros((0, 3))
+        self._bounds = np.cumsum([0, *[frame.points.shape[0] for frame in frames]]).tolist()
+        self._boxed = [
+            None if frame.weights is not None else boxed_pixel_loss(frame.context, weights) for frame in frames
+        ]
+        self._generic = [_generic_pixel_loss(frame, weights) for frame in frames]
+
+    def per_frame(self, params: NDArray[np.float64]) -> list[float]:
+        """``[loss of frame k under params]`` (``(8,)``, :data:`RIGID6_NAMES` order)."""
+        fan = self._fan
+        u, v, display_range, display_azimuth, elevation = project_rigid6(self._points, params, fan)
+        inside = inside_fan(u, v, display_range, display_azimuth, fan)
+        if math.isfinite(self._aperture):
+            inside &= np.abs(elevation) <= self._aperture
+        values = []
+        for k, (boxed, generic) in enumerate(zip(self._boxed, self._generic, strict=True)):
+            lo, hi = self._bounds[k], self._bounds[k + 1]
+            frame_inside = inside[lo:hi]
+            if boxed is not None:
+                values.append(boxed(u[lo:hi][frame_inside], v[lo:hi][frame_inside]))
+            else:
+                values.append(generic(u[lo:hi], v[lo:hi], frame_inside))
+        return values
+
+
 def _beam_weights(points: NDArray[np.float64], params: NDArray[np.float64], fan: FanGeometry) -> NDArray[np.float64]:
     """``(N,)`` the vertical beam pattern ``exp(-ln 2 (2 e / vfov)^2)`` at the points' elevation under ``params``."""
     elevation = project_rigid6(points, params, fan)[4]
@@ -394,6 +453,13 @@ def observability(
         aperture: half-height of the vertical aperture counted as imaged, radians.
     """
     information, n_points = _information(frames, np.asarray(params, dtype=np.float64), aperture)
+    return _observability_of(information, n_points, resolution_px=resolution_px, visible=visible)
+
+
+def _observability_of(
+    information: NDArray[np.float64], n_points: int, *, resolution_px: float, visible: Sequence[float]
+) -> Observability:
+    """:func:`observability` from the information ``J^T J / n`` of :func:`_information` already computed."""
     thresholds = np.asarray(visible, dtype=np.float64)
     sigma = np.full(8, np.inf)
     free = np.ones(8, dtype=bool)
@@ -426,6 +492,13 @@ def held_sensitivity(
     forward offset by 6 cm in the realistic world, all of it inside a small ``sigma``). With a tape-measured
     mount it turns the tape's error into the estimates' error."""
     information, n_points = _information(frames, np.asarray(params, dtype=np.float64), aperture)
+    return _held_sensitivity_of(information, n_points, observable)
+
+
+def _held_sensitivity_of(
+    information: NDArray[np.float64], n_points: int, observable: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """:func:`held_sensitivity` from the information of :func:`_information` already computed."""
     result = np.zeros((8, 8))
     free = np.flatnonzero(observable)
     held = np.flatnonzero(~np.asarray(observable, dtype=bool))
@@ -562,25 +635,28 @@ def refine_rigid6(
             )
             for frame in frames
         ]
-    seen = observability(
-        frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
+    # The information at the start serves the observability and the whitening, the one at the result the
+    # reported observability and the held sensitivity: each computed once.
+    information_start, n_points_start = _information(frames, start_params, aperture)
+    seen = _observability_of(
+        information_start, n_points_start, resolution_px=settings.resolution_px, visible=settings.visible
     )
     if not estimate:
         seen = Observability(sigma=seen.sigma, observable=np.zeros(8, dtype=bool), n_points=seen.n_points)
     free = np.flatnonzero(seen.observable)
     evaluations = 0
+    frames_loss = _FramesLoss(frames, weights, aperture)
 
     def mean_loss(params: NDArray[np.float64]) -> float:
         nonlocal evaluations
         evaluations += 1
-        return float(np.mean([rigid6_loss(frame, params, weights, aperture=aperture) for frame in frames]))
+        return float(np.mean(frames_loss.per_frame(params)))
 
     loss_start = mean_loss(start_params)
     params = start_params
     loss = loss_start
     if free.size:
-        information, _ = _information(frames, start_params, aperture)
-        sub = information[np.ix_(free, free)]
+        sub = information_start[np.ix_(free, free)]
         eigenvalues, vectors = np.linalg.eigh(sub)
         basis = vectors / np.sqrt(np.maximum(eigenvalues, 1e-12))  # z -> parameter change, 1 px RMS per unit
         box = np.full(free.size, settings.box_px)
@@ -604,12 +680,15 @@ def refine_rigid6(
         )
         if float(result.fun) < loss_start:
             params, loss = to_params(np.asarray(result.x, dtype=np.float64)), float(result.fun)
-    final = observability(
-        frames, params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
+    information_final, n_points_final = (
+        (information_start, n_points_start) if params is start_params else _information(frames, params, aperture)
+    )
+    final = _observability_of(
+        information_final, n_points_final, resolution_px=settings.resolution_px, visible=settings.visible
     )
     # Report as observable only what was estimated: a parameter held at the start stays held.
     reported = Observability(sigma=final.sigma, observable=final.observable & seen.observable, n_points=final.n_points)
-    sensitivity = held_sensitivity(frames, params, reported.observable, aperture=aperture)
+    sensitivity = _held_sensitivity_of(information_final, n_points_final, reported.observable)
     interval = np.where(reported.observable, reported.sigma, np.nan)
     if held_uncertainty is not None:
         uncertainty = np.asarray(held_uncertainty, dtype=np.float64).reshape(-1)
@@ -946,9 +1025,8 @@ def recover_start(
         params = base.copy()
         params[1], params[5], params[6], params[7] = y, yaw, s_r, 1.0
         candidates.append(params)
-    losses = np.array(
-        [[rigid6_loss(frame, params, weights, aperture=aperture) for frame in frames] for params in candidates]
-    )
+    frames_loss = _FramesLoss(frames, weights, aperture)
+    losses = np.array([frames_loss.per_frame(params) for params in candidates])
     mean = losses.mean(axis=1)
     best = int(np.argmin(mean))
     # Pixel distance between candidates over the frames' points (imaged by the best), for the rival.
