@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fls3d.calib import CalibrationSettings, LossWeights
-from fls3d.calib.rigid6 import Rigid6Frame, _FramesLoss, rigid6_frames, rigid6_loss
+from fls3d.calib.rigid6 import _STEPS, Rigid6Frame, _FramesLoss, _imaged, _information, rigid6_frames, rigid6_loss
 from fls3d.calib.rigid6_boxed import boxed_pixel_loss
-from fls3d.geometry import MountPose, Rigid6
+from fls3d.geometry import MountPose, Rigid6, project_rigid6
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.mounts import true_model
 
@@ -66,3 +66,25 @@ def test_the_boxed_loss_applies_to_mi_alone_and_weighted_frames_take_the_generic
     for params in _models(truth, 5, seed=3):
         fast = _FramesLoss(frames, two, math.inf).per_frame(params)
         assert fast == [rigid6_loss(f, params, two, aperture=math.inf) for f in frames]
+
+
+def test_the_joint_information_equals_the_frame_by_frame_jacobian(scene: tuple[list[Rigid6Frame], Rigid6]) -> None:
+    frames, truth = scene
+    params = truth.as_array()
+    aperture = 1.5 * math.radians(20.0) / 2
+    blocks = []
+    for frame in frames:  # the Jacobian as the stage computed it before session 9: one frame at a time
+        inside = _imaged(frame, params, aperture)[2]
+        columns = []
+        for i, step in enumerate(_STEPS):
+            plus, minus = params.copy(), params.copy()
+            plus[i] += step
+            minus[i] -= step
+            u1, v1, *_ = project_rigid6(frame.points[inside], plus, frame.context.fan)
+            u0, v0, *_ = project_rigid6(frame.points[inside], minus, frame.context.fan)
+            columns.append(np.concatenate([u1 - u0, v1 - v0]) / (2 * step))
+        blocks.append(np.column_stack(columns))
+    jacobian = np.vstack(blocks)
+    information, n_points = _information(frames, params, aperture)
+    assert n_points == jacobian.shape[0] // 2 > 100
+    assert np.array_equal(information, jacobian.T @ jacobian / n_points)

@@ -411,26 +411,28 @@ _STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5])
 
 
 def _information(frames: Sequence[Rigid6Frame], params: NDArray[np.float64], aperture: float) -> tuple[Any, int]:
-    """``J^T J / n`` (8 x 8, pixels^2 per squared parameter unit) over the imaged points of all frames."""
-    blocks = []
-    for frame in frames:
-        fan = frame.context.fan
-        _, _, inside = _imaged(frame, params, aperture)
-        points = frame.points[inside]
-        if points.shape[0] == 0:
-            continue
-        columns = []
-        for i, step in enumerate(_STEPS):
-            plus, minus = params.copy(), params.copy()
-            plus[i] += step
-            minus[i] -= step
-            u1, v1, *_ = project_rigid6(points, plus, fan)
-            u0, v0, *_ = project_rigid6(points, minus, fan)
-            columns.append(np.concatenate([u1 - u0, v1 - v0]) / (2 * step))
-        blocks.append(np.column_stack(columns))
-    if not blocks:
+    """``J^T J / n`` (8 x 8, pixels^2 per squared parameter unit) over the imaged points of all frames.
+
+    The Jacobian's rows are frame by frame (each frame's ``u`` rows, then its ``v`` rows); the frames' points are
+    projected together, one call per step (the projection is row by row: the same numbers as frame by frame)."""
+    imaged = [frame.points[_imaged(frame, params, aperture)[2]] for frame in frames]
+    counts = [points.shape[0] for points in imaged]
+    if not frames or sum(counts) == 0:
         return np.zeros((8, 8)), 0
-    jacobian = np.vstack(blocks)
+    fan = frames[0].context.fan
+    points = np.concatenate(imaged)
+    bounds = np.cumsum([0, *counts]).tolist()
+    spans = [(bounds[k], bounds[k + 1]) for k in range(len(imaged)) if counts[k]]
+    columns = []
+    for i, step in enumerate(_STEPS):
+        plus, minus = params.copy(), params.copy()
+        plus[i] += step
+        minus[i] -= step
+        u1, v1, *_ = project_rigid6(points, plus, fan)
+        u0, v0, *_ = project_rigid6(points, minus, fan)
+        du, dv = u1 - u0, v1 - v0
+        columns.append(np.concatenate([part for lo, hi in spans for part in (du[lo:hi], dv[lo:hi])]) / (2 * step))
+    jacobian = np.column_stack(columns)
     n_points = jacobian.shape[0] // 2
     return jacobian.T @ jacobian / n_points, n_points
 
