@@ -3,7 +3,11 @@ whole full-model stage of ``fls3d calibrate --model rigid6``.
 
 Usage:
 
-    .venv/bin/python benchmarks/bench_rigid6.py --frames 60 --repeat 200
+    .venv/bin/python benchmarks/bench_rigid6.py --frames 60 --repeat 200 [--after-calibration]
+
+``--after-calibration`` also runs the 4-parameter calibration first and then times what ``calibrate --model
+rigid6`` adds to it (:func:`fls3d.calib.rigid6_stage.run_rigid6_stage`, contexts included: the 4-parameter run
+has built most of them already), wall and CPU time.
 """
 
 from __future__ import annotations
@@ -17,7 +21,14 @@ import numpy as np
 
 from fls3d.calib import CalibrationSettings, LossWeights
 from fls3d.calib.losses import weighted_loss
-from fls3d.calib.rigid6 import aperture_search, recover_start, refine_rigid6, rigid6_frames, rigid6_loss, rigid6_start
+from fls3d.calib.rigid6 import (
+    aperture_search,
+    recover_start,
+    refine_rigid6,
+    rigid6_frames,
+    rigid6_loss,
+    rigid6_start,
+)
 from fls3d.geometry import MountPose
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.mounts import true_model
@@ -27,6 +38,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--repeat", type=int, default=200)
+    parser.add_argument("--after-calibration", action="store_true")
     args = parser.parse_args()
     mount = MountPose(0.05, -0.25, 0.15, math.radians(2.0), math.radians(8.0), math.radians(3.0))
     config = SimConfig(seed=1, frames=args.frames, geometry_mode="physical")
@@ -43,16 +55,27 @@ def main() -> None:
     params = truth.as_array()
     theta = data.truth.calibration.as_array()
     aperture = 1.5 * data.fan.vfov / 2
-    for name, call in (
+    calls = [
         ("paper loss (4 parameters)", lambda: weighted_loss(frame.context, theta, weights)),
-        ("full-model loss (8 parameters)", lambda: rigid6_loss(frame, params, weights, aperture=aperture)),
-    ):
+        ("full-model loss (8 parameters, rigid6_loss)", lambda: rigid6_loss(frame, params, weights, aperture=aperture)),
+    ]
+    try:  # the stage's joint loss (session 9; absent from older trees, which this script also measures)
+        from fls3d.calib.rigid6 import _FramesLoss
+
+        joint = _FramesLoss(chosen, weights, aperture)
+        calls.append((f"the stage's joint loss / {len(chosen)} frames", lambda: joint.per_frame(params)))
+    except ImportError:
+        pass
+    for name, call in calls:
         call()
-        began = time.perf_counter()
+        share = len(chosen) if name.startswith("the stage") else 1
+        began, cpu_began = time.perf_counter(), time.process_time()
         for _ in range(args.repeat):
             call()
+        wall_ms = (time.perf_counter() - began) / args.repeat / share * 1000
+        cpu_ms = (time.process_time() - cpu_began) / args.repeat / share * 1000
         print(
-            f"{name}: {(time.perf_counter() - began) / args.repeat * 1000:.2f} ms per evaluation on one frame "
+            f"{name}: {wall_ms:.2f} ms (CPU {cpu_ms:.2f} ms) per evaluation on one frame "
             f"({frame.points.shape[0]} points)"
         )
     start = rigid6_start(data.truth.calibration)
@@ -66,6 +89,22 @@ def main() -> None:
         f"(CPU {cpu:.2f} s) + {contexts_s:.2f} s contexts = {total:.2f} s, {total / len(frames) * 1000:.0f} ms per "
         f"frame of a {len(frames)}-frame recording; {per_evaluation_ms:.2f} ms per frame-evaluation"
     )
+
+    if args.after_calibration:
+        from fls3d.calib import calibrate_dataset
+        from fls3d.calib.rigid6_stage import run_rigid6_stage
+
+        calibrated = calibrate_dataset(data)
+        paired = data.frames(time_offset_s=calibrated.time_offset_s)
+        began, cpu_began = time.perf_counter(), time.process_time()
+        full = run_rigid6_stage(paired, data.fan, calibrated)
+        wall, cpu = time.perf_counter() - began, time.process_time() - cpu_began
+        print(
+            f"after the 4-parameter run ({calibrated.verdict.status if calibrated.verdict else 'unchecked'}): the "
+            f"stage adds {wall:.3f} s (CPU {cpu:.3f} s), {full.n_evaluations} evaluations = "
+            f"{wall / len(frames) * 1000:.1f} ms (CPU {cpu / len(frames) * 1000:.1f} ms) per frame of a "
+            f"{len(frames)}-frame recording"
+        )
 
     # The recovery of a failed 4-parameter start (session 7): only where the 4-parameter verdict is not pass.
     cpu_began = time.process_time()
