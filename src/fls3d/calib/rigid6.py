@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +48,7 @@ from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_con
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.lossbase import LossInputs
 from fls3d.calib.registry import loss_spec
+from fls3d.calib.rigid6_boxed import boxed_pixel_loss
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import LossWeights
 from fls3d.data import Cloud, Dataset, Frame, LazyStream
@@ -120,7 +121,12 @@ class Rigid6Settings:
         box_px: half-width of the search box in whitened pixel units.
         xtol_px: Powell's ``xtol`` in those units.
         ftol: Powell's relative tolerance on the joint loss.
-        max_evals: cap on evaluations of the joint loss.
+        max_evals: cap on evaluations of the joint loss. 80 (was 150 until session 9): Powell at its ``xtol``
+            needs 84-270 evaluations and the realistic world's loss is flat to ~0.5-1.3 px about its optimum (150
+            against 400 evaluations moved the result 0-1.3 px), so the cap decides where it stops either way;
+            measured on 7 passing cases, 80 moved the result 0.002-1.65 px from 150's (at most 0.84 of its
+            interval), the same observable flags, and never further from the truth (docs/design/fullmodel.md,
+            session 9); it keeps the stage within 20 ms a frame of a 12-frame recording.
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
         fixed_points: score only the points the start images, whatever the candidate model (else every
             evaluation gates the points by the aperture).
@@ -138,7 +144,7 @@ class Rigid6Settings:
     box_px: float = 12.0
     xtol_px: float = 0.2
     ftol: float = 1e-7
-    max_evals: int = 150
+    max_evals: int = 80
     aperture_factor: float = 1.5
     fixed_points: bool = True
     beam_weighted: bool = False
@@ -341,6 +347,64 @@ def rigid6_loss(frame: Rigid6Frame, params: NDArray[np.float64], weights: LossWe
     return value if math.isfinite(value) else context.settings.losses.penalty
 
 
+def _generic_pixel_loss(frame: Rigid6Frame, weights: LossWeights) -> Callable[..., float]:
+    """``(u, v, inside) -> loss``: :func:`rigid6_loss` of already projected pixels (``inside`` the imaged ones)."""
+    context = frame.context
+
+    def loss(u: NDArray[np.float64], v: NDArray[np.float64], inside: NDArray[np.bool_]) -> float:
+        if frame.weights is not None and context.settings.losses.subpixel:
+            crop = context.crop
+            raster = splat_weighted(
+                u[inside] - crop.col0 - 0.5, v[inside] - crop.row0 - 0.5, frame.weights[inside], crop.shape
+            )
+        else:
+            raster = rasterize_points(u[inside], v[inside], context.crop, subpixel=context.settings.losses.subpixel)
+        inputs = LossInputs(context, u[inside], v[inside], raster)
+        value = 0.0
+        for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True):
+            if weight > 0:
+                value += float(weight) * loss_spec(name).compute(inputs) / float(scale)
+        return value if math.isfinite(value) else context.settings.losses.penalty
+
+    return loss
+
+
+class _FramesLoss:
+    """Per-frame :func:`rigid6_loss` of many models on fixed frames, the same values to the bit, faster.
+
+    The frames' points are projected in one call per model (the projection is row by row, so each frame's pixels
+    are those of its own call), and where :func:`~fls3d.calib.rigid6_boxed.boxed_pixel_loss` applies (the default
+    objective) each frame's loss is computed on its points' box instead of its whole crop.
+    """
+
+    def __init__(self, frames: Sequence[Rigid6Frame], weights: LossWeights, aperture: float) -> None:
+        self._fan = frames[0].context.fan
+        self._aperture = aperture
+        self._points = np.concatenate([frame.points for frame in frames]) if frames else np.zeros((0, 3))
+        self._bounds = np.cumsum([0, *[frame.points.shape[0] for frame in frames]]).tolist()
+        self._boxed = [
+            None if frame.weights is not None else boxed_pixel_loss(frame.context, weights) for frame in frames
+        ]
+        self._generic = [_generic_pixel_loss(frame, weights) for frame in frames]
+
+    def per_frame(self, params: NDArray[np.float64]) -> list[float]:
+        """``[loss of frame k under params]`` (``(8,)``, :data:`RIGID6_NAMES` order)."""
+        fan = self._fan
+        u, v, display_range, display_azimuth, elevation = project_rigid6(self._points, params, fan)
+        inside = inside_fan(u, v, display_range, display_azimuth, fan)
+        if math.isfinite(self._aperture):
+            inside &= np.abs(elevation) <= self._aperture
+        values = []
+        for k, (boxed, generic) in enumerate(zip(self._boxed, self._generic, strict=True)):
+            lo, hi = self._bounds[k], self._bounds[k + 1]
+            frame_inside = inside[lo:hi]
+            if boxed is not None:
+                values.append(boxed(u[lo:hi][frame_inside], v[lo:hi][frame_inside]))
+            else:
+                values.append(generic(u[lo:hi], v[lo:hi], frame_inside))
+        return values
+
+
 def _beam_weights(points: NDArray[np.float64], params: NDArray[np.float64], fan: FanGeometry) -> NDArray[np.float64]:
     """``(N,)`` the vertical beam pattern ``exp(-ln 2 (2 e / vfov)^2)`` at the points' elevation under ``params``."""
     elevation = project_rigid6(points, params, fan)[4]
@@ -352,26 +416,28 @@ _STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5])
 
 
 def _information(frames: Sequence[Rigid6Frame], params: NDArray[np.float64], aperture: float) -> tuple[Any, int]:
-    """``J^T J / n`` (8 x 8, pixels^2 per squared parameter unit) over the imaged points of all frames."""
-    blocks = []
-    for frame in frames:
-        fan = frame.context.fan
-        _, _, inside = _imaged(frame, params, aperture)
-        points = frame.points[inside]
-        if points.shape[0] == 0:
-            continue
-        columns = []
-        for i, step in enumerate(_STEPS):
-            plus, minus = params.copy(), params.copy()
-            plus[i] += step
-            minus[i] -= step
-            u1, v1, *_ = project_rigid6(points, plus, fan)
-            u0, v0, *_ = project_rigid6(points, minus, fan)
-            columns.append(np.concatenate([u1 - u0, v1 - v0]) / (2 * step))
-        blocks.append(np.column_stack(columns))
-    if not blocks:
+    """``J^T J / n`` (8 x 8, pixels^2 per squared parameter unit) over the imaged points of all frames.
+
+    The Jacobian's rows are frame by frame (each frame's ``u`` rows, then its ``v`` rows); the frames' points are
+    projected together, one call per step (the projection is row by row: the same numbers as frame by frame)."""
+    imaged = [frame.points[_imaged(frame, params, aperture)[2]] for frame in frames]
+    counts = [points.shape[0] for points in imaged]
+    if not frames or sum(counts) == 0:
         return np.zeros((8, 8)), 0
-    jacobian = np.vstack(blocks)
+    fan = frames[0].context.fan
+    points = np.concatenate(imaged)
+    bounds = np.cumsum([0, *counts]).tolist()
+    spans = [(bounds[k], bounds[k + 1]) for k in range(len(imaged)) if counts[k]]
+    columns = []
+    for i, step in enumerate(_STEPS):
+        plus, minus = params.copy(), params.copy()
+        plus[i] += step
+        minus[i] -= step
+        u1, v1, *_ = project_rigid6(points, plus, fan)
+        u0, v0, *_ = project_rigid6(points, minus, fan)
+        du, dv = u1 - u0, v1 - v0
+        columns.append(np.concatenate([part for lo, hi in spans for part in (du[lo:hi], dv[lo:hi])]) / (2 * step))
+    jacobian = np.column_stack(columns)
     n_points = jacobian.shape[0] // 2
     return jacobian.T @ jacobian / n_points, n_points
 
@@ -394,6 +460,13 @@ def observability(
         aperture: half-height of the vertical aperture counted as imaged, radians.
     """
     information, n_points = _information(frames, np.asarray(params, dtype=np.float64), aperture)
+    return _observability_of(information, n_points, resolution_px=resolution_px, visible=visible)
+
+
+def _observability_of(
+    information: NDArray[np.float64], n_points: int, *, resolution_px: float, visible: Sequence[float]
+) -> Observability:
+    """:func:`observability` from the information ``J^T J / n`` of :func:`_information` already computed."""
     thresholds = np.asarray(visible, dtype=np.float64)
     sigma = np.full(8, np.inf)
     free = np.ones(8, dtype=bool)
@@ -426,6 +499,13 @@ def held_sensitivity(
     forward offset by 6 cm in the realistic world, all of it inside a small ``sigma``). With a tape-measured
     mount it turns the tape's error into the estimates' error."""
     information, n_points = _information(frames, np.asarray(params, dtype=np.float64), aperture)
+    return _held_sensitivity_of(information, n_points, observable)
+
+
+def _held_sensitivity_of(
+    information: NDArray[np.float64], n_points: int, observable: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """:func:`held_sensitivity` from the information of :func:`_information` already computed."""
     result = np.zeros((8, 8))
     free = np.flatnonzero(observable)
     held = np.flatnonzero(~np.asarray(observable, dtype=bool))
@@ -562,25 +642,28 @@ def refine_rigid6(
             )
             for frame in frames
         ]
-    seen = observability(
-        frames, start_params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
+    # The information at the start serves the observability and the whitening, the one at the result the
+    # reported observability and the held sensitivity: each computed once.
+    information_start, n_points_start = _information(frames, start_params, aperture)
+    seen = _observability_of(
+        information_start, n_points_start, resolution_px=settings.resolution_px, visible=settings.visible
     )
     if not estimate:
         seen = Observability(sigma=seen.sigma, observable=np.zeros(8, dtype=bool), n_points=seen.n_points)
     free = np.flatnonzero(seen.observable)
     evaluations = 0
+    frames_loss = _FramesLoss(frames, weights, aperture)
 
     def mean_loss(params: NDArray[np.float64]) -> float:
         nonlocal evaluations
         evaluations += 1
-        return float(np.mean([rigid6_loss(frame, params, weights, aperture=aperture) for frame in frames]))
+        return float(np.mean(frames_loss.per_frame(params)))
 
     loss_start = mean_loss(start_params)
     params = start_params
     loss = loss_start
     if free.size:
-        information, _ = _information(frames, start_params, aperture)
-        sub = information[np.ix_(free, free)]
+        sub = information_start[np.ix_(free, free)]
         eigenvalues, vectors = np.linalg.eigh(sub)
         basis = vectors / np.sqrt(np.maximum(eigenvalues, 1e-12))  # z -> parameter change, 1 px RMS per unit
         box = np.full(free.size, settings.box_px)
@@ -604,12 +687,15 @@ def refine_rigid6(
         )
         if float(result.fun) < loss_start:
             params, loss = to_params(np.asarray(result.x, dtype=np.float64)), float(result.fun)
-    final = observability(
-        frames, params, resolution_px=settings.resolution_px, visible=settings.visible, aperture=aperture
+    information_final, n_points_final = (
+        (information_start, n_points_start) if params is start_params else _information(frames, params, aperture)
+    )
+    final = _observability_of(
+        information_final, n_points_final, resolution_px=settings.resolution_px, visible=settings.visible
     )
     # Report as observable only what was estimated: a parameter held at the start stays held.
     reported = Observability(sigma=final.sigma, observable=final.observable & seen.observable, n_points=final.n_points)
-    sensitivity = held_sensitivity(frames, params, reported.observable, aperture=aperture)
+    sensitivity = _held_sensitivity_of(information_final, n_points_final, reported.observable)
     interval = np.where(reported.observable, reported.sigma, np.nan)
     if held_uncertainty is not None:
         uncertainty = np.asarray(held_uncertainty, dtype=np.float64).reshape(-1)
@@ -946,9 +1032,8 @@ def recover_start(
         params = base.copy()
         params[1], params[5], params[6], params[7] = y, yaw, s_r, 1.0
         candidates.append(params)
-    losses = np.array(
-        [[rigid6_loss(frame, params, weights, aperture=aperture) for frame in frames] for params in candidates]
-    )
+    frames_loss = _FramesLoss(frames, weights, aperture)
+    losses = np.array([frames_loss.per_frame(params) for params in candidates])
     mean = losses.mean(axis=1)
     best = int(np.argmin(mean))
     # Pixel distance between candidates over the frames' points (imaged by the best), for the rival.
