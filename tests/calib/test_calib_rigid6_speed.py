@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from fls3d.calib import CalibrationSettings, LossWeights
+from fls3d.calib.boxed_mi import boxed_pixel_loss
 from fls3d.calib.rigid6 import _STEPS, Rigid6Frame, _FramesLoss, _imaged, _information, rigid6_frames, rigid6_loss
-from fls3d.calib.rigid6_boxed import boxed_pixel_loss
 from fls3d.geometry import MountPose, Rigid6, project_rigid6
 from fls3d.sim import SimConfig, simulate
 from fls3d.sim.mounts import true_model

@@ -18,7 +18,8 @@ It applies only where that holds: ``mi`` the only weighted loss and the registry
 raster, visibility weighting off, and a grid whose density level 0 is the blank raster's. The blur is the
 generic path's: ``pyrDown`` for the 5 px kernel on a stride-2 grid (the 600 px Oculus fan's defaults), else the
 extractor's Gaussian blur of the box, sampled (the 800 px fan's 7 px kernel). Anywhere else
-:func:`boxed_objective` returns ``None`` and the caller uses the generic path.
+:func:`boxed_objective` returns ``None`` and the caller uses the generic path. :func:`boxed_pixel_loss` is its body
+after the projection, for pixels another model has projected (the full model's stage, :mod:`fls3d.calib.rigid6`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,12 @@ from fls3d.calib.weights import LossWeights
 from fls3d.features.contours import _splat_buffer
 from fls3d.geometry import inside_fan, project_xy
 
-__all__ = ["boxed_objective"]
+__all__ = ["PixelLoss", "boxed_objective", "boxed_pixel_loss"]
+
+
+PixelLoss = Callable[[NDArray[np.float64], NDArray[np.float64]], float]
+"""``(u, v) -> loss``: the frame's weighted loss of the imaged points at pixels ``u``, ``v`` (``(N,)`` each, full
+image, continuous, inside the fan)."""
 
 
 def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[NDArray[np.float64]], float] | None:
@@ -53,21 +59,53 @@ def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[ND
         :func:`fls3d.calib.losses.weighted_loss` to the bit, or ``None`` when the settings or weights are not the
         ones this form reproduces (see the module docstring).
     """
+    if context.settings.losses.visibility != "off":
+        return None
+    if context.x.dtype != np.float64 or context.y.dtype != np.float64:  # proved equal in float64 only
+        return None
+    pixel_loss = boxed_pixel_loss(context, weights)
+    if pixel_loss is None:
+        return None
+    project = _projection(context)
+
+    def objective(theta: NDArray[np.float64]) -> float:
+        values = theta.tolist()
+        # the generic path's checks (fls3d.calib.losses.as_theta and loss_inputs), with its messages
+        if len(values) != 4 or not all(math.isfinite(value) for value in values):
+            raise CalibrationError(f"theta must be 4 finite numbers (dy m, psi rad, s_r, s_alpha), got {theta!r}")
+        if values[2] <= 0 or values[3] <= 0:
+            raise CalibrationError(f"theta scales must be positive, got s_r={values[2]}, s_alpha={values[3]}")
+        return pixel_loss(*project(theta))
+
+    return objective
+
+
+def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss | None:
+    """``(u, v) -> weighted loss`` of ``context`` for points already projected to pixels, on their box.
+
+    The body :func:`boxed_objective` calls after its projection, and the full model's stage
+    (:mod:`fls3d.calib.rigid6`) after its own: the same value as the generic path's raster of those pixels, to
+    the bit (tests/calib/test_boxed_mi.py, tests/calib/test_calib_rigid6_speed.py).
+
+    Args:
+        context: the frame (its crop, MI grid and loss settings).
+        weights: loss weights and scales; only ``mi`` may carry weight.
+
+    Returns:
+        A function of the imaged points' pixel coordinates ``u``, ``v`` (``(N,)`` float64 each, full image,
+        inside the fan) giving the weighted loss, or ``None`` where this form is not exact (another weighted
+        loss, the whole-pixel raster, a grid whose density level 0 is not the blank raster's); per-point raster
+        weights are the caller's to exclude.
+    """
     weighted = [
         (name, float(weight), float(scale))
         for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True)
         if weight > 0
     ]
     losses = context.settings.losses
-    if (
-        len(weighted) != 1
-        or weighted[0][0] != "mi"
-        or loss_spec("mi").compute is not mi.SPEC.compute
-        or not losses.subpixel
-        or losses.visibility != "off"
-    ):
+    if len(weighted) != 1 or weighted[0][0] != "mi" or loss_spec("mi").compute is not mi.SPEC.compute:
         return None
-    if context.x.dtype != np.float64 or context.y.dtype != np.float64:  # proved equal in float64 only
+    if not losses.subpixel:
         return None
     grid = mi.mi_grid(context)
     if grid.threshold < 1:
@@ -86,16 +124,8 @@ def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[ND
     size = bins * bins
     fls_row = grid.fls_row
     penalty = losses.penalty
-    project = _projection(context)
 
-    def objective(theta: NDArray[np.float64]) -> float:
-        values = theta.tolist()
-        # the generic path's checks (fls3d.calib.losses.as_theta and loss_inputs), with its messages
-        if len(values) != 4 or not all(math.isfinite(value) for value in values):
-            raise CalibrationError(f"theta must be 4 finite numbers (dy m, psi rad, s_r, s_alpha), got {theta!r}")
-        if values[2] <= 0 or values[3] <= 0:
-            raise CalibrationError(f"theta scales must be positive, got s_r={values[2]}, s_alpha={values[3]}")
-        u, v = project(theta)
+    def loss(u: NDArray[np.float64], v: NDArray[np.float64]) -> float:
         # fls3d.features.contours._splat, step for step, up to where it writes the whole padded crop
         cols = u - crop.col0 - 0.5
         rows = v - crop.row0 - 0.5
@@ -148,7 +178,7 @@ def boxed_objective(context: FrameContext, weights: LossWeights) -> Callable[[ND
         value += weight * -mi.information_of_counts(counts, bins) / scale
         return value if math.isfinite(value) else penalty
 
-    return objective
+    return loss
 
 
 _Projection = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]

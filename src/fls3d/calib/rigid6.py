@@ -44,11 +44,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from fls3d.calib.boxed_mi import boxed_pixel_loss
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.lossbase import LossInputs
 from fls3d.calib.registry import loss_spec
-from fls3d.calib.rigid6_boxed import boxed_pixel_loss
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import LossWeights
 from fls3d.data import Cloud, Dataset, Frame, LazyStream
@@ -373,7 +373,7 @@ class _FramesLoss:
     """Per-frame :func:`rigid6_loss` of many models on fixed frames, the same values to the bit, faster.
 
     The frames' points are projected in one call per model (the projection is row by row, so each frame's pixels
-    are those of its own call), and where :func:`~fls3d.calib.rigid6_boxed.boxed_pixel_loss` applies (the default
+    are those of its own call), and where :func:`~fls3d.calib.boxed_mi.boxed_pixel_loss` applies (the default
     objective) each frame's loss is computed on its points' box instead of its whole crop.
     """
 
