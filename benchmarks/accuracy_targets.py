@@ -58,6 +58,12 @@ def main() -> None:
         default="band",
         help="the detector's background (structure: what the calibration uses where the cloud has no floor)",
     )
+    parser.add_argument(
+        "--range-step",
+        type=int,
+        default=1,
+        help="TargetSettings.range_step: range bins merged for the background, threshold and patches (1: all)",
+    )
     args = parser.parse_args()
     config = SimConfig(
         seed=args.seed, frames=max(2, args.pings // 2), world=args.world, scene=SceneConfig(kind=args.scene)
@@ -71,13 +77,15 @@ def main() -> None:
         rendered = render_ping_truth(layout, int(index))
         truth = label_objects(rendered.object_mask)
         start = time.perf_counter()
-        mask, _ = detect_targets(rendered.image, fan, TargetSettings(background=args.background))
+        mask, _ = detect_targets(
+            rendered.image, fan, TargetSettings(background=args.background, range_step=args.range_step)
+        )
         seconds.append(time.perf_counter() - start)
         results["target_mask"].append(score(mask, truth, args.tolerance_px))
         results["percentile 99.5"].append(score(bright_mask(rendered.image, fan), truth, args.tolerance_px))
     print(
         f"world {args.world}, scene {args.scene}, {args.pings} pings, seed {args.seed}, "
-        f"tolerance {args.tolerance_px} px, background {args.background}"
+        f"tolerance {args.tolerance_px} px, background {args.background}, range step {args.range_step}"
     )
     print("| detector | found | precision | pixel recall | objects touched |")
     print("|---|---|---|---|---|")

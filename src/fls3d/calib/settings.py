@@ -350,6 +350,13 @@ class OptimizerSettings:
             sweep without improvement until they fall below ``xtol_px / 2``, at most ``max_evals``): about half
             the evaluations a frame, with accuracy measured in docs/benchmarks.md ("Issue 8 speed, session 5").
         compass_step_px: the compass search's first step, pixel units.
+            ``"quadratic"``: a local quadratic model (:func:`fls3d.calib.optimize.quadratic_search`): each round
+            scores 17 points around its centre (the centre, +-h on each axis and a 2^(4-1) factorial at +-h),
+            fits a full quadratic by least squares and moves the centre to the model's minimum (the best point
+            scored where the model has none within reach); h halves each round. It averages over the loss's
+            sub-pixel ripples instead of stopping on one, in ``quadratic_rounds * 18`` evaluations.
+        quadratic_step_px: the quadratic search's first half-width h, pixel units.
+        quadratic_rounds: the quadratic search's rounds.
     """
 
     box_px: float = 4.0
@@ -363,10 +370,14 @@ class OptimizerSettings:
     start_jitter_px: float = 2.0
     search: str = "powell"
     compass_step_px: float = 2.0
+    quadratic_step_px: float = 1.5
+    quadratic_rounds: int = 2
 
     def __post_init__(self) -> None:
-        if self.search not in ("powell", "compass"):
-            raise CalibrationError(f"optimizer search must be 'powell' or 'compass', got {self.search!r}")
+        if self.search not in ("powell", "compass", "quadratic"):
+            raise CalibrationError(f"optimizer search must be 'powell', 'compass' or 'quadratic', got {self.search!r}")
+        if not (isinstance(self.quadratic_rounds, int) and self.quadratic_rounds >= 1):
+            raise CalibrationError(f"quadratic_rounds must be an integer >= 1, got {self.quadratic_rounds!r}")
         if not 0 <= self.start_jitter_px <= self.box_px:
             raise CalibrationError(
                 f"start_jitter_px must lie in [0, box_px = {self.box_px}], got {self.start_jitter_px}"
@@ -380,6 +391,7 @@ class OptimizerSettings:
             psi_max=self.psi_max,
             scale_min=self.scale_min,
             compass_step_px=self.compass_step_px,
+            quadratic_step_px=self.quadratic_step_px,
         )
         if self.max_evals < 10:
             raise CalibrationError(f"max_evals must be at least 10, got {self.max_evals}")

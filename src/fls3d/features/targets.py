@@ -27,6 +27,7 @@ refused.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -94,6 +95,14 @@ class TargetSettings:
             distributions (:func:`_uncovered_level`), so a structure that fills most of the rings beyond its
             face stands out instead of becoming the background. The calibration switches to it when the 3D
             sonar's cloud has no floor (``fls3d.calib.build_frame_context``).
+        range_step: range bins of the smoothed polar grid merged (averaged) into one cell of the background,
+            threshold and patch stages, which then run on ``1 / range_step`` of the cells; the mask is mapped
+            back to every fan pixel from the merged cells. 1 (default) works on every bin. The smoothing is
+            done at full resolution first (3 bins already span two speckle grains in range, 1.3 px each), so
+            merging 2 bins loses little; the range-sized settings (``ring_cells``, ``close_cells[0]``,
+            ``min_area_cells``) stay in full-resolution bins and are converted. An approximation: the mask's
+            edges move by up to ``range_step - 1`` bins in range (accuracy in docs/benchmarks.md, "Issue 8
+            speed, session 9").
     """
 
     smooth_cells: tuple[int, int] = (3, 3)
@@ -109,6 +118,7 @@ class TargetSettings:
     max_scattered_patches: int = 30
     min_relative_area: float = 0.0
     background: Literal["band", "structure"] = "band"
+    range_step: int = 1
 
     def __post_init__(self) -> None:
         if self.background not in ("band", "structure"):
@@ -117,7 +127,7 @@ class TargetSettings:
             value = getattr(self, name)
             if len(value) != 2 or not all(isinstance(v, int) and v >= 1 for v in value):
                 raise FeatureError(f"target {name} must be two integers >= 1 (range, beams), got {value!r}")
-        for name in ("ring_cells", "n_sectors", "min_area_cells", "max_scattered_patches"):
+        for name in ("ring_cells", "n_sectors", "min_area_cells", "max_scattered_patches", "range_step"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise FeatureError(f"target {name} must be an integer >= 1, got {value!r}")
@@ -244,7 +254,8 @@ def detect_targets(
     grey = as_grey(image)
     if grey.shape != fan.shape:
         raise FeatureError(f"FLS image has shape {grey.shape}, but the fan geometry says {fan.shape}")
-    grids = _grids(fan)
+    grids = _grids(fan, settings.range_step)
+    cells = _in_cells(settings)
     smoothed = _smoothed_polar(grey, grids, settings)
     level = _level(smoothed, grids.valid)
     empty = np.zeros(fan.shape, dtype=bool)
@@ -256,14 +267,14 @@ def detect_targets(
                 f"ping background has shape {background.profile.shape}, expected ({fan.height}, "
                 f"{settings.n_sectors}) for this fan and these settings"
             )
-        expected = _expand_sectors(background.profile, fan.n_beams) * level
+        expected = _expand_sectors(_merge_bins(background.profile, settings.range_step), fan.n_beams) * level
     else:
-        expected = _background(smoothed, grids, settings, level=level)
+        expected = _background(smoothed, grids, cells, level=level)
     contrast = smoothed / np.maximum(expected, 1e-6)
-    sigma = _ring_sigma(contrast, settings)
+    sigma = _ring_sigma(contrast, cells)
     score = (contrast - 1.0) / sigma[:, None]
     score[~grids.valid] = 0.0
-    polar, patches, candidates = _patches(score, contrast, grids, fan, settings)
+    polar, patches, candidates = _patches(score, contrast, grids, fan, cells)
     noise = float(np.median(sigma))
     if not patches:
         reason = (
@@ -322,7 +333,8 @@ def ping_background(
         The pooled :class:`TargetBackground`.
     """
     settings = settings or TargetSettings()
-    grids = _grids(fan)
+    grids = _grids(fan, settings.range_step)
+    cells = _in_cells(settings)
     profiles: list[NDArray[np.float64]] = []
     for number, image in enumerate(images):
         grey = as_grey(image, name=f"FLS image {number}")
@@ -332,11 +344,14 @@ def ping_background(
         level = _level(smoothed, grids.valid)
         if level <= 0:
             continue
-        expected = _background(smoothed, grids, settings, level=level)
+        expected = _background(smoothed, grids, cells, level=level)
         profiles.append(_sector_medians(expected / level, settings.n_sectors))
     if not profiles:
         raise FeatureError("a ping background needs at least one FLS image with echoes")
-    return TargetBackground(profile=np.median(np.stack(profiles), axis=0), n_pings=len(profiles))
+    profile = np.median(np.stack(profiles), axis=0)
+    if settings.range_step > 1:  # the profile is per full-resolution bin: each merged cell's value for its bins
+        profile = np.repeat(profile, settings.range_step, axis=0)[: fan.height]
+    return TargetBackground(profile=profile, n_pings=len(profiles))
 
 
 @dataclass(frozen=True)
@@ -352,30 +367,36 @@ class _Grids:
     fan_inside: NDArray[np.bool_]
     fan_pixels: int
     pixels_per_cell: NDArray[np.float64]
+    step: int = 1
 
 
 @lru_cache(maxsize=8)
-def _grids(fan: FanGeometry) -> _Grids:
+def _grids(fan: FanGeometry, step: int = 1) -> _Grids:
+    """The polar grids of ``fan``: the resampling maps at full resolution (one bin a displayed pixel of range),
+    everything else (``valid``, ``range_m``, the fan pixels' cells) on cells of ``step`` merged bins."""
     bins = fan.height
     bin_m = fan.range_max / bins
     range_m = (np.arange(bins, dtype=np.float64) + 0.5) * bin_m
     azimuth = fan.beam_azimuths()
     u, v = fan.polar_to_pixel(range_m[:, None], azimuth[None, :])
-    valid = (range_m >= fan.range_min)[:, None] & np.ones((1, fan.n_beams), dtype=bool)
+    cells = -(-bins // step)
+    # a merged cell's range: the mean of its bins' (the last cell may hold fewer bins)
+    cell_range = _merge_bins(range_m[:, None], step)[:, 0]
+    valid = (cell_range >= fan.range_min)[:, None] & np.ones((1, fan.n_beams), dtype=bool)
     rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
     r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
-    fan_rows = np.clip(np.floor(r / bin_m), 0, bins - 1).astype(np.intp)
-    step = fan.hfov / fan.n_beams
-    fan_cols = np.clip(np.floor((a + fan.half_fov) / step), 0, fan.n_beams - 1).astype(np.intp)
+    fan_rows = np.clip(np.floor(r / bin_m), 0, bins - 1).astype(np.intp) // step
+    beam_width = fan.hfov / fan.n_beams
+    fan_cols = np.clip(np.floor((a + fan.half_fov) / beam_width), 0, fan.n_beams - 1).astype(np.intp)
     inside = fan.fan_mask
     # Fan pixels per polar cell, to report areas in pixels too (a cell near the apex covers a fraction of one).
-    per_cell = np.zeros((bins, fan.n_beams))
+    per_cell = np.zeros((cells, fan.n_beams))
     np.add.at(per_cell, (fan_rows[inside], fan_cols[inside]), 1.0)
     return _Grids(
         polar_map_u=(u - 0.5).astype(np.float32),
         polar_map_v=(v - 0.5).astype(np.float32),
         valid=valid,
-        range_m=range_m,
+        range_m=cell_range,
         azimuth=azimuth,
         fan_rows=fan_rows,
         fan_cols=fan_cols,
@@ -383,7 +404,34 @@ def _grids(fan: FanGeometry) -> _Grids:
         fan_inside=inside,
         fan_pixels=int(np.count_nonzero(inside)),
         pixels_per_cell=per_cell,
+        step=step,
     )
+
+
+def _in_cells(settings: TargetSettings) -> TargetSettings:
+    """``settings`` with its range-sized fields in cells of ``range_step`` merged bins (itself at step 1)."""
+    step = settings.range_step
+    if step == 1:
+        return settings
+    return dataclasses.replace(
+        settings,
+        ring_cells=max(1, round(settings.ring_cells / step)),
+        close_cells=(max(1, round(settings.close_cells[0] / step)), settings.close_cells[1]),
+        min_area_cells=max(1, math.ceil(settings.min_area_cells / step)),
+    )
+
+
+def _merge_bins(values: NDArray[np.float64], step: int) -> NDArray[np.float64]:
+    """``(ceil(n / step), m)`` means of each ``step`` consecutive rows of ``(n, m)`` values (the last cell the mean
+    of the rows left); ``values`` itself when ``step`` is 1."""
+    if step <= 1:
+        return values
+    bins = values.shape[0]
+    whole = bins - bins % step
+    merged = values[:whole].reshape(whole // step, step, values.shape[1]).mean(axis=1)
+    if whole < bins:
+        merged = np.concatenate([merged, values[whole:].mean(axis=0, keepdims=True)])
+    return np.asarray(merged, dtype=np.float64)
 
 
 def _smoothed_polar(grey: NDArray[np.uint8], grids: _Grids, settings: TargetSettings) -> NDArray[np.float64]:
@@ -396,7 +444,7 @@ def _smoothed_polar(grey: NDArray[np.uint8], grids: _Grids, settings: TargetSett
     )
     rows, beams = settings.smooth_cells
     smoothed = cv2.blur(polar, (beams, rows), borderType=cv2.BORDER_REFLECT)
-    return np.asarray(smoothed, dtype=np.float64)
+    return _merge_bins(np.asarray(smoothed, dtype=np.float64), grids.step)
 
 
 def _level(smoothed: NDArray[np.float64], valid: NDArray[np.bool_]) -> float:
@@ -434,7 +482,9 @@ def _background(
     # Censor what stands out (and its surroundings): those cells take the first-pass background before the
     # ring x sector medians, so a target cannot lift the background under itself.
     standing = ((contrast - 1.0) / sigma[:, None]) > settings.grow_sigma
-    standing = cv2.dilate(standing.view(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    standing = cv2.dilate(standing.view(np.uint8), np.ones((max(1, round(5 / grids.step)) | 1, 5), np.uint8)).astype(
+        bool
+    )
     censored = np.where(standing, rings[:, None], ratio)
     sectors = _ring_smooth(_sector_medians(censored, settings.n_sectors), settings.ring_cells)
     return np.maximum(_expand_sectors(sectors, smoothed.shape[1]) * beams[None, :], 1e-6)
@@ -580,7 +630,7 @@ def _patches(
         peak = float(score[box][inside].max())  # per kept patch, not np.maximum.at over every cell
         patches.append(
             TargetPatch(
-                area_cells=int(areas[label]),
+                area_cells=int(areas[label]) * grids.step,
                 area_px=round(float(grids.pixels_per_cell[where_rows, where_cols].sum())),
                 contrast=float(mean_contrast[label]),
                 peak_sigma=peak,
