@@ -211,14 +211,15 @@ def optimize_frame(
     )
 
 
-# The design of one quadratic round in units of its half-width: the centre, the 8 axial points and the 2^(4-1)
-# fractional factorial (x4 = x1 x2 x3), 17 points for the 15 coefficients of a full quadratic in 4 variables. The
-# factorial's main effects and two-factor interactions are aliased only in pairs (x1 x2 with x3 x4 ...), which the
-# axial points and the centre do not resolve alone; the least-squares fit is still full rank (tested).
+# The design of one quadratic round in units of its half-width: the centre, the 8 axial points, the 2^(4-1)
+# fractional factorial (x4 = x1 x2 x3) and 3 pair points, 20 points for the 15 coefficients of a full quadratic
+# in 4 variables. The factorial alone aliases the two-factor interactions in pairs (x1 x2 with x3 x4, x1 x3 with
+# x2 x4, x1 x4 with x2 x3: rank 12 with the axial points); one point on each pair's first member separates them.
 _FACTORIAL = np.array(
     [[a, b, c, a * b * c] for a in (-1.0, 1.0) for b in (-1.0, 1.0) for c in (-1.0, 1.0)], dtype=np.float64
 )
-_DESIGN = np.vstack([np.zeros((1, 4)), np.eye(4), -np.eye(4), _FACTORIAL])
+_SEPARATE = np.array([[1.0, 1.0, 0.0, 0.0], [1.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 1.0]])
+_DESIGN = np.vstack([np.zeros((1, 4)), np.eye(4), -np.eye(4), _FACTORIAL, _SEPARATE])
 _PAIRS = [(i, j) for i in range(4) for j in range(i, 4)]
 
 
@@ -229,25 +230,51 @@ def _quadratic_features(points: NDArray[np.float64]) -> NDArray[np.float64]:
     )
 
 
-def _model_minimum(
-    points: NDArray[np.float64], values: NDArray[np.float64], reach: float
-) -> NDArray[np.float64] | None:
+def _model_minimum(points: NDArray[np.float64], values: NDArray[np.float64], reach: float) -> NDArray[np.float64]:
     """The minimum of the least-squares quadratic through ``values`` at ``points`` (offsets from the centre, in
-    half-widths), or ``None`` where the fit is not convex or its minimum lies farther than ``reach``."""
+    half-widths) within the ball of radius ``reach``: the trust-region step.
+
+    The per-frame loss is a valley (``d_y`` against ``psi`` and the scales), so over a few pixels the model is
+    often flat or slightly concave along one or two directions and has no minimum of its own; the step is then
+    the model's lowest point on the ball (``(H + mu I) s = -g`` with the ``mu >= 0`` that puts ``s`` on it,
+    found by bisection on the eigen-decomposition of ``H``).
+    """
     coefficients, *_ = np.linalg.lstsq(_quadratic_features(points), values, rcond=None)
-    gradient = coefficients[1:5]
+    gradient = np.asarray(coefficients[1:5], dtype=np.float64)
     hessian = np.zeros((4, 4))
     for (i, j), value in zip(_PAIRS, coefficients[5:], strict=True):
         if i == j:
             hessian[i, i] = 2.0 * value
         else:
             hessian[i, j] = hessian[j, i] = value
-    if not np.all(np.isfinite(hessian)) or np.linalg.eigvalsh(hessian).min() <= 0:
-        return None
-    offset = -np.linalg.solve(hessian, gradient)
-    if not np.isfinite(offset).all() or float(np.max(np.abs(offset))) > reach:
-        return None
-    return np.asarray(offset, dtype=np.float64)
+    if not (np.isfinite(hessian).all() and np.isfinite(gradient).all()):
+        return np.zeros(4)
+    eigenvalues, vectors = np.linalg.eigh(hessian)
+    along = vectors.T @ gradient
+
+    def step(mu: float) -> NDArray[np.float64]:
+        result: NDArray[np.float64] = -(vectors @ (along / (eigenvalues + mu)))
+        return result
+
+    smallest = float(eigenvalues[0])
+    if smallest > 0:
+        newton = step(0.0)
+        if float(np.linalg.norm(newton)) <= reach:
+            return newton
+    norm = float(np.linalg.norm(gradient))
+    low = max(0.0, -smallest) + 1e-12 * max(1.0, abs(smallest))
+    if (
+        norm == 0.0
+    ):  # a saddle or a flat model at the centre: its lowest point on the ball lies along the least curvature
+        return reach * vectors[:, 0] if smallest < 0 else np.zeros(4)
+    high = max(0.0, -smallest) + norm / reach
+    for _ in range(60):  # |s(mu)| falls monotonically with mu on (low, inf)
+        middle = 0.5 * (low + high)
+        if float(np.linalg.norm(step(middle))) > reach:
+            low = middle
+        else:
+            high = middle
+    return step(high)
 
 
 def quadratic_search(
@@ -261,12 +288,12 @@ def quadratic_search(
 ) -> tuple[NDArray[np.float64], float]:
     """Minimise ``objective`` over the 4 search coordinates (pixel units) with rounds of local quadratic models.
 
-    Each round scores the 17 points of ``_DESIGN`` at half-width ``h`` around the centre (the centre's own loss
-    is known), fits a full quadratic by least squares and scores its minimum; the next centre is that minimum, or
-    the best point of the round where the fit is not convex or its minimum lies more than ``2 h`` from the centre
-    on an axis. ``h`` starts at ``step_px`` and halves each round. Points are clipped to ``|z_i| <= box_px``.
-    The model averages the loss over ``+-h``, so the search is not stopped by ripples finer than ``h`` (the
-    loss is rugged at the 0.1-px scale); it costs ``18 rounds - 1`` evaluations.
+    Each round scores the 20 points of ``_DESIGN`` at half-width ``h`` around the centre (the centre's own loss
+    is known), fits a full quadratic by least squares, and scores the model's minimum within ``2 h`` of the
+    centre (:func:`_model_minimum`); the next centre is that minimum, or the round's best point where that scores
+    better. ``h`` starts at ``step_px`` and halves each round. Points
+    are clipped to ``|z_i| <= box_px``. The model averages the loss over ``+-h``, so the search is not stopped by
+    ripples finer than ``h`` (the loss is rugged at the 0.1-px scale); it costs ``20 rounds`` evaluations.
 
     Args:
         objective: loss of a ``(4,)`` search coordinate.
@@ -288,12 +315,17 @@ def quadratic_search(
         for k in range(1, points.shape[0]):
             values[k] = objective(points[k])
         offset = _model_minimum((points - centre) / half, values, reach=2.0)
-        if offset is None:
-            best = int(np.argmin(values))
+        model = np.clip(centre + half * offset, -box_px, box_px)
+        model_loss = float(objective(model))
+        best = int(np.argmin(values))
+        # the model's minimum where it scores at least as well as every point of the round, else the best point:
+        # on the valley's flat directions the model's step is noise, and a step that scores worse than a point
+        # already in hand would throw that point away (trusting the model alone: 2.6 px from the truth on 8
+        # frames at 600 px, against 1.6 px this way and Powell's 2.0)
+        if values[best] < model_loss:
             centre, centre_loss = points[best], float(values[best])
         else:
-            centre = np.clip(centre + half * offset, -box_px, box_px)
-            centre_loss = float(objective(centre))
+            centre, centre_loss = model, model_loss
         half /= 2.0
     return centre, centre_loss
 

@@ -351,10 +351,10 @@ class OptimizerSettings:
             the evaluations a frame, with accuracy measured in docs/benchmarks.md ("Issue 8 speed, session 5").
         compass_step_px: the compass search's first step, pixel units.
             ``"quadratic"``: a local quadratic model (:func:`fls3d.calib.optimize.quadratic_search`): each round
-            scores 17 points around its centre (the centre, +-h on each axis and a 2^(4-1) factorial at +-h),
-            fits a full quadratic by least squares and moves the centre to the model's minimum (the best point
-            scored where the model has none within reach); h halves each round. It averages over the loss's
-            sub-pixel ripples instead of stopping on one, in ``quadratic_rounds * 18`` evaluations.
+            scores 20 points around its centre (the centre, +-h on each axis, a 2^(4-1) factorial at +-h and 3
+            pair points), fits a full quadratic by least squares and moves the centre to the model's minimum (the
+            best point scored where the model has none within reach); h halves each round. It averages over the
+            loss's sub-pixel ripples instead of stopping on one, in ``quadratic_rounds * 20`` evaluations.
         quadratic_step_px: the quadratic search's first half-width h, pixel units.
         quadratic_rounds: the quadratic search's rounds.
     """
