@@ -103,6 +103,10 @@ class TargetSettings:
             ``min_area_cells``) stay in full-resolution bins and are converted. An approximation: the mask's
             edges move by up to ``range_step - 1`` bins in range (accuracy in docs/benchmarks.md, "Issue 8
             speed, session 9").
+        background_step: with ``range_step`` 1, range bins merged for the background estimate alone (the
+            medians, the dearest stage); the background is spread back over its bins and the contrast,
+            threshold and patches run on every bin, so the mask keeps its full-resolution edges. 1 (default):
+            no merging. Ignored when ``range_step`` > 1.
     """
 
     smooth_cells: tuple[int, int] = (3, 3)
@@ -119,6 +123,7 @@ class TargetSettings:
     min_relative_area: float = 0.0
     background: Literal["band", "structure"] = "band"
     range_step: int = 1
+    background_step: int = 1
 
     def __post_init__(self) -> None:
         if self.background not in ("band", "structure"):
@@ -127,7 +132,14 @@ class TargetSettings:
             value = getattr(self, name)
             if len(value) != 2 or not all(isinstance(v, int) and v >= 1 for v in value):
                 raise FeatureError(f"target {name} must be two integers >= 1 (range, beams), got {value!r}")
-        for name in ("ring_cells", "n_sectors", "min_area_cells", "max_scattered_patches", "range_step"):
+        for name in (
+            "ring_cells",
+            "n_sectors",
+            "min_area_cells",
+            "max_scattered_patches",
+            "range_step",
+            "background_step",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise FeatureError(f"target {name} must be an integer >= 1, got {value!r}")
@@ -269,7 +281,7 @@ def detect_targets(
             )
         expected = _expand_sectors(_merge_bins(background.profile, settings.range_step), fan.n_beams) * level
     else:
-        expected = _background(smoothed, grids, cells, level=level)
+        expected = _estimate_background(smoothed, fan, settings, cells, level=level)
     contrast = smoothed / np.maximum(expected, 1e-6)
     sigma = _ring_sigma(contrast, cells)
     score = (contrast - 1.0) / sigma[:, None]
@@ -344,7 +356,7 @@ def ping_background(
         level = _level(smoothed, grids.valid)
         if level <= 0:
             continue
-        expected = _background(smoothed, grids, cells, level=level)
+        expected = _estimate_background(smoothed, fan, settings, cells, level=level)
         profiles.append(_sector_medians(expected / level, settings.n_sectors))
     if not profiles:
         raise FeatureError("a ping background needs at least one FLS image with echoes")
@@ -408,9 +420,23 @@ def _grids(fan: FanGeometry, step: int = 1) -> _Grids:
     )
 
 
-def _in_cells(settings: TargetSettings) -> TargetSettings:
-    """``settings`` with its range-sized fields in cells of ``range_step`` merged bins (itself at step 1)."""
-    step = settings.range_step
+def _estimate_background(
+    smoothed: NDArray[np.float64], fan: FanGeometry, settings: TargetSettings, cells: TargetSettings, *, level: float
+) -> NDArray[np.float64]:
+    """:func:`_background` of ``smoothed`` (on ``range_step`` merged bins, with ``cells`` its settings in them),
+    estimated on ``background_step`` merged bins and repeated over them where only the background is merged."""
+    step = settings.background_step if settings.range_step == 1 else 1
+    if step == 1:
+        return _background(smoothed, _grids(fan, settings.range_step), cells, level=level)
+    merged = _in_cells(settings, step)
+    coarse = _background(_merge_bins(smoothed, step), _grids(fan, step), merged, level=level)
+    return np.repeat(coarse, step, axis=0)[: smoothed.shape[0]]
+
+
+def _in_cells(settings: TargetSettings, step: int | None = None) -> TargetSettings:
+    """``settings`` with its range-sized fields in cells of ``step`` (default ``range_step``) merged bins
+    (itself at step 1)."""
+    step = settings.range_step if step is None else step
     if step == 1:
         return settings
     return dataclasses.replace(
@@ -634,8 +660,9 @@ def _patches(
                 area_px=round(float(grids.pixels_per_cell[where_rows, where_cols].sum())),
                 contrast=float(mean_contrast[label]),
                 peak_sigma=peak,
-                range_m=float(np.median(grids.range_m[where_rows])),
-                azimuth=float(np.median(grids.azimuth[where_cols])),
+                # np.median's value to the bit (_row_median), without its per-call overhead (~60 us, 2 a patch)
+                range_m=float(_row_median(grids.range_m[where_rows][None, :])[0]),
+                azimuth=float(_row_median(grids.azimuth[where_cols][None, :])[0]),
             )
         )
     patches.sort(key=lambda patch: -patch.area_cells)
