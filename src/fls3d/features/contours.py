@@ -126,15 +126,15 @@ class FlsContourSettings:
             whose sizes are in resolution cells) or ``"percentile"`` (the paper's global threshold; on real sonar
             it found a target on 0 of 99 images, docs/design/detector.md).
         targets: settings of the ``"targets"`` detector; the calibration drops patches under 10 % of the largest
-            (``min_relative_area=0.1``) so that scattered clutter does not spread its crop over the whole fan,
-            and merges 2 range bins for the background and threshold (``range_step=2``: ~40 % of the detector's
-            time off, recall and precision within a point; docs/benchmarks.md "Issue 8 speed, session 9").
+            (``min_relative_area=0.1``) so that scattered clutter does not spread its crop over the whole fan.
+            ``TargetSettings(range_step=2)`` or ``background_step=2`` make it faster, approximately (what they
+            cost: docs/benchmarks.md, "Issue 8 speed, session 9").
     """
 
     mask: MaskSettings = field(default_factory=MaskSettings)
     min_area_m2: float = 0.01
     detector: Detector = "targets"
-    targets: TargetSettings = field(default_factory=lambda: TargetSettings(min_relative_area=0.1, range_step=2))
+    targets: TargetSettings = field(default_factory=lambda: TargetSettings(min_relative_area=0.1))
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.min_area_m2) and self.min_area_m2 >= 0):
