@@ -349,13 +349,14 @@ class OptimizerSettings:
             search in the same pixel basis and box (steps of ``compass_step_px`` along each axis, halved after a
             sweep without improvement until they fall below ``xtol_px / 2``, at most ``max_evals``): about half
             the evaluations a frame, with accuracy measured in docs/benchmarks.md ("Issue 8 speed, session 5").
+            ``"quadratic"`` (an option, not default): a local quadratic model
+            (:func:`fls3d.calib.optimize.quadratic_search`): each round scores 20 points around its centre (the
+            centre, +-h on each axis, a 2^(4-1) factorial at +-h and 3 pair points), fits a full quadratic by
+            least squares, scores its minimum within 2h (a trust-region step) and keeps the round's best point
+            where that scores better; h halves each round. About 42 evaluations a frame against Powell's 72; its
+            accuracy cost in docs/benchmarks.md ("Issue 8 speed, session 9").
         compass_step_px: the compass search's first step, pixel units.
-            ``"quadratic"``: a local quadratic model (:func:`fls3d.calib.optimize.quadratic_search`): each round
-            scores 20 points around its centre (the centre, +-h on each axis, a 2^(4-1) factorial at +-h and 3
-            pair points), fits a full quadratic by least squares and moves the centre to the model's minimum (the
-            best point scored where the model has none within reach); h halves each round. It averages over the
-            loss's sub-pixel ripples instead of stopping on one, in ``quadratic_rounds * 20`` evaluations.
-        quadratic_step_px: the quadratic search's first half-width h, pixel units.
+        quadratic_step_px: the quadratic search's first half-width h, pixel units (2.5: the measured setting).
         quadratic_rounds: the quadratic search's rounds.
     """
 
@@ -370,7 +371,7 @@ class OptimizerSettings:
     start_jitter_px: float = 2.0
     search: str = "powell"
     compass_step_px: float = 2.0
-    quadratic_step_px: float = 1.5
+    quadratic_step_px: float = 2.5
     quadratic_rounds: int = 2
 
     def __post_init__(self) -> None:
