@@ -127,6 +127,8 @@ class FlsContourSettings:
             it found a target on 0 of 99 images, docs/design/detector.md).
         targets: settings of the ``"targets"`` detector; the calibration drops patches under 10 % of the largest
             (``min_relative_area=0.1``) so that scattered clutter does not spread its crop over the whole fan.
+            ``TargetSettings(range_step=2)`` or ``background_step=2`` make it faster, approximately (what they
+            cost: docs/benchmarks.md, "Issue 8 speed, session 9").
     """
 
     mask: MaskSettings = field(default_factory=MaskSettings)
