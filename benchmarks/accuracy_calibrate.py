@@ -208,6 +208,9 @@ def main() -> None:
     )
     parser.add_argument("--refine-frames", type=int, default=None, help="joint-refinement frames (0: off)")
     parser.add_argument(
+        "--psi-polish", type=float, default=None, help="RefineSettings.psi_polish_px: the last polish along psi"
+    )
+    parser.add_argument(
         "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
     )
     parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
@@ -234,6 +237,9 @@ def main() -> None:
     refine = SETTINGS.refine
     if options.refine_frames is not None:
         refine = dataclasses.replace(refine, n_frames=options.refine_frames)
+    if options.psi_polish is not None:
+        refine = dataclasses.replace(refine, psi_polish_px=options.psi_polish)
+        print(f"psi polish: +-{options.psi_polish:g} px (RefineSettings.psi_polish_px)")
     fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
     losses = dataclasses.replace(SETTINGS.losses, visibility=options.visibility)
     SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls, losses=losses)

@@ -333,6 +333,42 @@ def _valley_search(
     return moved, mean_loss(moved)
 
 
+_PSI_POLISH_STEPS = 9
+"""Values of psi at which :func:`_psi_polish` samples the joint loss."""
+
+
+def _psi_polish(
+    mean_loss: Callable[[NDArray[np.float64]], float],
+    theta: NDArray[np.float64],
+    half_span: float,
+    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
+) -> tuple[NDArray[np.float64], float]:
+    """Move psi alone to the vertex of the least-squares parabola of the joint loss over ``psi +- half_span`` (rad).
+
+    Near its optimum the mean loss of the joint refinement's frames is flat to a part in a thousand and rugged at
+    the 0.1 px scale (the MI's quantisation); Powell stops on the first ripple, so where it stops on the plateau
+    depends on its start (the blocks default case, docs/design/calib.md "Issue 10 floor scenes, session 6"). The
+    parabola through ``_PSI_POLISH_STEPS`` samples averages the ripples out. The vertex is kept inside the span;
+    ``theta`` is kept where the parabola opens downwards.
+
+    Returns:
+        ``(theta, mean loss there)``; ``theta`` and NaN where nothing moved (a downward parabola, a sampled loss
+        that is not finite).
+    """
+    lower, upper = bounds
+    steps = np.linspace(-half_span, half_span, _PSI_POLISH_STEPS)
+    direction = np.array([0.0, 1.0, 0.0, 0.0])
+    losses = np.array([mean_loss(np.clip(theta + direction * step, lower, upper)) for step in steps])
+    if not np.isfinite(losses).all():
+        return theta, math.nan
+    curvature, slope, _ = np.polyfit(steps, losses, 2)
+    if not curvature > 0:
+        return theta, math.nan
+    best = float(np.clip(-slope / (2.0 * curvature), -half_span, half_span))
+    moved: NDArray[np.float64] = np.clip(theta + direction * best, lower, upper)
+    return moved, mean_loss(moved)
+
+
 def _image_formation_interval(
     contexts: Sequence[FrameContext],
     theta: NDArray[np.float64],
@@ -824,6 +860,16 @@ def _refine(
         if math.isfinite(valley_loss):
             interval = _joint_interval(interval, valley - joint.theta)
             joint = dataclasses.replace(joint, theta=valley, loss=valley_loss)
+    if settings.refine.psi_polish_px > 0 and contexts:
+        polished, polished_loss = _psi_polish(
+            lambda theta: float(np.mean([frame_objective(context, theta, weights) for context in contexts])),
+            joint.theta,
+            settings.refine.psi_polish_px * float(contexts_units(contexts)[1]),
+            theta_bounds(settings.optimizer),
+        )
+        if math.isfinite(polished_loss):
+            interval = _joint_interval(interval, polished - joint.theta)
+            joint = dataclasses.replace(joint, theta=polished, loss=polished_loss)
     interval = _image_formation_interval(contexts, joint.theta, interval, weights, settings)
     return joint, dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
 

@@ -473,12 +473,18 @@ class RefineSettings:
         box_px: half-width of the search box around the median, pixel units.
         xtol_px: Powell's ``xtol`` in pixel units.
         max_evals: cap on evaluations of the joint loss.
+        psi_polish_px: half-span, psi pixel units, of the last polish along psi alone (0, the default: off): the
+            joint loss at 9 evenly spaced psi values through the estimate, the others held, and psi moved to the
+            least-squares parabola's vertex (kept inside the span; nothing moves where it opens downwards). The
+            mean loss is flat and rugged near its optimum, and Powell stops where a ripple is
+            (docs/design/calib.md, "Issue 10 wall valley, session 9").
     """
 
     n_frames: int = 16
     box_px: float = 8.0
     xtol_px: float = 0.05
     max_evals: int = 200
+    psi_polish_px: float = 0.0
 
     def __post_init__(self) -> None:
         if self.n_frames < 0:
@@ -486,6 +492,8 @@ class RefineSettings:
         _positive("RefineSettings", box_px=self.box_px, xtol_px=self.xtol_px)
         if self.max_evals < 10:
             raise CalibrationError(f"refine max_evals must be at least 10, got {self.max_evals}")
+        if not (math.isfinite(self.psi_polish_px) and self.psi_polish_px >= 0):
+            raise CalibrationError(f"refine psi_polish_px must be finite and >= 0, got {self.psi_polish_px}")
 
 
 @dataclass(frozen=True)
