@@ -12,24 +12,38 @@ quadratic). From it:
 * the frame's own vertex (cm, deg, %, %) where its quadratic is convex.
 
 Then the fusions: the sum of the frames' quadratics (by linearity the quadratic of the mean objective: the vertex
-``bias_ablation.py`` reports), its weakest direction and how long the 95 % stretch along it is, and the median of
-the frames' vertices. Offsets from the truth in cm, deg, %, %.
+``bias_ablation.py`` reports), its weakest direction and condition, and the median of the frames' vertices.
+Offsets from the truth in cm, deg, %, %.
 
-    .venv/bin/python benchmarks/wall_valley.py --cases wall:102,wall:114,wall:100,wall:117 --frames 16
+``--along yes`` then samples the line through the truth along that weakest direction (1 cm of d_y a step, -6 to +8
+cm) and gives where each candidate puts its minimum along it (the vertex of a parabola through the 7 samples
+around the smallest): the mean ``mi`` as the calibration computes it; the mean ``mi`` with the FLS intensities
+normalised per 0.5-degree beam (``rank``: each beam's intensities replaced by their quantile within the beam;
+``gain``: divided by the beam's mean), which takes out what varies between beams and not along them (a wall's
+reflectivity pattern along its length, the azimuth fall-off); and the coarse stage's range-profile term
+(:func:`fls3d.calib.coarse._edge_term`, the cloud's front points, truncation 0.05 / 0.1 / 0.3 m), which compares
+only the leading edge per azimuth bin.
+
+    .venv/bin/python benchmarks/wall_valley.py --cases wall:102,wall:114,wall:100,wall:117 --frames 16 --along yes
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
 import numpy as np
+from scipy.stats import rankdata
 
 from fls3d.calib import CalibrationSettings, FrameSkippedError, build_frame_context
+from fls3d.calib.coarse import _edge_term, front_points, spans_structure
 from fls3d.calib.context import FrameContext
 from fls3d.calib.optimize import frame_objective
 from fls3d.calib.weights import LossWeights
+from fls3d.features import as_grey
+from fls3d.geometry import inside_fan, project_many
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
 MI = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
@@ -70,11 +84,72 @@ def median_range(context: FrameContext, truth: np.ndarray) -> float:
     return float(np.median(np.hypot(x, y)))
 
 
+BEAM_DEG = 0.5  # the per-beam normalisation's azimuth bins
+STEPS_CM = np.arange(-6.0, 9.0, 1.0)
+
+
+def beam_normalised(context: FrameContext, image: np.ndarray, mode: str) -> FrameContext:
+    """``context`` with the mutual information's FLS levels taken from per-beam normalised intensities."""
+    crop, flat = context.crop, context.mi_flat
+    raw = np.ascontiguousarray(as_grey(image)[crop.slices]).reshape(-1)[flat].astype(np.float64)
+    rows, cols = np.divmod(flat, crop.width)
+    _, azimuth = context.fan.pixel_to_polar(cols + crop.col0 + 0.5, rows + crop.row0 + 0.5)
+    beam = np.floor(np.degrees(azimuth) / BEAM_DEG).astype(np.intp)
+    beam -= beam.min()
+    bins = context.settings.losses.mi_bins
+    if mode == "rank":
+        quantile = np.zeros(raw.shape[0])
+        for b in np.unique(beam):
+            chosen = beam == b
+            quantile[chosen] = (rankdata(raw[chosen]) - 0.5) / chosen.sum()
+    else:
+        mean = np.bincount(beam, raw) / np.maximum(np.bincount(beam), 1)
+        gained = raw / np.maximum(mean[beam], 1e-6)
+        quantile = (rankdata(gained) - 0.5) / gained.size
+    level = np.minimum((quantile * bins).astype(np.intp), bins - 1)
+    return dataclasses.replace(context, mi_fls=(level * bins).astype(np.intp))
+
+
+def line_vertex(values: np.ndarray) -> float:
+    """Where along ``STEPS_CM`` the samples are smallest: a parabola's vertex through the 7 around the minimum."""
+    i = int(np.argmin(values))
+    low, high = max(0, i - 3), min(values.size, i + 4)
+    a, b, _ = np.polyfit(STEPS_CM[low:high], values[low:high], 2)
+    return float(-b / (2 * a)) if a > 0 else float(STEPS_CM[i])
+
+
+def along_valley(contexts: list, images: list, truth: np.ndarray, hessian: np.ndarray) -> None:
+    _, vectors = np.linalg.eigh(hessian * np.outer(PIXEL, PIXEL))
+    weak = vectors[:, 0] * PIXEL
+    weak = weak / weak[0] * 0.01
+    thetas = truth[None, :] + STEPS_CM[:, None] * weak[None, :]
+    print(
+        f"along the valley (1 cm of d_y a step: psi {math.degrees(weak[1]):+.3f} deg, s_r "
+        f"{100 * weak[2] / truth[2]:+.3f} %, s_alpha {100 * weak[3] / truth[3]:+.3f} %), minimum at [cm of d_y]:"
+    )
+    for mode in ("plain", "rank", "gain"):
+        pairs = zip(contexts, images, strict=True)
+        chosen = contexts if mode == "plain" else [beam_normalised(c, i, mode) for c, i in pairs]
+        values = np.array([np.mean([frame_objective(c, theta, MI) for c in chosen]) for theta in thetas])
+        print(f"  mi ({mode}): {line_vertex(values):+.2f}", flush=True)
+    structure = [context for context in contexts if context.coarse is not None and spans_structure(context)]
+    for truncation in (0.05, 0.1, 0.3):
+        total = np.zeros(STEPS_CM.size)
+        for context in structure:
+            front = front_points(context)
+            x, y = context.x[front].astype(np.float32), context.y[front].astype(np.float32)
+            u, v, rng, azimuth = project_many(x, y, thetas, context.fan)
+            inside = inside_fan(u, v, rng, azimuth, context.fan, border_px=1.0)
+            total += _edge_term(context, context.coarse, rng, azimuth, inside, truncation_m=truncation)
+        print(f"  range-profile term, truncation {truncation} m ({len(structure)} frames): {line_vertex(total):+.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cases", default="wall:102", help="scene:seed[,scene:seed...]; a trailing d: default theta")
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--samples", type=int, default=80)
+    parser.add_argument("--along", choices=("yes", "no"), default="no", help="yes: the candidates along the valley")
     args = parser.parse_args()
     settings = CalibrationSettings()
     for case in args.cases.split(","):
@@ -87,12 +162,16 @@ def main() -> None:
         data = simulate(config)
         assert data.truth is not None
         truth = data.truth.calibration.as_array()
-        contexts = []
+        contexts, images = [], []
+        coarse = args.along == "yes"
         for frame in data.frames():
             try:
-                contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
+                contexts.append(
+                    build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings, coarse=coarse)
+                )
             except FrameSkippedError:
                 continue
+            images.append(frame.ping.image)
         half = np.array([0.03, math.radians(0.6), 0.015 * truth[2], 0.015 * truth[3]])
         unit = np.random.default_rng(7).uniform(-1.0, 1.0, (args.samples, 4))
         print(f"\n{case}: truth d_y {100 * truth[0]:+.1f} cm, psi {math.degrees(truth[1]):+.2f} deg", end="")
@@ -127,6 +206,8 @@ def main() -> None:
             f"{np.subtract(*np.percentile(levers, [75, 25])):.2f} m; {time.perf_counter() - start:.0f} s",
             flush=True,
         )
+        if args.along == "yes":
+            along_valley(contexts, images, truth, total_h)
 
 
 if __name__ == "__main__":
