@@ -208,7 +208,10 @@ def main() -> None:
     )
     parser.add_argument("--refine-frames", type=int, default=None, help="joint-refinement frames (0: off)")
     parser.add_argument(
-        "--psi-polish", type=float, default=None, help="RefineSettings.psi_polish_px: the last polish along psi"
+        "--psi-polish",
+        type=float,
+        default=None,
+        help="RefineSettings.psi_polish_px, the last polish along psi (0: off)",
     )
     parser.add_argument(
         "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"

@@ -20,9 +20,10 @@ cm) and gives where each candidate puts its minimum along it (the vertex of a pa
 around the smallest): the mean ``mi`` as the calibration computes it; the mean ``mi`` with the FLS intensities
 normalised per 0.5-degree beam (``rank``: each beam's intensities replaced by their quantile within the beam;
 ``gain``: divided by the beam's mean), which takes out what varies between beams and not along them (a wall's
-reflectivity pattern along its length, the azimuth fall-off); and the coarse stage's range-profile term
-(:func:`fls3d.calib.coarse._edge_term`, the cloud's front points, truncation 0.05 / 0.1 / 0.3 m), which compares
-only the leading edge per azimuth bin.
+reflectivity pattern along its length, the azimuth fall-off); the mean ``mi`` over the face band only (the grid
+cut to the pixels within 0.15-1 m beyond the FLS mask's leading edge in their beam); and the coarse stage's
+range-profile term (:func:`fls3d.calib.coarse._edge_term`, the cloud's front points, truncation 0.05 / 0.1 /
+0.3 m), which compares only the leading edge per azimuth bin.
 
     .venv/bin/python benchmarks/wall_valley.py --cases wall:102,wall:114,wall:100,wall:117 --frames 16 --along yes
 """
@@ -110,6 +111,24 @@ def beam_normalised(context: FrameContext, image: np.ndarray, mode: str) -> Fram
     return dataclasses.replace(context, mi_fls=(level * bins).astype(np.intp))
 
 
+def face_band(context: FrameContext, band_m: float) -> FrameContext:
+    """``context`` with the mutual information's grid cut to the pixels no farther than ``band_m`` beyond the FLS
+    mask's leading edge in their 0.5-degree beam (all of a beam the mask does not reach): the wall's face, not
+    the echo behind it (its elevation spread, texture and tail)."""
+    crop = context.crop
+    rows, cols = np.divmod(context.mi_flat, crop.width)
+    rng, azimuth = context.fan.pixel_to_polar(cols + crop.col0 + 0.5, rows + crop.row0 + 0.5)
+    mask_rows, mask_cols = np.nonzero(context.fls.filled)
+    mask_rng, mask_azimuth = context.fan.pixel_to_polar(mask_cols + crop.col0 + 0.5, mask_rows + crop.row0 + 0.5)
+    low = min(float(azimuth.min()), float(mask_azimuth.min()))
+    width = math.radians(BEAM_DEG)
+    beams = int((max(float(azimuth.max()), float(mask_azimuth.max())) - low) / width) + 2
+    edge = np.full(beams, np.inf)
+    np.minimum.at(edge, ((mask_azimuth - low) / width).astype(np.intp), mask_rng)
+    keep = rng <= edge[((azimuth - low) / width).astype(np.intp)] + band_m
+    return dataclasses.replace(context, mi_flat=context.mi_flat[keep], mi_fls=context.mi_fls[keep])
+
+
 def line_vertex(values: np.ndarray) -> float:
     """Where along ``STEPS_CM`` the samples are smallest: a parabola's vertex through the 7 around the minimum."""
     i = int(np.argmin(values))
@@ -132,6 +151,10 @@ def along_valley(contexts: list, images: list, truth: np.ndarray, hessian: np.nd
         chosen = contexts if mode == "plain" else [beam_normalised(c, i, mode) for c, i in pairs]
         values = np.array([np.mean([frame_objective(c, theta, MI) for c in chosen]) for theta in thetas])
         print(f"  mi ({mode}): {line_vertex(values):+.2f}", flush=True)
+    for band in (0.15, 0.3, 0.6, 1.0):
+        chosen = [face_band(context, band) for context in contexts]
+        values = np.array([np.mean([frame_objective(c, theta, MI) for c in chosen]) for theta in thetas])
+        print(f"  mi over the face band, {band} m beyond the leading edge: {line_vertex(values):+.2f}", flush=True)
     structure = [context for context in contexts if context.coarse is not None and spans_structure(context)]
     for truncation in (0.05, 0.1, 0.3):
         total = np.zeros(STEPS_CM.size)

@@ -78,4 +78,4 @@ def test_the_setting_is_checked() -> None:
         RefineSettings(psi_polish_px=-1.0)
     with pytest.raises(CalibrationError, match="psi_polish_px"):
         RefineSettings(psi_polish_px=math.nan)
-    assert RefineSettings().psi_polish_px == 0.0
+    assert RefineSettings(psi_polish_px=0.0).psi_polish_px == 0.0

@@ -844,11 +844,13 @@ def _refine(
     settings: CalibrationSettings,
 ) -> tuple[JointEstimate, Consolidated]:
     """The joint refinement from the consolidated median and the interval it leaves (stage 8); on a wall, the
-    valley search along the accepted frames' ``(K, 4)`` estimates follows it."""
+    valley search along the accepted frames' ``(K, 4)`` estimates follows it, elsewhere the polish along psi
+    (``RefineSettings.psi_polish_px``)."""
     joint = refine_jointly(contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
     shift = joint.theta - consolidated.theta
     interval = _joint_interval(consolidated.interval95, shift)
-    if contexts and all(shows_structure(context) for context in contexts):
+    on_structure = bool(contexts) and all(shows_structure(context) for context in contexts)
+    if on_structure:
         interval = _valley_interval(interval, shift)
         valley, valley_loss = _valley_search(
             lambda theta: float(np.mean([frame_objective(context, theta, weights) for context in contexts])),
@@ -860,7 +862,9 @@ def _refine(
         if math.isfinite(valley_loss):
             interval = _joint_interval(interval, valley - joint.theta)
             joint = dataclasses.replace(joint, theta=valley, loss=valley_loss)
-    if settings.refine.psi_polish_px > 0 and contexts:
+    # Not on the wall path: psi alone crosses the wall's valley there, and its conditional minimum at a d_y that
+    # lies centimetres up the valley was no better a psi (11 of 20 random wall seeds worse, 7 better).
+    if settings.refine.psi_polish_px > 0 and contexts and not on_structure:
         polished, polished_loss = _psi_polish(
             lambda theta: float(np.mean([frame_objective(context, theta, weights) for context in contexts])),
             joint.theta,

@@ -473,18 +473,19 @@ class RefineSettings:
         box_px: half-width of the search box around the median, pixel units.
         xtol_px: Powell's ``xtol`` in pixel units.
         max_evals: cap on evaluations of the joint loss.
-        psi_polish_px: half-span, psi pixel units, of the last polish along psi alone (0, the default: off): the
-            joint loss at 9 evenly spaced psi values through the estimate, the others held, and psi moved to the
+        psi_polish_px: half-span, psi pixel units, of the last polish along psi alone (0: off): the joint loss
+            at 9 evenly spaced psi values through the estimate, the others held, and psi moved to the
             least-squares parabola's vertex (kept inside the span; nothing moves where it opens downwards). The
-            mean loss is flat and rugged near its optimum, and Powell stops where a ripple is
-            (docs/design/calib.md, "Issue 10 wall valley, session 9").
+            mean loss is flat and rugged near its optimum, and Powell stops where a ripple is. Not on the wall /
+            hull path, whose valley search takes its place (docs/design/calib.md, "Issue 10 wall valley,
+            session 9").
     """
 
     n_frames: int = 16
     box_px: float = 8.0
     xtol_px: float = 0.05
     max_evals: int = 200
-    psi_polish_px: float = 0.0
+    psi_polish_px: float = 1.0
 
     def __post_init__(self) -> None:
         if self.n_frames < 0:
