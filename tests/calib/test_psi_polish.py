@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from fls3d.calib import CalibrationError, FrameContext, RefineSettings
+from fls3d.calib import CalibrationError, CalibrationSettings, FrameContext, RefineSettings
+from fls3d.calib.consolidate import consolidate
 from fls3d.calib.optimize import frame_objective
-from fls3d.calib.pipeline import _psi_polish, contexts_units
+from fls3d.calib.pipeline import _psi_polish, _refine, contexts_units
 from fls3d.calib.weights import LossWeights
 from fls3d.geometry import Calibration
 
@@ -79,3 +81,26 @@ def test_the_setting_is_checked() -> None:
     with pytest.raises(CalibrationError, match="psi_polish_px"):
         RefineSettings(psi_polish_px=math.nan)
     assert RefineSettings(psi_polish_px=0.0).psi_polish_px == 0.0
+
+
+def test_the_joint_refinement_polishes_psi_by_default_and_widens_the_interval_to_match(
+    toy_contexts: list[FrameContext], toy_truth: Calibration
+) -> None:
+    truth = toy_truth.as_array()
+    units = contexts_units(toy_contexts)
+    rng = np.random.default_rng(5)
+    estimates = truth + units * rng.normal(0.0, 0.5, (8, 4)) + np.array([0.0, 0.8, 0.0, 0.0]) * units
+    # without the image-formation check, whose joint search from each estimate widens the interval differently
+    base = CalibrationSettings()
+    settings = dataclasses.replace(base, psf_check=dataclasses.replace(base.psf_check, n_frames=0))
+    consolidated = consolidate(estimates, settings.consolidation, units=units)
+    polished, after = _refine(toy_contexts[:4], consolidated, estimates, MI, settings)
+    off = dataclasses.replace(settings, refine=dataclasses.replace(settings.refine, psi_polish_px=0.0))
+    plain, before = _refine(toy_contexts[:4], consolidated, estimates, MI, off)
+    assert np.array_equal(polished.theta[[0, 2, 3]], plain.theta[[0, 2, 3]])  # psi alone moves
+    assert abs(polished.theta[1] - plain.theta[1]) <= units[1] * settings.refine.psi_polish_px + 1e-12
+    # the interval holds both estimates' intervals: the polish's step is part of what is uncertain
+    step = polished.theta[1] - plain.theta[1]
+    assert step != 0.0  # on by default: psi moved
+    assert after.interval95[1, 0] <= min(before.interval95[1, 0], before.interval95[1, 0] + step)
+    assert after.interval95[1, 1] >= max(before.interval95[1, 1], before.interval95[1, 1] + step)
