@@ -32,6 +32,10 @@ def test_train_writes_the_model_and_a_rerun_resumes(workspace: Path, capsys: pyt
     assert document["recordings"] == 1
     assert document["training_seeds"][0] >= 1_000_000  # never a seed a held-out recording uses
     assert 0.0 < document["threshold"] < 1.0
+    # A cut per input kind, each chosen on that kind's validation clouds (kinds without one have no entry).
+    assert document["thresholds"]
+    assert set(document["thresholds"]) <= {"raw", "sor", "fls", "synthetic"}
+    assert all(0.05 <= cut <= 0.95 for cut in document["thresholds"].values())
     assert [record["epoch"] for record in document["history"]] == [1, 2]
     assert (model / "model.pt").is_file()
     assert (model / "checkpoint.pt").is_file()
@@ -61,7 +65,22 @@ def test_evaluate_writes_table_metrics_and_pictures(workspace: Path, capsys: pyt
     assert "raw < SOR < FLS" in printed
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 2
-    assert set(metrics["scores"]) == {"pointnet", "pointnet-height", "baseline", "all-object"}
+    rows = {"pointnet", "pointnet-0.5", "pointnet-height", "pointnet-height-0.5", "baseline", "all-object"}
+    assert set(metrics["scores"]) == rows
+    # The pointnet rows cut at the model's per-input thresholds, the -0.5 rows at 0.5: a higher cut labels a
+    # subset of the points object, so never more positives.
+    document = json.loads((workspace / "model" / "model.json").read_text())
+    cuts = metrics["decision_thresholds"]["pointnet"]
+    assert set(cuts) == {"raw", "sor", "sor_range", "fls"}
+    for name, cut in cuts.items():
+        kind = "sor" if name == "sor_range" else name
+        assert cut == document["thresholds"].get(kind, document["threshold"])
+        chosen, half = metrics["scores"]["pointnet"][name], metrics["scores"]["pointnet-0.5"][name]
+        assert chosen["tp"] + chosen["fn"] == half["tp"] + half["fn"]
+        if cut >= 0.5:
+            assert chosen["tp"] + chosen["fp"] <= half["tp"] + half["fp"]
+        else:
+            assert chosen["tp"] + chosen["fp"] >= half["tp"] + half["fp"]
     assert set(metrics["scores"]["pointnet"]) == {"raw", "sor", "sor_range", "fls"}
     assert "range-normalised SOR" in printed
     # Both SORs are subsets of the raw crop; the range-normalised one is a different subset.
@@ -98,11 +117,16 @@ def test_evaluate_with_labelcloud_boxes(workspace: Path, capsys: pytest.CaptureF
         [
             *["segment", "evaluate", str(sim), "--model", str(workspace / "model"), "--no-baseline"],
             *["--calibration", str(sim / "truth" / "calibration.toml"), "--labels", str(labels), "--out", str(out)],
+            *["--min-object-top", "0"],
         ]
     )
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["frames"] == 1
+    assert metrics["min_object_top_m"] == 0.0
+    # A height check of 0 m keeps every blob: the checked rows equal the network's.
+    assert metrics["scores"]["pointnet-height"] == metrics["scores"]["pointnet"]
+    assert metrics["scores"]["pointnet-height-0.5"] == metrics["scores"]["pointnet-0.5"]
     assert metrics["labels"].startswith("labelCloud")
     raw = metrics["scores"]["pointnet"]["raw"]
     assert raw["fp"] == 0  # nothing is background under that box

@@ -16,6 +16,7 @@ from fls3d.segment.simulated import (
     random_clutter,
     random_layout,
     simulated_clouds,
+    simulated_inputs,
 )
 from fls3d.sim import DEFAULT_BLOCKS, DEFAULT_PILING_XY, BoxSpec, SceneConfig, SimConfig, simulate
 
@@ -43,9 +44,10 @@ def test_a_frame_gives_its_raw_sor_and_fls_crops_with_labels(clouds: list[tuple[
     assert fls_labels.mean() > 2 * raw_labels.mean()
 
 
-def test_same_seed_same_clouds(clouds: list[tuple[np.ndarray, np.ndarray]]) -> None:
-    again = simulated_clouds(1, seed=3, settings=ONE_FRAME)
-    for (a, la), (b, lb) in zip(clouds, again, strict=True):
+def test_same_seed_same_clouds_and_each_cloud_knows_its_input(clouds: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    again = simulated_inputs(1, seed=3, settings=ONE_FRAME)
+    assert [kind for _, _, kind in again] == ["raw", "sor", "fls"]
+    for (a, la), (b, lb, _) in zip(clouds, again, strict=True):
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(la, lb)
 

@@ -11,11 +11,12 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from fls3d.segment import SegmentError, synthetic_clouds  # noqa: E402
+from fls3d.segment import SegmentError, binary_scores, synthetic_clouds  # noqa: E402
 from fls3d.segment.pointnet import PointNetConfig  # noqa: E402
 from fls3d.segment.train import (  # noqa: E402
     TrainSettings,
     best_threshold,
+    best_thresholds,
     from_bytes,
     model_from_state,
     predict,
@@ -105,3 +106,61 @@ def test_the_decision_threshold_maximises_dice_on_a_hand_made_case(trained: Any)
     assert 0.05 <= trained.threshold <= 0.95
     with pytest.raises(SegmentError, match="lr_decay"):
         TrainSettings(lr_decay=0.0)
+
+
+def _dice_maximiser(probability: np.ndarray, labels: np.ndarray) -> float:
+    # Brute force over the grid, written out: TP, FP, FN by hand, first best cut on ties.
+    best, best_dice = 0.5, -1.0
+    for cut in np.round(np.arange(0.05, 0.951, 0.05), 2):
+        predicted = probability >= cut
+        tp = int((predicted & (labels == 1)).sum())
+        fp = int((predicted & (labels == 0)).sum())
+        fn = int((~predicted & (labels == 1)).sum())
+        dice = 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else 0.0
+        if dice > best_dice:
+            best, best_dice = float(cut), dice
+    return best
+
+
+def test_a_cut_per_input_kind_maximises_each_kinds_validation_dice() -> None:
+    # A hand-made validation set of two kinds with different class balances, as a raw crop (few blocks, many
+    # background points with middling probability) and an FLS-filtered one (half blocks, lower block
+    # probabilities: the network was trained on a mixture of balances).
+    raw_p = np.array([[0.95, 0.9, 0.6, 0.6, 0.55, 0.5, 0.4, 0.3], [0.92, 0.65, 0.6, 0.58, 0.45, 0.2, 0.1, 0.1]])
+    raw_l = np.array([[1, 1, 0, 0, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0, 0, 0]])
+    fls_p = np.array([[0.5, 0.45, 0.42, 0.4, 0.2, 0.15, 0.1, 0.05], [0.6, 0.44, 0.41, 0.3, 0.25, 0.1, 0.1, 0.05]])
+    fls_l = np.array([[1, 1, 1, 1, 0, 0, 0, 0], [1, 1, 1, 0, 0, 0, 0, 0]])
+    probability = np.concatenate([raw_p, fls_p])
+    labels = np.concatenate([raw_l, fls_l])
+    kinds = ["raw", "raw", "fls", "fls"]
+    cuts = best_thresholds(probability, labels, kinds)
+    assert set(cuts) == {"raw", "fls"}
+    assert cuts["raw"] == pytest.approx(_dice_maximiser(raw_p.ravel(), raw_l.ravel()))
+    assert cuts["fls"] == pytest.approx(_dice_maximiser(fls_p.ravel(), fls_l.ravel()))
+    assert cuts["raw"] == pytest.approx(0.7)  # above every background point, below every block
+    assert cuts["fls"] == pytest.approx(0.35)
+    # One pooled cut cannot serve both: the pooled points choose FLS's cut, which floods the raw crop.
+    pooled = best_threshold(probability.ravel(), labels.ravel())
+    assert pooled == pytest.approx(0.35)
+    raw_at = {cut: binary_scores((raw_p >= cut).ravel(), raw_l.ravel()).dice for cut in (pooled, cuts["raw"])}
+    assert raw_at[cuts["raw"]] == pytest.approx(1.0)
+    assert raw_at[pooled] == pytest.approx(2 * 3 / (2 * 3 + 9))  # 9 background points at 0.35 or above
+    with pytest.raises(SegmentError, match="C kinds"):
+        best_thresholds(probability, labels, kinds[:3])
+
+
+def test_training_with_kinds_gives_a_cut_per_kind_and_the_same_weights(
+    clouds: list[tuple[np.ndarray, np.ndarray]], trained: Any
+) -> None:
+    kinds = ["raw" if i % 2 else "fls" for i in range(len(clouds))]
+    result = train_pointnet(clouds, config=CONFIG, settings=SETTINGS, kinds=kinds)
+    # The kinds change no weight, only what is chosen after training.
+    for key, value in trained.model.state_dict().items():
+        assert torch.equal(value, result.model.state_dict()[key])
+    assert result.threshold == trained.threshold
+    assert trained.thresholds == {}
+    assert result.thresholds
+    assert set(result.thresholds) <= {"raw", "fls"}
+    assert all(0.05 <= cut <= 0.95 for cut in result.thresholds.values())
+    with pytest.raises(SegmentError, match="one input kind per cloud"):
+        train_pointnet(clouds, config=CONFIG, settings=SETTINGS, kinds=kinds[:-1])

@@ -63,6 +63,18 @@ RangeSorOption = Annotated[
 ]
 
 
+MinObjectTopOption = Annotated[
+    float,
+    typer.Option(
+        "--min-object-top",
+        min=0.0,
+        help="Height check (pointnet-height rows): blobs PointNet labels object whose top (0.9 quantile of heights "
+        "above the cloud's floor) stands below METRES are relabelled background; default 0.075 m, half the lowest "
+        "simulated object (a 0.15 m pipe). Lower it for smaller real objects; 0 keeps every blob.",
+    ),
+]
+
+
 class TrainingSource(enum.StrEnum):
     """Where the training clouds come from."""
 
@@ -156,7 +168,7 @@ def train(
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.segment import SyntheticSettings, synthetic_clouds
     from fls3d.segment.pointnet import PointNetConfig
-    from fls3d.segment.simulated import TRAINING_SEED_BASE, SimulatedSettings, simulated_clouds
+    from fls3d.segment.simulated import TRAINING_SEED_BASE, SimulatedSettings, simulated_inputs
     from fls3d.segment.train import EpochRecord, TrainSettings, from_bytes, to_bytes, train_pointnet
 
     if input_frame not in ("floor", "sensor"):
@@ -207,19 +219,22 @@ def train(
     console = Console()
     started = time.perf_counter()
     data: list[tuple[Any, Any]] = []
+    kinds: list[str] = []
     if n_synthetic:
         data += [(c.points, c.labels) for c in synthetic_clouds(n_synthetic, seed=seed, settings=synthetic)]
+        kinds += ["synthetic"] * n_synthetic
         console.print(f"{n_synthetic} synthetic clouds in {time.perf_counter() - started:.1f} s")
     if n_recordings:
         with _progress() as progress:
             task = progress.add_task("simulating training recordings", total=n_recordings)
-            sim_clouds = simulated_clouds(
+            sim_clouds = simulated_inputs(
                 n_recordings,
                 seed=seed,
                 settings=simulated,
                 on_recording=lambda done: progress.update(task, completed=done),
             )
-        data += sim_clouds
+        data += [(points, labels) for points, labels, _ in sim_clouds]
+        kinds += [kind for _, _, kind in sim_clouds]
         console.print(
             f"{len(sim_clouds)} clouds from {n_recordings} simulated training recordings "
             f"(seeds from {TRAINING_SEED_BASE + 1000 * seed}) in {time.perf_counter() - started:.1f} s"
@@ -277,17 +292,23 @@ def train(
             resume=resume,
             on_epoch=save,
             on_step=step,
+            kinds=kinds,
         )
     if not result.history:
         raise Fls3dError("training ran no epoch")
     document = json.loads((out / MODEL_JSON).read_text(encoding="utf-8"))
     document["threshold"] = result.threshold
+    # One cut per input kind, each chosen on the validation clouds of that kind (their class balances differ);
+    # evaluate and sweep use them, and report the 0.5 cut beside them.
+    document["thresholds"] = result.thresholds
     atomic_write_text(out / MODEL_JSON, json.dumps(document, indent=2) + "\n")
     best = next(r for r in result.history if r.epoch == result.best_epoch)
     console.print(
         f"best epoch {result.best_epoch} of {len(result.history)}"
         f"{' (stopped early)' if result.stopped_early else ''}: validation Dice {best.val_dice:.3f}, "
-        f"IoU {best.val_iou:.3f}; decision threshold {result.threshold:.2f} (best validation Dice); "
+        f"IoU {best.val_iou:.3f}; decision threshold {result.threshold:.2f} pooled, "
+        + ", ".join(f"{kind} {cut:.2f}" for kind, cut in result.thresholds.items())
+        + " per input (best validation Dice); "
         f"{time.perf_counter() - started:.0f} s -> {out / MODEL_WEIGHTS}"
     )
     if result.history[0].train_loss <= result.history[-1].train_loss:
@@ -314,38 +335,69 @@ def load_model(model_dir: Path) -> tuple[PointNetSeg, dict[str, Any]]:
     return model_from_state(config, weights, source=str(weights_path)), document
 
 
-def _segmenters(model: PointNetSeg | None, document: dict[str, Any], *, baseline: bool) -> dict[str, Segmenter]:
+INPUT_KIND = {"raw": "raw", "sor": "sor", "sor_range": "sor", "fls": "fls"}
+"""Which training input kind's decision threshold each evaluated input uses: the range-normalised SOR was never a
+training input, and it removes outliers as PCL's SOR does, so it takes SOR's cut."""
+AT_HALF = "-0.5"
+"""Suffix of the rows that cut the block probability at 0.5 instead of the validation split's chosen cuts."""
+
+
+def decision_thresholds(document: dict[str, Any]) -> dict[str, float]:
+    """The cut of each evaluated input (``raw``, ``sor``, ``sor_range``, ``fls``) from a ``model.json``: the
+    per-input ``thresholds`` chosen on the validation split where the model has them, else its pooled
+    ``threshold`` (models trained before per-input cuts), else 0.5."""
+    pooled = float(document.get("threshold", 0.5))
+    chosen = document.get("thresholds") or {}
+    return {name: float(chosen.get(kind, pooled)) for name, kind in INPUT_KIND.items()}
+
+
+def _segmenters(
+    model: PointNetSeg | None,
+    document: dict[str, Any],
+    *,
+    baseline: bool,
+    min_object_top: float | None = None,
+) -> dict[str, Segmenter | dict[str, Segmenter]]:
     from fls3d.segment import segment_baseline
 
-    segmenters: dict[str, Segmenter] = {}
+    segmenters: dict[str, Segmenter | dict[str, Segmenter]] = {}
     if model is not None:
+        import hashlib as _hashlib
+
+        from fls3d.segment.inputs import floor_frame
+        from fls3d.segment.shape import MIN_OBJECT_TOP, drop_low_blobs
         from fls3d.segment.train import predict
 
         chunk = int(document.get("training", {}).get("n_points", 1024))
-        threshold = float(document.get("threshold", 0.5))
-        from fls3d.segment.inputs import floor_frame
-        from fls3d.segment.shape import drop_low_blobs
+        cuts = decision_thresholds(document)
+        min_top = MIN_OBJECT_TOP if min_object_top is None else min_object_top
+        # Block probabilities of the last few inputs: every row below (two cuts, with and without the height
+        # check) labels the same input from one network pass and one floor fit.
+        cache: dict[bytes, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}
 
-        last: list[tuple[NDArray[np.float32], NDArray[np.uint8], NDArray[np.float32]]] = []
+        def network(points: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+            key = _hashlib.blake2b(points.tobytes(), digest_size=16).digest() + repr(points.shape).encode()
+            if key not in cache:
+                aligned = floor_frame(points)[0]
+                given = aligned if model.config.input_frame == "floor" else None
+                probability = predict(model, points, n_points=chunk, aligned=given)[1]
+                if len(cache) >= 8:
+                    cache.pop(next(iter(cache)))
+                cache[key] = (probability, aligned)
+            return cache[key]
 
-        def network(points: NDArray[np.float32]) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
-            # The height check relabels the network's own output in the floor frame the network's input was
-            # put in: the same input is neither segmented nor floor-fitted twice (RANSAC is seeded, so a second
-            # fit would give the same plane at the cost of a second search).
-            if last and last[0][0].shape == points.shape and bool((last[0][0] == points).all()):
-                return last[0][1], last[0][2]
-            aligned = floor_frame(points)[0]
-            given = aligned if model.config.input_frame == "floor" else None
-            labels = predict(model, points, n_points=chunk, threshold=threshold, aligned=given)[0]
-            last[:] = [(points, labels, aligned)]
-            return labels, aligned
+        def labelled(cut: float, checked: bool) -> Segmenter:
+            def segment(points: NDArray[np.float32]) -> NDArray[np.uint8]:
+                probability, aligned = network(points)
+                labels = (probability >= cut).astype("uint8")
+                return drop_low_blobs(points, labels, min_top=min_top, aligned=aligned) if checked else labels
 
-        def checked(points: NDArray[np.float32]) -> NDArray[np.uint8]:
-            labels, aligned = network(points)
-            return drop_low_blobs(points, labels, aligned=aligned)
+            return segment
 
-        segmenters["pointnet"] = lambda points: network(points)[0]
-        segmenters[CHECKED] = checked
+        segmenters["pointnet"] = {name: labelled(cut, False) for name, cut in cuts.items()}
+        segmenters["pointnet" + AT_HALF] = labelled(0.5, False)
+        segmenters[CHECKED] = {name: labelled(cut, True) for name, cut in cuts.items()}
+        segmenters[CHECKED + AT_HALF] = labelled(0.5, True)
     if baseline:
         segmenters["baseline"] = segment_baseline
     # What labelling every point "object" scores: on a well-filtered cloud it is already high, so a segmenter
@@ -459,7 +511,7 @@ def _write_pictures(out: Path, table: SegmentationTable, kept: list[Any], *, tit
 
 def _evaluate_dataset(
     data: Dataset,
-    segmenters: dict[str, Segmenter],
+    segmenters: dict[str, Segmenter | dict[str, Segmenter]],
     *,
     calibration: Any,
     working_range: tuple[float, float],
@@ -537,6 +589,7 @@ def evaluate(
     ] = None,
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
     range_sor: RangeSorOption = True,
+    min_object_top: MinObjectTopOption = 0.075,
     range_max: Annotated[
         float | None, typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).")
     ] = None,
@@ -564,7 +617,7 @@ def evaluate(
     data = read_dataset(dataset, range_max=range_max)
     table, kept = _evaluate_dataset(
         data,
-        _segmenters(network, document, baseline=baseline),
+        _segmenters(network, document, baseline=baseline, min_object_top=min_object_top),
         calibration=theta,
         working_range=limits,
         labels_dir=labels,
@@ -590,6 +643,8 @@ def evaluate(
             "calibration": str(calibration),
             "working_range_m": list(limits),
             "labels": "labelCloud: " + str(labels) if labels is not None else "per-point truth of the clouds",
+            "decision_thresholds": {"pointnet": decision_thresholds(document), "pointnet" + AT_HALF: 0.5},
+            "min_object_top_m": min_object_top,
             **table.to_dict(),
         }
         atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
@@ -617,6 +672,7 @@ def sweep(
     working_range: Annotated[str, typer.Option("--working-range", help=WORKING_RANGE_HELP)] = "0:6",
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
     range_sor: RangeSorOption = True,
+    min_object_top: MinObjectTopOption = 0.075,
     world: Annotated[str, typer.Option("--world", help="Simulator world: realistic (default) or clean.")] = "realistic",
     scene: Annotated[str, typer.Option("--scene", help="Simulator scene: blocks (default), mixed or wall.")] = "blocks",
 ) -> None:
@@ -632,7 +688,7 @@ def sweep(
     values = _parse_levels(levels)
     limits = parse_working_range(working_range)
     network, document = load_model(model)
-    segmenters = _segmenters(network, document, baseline=baseline)
+    segmenters = _segmenters(network, document, baseline=baseline, min_object_top=min_object_top)
     out.mkdir(parents=True, exist_ok=True)
     (out / "levels").mkdir(exist_ok=True)
     console = Console()
@@ -646,7 +702,15 @@ def sweep(
             world=world,  # type: ignore[arg-type]
             scene=SceneConfig(kind=scene),  # type: ignore[arg-type]
         )
-        settings = {"sim": config.to_dict(), "model": model_key, "range": list(limits), "baseline": baseline}
+        settings = {
+            "sim": config.to_dict(),
+            "model": model_key,
+            "range": list(limits),
+            "baseline": baseline,
+            # The cuts and the check's height are part of the result: a level scored with others is not reused.
+            "decision_thresholds": decision_thresholds(document),
+            "min_object_top_m": min_object_top,
+        }
         if range_sor:  # only when on, so the levels of earlier sweeps (without it) keep their keys
             settings["range_sor"] = True
         key = _run_key(settings)

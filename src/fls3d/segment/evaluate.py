@@ -38,6 +38,7 @@ __all__ = [
     "SOR_RANGE",
     "FrameInputs",
     "FrameSegmentation",
+    "PerInputSegmenter",
     "SegmentationTable",
     "Segmenter",
     "evaluate_frames",
@@ -53,6 +54,9 @@ with range and a global SOR threshold judges far structure as outlying and near 
 
 Segmenter = Callable[[NDArray[np.float32]], NDArray[np.uint8]]
 """``(N, 3)`` sensor-frame points -> ``(N,)`` labels (1 block)."""
+PerInputSegmenter = Mapping[str, Segmenter]
+"""One segmenter per input name (``raw``, ``sor``, ``sor_range``, ``fls``): e.g. one network with a decision
+threshold chosen for each input's class balance. It must hold every input it is evaluated on."""
 
 
 @dataclass(frozen=True)
@@ -142,7 +146,7 @@ class SegmentationTable:
 
 def evaluate_frames(
     frames: Iterable[tuple[int, NDArray[np.float32], NDArray[np.uint8], NDArray[np.generic] | None]],
-    segmenters: Mapping[str, Segmenter],
+    segmenters: Mapping[str, Segmenter | PerInputSegmenter],
     *,
     fan: FanGeometry,
     calibration: Calibration,
@@ -158,7 +162,8 @@ def evaluate_frames(
     Args:
         frames: ``(index, points, truth, image)``: the cloud ``(N, 3)`` (FRD, metres), its ``(N,)`` truth
             labels (non-zero = block), and the paired FLS image (``None`` for a cloud without one).
-        segmenters: name -> callable labelling a cloud.
+        segmenters: name -> callable labelling a cloud, or a :data:`PerInputSegmenter` (input name -> callable)
+            for a segmenter that labels each input its own way.
         fan, calibration, working_range, fls_settings, sor_settings, range_sor: as :func:`frame_inputs`.
         keep_frames: return the segmentations of the first this-many frames (for the pictures).
         on_frame: called after each frame with the number of frames done.
@@ -194,9 +199,15 @@ def evaluate_frames(
         raw = inputs.keep["raw"]
         raw_points += int(raw.sum())
         predicted: dict[str, dict[str, NDArray[np.uint8]]] = {}
-        for name, segmenter in segmenters.items():
+        for name, entry in segmenters.items():
             predicted[name] = {}
             for input_name, keep in inputs.keep.items():
+                if isinstance(entry, Mapping):
+                    if input_name not in entry:
+                        raise SegmentError(f"segmenter {name!r} has no member for the input {input_name!r}")
+                    segmenter = entry[input_name]
+                else:
+                    segmenter = entry
                 kept_points[input_name] = kept_points.get(input_name, 0) + int(keep.sum())
                 full = np.zeros(cloud.shape[0], dtype=np.uint8)
                 subset = np.flatnonzero(keep)

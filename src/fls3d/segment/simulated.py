@@ -55,6 +55,7 @@ __all__ = [
     "random_clutter",
     "random_layout",
     "simulated_clouds",
+    "simulated_inputs",
 ]
 
 TRAINING_SEED_BASE = 1_000_000
@@ -118,8 +119,11 @@ class SimulatedSettings:
             an estimated calibration leaves it).
         calibration_jitter: standard deviations of ``(d_y m, psi rad, s_r, s_alpha)`` for ``fls_jitter``.
         extra_boxes: the most boxes of random size added to a layout (0 to this many, uniform).
-        debris: pieces of floor debris (the simulator's stones, fragments and pipe stubs, labelled clutter) per
-            recording, ``(min, max)`` (uniform integers); the simulator's own default is 7 per ``blocks`` scene.
+        debris: pieces of floor debris (the simulator's own generator: soft planks, crates and buckets as high
+            as a block or higher, hard stones, fragments and pipe stubs; labelled clutter) per recording, ``(min,
+            max)`` (uniform integers). The simulator's own default is 7 per ``blocks`` scene; training draws twice
+            to four times that (the generator fits about 12-22 of 14-28 in its 1.4-4.3 m ring), because the debris
+            is what PointNet calls block (``docs/design/segment.md``, sessions 6 and 9).
         clutter_pilings: the most unlabelled pilings at random places (0 to this many).
         clutter_boxes: the most unlabelled slabs of quay wall at random places (0 to this many).
         held_out_clearance: training clutter stays this far from every :data:`HELD_OUT_CLUTTER_XY`.
@@ -137,7 +141,7 @@ class SimulatedSettings:
     inputs: tuple[str, ...] = ("raw", "sor", "fls")
     calibration_jitter: tuple[float, float, float, float] = (0.02, math.radians(0.5), 0.01, 0.01)
     extra_boxes: int = 3
-    debris: tuple[int, int] = (7, 14)
+    debris: tuple[int, int] = (14, 28)
     clutter_pilings: int = 2
     clutter_boxes: int = 1
     held_out_clearance: float = 1.0
@@ -261,7 +265,28 @@ def simulated_clouds(
     """Training clouds ``(points (N, 3) float32 FRD metres, labels (N,) uint8)`` from ``recordings`` recordings.
 
     Every frame of every recording gives one cloud per name in ``settings.inputs`` (empty inputs are skipped).
-    Recording ``r`` depends on ``seed`` and ``r`` only.
+    Recording ``r`` depends on ``seed`` and ``r`` only. :func:`simulated_inputs` gives the same clouds, in the
+    same order, with the input kind of each.
+
+    Raises:
+        SegmentError: when ``recordings`` is not a positive integer or ``seed`` is negative.
+    """
+    return [
+        (points, labels)
+        for points, labels, _ in simulated_inputs(recordings, seed=seed, settings=settings, on_recording=on_recording)
+    ]
+
+
+def simulated_inputs(
+    recordings: int,
+    *,
+    seed: int = 0,
+    settings: SimulatedSettings | None = None,
+    on_recording: Callable[[int], None] | None = None,
+) -> list[tuple[NDArray[np.float32], NDArray[np.uint8], str]]:
+    """:func:`simulated_clouds` with each cloud's input kind: ``(points, labels, kind)``, ``kind`` one of
+    ``settings.inputs`` (``raw``, ``sor``, ``fls``, ``fls_jitter``), so a decision threshold can be chosen per
+    kind on the validation split (:func:`fls3d.segment.train.train_pointnet`'s ``kinds``).
 
     Raises:
         SegmentError: when ``recordings`` is not a positive integer or ``seed`` is negative.
@@ -273,7 +298,7 @@ def simulated_clouds(
     if not (isinstance(seed, int) and seed >= 0):
         raise SegmentError(f"seed must be an integer >= 0, got {seed!r}")
     settings = settings or SimulatedSettings()
-    clouds: list[tuple[NDArray[np.float32], NDArray[np.uint8]]] = []
+    clouds: list[tuple[NDArray[np.float32], NDArray[np.uint8], str]] = []
     for r in range(recordings):
         rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(7, r))))
         layout, extra = random_layout(settings, rng)
@@ -329,7 +354,7 @@ def simulated_clouds(
             for name in settings.inputs:
                 keep = inputs.keep[name]
                 if keep.sum() >= 16:
-                    clouds.append((points[keep], labels[keep]))
+                    clouds.append((points[keep], labels[keep], name))
         if on_recording is not None:
             on_recording(r + 1)
     return clouds

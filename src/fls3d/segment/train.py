@@ -19,7 +19,7 @@ import io
 import math
 import pickle
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -43,6 +43,7 @@ __all__ = [
     "TrainResult",
     "TrainSettings",
     "best_threshold",
+    "best_thresholds",
     "configure_determinism",
     "from_bytes",
     "model_from_state",
@@ -138,6 +139,11 @@ class TrainResult:
             split (class weighting pulls the network toward the rare class, so 0.5 over-predicts blocks); pass
             it to :func:`predict`.
         state: the resumable training state (see :func:`train_pointnet`'s ``resume``).
+        thresholds: one threshold per input kind (``kinds`` of :func:`train_pointnet`: ``raw``, ``sor``,
+            ``fls``, ...), each maximising the Dice of ``model`` on the validation clouds of that kind alone: the
+            kinds have different class balances (about 10 % block in a raw crop, about half in an FLS-filtered
+            one), so one pooled cut is miscalibrated on each. Empty without ``kinds``; a kind with no validation
+            cloud has no entry.
     """
 
     model: PointNetSeg
@@ -146,6 +152,7 @@ class TrainResult:
     stopped_early: bool
     state: dict[str, Any]
     threshold: float = 0.5
+    thresholds: dict[str, float] = field(default_factory=dict)
 
 
 def configure_determinism(threads: int) -> None:
@@ -230,12 +237,16 @@ def train_pointnet(
     resume: dict[str, Any] | None = None,
     on_epoch: Callable[[EpochRecord, dict[str, Any]], None] | None = None,
     on_step: Callable[[int, int], None] | None = None,
+    kinds: Sequence[str] | None = None,
 ) -> TrainResult:
     """Train a PointNet segmentation network on labelled clouds.
 
     Args:
         clouds: ``(points, labels)`` pairs: ``(N, 3)`` sensor-frame points (FRD, metres) and ``(N,)`` labels
             (1 block, 0 anything else).
+        kinds: the input kind of each cloud (``raw``, ``sor``, ``fls``, ...; one per cloud), or ``None``. With
+            kinds, :attr:`TrainResult.thresholds` holds a decision threshold per kind chosen on the validation
+            split. The kinds change nothing in the training itself (the split, the loss, the weights).
         config: the architecture (default :class:`PointNetConfig`: the light variant).
         settings: the training settings.
         resume: a ``state`` from an earlier run with the same clouds, config and settings (after loading with
@@ -253,6 +264,8 @@ def train_pointnet(
         for points, labels in clouds
     ]
     _check_clouds(data)
+    if kinds is not None and len(kinds) != len(data):
+        raise SegmentError(f"kinds must give one input kind per cloud: {len(kinds)} kinds for {len(data)} clouds")
     # Each whole cloud becomes network inputs once, before any sampling, as predict does.
     data = [(network_input(points, config), labels) for points, labels in data]
     if any(((labels < 0) | (labels >= config.n_classes)).any() for _, labels in data):
@@ -353,6 +366,11 @@ def train_pointnet(
         logits, _ = final(val_points)
         probability = torch.softmax(logits, dim=1)[:, 1, :].numpy().ravel()
     threshold = best_threshold(probability, val_labels.numpy().ravel())
+    thresholds: dict[str, float] = {}
+    if kinds is not None:
+        val_kinds = [kinds[i] for i in val_idx]
+        per_cloud = probability.reshape(len(val_idx), -1)
+        thresholds = best_thresholds(per_cloud, val_labels.numpy(), val_kinds)
     state = {
         "model": model.state_dict(),
         "optimizer": optimiser.state_dict(),
@@ -370,7 +388,28 @@ def train_pointnet(
         stopped_early=stopped_early,
         state=state,
         threshold=threshold,
+        thresholds=thresholds,
     )
+
+
+def best_thresholds(
+    probability: NDArray[np.floating[Any]], labels: NDArray[np.integer[Any]], kinds: Sequence[str]
+) -> dict[str, float]:
+    """One :func:`best_threshold` per input kind: ``probability`` and ``labels`` are ``(C, n)`` (C clouds of
+    ``n`` points each, or any ``(C, ...)`` shape), ``kinds`` the kind of each cloud; each kind's threshold is
+    chosen on the pooled points of that kind's clouds alone. Returns ``{kind: threshold}``, kinds sorted."""
+    values = np.asarray(probability)
+    truth = np.asarray(labels)
+    if values.shape != truth.shape or values.ndim < 1 or values.shape[0] != len(kinds):
+        raise SegmentError(
+            f"best_thresholds needs probability and labels of one shape (C, ...) and C kinds; got "
+            f"{values.shape}, {truth.shape} and {len(kinds)} kinds"
+        )
+    names = np.asarray(list(kinds), dtype=object)
+    return {
+        str(kind): best_threshold(values[names == kind].ravel(), truth[names == kind].ravel())
+        for kind in sorted(set(kinds))
+    }
 
 
 def best_threshold(probability: NDArray[np.floating[Any]], labels: NDArray[np.integer[Any]]) -> float:
