@@ -171,6 +171,13 @@ def _summary(out: Path, *, skip_sweep: bool, recordings: list[tuple[str, str, in
                 f"{'yes' if raw < sor < fls else 'NO'} | {'yes' if raw < ranged < fls else 'NO'} | "
                 f"{'yes' if fls >= 0.85 else 'NO'} |"
             )
+    cuts = [
+        json.loads((out / f"eval_{name}" / "metrics.json").read_text()).get("decision_thresholds")
+        for name, _, _ in recordings
+    ]
+    if cuts and cuts[0] is not None:
+        # pointnet / pointnet-height cut each input at the validation split's choice, the -0.5 rows at 0.5.
+        rows += ["", f"Decision thresholds: {json.dumps(cuts[0])}"]
     (out / "summary.md").write_text("\n".join(rows) + "\n", encoding="utf-8")
     print("\n".join(rows))
 

@@ -7,7 +7,10 @@
 * ``evaluate DATASET --model MODEL_DIR --calibration FILE``: the paper's Table III for PointNet and the
   training-free baseline (:mod:`fls3d.segment.evaluate`); with ``--out DIR`` also ``table.md``,
   ``metrics.json``, ``confusion_pointnet.png`` / ``confusion_baseline.png`` (Fig. 5) and ``segmentation.png``
-  (Fig. 6: truth / SOR / FLS-filtered).
+  (Fig. 6: truth / SOR / FLS-filtered). PointNet is scored in four rows: ``pointnet`` cuts each input's block
+  probability at the threshold chosen for that input kind on the training validation split (``model.json``
+  ``thresholds``), ``pointnet-0.5`` at 0.5, and ``pointnet-height`` / ``pointnet-height-0.5`` the same after the
+  height check (``--min-object-top``).
 * ``sweep --model MODEL_DIR --out DIR``: simulated recordings at several turbidities, each evaluated like
   ``evaluate`` (under the simulator's true calibration), with ``sweep.md``, ``sweep.json`` and ``sweep.png``;
   each level is saved as it finishes and reused by a rerun.

@@ -121,9 +121,8 @@ class SimulatedSettings:
         extra_boxes: the most boxes of random size added to a layout (0 to this many, uniform).
         debris: pieces of floor debris (the simulator's own generator: soft planks, crates and buckets as high
             as a block or higher, hard stones, fragments and pipe stubs; labelled clutter) per recording, ``(min,
-            max)`` (uniform integers). The simulator's own default is 7 per ``blocks`` scene; training draws twice
-            to four times that (the generator fits about 12-22 of 14-28 in its 1.4-4.3 m ring), because the debris
-            is what PointNet calls block (``docs/design/segment.md``, sessions 6 and 9).
+            max)`` (uniform integers); the simulator's own default is 7 per ``blocks`` scene. Session 9 measured
+            14-28 on the development recordings and kept 7-14 (``docs/design/segment.md``, "Session 9").
         clutter_pilings: the most unlabelled pilings at random places (0 to this many).
         clutter_boxes: the most unlabelled slabs of quay wall at random places (0 to this many).
         held_out_clearance: training clutter stays this far from every :data:`HELD_OUT_CLUTTER_XY`.
@@ -141,7 +140,7 @@ class SimulatedSettings:
     inputs: tuple[str, ...] = ("raw", "sor", "fls")
     calibration_jitter: tuple[float, float, float, float] = (0.02, math.radians(0.5), 0.01, 0.01)
     extra_boxes: int = 3
-    debris: tuple[int, int] = (14, 28)
+    debris: tuple[int, int] = (7, 14)
     clutter_pilings: int = 2
     clutter_boxes: int = 1
     held_out_clearance: float = 1.0
