@@ -330,21 +330,8 @@ def _imaged(
 
 def rigid6_loss(frame: Rigid6Frame, params: NDArray[np.float64], weights: LossWeights, *, aperture: float) -> float:
     """The weighted loss of the full model ``params`` (:data:`RIGID6_NAMES` order) on one frame."""
-    context = frame.context
     u, v, inside = _imaged(frame, params, aperture)
-    if frame.weights is not None and context.settings.losses.subpixel:
-        crop = context.crop
-        raster = splat_weighted(
-            u[inside] - crop.col0 - 0.5, v[inside] - crop.row0 - 0.5, frame.weights[inside], crop.shape
-        )
-    else:
-        raster = rasterize_points(u[inside], v[inside], context.crop, subpixel=context.settings.losses.subpixel)
-    inputs = LossInputs(context, u[inside], v[inside], raster)
-    value = 0.0
-    for name, weight, scale in zip(weights.names, weights.weights, weights.scales, strict=True):
-        if weight > 0:
-            value += float(weight) * loss_spec(name).compute(inputs) / float(scale)
-    return value if math.isfinite(value) else context.settings.losses.penalty
+    return _generic_pixel_loss(frame, weights)(u, v, inside)
 
 
 def _generic_pixel_loss(frame: Rigid6Frame, weights: LossWeights) -> Callable[..., float]:
