@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fls3d.calib import CalibrationSettings, LossWeights
+from fls3d.calib import CalibrationError, CalibrationSettings, LossWeights
 from fls3d.calib.rigid6 import (
     HELD_AT_ZERO_UNCERTAINTY,
     Rigid6Frame,
@@ -23,7 +23,7 @@ from fls3d.calib.rigid6 import (
 )
 from fls3d.calib.rigid6_stage import TAPE_UNCERTAINTY, held_uncertainty
 from fls3d.cli.app import main
-from fls3d.geometry import RIGID6_NAMES, MountPose, Rigid6
+from fls3d.geometry import RIGID6_NAMES, TAPE_ANGLE_ACCURACY, TAPE_LENGTH_ACCURACY, MountPose, Rigid6
 from fls3d.io.calibration_file import read_calibration
 from fls3d.io.export import EXPORT_TARGETS, export_calibration, parse_export
 from fls3d.sim import SimConfig, simulate
@@ -269,13 +269,13 @@ def test_a_measured_mount_holds_its_parts_at_its_own_accuracy_and_the_rest_at_th
     surveyed = held_uncertainty((0.002, math.radians(0.1)))
     for index, name in enumerate(RIGID6_NAMES):
         if name in ("x", "z"):
-            assert (tape[index], surveyed[index]) == (0.01, 0.002)
+            assert (tape[index], surveyed[index]) == (TAPE_LENGTH_ACCURACY, 0.002)
         elif name in ("roll", "pitch"):
-            assert tape[index] == 0.0087
+            assert tape[index] == TAPE_ANGLE_ACCURACY
             assert surveyed[index] == pytest.approx(math.radians(0.1))
         else:  # what a tape cannot measure keeps the spread it is held with at 0
             assert tape[index] == surveyed[index] == spread[index]
-    with pytest.raises(ValueError, match="positive"):
+    with pytest.raises(CalibrationError, match="positive"):
         held_uncertainty((0.0, 0.01))
 
 

@@ -125,6 +125,10 @@ def test_intervals_widen_by_what_the_free_parameters_absorb_of_the_held_ones(
     assert np.all(widened.interval[seen] >= exact.interval[seen] - 1e-15)
     assert np.any(widened.interval[seen] > 1.5 * exact.interval[seen])
     assert set(widened.to_dict()["rigid6"]["interval"]) == {n for n, s in zip(RIGID6_NAMES, seen, strict=True) if s}
+    held_names = [n for n, s in zip(RIGID6_NAMES, seen, strict=True) if not s]
+    assert widened.to_dict()["rigid6"]["held_uncertainty"] == {
+        n: HELD_AT_ZERO_UNCERTAINTY[RIGID6_NAMES.index(n)] for n in held_names
+    }  # the file says what the intervals assumed of the held values
     with pytest.raises(Exception, match="held_uncertainty"):
         refine_rigid6(frames, truth, MI, settings=settings, held_uncertainty=(0.1,) * 3)
 

@@ -83,7 +83,7 @@ def test_a_mount_says_how_well_it_was_measured(tmp_path: Path) -> None:
     assert mount.pitch == pytest.approx(math.radians(-3.0))
     zero = tmp_path / "zero.yaml"
     zero.write_text("x_m: 0.1\naccuracy_m: 0\n")
-    with pytest.raises(DatasetError, match="length_accuracy must be positive"):
+    with pytest.raises(DatasetError, match="accuracy_m must be positive"):
         parse_mount(zero)
 
 

@@ -180,7 +180,7 @@ def optimize_frame(
             rounds=settings.quadratic_rounds,
             box_px=settings.box_px,
         )
-        converged = True
+        converged = True  # a fixed number of rounds: it has no convergence test to fail
     else:
         result = minimize(
             objective,
@@ -298,6 +298,7 @@ def quadratic_search(
     Args:
         objective: loss of a ``(4,)`` search coordinate.
         z: ``(4,)`` start, of loss ``loss``.
+        loss: the objective's value at ``z`` (already known to the caller: not evaluated again).
         step_px: first half-width, pixel units.
         rounds: rounds (each halves the half-width).
         box_px: the box the points are clipped to.

@@ -126,7 +126,8 @@ class Rigid6Settings:
             against 400 evaluations moved the result 0-1.3 px), so the cap decides where it stops either way;
             measured on 7 passing cases, 80 moved the result 0.002-1.65 px from 150's (at most 0.84 of its
             interval), the same observable flags, and never further from the truth (docs/design/fullmodel.md,
-            session 9); it keeps the stage within 20 ms a frame of a 12-frame recording.
+            session 9); after a 4-parameter run the stage then adds ~19.5 ms wall (28 ms CPU over two threads) a
+            frame of a 12-frame recording (docs/benchmarks.md, the session-9 integration run).
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
         fixed_points: score only the points the start images, whatever the candidate model (else every
             evaluation gates the points by the aperture).
@@ -220,6 +221,8 @@ class Rigid6Result:
         search, recovery: where the 4-parameter result failed, the aperture search and the recovered start
             (:func:`aperture_search`, :func:`recover_start`) the stage ran from; None otherwise.
         verdict: the full model's own verdict (:func:`rigid6_verdict`), None where not judged.
+        held_uncertainty: ``(8,)`` the one-sigma uncertainty each held value was given (m, rad; a measured
+            mount's accuracy or the mount spread), the one ``interval`` includes; None where none was given.
     """
 
     model: Rigid6
@@ -238,6 +241,7 @@ class Rigid6Result:
     search: ApertureSearch | None = None
     recovery: Recovery | None = None
     verdict: Rigid6Verdict | None = None
+    held_uncertainty: NDArray[np.float64] | None = None
 
     @property
     def held(self) -> tuple[str, ...]:
@@ -266,6 +270,7 @@ class Rigid6Result:
                 "seconds": self.seconds,
                 "resolution_px": self.resolution_px,
                 "held_sensitivity": self._sensitivity_dict(),
+                "held_uncertainty": self._held_uncertainty_dict(),
                 "interval": self._interval_dict(),
                 "aperture_search": self.search.to_dict() if self.search is not None else None,
                 "recovery": self.recovery.to_dict() if self.recovery is not None else None,
@@ -280,6 +285,12 @@ class Rigid6Result:
         return {
             RIGID6_NAMES[i]: float(self.interval[i]) for i in np.flatnonzero(seen) if math.isfinite(self.interval[i])
         }
+
+    def _held_uncertainty_dict(self) -> dict[str, float]:
+        if self.held_uncertainty is None:
+            return {}
+        seen = self.observability.observable
+        return {RIGID6_NAMES[j]: float(self.held_uncertainty[j]) for j in np.flatnonzero(~seen)}
 
     def _sensitivity_dict(self) -> dict[str, dict[str, float]]:
         if self.held_sensitivity is None:
@@ -365,9 +376,14 @@ class _FramesLoss:
     """
 
     def __init__(self, frames: Sequence[Rigid6Frame], weights: LossWeights, aperture: float) -> None:
+        if not frames:
+            raise CalibrationError("the full-model stage needs frames")
+        fans = {frame.context.fan for frame in frames}
+        if len(fans) != 1:  # one projection call serves every frame only under one fan
+            raise CalibrationError(f"the full-model stage's frames must share one FLS fan, got {len(fans)}")
         self._fan = frames[0].context.fan
         self._aperture = aperture
-        self._points = np.concatenate([frame.points for frame in frames]) if frames else np.zeros((0, 3))
+        self._points = np.concatenate([frame.points for frame in frames])
         self._bounds = np.cumsum([0, *[frame.points.shape[0] for frame in frames]]).tolist()
         self._boxed = [
             None if frame.weights is not None else boxed_pixel_loss(frame.context, weights) for frame in frames
@@ -684,6 +700,7 @@ def refine_rigid6(
     reported = Observability(sigma=final.sigma, observable=final.observable & seen.observable, n_points=final.n_points)
     sensitivity = _held_sensitivity_of(information_final, n_points_final, reported.observable)
     interval = np.where(reported.observable, reported.sigma, np.nan)
+    uncertainty = None
     if held_uncertainty is not None:
         uncertainty = np.asarray(held_uncertainty, dtype=np.float64).reshape(-1)
         if uncertainty.shape != (8,) or not np.all(np.isfinite(uncertainty) & (uncertainty >= 0)):
@@ -704,6 +721,7 @@ def refine_rigid6(
         resolution_px=settings.resolution_px,
         held_sensitivity=sensitivity,
         interval=interval,
+        held_uncertainty=uncertainty,
     )
 
 

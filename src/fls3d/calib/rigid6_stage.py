@@ -15,6 +15,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
+from fls3d.calib.errors import CalibrationError
 from fls3d.calib.pipeline import CalibrationResult
 from fls3d.calib.rigid6 import (
     HELD_AT_ZERO_UNCERTAINTY,
@@ -30,11 +31,11 @@ from fls3d.calib.rigid6 import (
     rigid6_verdict,
 )
 from fls3d.data import Frame
-from fls3d.geometry import FanGeometry, MountPose
+from fls3d.geometry import TAPE_ANGLE_ACCURACY, TAPE_LENGTH_ACCURACY, FanGeometry, MountPose
 
 __all__ = ["TAPE_UNCERTAINTY", "held_uncertainty", "run_rigid6_stage"]
 
-TAPE_UNCERTAINTY = (0.01, 0.0087)
+TAPE_UNCERTAINTY = (TAPE_LENGTH_ACCURACY, TAPE_ANGLE_ACCURACY)
 """One-sigma accuracy of a tape-measured mount: its offsets x, z (metres) and its roll, pitch (radians: about
 0.5 deg), the default of ``run_rigid6_stage(mount_accuracy=...)``; the other held values keep
 :data:`HELD_AT_ZERO_UNCERTAINTY`."""
@@ -55,14 +56,14 @@ def held_uncertainty(mount_accuracy: tuple[float, float] | None) -> tuple[float,
         replaced by the mount's accuracy where one is given.
 
     Raises:
-        ValueError: an accuracy that is not two positive finite numbers.
+        CalibrationError: an accuracy that is not two positive finite numbers.
     """
     uncertainty = list(HELD_AT_ZERO_UNCERTAINTY)
     if mount_accuracy is None:
         return tuple(uncertainty)
     length, angle = (float(value) for value in mount_accuracy)
     if not all(math.isfinite(value) and value > 0 for value in (length, angle)):
-        raise ValueError(f"mount_accuracy must be two positive finite numbers (m, rad), got {mount_accuracy}")
+        raise CalibrationError(f"mount_accuracy must be two positive finite numbers (m, rad), got {mount_accuracy}")
     for index in _LENGTH_INDICES:
         uncertainty[index] = length
     for index in _ANGLE_INDICES:
@@ -92,13 +93,15 @@ def run_rigid6_stage(
             radians), carried by its held values into the estimated ones' intervals; unused without ``mount``.
 
     Raises:
-        ValueError: a ``mount_accuracy`` that is not two positive finite numbers.
+        CalibrationError: a ``mount_accuracy`` that is not two positive finite numbers (checked with or without
+            ``mount``).
 
     Returns:
         The :class:`~fls3d.calib.rigid6.Rigid6Result`, with its search, recovery and (where the 4-parameter run
         was judged) verdict.
     """
-    uncertainty = list(held_uncertainty(mount_accuracy if mount is not None else None))
+    measured_uncertainty = held_uncertainty(mount_accuracy)  # validated even when no mount will use it
+    uncertainty = list(measured_uncertainty if mount is not None else held_uncertainty(None))
     stage = Rigid6Settings()
     chosen, indices = rigid6_frames(frames, fan, result.settings, count=stage.n_frames)
     stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))

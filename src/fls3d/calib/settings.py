@@ -353,8 +353,9 @@ class OptimizerSettings:
             (:func:`fls3d.calib.optimize.quadratic_search`): each round scores 20 points around its centre (the
             centre, +-h on each axis, a 2^(4-1) factorial at +-h and 3 pair points), fits a full quadratic by
             least squares, scores its minimum within 2h (a trust-region step) and keeps the round's best point
-            where that scores better; h halves each round. About 42 evaluations a frame against Powell's 72; its
-            accuracy cost in docs/benchmarks.md ("Issue 8 speed, session 9").
+            where that scores better; h halves each round. Its cost is fixed by ``quadratic_rounds`` (2 + 20 per
+            round: 42 a frame at 2 rounds, against Powell's 72), so ``xtol_px``, ``ftol`` and ``max_evals`` do not
+            apply to it; its accuracy cost in docs/benchmarks.md ("Issue 8 speed, session 9").
         compass_step_px: the compass search's first step, pixel units.
         quadratic_step_px: the quadratic search's first half-width h, pixel units (2.5: the measured setting).
         quadratic_rounds: the quadratic search's rounds.
@@ -486,7 +487,8 @@ class RefineSettings:
         box_px: half-width of the search box around the median, pixel units.
         xtol_px: Powell's ``xtol`` in pixel units.
         max_evals: cap on evaluations of the joint loss.
-        psi_polish_px: half-span, psi pixel units, of the last polish along psi alone (0: off): the joint loss
+        psi_polish_px: half-span, psi pixel units, of the last polish along psi alone (default 1.0; 0: off,
+            main's path before session 9): the joint loss
             at 9 evenly spaced psi values through the estimate, the others held, and psi moved to the
             least-squares parabola's vertex (kept inside the span; nothing moves where it opens downwards). The
             mean loss is flat and rugged near its optimum, and Powell stops where a ripple is. Not on the wall /

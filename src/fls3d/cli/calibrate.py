@@ -131,8 +131,8 @@ def calibrate(
         typer.Option(
             "--mount-accuracy",
             help="With --mount: how well it was measured, one sigma, as offset_m,angle_deg (x and z; roll and "
-            "pitch); default 0.01,0.5 (a tape measure) or the mount file's accuracy_m / accuracy_deg. The held "
-            "values carry it into the estimated ones' intervals.",
+            "pitch); default 0.01 m and 0.0087 rad, about 0.5 deg (a tape measure), or the mount file's "
+            "accuracy_m / accuracy_deg. The held values carry it into the estimated ones' intervals.",
         ),
     ] = None,
     overwrite: Annotated[

@@ -38,7 +38,17 @@ if TYPE_CHECKING:
     from fls3d.segment import SegmentationTable, Segmenter
     from fls3d.segment.pointnet import PointNetSeg
 
-__all__ = ["app", "evaluate", "load_model", "sweep", "train"]
+__all__ = [
+    "AT_HALF",
+    "INPUT_KIND",
+    "MinObjectTopOption",
+    "app",
+    "decision_thresholds",
+    "evaluate",
+    "load_model",
+    "sweep",
+    "train",
+]
 
 app = typer.Typer(
     name="segment",
@@ -67,13 +77,14 @@ RangeSorOption = Annotated[
 
 
 MinObjectTopOption = Annotated[
-    float,
+    float | None,
     typer.Option(
         "--min-object-top",
         min=0.0,
         help="Height check (pointnet-height rows): blobs PointNet labels object whose top (0.9 quantile of heights "
-        "above the cloud's floor) stands below METRES are relabelled background; default 0.075 m, half the lowest "
-        "simulated object (a 0.15 m pipe). Lower it for smaller real objects; 0 keeps every blob.",
+        "above the cloud's floor) stands below METRES are relabelled background; default "
+        "fls3d.segment.shape.MIN_OBJECT_TOP (0.075 m, half the lowest simulated object, a 0.15 m pipe). Lower it "
+        "for smaller real objects; 0 keeps every blob.",
     ),
 ]
 
@@ -354,6 +365,19 @@ def decision_thresholds(document: dict[str, Any]) -> dict[str, float]:
     return {name: float(chosen.get(kind, pooled)) for name, kind in INPUT_KIND.items()}
 
 
+def _min_object_top(value: float | None) -> float:
+    """``--min-object-top``: the library's :data:`~fls3d.segment.shape.MIN_OBJECT_TOP` unless given; finite."""
+    import math
+
+    from fls3d.segment.shape import MIN_OBJECT_TOP
+
+    if value is None:
+        return MIN_OBJECT_TOP
+    if not math.isfinite(value):
+        raise typer.BadParameter(f"--min-object-top must be a finite height in metres, got {value}")
+    return value
+
+
 def _segmenters(
     model: PointNetSeg | None,
     document: dict[str, Any],
@@ -592,7 +616,7 @@ def evaluate(
     ] = None,
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
     range_sor: RangeSorOption = True,
-    min_object_top: MinObjectTopOption = 0.075,
+    min_object_top: MinObjectTopOption = None,
     range_max: Annotated[
         float | None, typer.Option("--range-max", help="FLS display range in metres (paper snapshots: default 6).")
     ] = None,
@@ -613,6 +637,7 @@ def evaluate(
     from fls3d.io.calibration_file import read_calibration
     from fls3d.io.detect import read_dataset
 
+    min_object_top = _min_object_top(min_object_top)
     limits = parse_working_range(working_range)
     theta = read_calibration(calibration)
     offset = time_offset if time_offset is not None else (file_time_offset(calibration) or 0.0)
@@ -675,7 +700,7 @@ def sweep(
     working_range: Annotated[str, typer.Option("--working-range", help=WORKING_RANGE_HELP)] = "0:6",
     baseline: Annotated[bool, typer.Option("--baseline/--no-baseline", help="Also score the baseline.")] = True,
     range_sor: RangeSorOption = True,
-    min_object_top: MinObjectTopOption = 0.075,
+    min_object_top: MinObjectTopOption = None,
     world: Annotated[str, typer.Option("--world", help="Simulator world: realistic (default) or clean.")] = "realistic",
     scene: Annotated[str, typer.Option("--scene", help="Simulator scene: blocks (default), mixed or wall.")] = "blocks",
 ) -> None:
@@ -689,6 +714,7 @@ def sweep(
     from fls3d.sim import simulate as simulate_dataset
 
     values = _parse_levels(levels)
+    min_object_top = _min_object_top(min_object_top)
     limits = parse_working_range(working_range)
     network, document = load_model(model)
     segmenters = _segmenters(network, document, baseline=baseline, min_object_top=min_object_top)

@@ -13,7 +13,7 @@ from fls3d.geometry.calibration import (
 )
 from fls3d.geometry.errors import GeometryError
 from fls3d.geometry.fan import FanGeometry
-from fls3d.geometry.mount import POSE_NAMES, MountPose
+from fls3d.geometry.mount import POSE_NAMES, TAPE_ANGLE_ACCURACY, TAPE_LENGTH_ACCURACY, MountPose
 from fls3d.geometry.rigid6 import (
     MODEL_NAMES,
     RIGID6_NAMES,
@@ -40,6 +40,8 @@ __all__ = [
     "MODEL_NAMES",
     "POSE_NAMES",
     "RIGID6_NAMES",
+    "TAPE_ANGLE_ACCURACY",
+    "TAPE_LENGTH_ACCURACY",
     "TOML_KEYS",
     "TOML_TABLE",
     "Calibration",

@@ -19,10 +19,15 @@ from numpy.typing import ArrayLike, NDArray
 from fls3d.geometry.errors import GeometryError
 from fls3d.geometry.transforms import invert, make_pose, rpy_from_rotation
 
-__all__ = ["POSE_NAMES", "MountPose"]
+__all__ = ["POSE_NAMES", "TAPE_ANGLE_ACCURACY", "TAPE_LENGTH_ACCURACY", "MountPose"]
 
 POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 """The six pose components in their canonical order (metres, metres, metres, radians, radians, radians)."""
+
+TAPE_LENGTH_ACCURACY = 0.01
+"""One-sigma accuracy of a tape-measured mount offset, metres: the default accuracy of a measured mount."""
+TAPE_ANGLE_ACCURACY = 0.0087
+"""One-sigma accuracy of a tape- or level-measured mount roll or pitch, radians (about 0.5 deg)."""
 
 
 @dataclass(frozen=True)

@@ -33,15 +33,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.geometry import Calibration, rotation_rpy
+from fls3d.geometry import TAPE_ANGLE_ACCURACY, TAPE_LENGTH_ACCURACY, Calibration, rotation_rpy
 from fls3d.io.errors import DatasetError
 
 __all__ = ["TAPE_ANGLE_ACCURACY", "TAPE_LENGTH_ACCURACY", "Mount", "full_pose_frd", "parse_mount"]
-
-TAPE_LENGTH_ACCURACY = 0.01
-"""One-sigma accuracy of a tape-measured offset, metres (the default of :attr:`Mount.length_accuracy`)."""
-TAPE_ANGLE_ACCURACY = 0.0087
-"""One-sigma accuracy of a tape- or level-measured roll or pitch, radians (about 0.5 deg)."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +135,9 @@ def _from_yaml(text: str, where: str) -> Mount:
             _number(table.get("accuracy_deg", math.degrees(TAPE_ANGLE_ACCURACY)), what="accuracy_deg", where=where)
         ),
     }
+    for key, value in zip(("accuracy_m", "accuracy_deg"), accuracy.values(), strict=True):
+        if value <= 0:
+            raise DatasetError(f"{where}: {key} must be positive (a one-sigma accuracy), got {table[key]!r}")
     return Mount(
         x=values["x_m"],
         z=values["z_m"],
