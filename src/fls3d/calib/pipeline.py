@@ -322,14 +322,39 @@ def _valley_search(
     spread = 1.4826 * float(np.median(np.abs(along - np.median(along))))
     reach = max(_VALLEY_SPAN * spread, _VALLEY_MIN_PX)
     steps = np.linspace(-reach, reach, _VALLEY_STEPS)
-    losses = np.array([mean_loss(np.clip(theta + units * axis * step, lower, upper)) for step in steps])
+    return _parabola_along(mean_loss, theta, units * axis, steps, (lower, upper), downward="best sample")
+
+
+def _parabola_along(
+    mean_loss: Callable[[NDArray[np.float64]], float],
+    theta: NDArray[np.float64],
+    direction: NDArray[np.float64],
+    steps: NDArray[np.float64],
+    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
+    *,
+    downward: str,
+) -> tuple[NDArray[np.float64], float]:
+    """``theta`` moved along ``direction`` (``(4,)``, theta units per step unit) to the vertex of the least-squares
+    parabola of ``mean_loss`` sampled at ``theta + direction * steps`` (``steps`` symmetric, increasing; each
+    sample clipped to ``bounds``); the vertex is kept within the steps' reach. Where the parabola opens
+    downwards: ``downward="best sample"`` takes the best sampled step, ``"stay"`` keeps ``theta`` (NaN loss).
+
+    Returns:
+        ``(theta, mean loss there)``; ``theta`` and NaN where a sampled loss is not finite.
+    """
+    lower, upper = bounds
+    reach = float(steps[-1])
+    losses = np.array([mean_loss(np.clip(theta + direction * step, lower, upper)) for step in steps])
     if not np.isfinite(losses).all():
         return theta, math.nan
     curvature, slope, _ = np.polyfit(steps, losses, 2)
-    best = float(steps[int(np.argmin(losses))])
     if curvature > 0:
         best = float(np.clip(-slope / (2.0 * curvature), -reach, reach))
-    moved: NDArray[np.float64] = np.clip(theta + units * axis * best, lower, upper)
+    elif downward == "best sample":
+        best = float(steps[int(np.argmin(losses))])
+    else:
+        return theta, math.nan
+    moved: NDArray[np.float64] = np.clip(theta + direction * best, lower, upper)
     return moved, mean_loss(moved)
 
 
@@ -355,18 +380,8 @@ def _psi_polish(
         ``(theta, mean loss there)``; ``theta`` and NaN where nothing moved (a downward parabola, a sampled loss
         that is not finite).
     """
-    lower, upper = bounds
     steps = np.linspace(-half_span, half_span, _PSI_POLISH_STEPS)
-    direction = np.array([0.0, 1.0, 0.0, 0.0])
-    losses = np.array([mean_loss(np.clip(theta + direction * step, lower, upper)) for step in steps])
-    if not np.isfinite(losses).all():
-        return theta, math.nan
-    curvature, slope, _ = np.polyfit(steps, losses, 2)
-    if not curvature > 0:
-        return theta, math.nan
-    best = float(np.clip(-slope / (2.0 * curvature), -half_span, half_span))
-    moved: NDArray[np.float64] = np.clip(theta + direction * best, lower, upper)
-    return moved, mean_loss(moved)
+    return _parabola_along(mean_loss, theta, np.array([0.0, 1.0, 0.0, 0.0]), steps, bounds, downward="stay")
 
 
 def _image_formation_interval(
@@ -850,10 +865,14 @@ def _refine(
     shift = joint.theta - consolidated.theta
     interval = _joint_interval(consolidated.interval95, shift)
     on_structure = bool(contexts) and all(shows_structure(context) for context in contexts)
+
+    def joint_mean_loss(theta: NDArray[np.float64]) -> float:
+        return float(np.mean([frame_objective(context, theta, weights) for context in contexts]))
+
     if on_structure:
         interval = _valley_interval(interval, shift)
         valley, valley_loss = _valley_search(
-            lambda theta: float(np.mean([frame_objective(context, theta, weights) for context in contexts])),
+            joint_mean_loss,
             joint.theta,
             estimates,
             contexts_units(contexts),
@@ -866,7 +885,7 @@ def _refine(
     # lies centimetres up the valley was no better a psi (11 of 20 random wall seeds worse, 7 better).
     if settings.refine.psi_polish_px > 0 and contexts and not on_structure:
         polished, polished_loss = _psi_polish(
-            lambda theta: float(np.mean([frame_objective(context, theta, weights) for context in contexts])),
+            joint_mean_loss,
             joint.theta,
             settings.refine.psi_polish_px * float(contexts_units(contexts)[1]),
             theta_bounds(settings.optimizer),
