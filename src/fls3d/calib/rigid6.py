@@ -121,13 +121,12 @@ class Rigid6Settings:
         box_px: half-width of the search box in whitened pixel units.
         xtol_px: Powell's ``xtol`` in those units.
         ftol: Powell's relative tolerance on the joint loss.
-        max_evals: cap on evaluations of the joint loss. 80 (was 150 until session 9): Powell at its ``xtol``
-            needs 84-270 evaluations and the realistic world's loss is flat to ~0.5-1.3 px about its optimum (150
-            against 400 evaluations moved the result 0-1.3 px), so the cap decides where it stops either way;
-            measured on 7 passing cases, 80 moved the result 0.002-1.65 px from 150's (at most 0.84 of its
-            interval), the same observable flags, and never further from the truth (docs/design/fullmodel.md,
-            session 9); after a 4-parameter run the stage then adds ~19.5 ms wall (28 ms CPU over two threads) a
-            frame of a 12-frame recording (docs/benchmarks.md, the session-9 integration run).
+        max_evals: cap on evaluations of the joint loss: 150. Powell at its ``xtol`` needs 84-270 evaluations
+            and the realistic world's loss is flat to ~0.5-1.3 px about its optimum, so the cap decides where it
+            stops. Session 9 tried 80 (the stage then adds ~19.5 ms wall a frame of a 12-frame recording after a
+            4-parameter run); on the 10 passing cases of ``benchmarks/accuracy_rigid6.py`` it left the object
+            points 1.99 px off held at 0 and 1.30 px with a tape mount, against 1.77 and 1.12 px at 150 (worse on
+            7 of 10), so the cap stays 150 (docs/design/fullmodel.md, session 9).
         aperture_factor: points within this multiple of ``vfov / 2`` of the FLS plane count as imaged.
         fixed_points: score only the points the start images, whatever the candidate model (else every
             evaluation gates the points by the aperture).
@@ -145,7 +144,7 @@ class Rigid6Settings:
     box_px: float = 12.0
     xtol_px: float = 0.2
     ftol: float = 1e-7
-    max_evals: int = 80
+    max_evals: int = 150
     aperture_factor: float = 1.5
     fixed_points: bool = True
     beam_weighted: bool = False
