@@ -42,7 +42,6 @@ from fls3d.calib.rigid6 import (
     HELD_AT_ZERO_UNCERTAINTY,
     Rigid6Settings,
     alignment_resolution_px,
-    aperture_search,
     matched_start,
     recover_start,
     refine_rigid6,
@@ -50,6 +49,7 @@ from fls3d.calib.rigid6 import (
     rigid6_start,
     rigid6_verdict,
 )
+from fls3d.calib.rigid6_stage import run_rigid6_stage
 from fls3d.data import Dataset, PointLabel
 from fls3d.features import WHOLE_TARGET_PERCENTILE, MaskSettings, bright_mask
 from fls3d.fusion import elevation_map, sample_fls
@@ -321,33 +321,11 @@ def run_case(
     chosen, indices = rigid6_frames(all_frames, data.fan, result.settings, count=6)  # as `calibrate` does
     seconds_contexts = time.perf_counter() - began
     stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
-    # As `fls3d calibrate`: a 4-parameter result that does not pass its checks is held whole, unless the
-    # vertical aperture recovers a start (the coarse pitch / height search, then the gated in-plane grid) whose
-    # own check passes.
     failed = result.verdict is not None and result.verdict.status != "pass"
-    start, held_source, estimate = rigid6_start(theta), "0", not failed
-    uncertainty = HELD_AT_ZERO_UNCERTAINTY
-    search = recovery = None
-    if result.verdict is not None and result.verdict.status == "fail":  # as `calibrate`: a warn is held whole
-        search = aperture_search(all_frames, data.fan, result.settings)
-        if search.found:
-            recovery = recover_start(chosen, search.pose, result.weights)
-            if recovery.status == "pass":  # else keep the 4-parameter start: an unchecked start is no better
-                start, held_source, estimate = recovery.start, "aperture search", True
-            spread_pitch, spread_z = search.spread()
-            values = list(HELD_AT_ZERO_UNCERTAINTY)
-            values[2], values[4] = spread_z, spread_pitch
-            uncertainty = tuple(values)
-    full = refine_rigid6(
-        chosen,
-        start,
-        result.weights,
-        held_source=held_source,
-        settings=stage,
-        frame_indices=indices,
-        estimate=estimate,
-        held_uncertainty=uncertainty,
-    )
+    # Held at 0: exactly what `fls3d calibrate --model rigid6` runs without --mount (its contexts are the ones
+    # just built, from the context cache).
+    full = run_rigid6_stage(all_frames, data.fan, result)
+    search, recovery = full.search, full.recovery
 
     taped = tape_recovery = None
     if tape is not None:  # the same stage with a tape-measured mount holding what the data cannot see
@@ -373,7 +351,7 @@ def run_case(
             held_uncertainty=_tape_uncertainty(tape),
         )
     status = result.verdict.status if result.verdict is not None else "pass"
-    full_verdict = rigid6_verdict(status, dataclasses.replace(full, search=search, recovery=recovery)).status
+    full_verdict = full.verdict.status if full.verdict is not None else rigid6_verdict(status, full).status
     tape_verdict = (
         rigid6_verdict(status, dataclasses.replace(taped, recovery=tape_recovery)).status if taped is not None else "-"
     )
