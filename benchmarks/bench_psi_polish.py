@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from fls3d.calib import CalibrationSettings, FrameSkippedError, build_frame_context
+from bias_objective import target_contexts
+from fls3d.calib import CalibrationSettings
 from fls3d.calib.coarse import theta_bounds
 from fls3d.calib.optimize import frame_objective
 from fls3d.calib.pipeline import _psi_polish, contexts_units
@@ -30,12 +31,7 @@ def main() -> None:
     for scene in ("blocks", "wall"):
         data = simulate(SimConfig(frames=16, seed=0, world="realistic", scene=SceneConfig(kind=scene)))
         assert data.truth is not None
-        contexts = []
-        for frame in data.frames():
-            try:
-                contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
-            except FrameSkippedError:
-                continue
+        contexts = target_contexts(data, settings)
         truth = data.truth.calibration.as_array()
 
         def mean_loss(theta: np.ndarray, contexts: list = contexts) -> float:

@@ -37,7 +37,8 @@ import numpy as np
 
 import fls3d.sim.fls as sim_fls
 import fls3d.sim.sea_fls as sim_sea_fls
-from fls3d.calib import CalibrationSettings, FrameSkippedError, build_frame_context
+from bias_objective import target_contexts
+from fls3d.calib import CalibrationSettings
 from fls3d.calib.context import FrameContext
 from fls3d.calib.losses import weighted_loss
 from fls3d.calib.optimize import refine_jointly
@@ -224,13 +225,7 @@ def contexts_of(config: SimConfig, patch: str | None, settings: CalibrationSetti
     with patched(patch):
         data = simulate(config)
     assert data.truth is not None
-    contexts = []
-    for frame in data.frames():
-        try:
-            contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
-        except FrameSkippedError:
-            continue
-    return contexts, data.truth.calibration.as_array()
+    return target_contexts(data, settings), data.truth.calibration.as_array()
 
 
 def main() -> None:

@@ -27,11 +27,13 @@ import numpy as np
 
 import fls3d.sim.scene as sim_scene
 from fls3d.calib import CalibrationSettings, FrameSkippedError, build_frame_context, loss_profile
+from fls3d.calib.context import FrameContext
 from fls3d.calib.optimize import refine_jointly
 from fls3d.calib.registry import LOSSES, loss_names
 from fls3d.calib.settings import RefineSettings
 from fls3d.calib.terms import mi_tail
 from fls3d.calib.weights import LossWeights
+from fls3d.data import Dataset
 from fls3d.geometry import Calibration
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
@@ -78,6 +80,17 @@ def simulate_variant(config: SimConfig, name: str) -> object:
         sim_scene._realistic_bodies = _REALISTIC_BODIES
 
 
+def target_contexts(data: Dataset, settings: CalibrationSettings) -> list[FrameContext]:
+    """The frame contexts of every frame of ``data`` whose FLS shows a target, in order."""
+    contexts = []
+    for frame in data.frames():
+        try:
+            contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
+        except FrameSkippedError:
+            continue
+    return contexts
+
+
 def joint_optimum(contexts: list, truth: np.ndarray, settings: CalibrationSettings) -> np.ndarray:
     """The joint optimum of ``mi`` over ``contexts`` from the truth, as (cm, deg, %, %) offsets."""
     weights = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
@@ -118,12 +131,7 @@ def main() -> None:
             data = simulate_variant(config, name)
             assert data.truth is not None
             truth = data.truth.calibration.as_array()
-            contexts = []
-            for frame in data.frames():
-                try:
-                    contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
-                except FrameSkippedError:
-                    continue
+            contexts = target_contexts(data, settings)
             if args.joint:
                 offset = joint_optimum(contexts, truth, settings)
                 cells = " | ".join(f"{value:+.2f}" for value in offset)

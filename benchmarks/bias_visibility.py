@@ -18,7 +18,8 @@ import time
 
 import numpy as np
 
-from fls3d.calib import CalibrationSettings, FrameSkippedError, build_frame_context
+from bias_objective import target_contexts
+from fls3d.calib import CalibrationSettings
 from fls3d.calib.context import FrameContext
 from fls3d.calib.losses import weighted_loss
 from fls3d.calib.optimize import refine_jointly
@@ -109,12 +110,7 @@ def main() -> None:
         assert data.truth is not None
         truth = data.truth.calibration.as_array()
         settings = CalibrationSettings()
-        contexts = []
-        for frame in data.frames():
-            try:
-                contexts.append(build_frame_context(frame.ping.image, frame.cloud.points, data.fan, settings))
-            except FrameSkippedError:
-                continue
+        contexts = target_contexts(data, settings)
         for name in args.variants.split(","):
             changed = dataclasses.replace(settings, losses=dataclasses.replace(settings.losses, **VARIANTS[name]))
             variant_contexts = [dataclasses.replace(context, settings=changed) for context in contexts]
