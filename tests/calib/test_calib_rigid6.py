@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fls3d.calib import CalibrationError, CalibrationSettings, LossWeights
+from fls3d.calib import CalibrationError, CalibrationResult, CalibrationSettings, LossWeights
 from fls3d.calib.rigid6 import (
     HELD_AT_ZERO_UNCERTAINTY,
     Rigid6Frame,
@@ -23,6 +23,7 @@ from fls3d.calib.rigid6 import (
 )
 from fls3d.calib.rigid6_stage import TAPE_UNCERTAINTY, held_uncertainty
 from fls3d.cli.app import main
+from fls3d.data import Dataset
 from fls3d.geometry import RIGID6_NAMES, TAPE_ANGLE_ACCURACY, TAPE_LENGTH_ACCURACY, MountPose, Rigid6
 from fls3d.io.calibration_file import read_calibration
 from fls3d.io.export import EXPORT_TARGETS, export_calibration, parse_export
@@ -31,6 +32,7 @@ from fls3d.sim.mounts import true_model
 
 MOUNT = MountPose(x=0.05, y=-0.25, z=0.15, roll=math.radians(2.0), pitch=math.radians(6.0), yaw=math.radians(3.0))
 APERTURE = 1.5 * math.radians(20.0) / 2
+MI = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
 
 
 @pytest.fixture(scope="module")
@@ -292,3 +294,84 @@ def test_calibrate_refuses_a_mount_accuracy_without_a_mount_or_that_is_not_two_n
         printed = " ".join(capsys.readouterr().err.split())
         assert says in printed  # refused before the (absent) dataset is read
     assert not (tmp_path / "cal").exists()
+
+
+def _passing_result(data: Dataset) -> CalibrationResult:
+    """A 4-parameter result that passed its checks: the truth's best 4-parameter theta, a small per-frame spread."""
+    from fls3d.calib.coarse import CoarseResult
+    from fls3d.calib.verdict import Verdict
+
+    assert data.truth is not None
+    theta = data.truth.calibration
+    return CalibrationResult(
+        calibration=theta,
+        start=theta,
+        spread=np.array([0.002, 0.001, 0.002, 0.002]),
+        interval95=np.zeros((4, 2)),
+        frames=(),
+        frames_total=len(data.pings),
+        time_offset_s=0.0,
+        time_offset=None,
+        coarse=CoarseResult(theta=theta.as_array(), score=0.0, start_score=0.0, n_grid=0, n_frames=0),
+        weights=MI,
+        loss_start=0.0,
+        loss_final=0.0,
+        n_held_out=0,
+        warnings=(),
+        settings=CalibrationSettings(),
+        key="test",
+        verdict=Verdict("pass", ()),
+    )
+
+
+def test_a_larger_mount_accuracy_widens_the_estimated_intervals_through_calibrates_stage() -> None:
+    # calibrate --mount ... --mount-accuracy m,deg after a passing 4-parameter run: the CLI's own stage hook.
+    from fls3d.cli.calibrate import _rigid6_stage
+
+    config = SimConfig(frames=3, seed=2, geometry_mode="physical", world="clean")
+    data = simulate(dataclasses.replace(config, rig=dataclasses.replace(config.rig, mount=MOUNT)))
+    result = _passing_result(data)
+    runs = {
+        accuracy: _rigid6_stage(data, result, "0.0,-0.15,0,-6", None, (accuracy[0], math.radians(accuracy[1])))
+        for accuracy in ((0.002, 0.1), (0.2, 12.0))
+    }
+    surveyed, guessed = runs[(0.002, 0.1)], runs[(0.2, 12.0)]
+    assert surveyed.verdict is not None and surveyed.verdict.status == "pass"
+    assert np.array_equal(surveyed.model.as_array(), guessed.model.as_array())  # the accuracy moves no estimate
+    seen = surveyed.observability.observable
+    assert seen.any() and np.array_equal(seen, guessed.observability.observable)
+    assert {"z", "pitch"} <= set(surveyed.held)
+    assert np.all(guessed.interval[seen] >= surveyed.interval[seen])
+    assert np.max(guessed.interval[seen] / surveyed.interval[seen]) > 1.5
+    # and by exactly what the held values carry in: hypot(sigma, |S u|) with u the given accuracy on x, z, roll, pitch
+    for run, accuracy in ((surveyed, (0.002, 0.1)), (guessed, (0.2, 12.0))):
+        assert run.held_uncertainty is not None and run.held_sensitivity is not None
+        u = np.asarray(held_uncertainty((accuracy[0], math.radians(accuracy[1]))))
+        np.testing.assert_allclose(run.held_uncertainty, u)
+        absorbed = np.sqrt(((run.held_sensitivity * u[None, :]) ** 2).sum(axis=1))
+        np.testing.assert_allclose(run.interval[seen], np.hypot(run.observability.sigma, absorbed)[seen])
+
+
+def test_the_parabolic_search_finds_a_bowls_minimum_in_few_evaluations_and_never_returns_a_worse_point() -> None:
+    from fls3d.calib.rigid6 import _parabolic_search
+
+    settings = Rigid6Settings()
+    box = np.full(5, settings.box_px)
+    centre = np.array([3.1, -1.7, 0.4, 6.5, -0.2])  # whitened pixels: one axis beyond a first probe's reach
+    calls = []
+
+    def bowl(z: np.ndarray) -> float:
+        calls.append(z.copy())
+        return float(np.sum((np.array([1.0, 0.7, 1.3, 1.0, 0.9]) * (z - centre)) ** 2))
+
+    start = bowl(np.zeros(5))
+    z, value = _parabolic_search(bowl, 5, box, start, settings)
+    assert np.abs(z - centre).max() < 0.2
+    assert value == pytest.approx(bowl(z)) and value < 1e-2
+    assert len(calls) - 2 <= 80  # the start and the check above aside
+    # A loss that is noise around a flat floor: whatever is kept scores no worse than the start.
+    rng = np.random.default_rng(5)
+    z, value = _parabolic_search(lambda z: float(rng.normal()), 5, box, 0.0, settings)
+    assert value <= 0.0 and np.all(np.abs(z) <= box)
+    with pytest.raises(CalibrationError, match="search"):
+        Rigid6Settings(search="newton")

@@ -11,10 +11,11 @@ Stages, after the 4-parameter calibration (:func:`~fls3d.calib.calibrate_dataset
    whose ``sigma`` exceeds its ``visible`` threshold is not seen by the data: the worst is dropped and the rest
    recomputed until every free parameter is seen. Unseen parameters are held at the start (the measured mount,
    or 0) and reported as held, never estimated;
-3. refinement: bounded Powell of the mean weighted loss of the frames (the registered losses on the full-model
-   projection of the points the start images, a fixed set) over the seen parameters, in the whitened coordinates
-   of ``F`` (a unit moves the points one pixel RMS along decorrelated directions), within ``box_px`` of the
-   start; the start is kept if nothing scores better. The observability is reported at the result.
+3. refinement: the mean weighted loss of the frames (the registered losses on the full-model projection of the
+   points the start images, a fixed set) minimised over the seen parameters in the whitened coordinates of ``F``
+   (a unit moves the points one pixel RMS along decorrelated directions), within ``box_px`` of the start, by
+   three-point parabolic line searches along those axes (``Rigid6Settings.search``; scipy's bounded Powell up to
+   session 10); the start is kept if nothing scores better. The observability is reported at the result.
 
 Where the 4-parameter result does not pass its checks (an FLS pitched 10-14 deg against the 3D sonar images only
 part of the cloud, and the paper's model then prefers a wrong basin), :func:`aperture_search` finds where the
@@ -110,6 +111,10 @@ standard deviation of a uniform spread over the mounts the issue names (forward 
 roll 5 deg, pitch 15 deg, yaw 5 deg, scales 5 %)."""
 
 
+SEARCHES = ("parabolic", "powell")
+"""The minimisers of :class:`Rigid6Settings` ``search``."""
+
+
 @dataclass(frozen=True)
 class Rigid6Settings:
     """The full-model stage.
@@ -119,9 +124,10 @@ class Rigid6Settings:
         resolution_px: pixel RMS the image alignment resolves (the ``r`` of the Fisher information).
         visible: ``(8,)`` thresholds on ``sigma`` (:data:`VISIBLE_DEFAULT`), in :data:`RIGID6_NAMES` order.
         box_px: half-width of the search box in whitened pixel units.
-        xtol_px: Powell's ``xtol`` in those units.
-        ftol: Powell's relative tolerance on the joint loss.
-        max_evals: cap on evaluations of the joint loss: 150. Powell at its ``xtol`` needs 84-270 evaluations
+        xtol_px: ``"parabolic"`` stops when a sweep at ``min_step_px`` moves less than this; Powell's ``xtol``.
+        ftol: Powell's relative tolerance on the joint loss (unused by ``"parabolic"``).
+        max_evals: cap on evaluations of the joint loss: 150 (a safety net for ``"parabolic"``, which stopped by
+            itself after 37-79 in the realistic cases). Powell at its ``xtol`` needs 84-270 evaluations
             and the realistic world's loss is flat to ~0.5-1.3 px about its optimum, so the cap decides where it
             stops. Session 9 tried 80 (the stage then adds ~19.5 ms wall a frame of a 12-frame recording after a
             4-parameter run); on the 10 passing cases of ``benchmarks/accuracy_rigid6.py`` it left the object
@@ -136,6 +142,15 @@ class Rigid6Settings:
             weighs 1, as in the 4-parameter loss (which cannot know the elevation). Off by default: measured
             (session 6, 4 cases started at the truth) the loss's own optimum moved 0.62 -> 0.45, 1.00 -> 0.78,
             0.00 -> 0.60 and 4.4 -> 7.2 px from the truth: no better on balance (docs/design/fullmodel.md).
+        search: the minimiser of the joint loss in the whitened coordinates. ``"parabolic"`` (default,
+            :func:`_parabolic_search`): three evaluations a direction, the probe step halved from ``step_px`` to
+            ``min_step_px``, never accepting a worse point; 37-79 evaluations on the realistic cases where
+            ``"powell"`` (scipy's bounded Powell, the stage's minimiser up to session 9: each line search a
+            bounded Brent over the whole box, whose result can be worse than the point it started from) needs
+            90-150 and stops at the cap in most. Measured on the 8 passing cases of ``accuracy_rigid6.py``'s 0-9
+            (12 frames): the object points 1.66 px from the truth held at 0 and 0.91 px with a tape mount,
+            against Powell's 1.69 and 1.11 px; flags and verdicts the same (docs/design/fullmodel.md, session 10).
+        step_px, min_step_px: the first and the last probe step of ``"parabolic"`` (whitened pixel units).
     """
 
     n_frames: int = 6
@@ -148,13 +163,18 @@ class Rigid6Settings:
     aperture_factor: float = 1.5
     fixed_points: bool = True
     beam_weighted: bool = False
+    search: str = "parabolic"
+    step_px: float = 2.0
+    min_step_px: float = 0.5
 
     def __post_init__(self) -> None:
+        if self.search not in SEARCHES:
+            raise CalibrationError(f"rigid6 search must be one of {', '.join(SEARCHES)}, got {self.search!r}")
         if self.n_frames < 1:
             raise CalibrationError(f"rigid6 n_frames must be >= 1, got {self.n_frames}")
         if len(self.visible) != 8 or not all(math.isfinite(v) and v > 0 for v in self.visible):
             raise CalibrationError(f"rigid6 visible needs 8 positive thresholds, got {self.visible}")
-        for name in ("resolution_px", "box_px", "xtol_px", "aperture_factor"):
+        for name in ("resolution_px", "box_px", "xtol_px", "aperture_factor", "step_px", "min_step_px"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise CalibrationError(f"rigid6 {name} must be a positive number, got {value!r}")
@@ -680,15 +700,9 @@ def refine_rigid6(
         def objective(z: NDArray[np.float64]) -> float:
             return mean_loss(to_params(z))
 
-        result = minimize(
-            objective,
-            np.zeros(free.size),
-            method="Powell",
-            bounds=list(zip(-box, box, strict=True)),
-            options={"xtol": settings.xtol_px, "ftol": settings.ftol, "maxfev": settings.max_evals},
-        )
-        if float(result.fun) < loss_start:
-            params, loss = to_params(np.asarray(result.x, dtype=np.float64)), float(result.fun)
+        best_z, best_loss = _minimise(objective, free.size, box, loss_start, settings)
+        if best_loss < loss_start:
+            params, loss = to_params(best_z), best_loss
     information_final, n_points_final = (
         (information_start, n_points_start) if params is start_params else _information(frames, params, aperture)
     )
@@ -722,6 +736,92 @@ def refine_rigid6(
         interval=interval,
         held_uncertainty=uncertainty,
     )
+
+
+def _minimise(
+    objective: Callable[[NDArray[np.float64]], float],
+    size: int,
+    box: NDArray[np.float64],
+    loss_start: float,
+    settings: Rigid6Settings,
+) -> tuple[NDArray[np.float64], float]:
+    """The whitened coordinates ``(size,)`` and loss of the minimum ``settings.search`` finds from 0 (loss
+    ``loss_start``), within ``box``."""
+    if settings.search == "parabolic":
+        return _parabolic_search(objective, size, box, loss_start, settings)
+    result = minimize(
+        objective,
+        np.zeros(size),
+        method="Powell",
+        bounds=list(zip(-box, box, strict=True)),
+        options={"xtol": settings.xtol_px, "ftol": settings.ftol, "maxfev": settings.max_evals},
+    )
+    return np.asarray(result.x, dtype=np.float64), float(result.fun)
+
+
+def _parabolic_search(
+    objective: Callable[[NDArray[np.float64]], float],
+    size: int,
+    box: NDArray[np.float64],
+    loss_start: float,
+    settings: Rigid6Settings,
+) -> tuple[NDArray[np.float64], float]:
+    """Line searches of three evaluations along the whitened axes (and, after each sweep, along the sweep's net
+    displacement, Powell's new direction), the probe step halved from ``step_px`` to ``min_step_px``.
+
+    In the whitened coordinates a unit moves the points one pixel RMS along directions the pixel information
+    decorrelates, so the axes are (to first order) the conjugate directions Powell spends most of its evaluations
+    discovering, and a probe of ``h`` pixels either side fits a parabola whose minimum is the step: ``f(x +- h d)``
+    and the known ``f(x)``, then one evaluation at the parabola's minimum (at most ``2 h`` away; ``2 h`` downhill
+    where the three are not convex). The best point seen is kept. A sweep whose moves all stayed within ``h``
+    halves ``h``; the search stops when a sweep at ``min_step_px`` moves less than ``xtol_px`` or at
+    ``max_evals``."""
+    x = np.zeros(size)
+    fx = loss_start
+    evaluations = 0
+    h = settings.step_px
+
+    def clipped(z: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.clip(z, -box, box)
+
+    def line(x: NDArray[np.float64], fx: float, d: NDArray[np.float64]) -> tuple[NDArray[np.float64], float, float]:
+        nonlocal evaluations
+        points = [(0.0, fx)]
+        for t in (h, -h):
+            points.append((t, objective(clipped(x + t * d))))
+            evaluations += 1
+        f0, fp, fm = fx, points[1][1], points[2][1]
+        curvature = fp + fm - 2.0 * f0
+        if curvature > 0:
+            t_star = float(np.clip(h * (fm - fp) / (2.0 * curvature), -2.0 * h, 2.0 * h))
+        else:
+            t_star = 2.0 * h if fp < fm else -2.0 * h
+        if all(abs(t_star - t) > 1e-9 * h for t, _ in points):
+            points.append((t_star, objective(clipped(x + t_star * d))))
+            evaluations += 1
+        t_best, f_best = min(points, key=lambda item: item[1])
+        return clipped(x + t_best * d), f_best, abs(t_best)
+
+    while evaluations + 3 <= settings.max_evals:
+        x_sweep = x.copy()
+        largest = 0.0
+        for axis in range(size):
+            if evaluations + 3 > settings.max_evals:
+                break
+            d = np.zeros(size)
+            d[axis] = 1.0
+            x, fx, moved = line(x, fx, d)
+            largest = max(largest, moved)
+        net = x - x_sweep
+        norm = float(np.linalg.norm(net))
+        if norm > h and evaluations + 3 <= settings.max_evals:
+            x, fx, moved = line(x, fx, net / norm)
+            largest = max(largest, moved)
+        if largest <= h:  # every move inside the probes: the minimum is bracketed at this step
+            if h <= settings.min_step_px and norm < settings.xtol_px:
+                break
+            h = max(h / 2.0, settings.min_step_px)
+    return x, fx
 
 
 APERTURE_PITCHES = tuple(math.radians(d) for d in range(-15, 16))

@@ -79,6 +79,7 @@ def run_rigid6_stage(
     mount: MountPose | None = None,
     mount_source: str = "assumed 0",
     mount_accuracy: tuple[float, float] = TAPE_UNCERTAINTY,
+    settings: Rigid6Settings | None = None,
 ) -> Rigid6Result:
     """The full-model stage from a 4-parameter ``result`` (module docstring).
 
@@ -91,6 +92,9 @@ def run_rigid6_stage(
         mount_source: where ``mount`` came from, for the held values' provenance (``"assumed 0"`` without one).
         mount_accuracy: the measured mount's one-sigma accuracy (offsets x and z in metres, roll and pitch in
             radians), carried by its held values into the estimated ones' intervals; unused without ``mount``.
+        settings: the stage's settings (default :class:`~fls3d.calib.rigid6.Rigid6Settings`); its
+            ``resolution_px`` is replaced by the 4-parameter run's
+            (:func:`~fls3d.calib.rigid6.alignment_resolution_px`).
 
     Raises:
         CalibrationError: a ``mount_accuracy`` that is not two positive finite numbers (checked with or without
@@ -102,7 +106,7 @@ def run_rigid6_stage(
     """
     measured_uncertainty = held_uncertainty(mount_accuracy)  # validated even when no mount will use it
     uncertainty = list(measured_uncertainty if mount is not None else held_uncertainty(None))
-    stage = Rigid6Settings()
+    stage = settings or Rigid6Settings()
     chosen, indices = rigid6_frames(frames, fan, result.settings, count=stage.n_frames)
     stage = dataclasses.replace(stage, resolution_px=alignment_resolution_px(result.spread, chosen))
     # Refine only a 4-parameter result that passed its checks: one that warns or fails is kept as it is (every
