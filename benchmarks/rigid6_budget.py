@@ -68,15 +68,20 @@ def _with(model: Rigid6, **values: float) -> Rigid6:
 
 
 def _optimum(
-    frames: list[Rigid6Frame], start: Rigid6, weights: LossWeights, visible: tuple[float, ...]
+    frames: list[Rigid6Frame], start: Rigid6, weights: LossWeights, visible: tuple[float, ...], search: str
 ) -> tuple[Rigid6, float, float]:
-    settings = Rigid6Settings(visible=visible, max_evals=600, xtol_px=0.05, ftol=1e-9)
+    settings = Rigid6Settings(visible=visible, max_evals=600, xtol_px=0.05, ftol=1e-9, search=search)
     result = refine_rigid6(frames, start, weights, settings=settings)
     return result.model, result.loss_start, result.loss
 
 
 def budget_case(
-    index: int, frame_counts: list[int], pipeline_frames: int, jobs: int, world: str = "realistic"
+    index: int,
+    frame_counts: list[int],
+    pipeline_frames: int,
+    jobs: int,
+    world: str = "realistic",
+    search: str = "parabolic",
 ) -> list[str]:
     rows = []
     weights = LossWeights.equal(("mi",))
@@ -98,10 +103,10 @@ def budget_case(
         ls_tape = _least_squares_floor(objects, truth, at_tape, [0, 1, 5, 6, 7], data.fan)
         began = time.process_time()
         frames, _ = rigid6_frames(data.frames(), data.fan, CalibrationSettings(), count=n)
-        free, loss_truth, loss_free = _optimum(frames, truth, weights, FREE_ALL)
-        held_truth, _, loss_held = _optimum(frames, truth, weights, HELD_ZRP)
-        held_zero, _, _ = _optimum(frames, at_zero, weights, HELD_ZRP)
-        held_tape, _, _ = _optimum(frames, at_tape, weights, HELD_ZRP)
+        free, loss_truth, loss_free = _optimum(frames, truth, weights, FREE_ALL, search)
+        held_truth, _, loss_held = _optimum(frames, truth, weights, HELD_ZRP, search)
+        held_zero, _, _ = _optimum(frames, at_zero, weights, HELD_ZRP, search)
+        held_tape, _, _ = _optimum(frames, at_tape, weights, HELD_ZRP, search)
         cpu = time.process_time() - began
         pipe = ["", "", "", "", ""]
         if n == pipeline_frames:
@@ -110,7 +115,7 @@ def budget_case(
             chosen, _ = rigid6_frames(
                 data.frames(time_offset_s=result.time_offset_s), data.fan, result.settings, count=6
             )
-            stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen))
+            stage = Rigid6Settings(resolution_px=alignment_resolution_px(result.spread, chosen), search=search)
             status = result.verdict.status if result.verdict is not None else "-"
             estimate = status == "pass"
             start = rigid6_start(theta)
@@ -146,6 +151,7 @@ def main() -> None:
     parser.add_argument("--pipeline-frames", type=int, default=12)
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--world", choices=("realistic", "clean"), default="realistic")
+    parser.add_argument("--search", choices=("parabolic", "powell"), default="parabolic", help="the minimiser")
     args = parser.parse_args()
     print(
         "| case | mount (x,y,z; roll,pitch,yaw) | frames (stage) | truth | LS 0 | LS tape | free | held@truth | "
@@ -154,7 +160,9 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for index in (int(c) for c in args.cases.split(",")):
-        budget_case(index, [int(n) for n in args.frames.split(",")], args.pipeline_frames, args.jobs, args.world)
+        budget_case(
+            index, [int(n) for n in args.frames.split(",")], args.pipeline_frames, args.jobs, args.world, args.search
+        )
 
 
 if __name__ == "__main__":

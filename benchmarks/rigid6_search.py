@@ -117,7 +117,10 @@ def case_rows(
     for label, fields in variants:
         settings = _settings(dict(fields))
         cpu = time.process_time()
-        held = run_rigid6_stage(frames, data.fan, result, settings=settings)
+        # a tree before session 10 takes no settings here (its stage is Powell with the defaults)
+        old_tree = "search" not in {field.name for field in dataclasses.fields(Rigid6Settings)}
+        extra = {} if old_tree and settings == Rigid6Settings() else {"settings": settings}
+        held = run_rigid6_stage(frames, data.fan, result, **extra)  # type: ignore[arg-type]
         held_cpu = time.process_time() - cpu
         stage = dataclasses.replace(settings, resolution_px=alignment_resolution_px(result.spread, chosen))
         cpu = time.process_time()
