@@ -336,16 +336,19 @@ def test_a_larger_mount_accuracy_widens_the_estimated_intervals_through_calibrat
         for accuracy in ((0.002, 0.1), (0.2, 12.0))
     }
     surveyed, guessed = runs[(0.002, 0.1)], runs[(0.2, 12.0)]
-    assert surveyed.verdict is not None and surveyed.verdict.status == "pass"
+    assert surveyed.verdict is not None
+    assert surveyed.verdict.status == "pass"
     assert np.array_equal(surveyed.model.as_array(), guessed.model.as_array())  # the accuracy moves no estimate
     seen = surveyed.observability.observable
-    assert seen.any() and np.array_equal(seen, guessed.observability.observable)
+    assert seen.any()
+    assert np.array_equal(seen, guessed.observability.observable)
     assert {"z", "pitch"} <= set(surveyed.held)
     assert np.all(guessed.interval[seen] >= surveyed.interval[seen])
     assert np.max(guessed.interval[seen] / surveyed.interval[seen]) > 1.5
     # and by exactly what the held values carry in: hypot(sigma, |S u|) with u the given accuracy on x, z, roll, pitch
     for run, accuracy in ((surveyed, (0.002, 0.1)), (guessed, (0.2, 12.0))):
-        assert run.held_uncertainty is not None and run.held_sensitivity is not None
+        assert run.held_uncertainty is not None
+        assert run.held_sensitivity is not None
         u = np.asarray(held_uncertainty((accuracy[0], math.radians(accuracy[1]))))
         np.testing.assert_allclose(run.held_uncertainty, u)
         absorbed = np.sqrt(((run.held_sensitivity * u[None, :]) ** 2).sum(axis=1))
@@ -367,11 +370,13 @@ def test_the_parabolic_search_finds_a_bowls_minimum_in_few_evaluations_and_never
     start = bowl(np.zeros(5))
     z, value = _parabolic_search(bowl, 5, box, start, settings)
     assert np.abs(z - centre).max() < 0.2
-    assert value == pytest.approx(bowl(z)) and value < 1e-2
+    assert value == pytest.approx(bowl(z))
+    assert value < 1e-2
     assert len(calls) - 2 <= 80  # the start and the check above aside
     # A loss that is noise around a flat floor: whatever is kept scores no worse than the start.
     rng = np.random.default_rng(5)
     z, value = _parabolic_search(lambda z: float(rng.normal()), 5, box, 0.0, settings)
-    assert value <= 0.0 and np.all(np.abs(z) <= box)
+    assert value <= 0.0
+    assert np.all(np.abs(z) <= box)
     with pytest.raises(CalibrationError, match="search"):
         Rigid6Settings(search="newton")
