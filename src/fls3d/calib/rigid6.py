@@ -67,6 +67,7 @@ from fls3d.geometry import (
 
 __all__ = [
     "HELD_AT_ZERO_UNCERTAINTY",
+    "SEARCHES",
     "VISIBLE_DEFAULT",
     "ApertureSearch",
     "Observability",
