@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from fls3d.calib import (
+    CalibrationResult,
     CalibrationSettings,
     FrameSkippedError,
     build_frame_context,
@@ -58,16 +59,36 @@ SPREAD_RATIOS: list[np.ndarray] = []
 HALF_WIDTHS: list[np.ndarray] = []
 
 
-def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, float]:
+@dataclasses.dataclass(frozen=True)
+class Measured:
+    """One calibration against the truth: the result, its error (cm, deg, %, %), which parameters the 95 %
+    interval holds, and the seconds it took."""
+
+    result: CalibrationResult
+    error: np.ndarray
+    within: np.ndarray
+    seconds: float
+
+
+def measure(data: Dataset, jobs: int) -> Measured:
+    """Calibrate ``data`` as every section does (``SETTINGS``) and compare with its truth."""
     assert data.truth is not None
     truth = data.truth.calibration.as_array()
     began = time.perf_counter()
     result = calibrate_dataset(data, settings=SETTINGS, n_jobs=jobs)
-    SPREAD_RATIOS.append(np.abs(result.calibration.as_array() - truth) / np.maximum(result.spread, 1e-12))
-    HALF_WIDTHS.append(0.5 * (result.interval95[:, 1] - result.interval95[:, 0]) * FACTORS)
     seconds = time.perf_counter() - began
     error = (result.calibration.as_array() - truth) * FACTORS
     within = (result.interval95[:, 0] <= truth) & (truth <= result.interval95[:, 1])
+    return Measured(result=result, error=error, within=within, seconds=seconds)
+
+
+def _row(name: str, data: Dataset, jobs: int) -> tuple[str, np.ndarray, bool, float]:
+    assert data.truth is not None
+    truth = data.truth.calibration.as_array()
+    measured = measure(data, jobs)
+    result, seconds, error, within = measured.result, measured.seconds, measured.error, measured.within
+    SPREAD_RATIOS.append(np.abs(result.calibration.as_array() - truth) / np.maximum(result.spread, 1e-12))
+    HALF_WIDTHS.append(0.5 * (result.interval95[:, 1] - result.interval95[:, 0]) * FACTORS)
     inside = bool(np.all(within))
     outside = ", ".join(name for name, ok in zip(("d_y", "psi", "s_r", "s_alpha"), within, strict=True) if not ok)
     corners = _corner_error(data, result.calibration.as_array())

@@ -15,6 +15,7 @@ if TYPE_CHECKING:
 
     from fls3d.data import Dataset
     from fls3d.geometry import Calibration
+    from fls3d.sim import SimConfig
 
 __all__ = ["simulate", "tape_measured"]
 
@@ -106,8 +107,36 @@ def simulate(
         TrajectoryKind,
         typer.Option("--trajectory", help="drift: slow drift (default); lively: fast motion, a time offset shows."),
     ] = TrajectoryKind.drift,
+    range_max: Annotated[
+        float | None,
+        typer.Option(
+            "--range-max",
+            help="FLS display range, METRES (default 6, an Oculus M750d's low-frequency mode); the objects stay where "
+            "they are unless --scene-scale moves them.",
+        ),
+    ] = None,
+    hfov: Annotated[
+        float | None,
+        typer.Option("--hfov", help="FLS horizontal aperture, DEGREES (default 130; an M1200d's high mode is 70)."),
+    ] = None,
+    beams: Annotated[int | None, typer.Option("--beams", help="FLS beams across the aperture (default 512).")] = None,
+    height: Annotated[
+        int | None,
+        typer.Option("--height", help="FLS image height in PIXELS, the display range's length (default 600)."),
+    ] = None,
+    scene_scale: Annotated[
+        float | None,
+        typer.Option(
+            "--scene-scale",
+            help="Move the scene's objects this many times farther out, and fly the vehicle this many times higher, "
+            "so the view keeps its angles (objects keep their size; default 1). Use it with a longer --range-max.",
+        ),
+    ] = None,
 ) -> None:
     """Simulate an FLS and a 3D sonar looking at a scene on (or beside) a seafloor, with known ground truth.
+
+    The FLS defaults to an Oculus M750d at a 6 m range; --range-max, --hfov, --beams and --height describe
+    another fan, and --scene-scale moves the scene out to meet a longer range.
 
     Besides the dataset, OUT/truth/ holds the true calibration, a tape-measured one, and (native format) one
     PNG per ping under truth/fls_masks/ marking the pixels the objects' echo dominates (255) for scoring a
@@ -141,6 +170,7 @@ def simulate(
         scene=SceneConfig(kind=scene.value),
         trajectory=motion,
     )
+    config = _with_setup(config, range_max=range_max, hfov=hfov, beams=beams, height=height, scene_scale=scene_scale)
     if theta is not None:
         config = dataclasses.replace(config, theta=parse_theta(theta, option="--theta"))
     elif random_theta:
@@ -206,6 +236,29 @@ def simulate(
         f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}\n"
         f"a tape-measured 'manual' calibration for comparison -> {out / 'truth' / 'manual.toml'}"
     )
+
+
+def _with_setup(
+    config: SimConfig,
+    *,
+    range_max: float | None,
+    hfov: float | None,
+    beams: int | None,
+    height: int | None,
+    scene_scale: float | None,
+) -> SimConfig:
+    """``config`` with the fan and scene distance the options ask for; a clear error for a setup that cannot work."""
+    from fls3d.sim.setups import SetupError, with_setup
+
+    try:
+        config, coverage = with_setup(
+            config, range_max=range_max, hfov_deg=hfov, beams=beams, height=height, scene_scale=scene_scale
+        )
+    except SetupError as error:
+        raise typer.BadParameter(str(error)) from error
+    if coverage.outside:
+        typer.echo(f"note: {coverage.describe()}", err=True)
+    return config
 
 
 def _write_sample_bag(data: Dataset, out: Path, *, overwrite: bool) -> None:

@@ -35,6 +35,7 @@ from fls3d.sim.raycast import RayHits, cast_rays
 from fls3d.sim.rig import FlsDisplay, fls_display, sonar3d_to_fls, vehicle_to_sonar3d
 from fls3d.sim.scene import Box, Cylinder, Scene, Sphere, default_scene
 from fls3d.sim.sea_fls import SeaPing, render_fls_sea
+from fls3d.sim.setups import SceneCoverage, SetupError, scene_coverage, with_setup
 from fls3d.sim.sonar3d import pixel_directions, point_pixels, render_cloud
 from fls3d.sim.trajectory import Trajectory
 
@@ -55,10 +56,12 @@ __all__ = [
     "RigConfig",
     "Scene",
     "SceneConfig",
+    "SceneCoverage",
     "SceneKind",
     "SeaCloudSettings",
     "SeaFlsSettings",
     "SeaPing",
+    "SetupError",
     "SimConfig",
     "SimulationError",
     "SimulationPlan",
@@ -80,7 +83,9 @@ __all__ = [
     "render_fls_sea",
     "render_ping_truth",
     "scan_convert",
+    "scene_coverage",
     "simulate",
     "sonar3d_to_fls",
     "vehicle_to_sonar3d",
+    "with_setup",
 ]

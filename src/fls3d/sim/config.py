@@ -165,6 +165,11 @@ class SceneConfig:
             clear of the other bodies; ``None`` (default) is the scene kind's default
             (``fls3d.sim.scene.DEBRIS_PER_SCENE``: 7 for ``blocks``, 0 otherwise), ``0`` none. Debris is an
             object of the FLS truth mask and ``CLUTTER`` in the cloud's labels (not a block).
+        distance_scale: multiplies the horizontal position of every body (blocks, the ``mixed`` and ``wall``
+            shapes, pilings, debris, extra and clutter boxes) measured from the 3D sonar's starting point, so the
+            same layout stands farther away for a longer display range; the bodies keep their size. ``None``
+            (default) is 1 and is left out of ``to_dict``. Scale ``RigConfig.altitude`` by the same factor to
+            keep every grazing angle (``fls3d simulate --scene-scale`` does both).
     """
 
     blocks: tuple[BlockPlacement, ...] = DEFAULT_BLOCKS
@@ -177,8 +182,13 @@ class SceneConfig:
     clutter_pilings: tuple[tuple[float, float], ...] | None = None
     clutter_boxes: tuple[BoxSpec, ...] = ()
     debris: int | None = None
+    distance_scale: float | None = None
 
     def __post_init__(self) -> None:
+        _check(
+            self.distance_scale is None or (_finite(self.distance_scale) and 0.1 <= self.distance_scale <= 20),
+            f"scene distance_scale must be None or a factor in [0.1, 20], got {self.distance_scale!r}",
+        )
         _check(
             self.debris is None
             or (isinstance(self.debris, int) and not isinstance(self.debris, bool) and 0 <= self.debris <= 200),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -357,6 +358,11 @@ def default_scene(
         boxes += wall_boxes
     if realistic:
         boxes, cylinders, spheres = _realistic_bodies(boxes, cylinders, spheres, config, floor_z, seed)
+    if config.distance_scale is not None and config.distance_scale != 1.0:
+        scale = config.distance_scale
+        boxes = [_farther(body, scale) for body in boxes]
+        cylinders = [_farther(body, scale) for body in cylinders]
+        spheres = [_farther(body, scale) for body in spheres]
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(99,)))
     # Ripples with 0.1-0.3 m wavelength plus patches of 1-3 m, at random headings.
     wavelengths = np.concatenate(
@@ -570,6 +576,15 @@ def _footprint_radius(body: Box | Cylinder | Sphere) -> float:
     if isinstance(body, Cylinder):
         return body.bounding_radius
     return body.radius
+
+
+_Body = typing.TypeVar("_Body", Box, Cylinder, Sphere)
+
+
+def _farther(body: _Body, scale: float) -> _Body:
+    """``body`` with its horizontal position from the origin multiplied by ``scale`` (size and depth kept)."""
+    x, y, z = body.center
+    return dataclasses.replace(body, center=(x * scale, y * scale, z))
 
 
 def _extra_box(spec: BoxSpec, altitude: float) -> Box:
