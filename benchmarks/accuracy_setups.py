@@ -48,9 +48,9 @@ SETUPS = (
 """The setups; ``default`` already has 512 beams, so the 512-beam case is the default itself."""
 
 
-def config_for(setup: Setup, *, scene: str, seed: int, frames: int) -> SimConfig:
-    """The realistic world's ``scene`` seen through ``setup``, identity start (the default true theta)."""
-    base = SimConfig(seed=seed, frames=frames, world="realistic", scene=SceneConfig(kind=scene))  # type: ignore[arg-type]
+def config_for(setup: Setup, *, scene: str, seed: int, frames: int, world: str = "realistic") -> SimConfig:
+    """The ``world``'s ``scene`` seen through ``setup``, identity start (the default true theta)."""
+    base = SimConfig(seed=seed, frames=frames, world=world, scene=SceneConfig(kind=scene))  # type: ignore[arg-type]
     config, _ = with_setup(
         base,
         range_max=setup.range_max,

@@ -15,6 +15,7 @@ simulator (``clean`` / ``realistic``), ``--scene`` is the scene kind (``blocks``
     .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --world clean --scene blocks
     .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --world realistic --scene wall
     .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --world realistic --scene wall --background structure
+    .venv/bin/python benchmarks/accuracy_targets.py --pings 12 --setup m750d-20m     # another sensor setup
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from accuracy_setups import SETUPS, config_for
 from fls3d.features import TargetSettings, bright_mask, detect_targets
 from fls3d.sim import SceneConfig, SimConfig
 from fls3d.sim.generate import plan, render_ping_truth
@@ -64,10 +66,18 @@ def main() -> None:
         default=1,
         help="TargetSettings.range_step: range bins merged for the background, threshold and patches (1: all)",
     )
+    parser.add_argument(
+        "--setup",
+        default="default",
+        help="a sensor setup of benchmarks/accuracy_setups.py (default, m750d-20m, aperture70-256, height1200, ...)",
+    )
     args = parser.parse_args()
     config = SimConfig(
         seed=args.seed, frames=max(2, args.pings // 2), world=args.world, scene=SceneConfig(kind=args.scene)
     )
+    if args.setup != "default":
+        (setup,) = (s for s in SETUPS if s.name == args.setup)
+        config = config_for(setup, scene=args.scene, seed=args.seed, frames=config.frames, world=args.world)
     layout = plan(config)
     fan = config.fan
     results: dict[str, list[dict[str, float]]] = {"target_mask": [], "percentile 99.5": []}
@@ -85,7 +95,9 @@ def main() -> None:
         results["percentile 99.5"].append(score(bright_mask(rendered.image, fan), truth, args.tolerance_px))
     print(
         f"world {args.world}, scene {args.scene}, {args.pings} pings, seed {args.seed}, "
-        f"tolerance {args.tolerance_px} px, background {args.background}, range step {args.range_step}"
+        f"tolerance {args.tolerance_px} px, background {args.background}, range step {args.range_step}, "
+        f"setup {args.setup} ({fan.height}x{fan.w} px, {fan.range_max:g} m, {np.degrees(fan.hfov):.0f} deg, "
+        f"{fan.n_beams} beams)"
     )
     print("| detector | found | precision | pixel recall | objects touched |")
     print("|---|---|---|---|---|")

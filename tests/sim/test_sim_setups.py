@@ -102,3 +102,30 @@ def test_cli_refuses_a_fan_that_misses_the_scene(tmp_path: Path, capsys: pytest.
     assert "sees none of the scene" in err
     assert "Traceback" not in err
     assert not (tmp_path / "x").exists()
+
+
+def test_world_anchored_speckle_covers_a_long_range_fan() -> None:
+    # The persistent speckle and texture are drawn on a +-8 m world grid. A 20 m fan used to clip to the grid's
+    # edge cells beyond it (stripes the detector found as targets); now the grid repeats there, and inside the
+    # 6 m default fan every cell is the one the clipping gave.
+    import numpy as np
+
+    from fls3d.sim.rig import FlsDisplay
+    from fls3d.sim.sea_fls import _world_cells
+
+    pose = np.eye(4)
+    cell = SimConfig().sea_fls.speckle_cell_m
+    far = _world_cells(pose, FanGeometry(range_max=20.0), FlsDisplay(), cell)
+    beyond = far[far.shape[0] // 2 :]  # 10-20 m
+    assert np.unique(beyond).size > 0.9 * beyond.size  # distinct cells, not a few clipped edge rows
+    near = _world_cells(pose, FanGeometry(), FlsDisplay(), cell)
+    n = int(np.sqrt(np.max(near))) + 1
+    horizontal = (np.arange(600) + 0.5) * 6.0 / 600
+    angle = FanGeometry().beam_azimuths()
+    x, y = np.outer(horizontal, np.cos(angle)), np.outer(horizontal, np.sin(angle))
+    size = int(np.ceil(16.0 / cell))
+    clipped = np.clip(((x + 8) / cell).astype(np.intp), 0, size - 1) * size + np.clip(
+        ((y + 8) / cell).astype(np.intp), 0, size - 1
+    )
+    assert n <= size
+    assert np.array_equal(near, clipped)

@@ -51,7 +51,7 @@ __all__ = ["SeaPing", "render_fls_sea"]
 _LN2 = math.log(2.0)
 # (sigma in world cells, weight) of the texture's octaves: grain-sized to metre-sized blobs, a long tail.
 _TEXTURE_OCTAVES = ((6.0, 1.0), (16.0, 0.7))
-_WORLD_HALF_EXTENT_M = 8.0  # the world-anchored speckle and texture cover +-8 m around the world origin
+_WORLD_HALF_EXTENT_M = 8.0  # the world-anchored speckle and texture cover +-8 m around the origin, then repeat
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -427,7 +427,10 @@ def _world_cells(pose: NDArray[np.float64], fan: FanGeometry, display: FlsDispla
     x = pose[0, 3] + np.outer(horizontal, np.cos(angle))
     y = pose[1, 3] + np.outer(horizontal, np.sin(angle))
     n = math.ceil(2 * _WORLD_HALF_EXTENT_M / cell_m)
-    ix = np.clip(((x + _WORLD_HALF_EXTENT_M) / cell_m).astype(np.intp), 0, n - 1)
-    iy = np.clip(((y + _WORLD_HALF_EXTENT_M) / cell_m).astype(np.intp), 0, n - 1)
+    # Beyond +-8 m (a display range past ~7 m) the fields repeat (every n cells, >= 16 m): clipping there
+    # smeared the edge cells into stripes a detector takes for targets (docs/design/calib.md, session 10).
+    # Inside +-8 m floor-then-wrap gives the indices the clipping gave, bit for bit.
+    ix = np.floor((x + _WORLD_HALF_EXTENT_M) / cell_m).astype(np.intp) % n
+    iy = np.floor((y + _WORLD_HALF_EXTENT_M) / cell_m).astype(np.intp) % n
     cells: NDArray[np.intp] = ix * n + iy
     return cells
