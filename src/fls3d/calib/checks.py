@@ -57,7 +57,7 @@ from fls3d.calib.selection import select_points
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.data import Dataset, Frame
 from fls3d.features import WHOLE_TARGET_PERCENTILE
-from fls3d.geometry import FanGeometry
+from fls3d.geometry import FanGeometry, project_points
 
 __all__ = [
     "CONTRAST_SHIFTS",
@@ -70,6 +70,7 @@ __all__ = [
     "RangeCheck",
     "SetupChecks",
     "azimuth_check",
+    "beyond_aperture_share",
     "cloud_distance",
     "cloud_units_hint",
     "fan_footprint",
@@ -858,3 +859,24 @@ def _contrast(at_result: float, at_wrong: Sequence[float]) -> float:
     if not at_wrong or not math.isfinite(at_result):
         return math.nan
     return at_result / max(max(at_wrong), _CONTRAST_FLOOR)
+
+
+def beyond_aperture_share(frames: Sequence[Frame], theta: NDArray[np.float64], fan: FanGeometry) -> float:
+    """Share of ``frames``' finite cloud points that ``theta`` puts beside the FLS fan: within its displayed range
+    but beyond its azimuth edges (0 to 1; NaN without points).
+
+    A fan at least as wide as the 3D sonar's view (the default 130 deg against the 3D-15's 90) has none. A narrower
+    one (an M1200d's 70 deg) cuts objects the cloud still shows; the fit can then squeeze the cloud into the fan
+    and match those objects with the wrong blobs (docs/design/calib.md, "Setups nobody tuned on, session 10").
+    """
+    beside = total = 0
+    for frame in frames:
+        points = np.asarray(frame.cloud.points, dtype=np.float64)
+        points = points[np.isfinite(points).all(axis=1)]
+        if points.shape[0] == 0:
+            continue
+        projection = project_points(points, theta, fan)
+        in_range = (projection.range_m >= fan.range_min) & (projection.range_m < fan.range_max)
+        beside += int(np.count_nonzero(in_range & (np.abs(projection.azimuth) > fan.half_fov)))
+        total += points.shape[0]
+    return beside / total if total else math.nan

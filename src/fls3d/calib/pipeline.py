@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from fls3d.calib.checks import (
     Overlap,
     SetupChecks,
+    beyond_aperture_share,
     cloud_units_hint,
     overlap_at,
     run_setup_checks,
@@ -824,6 +825,11 @@ def calibrate_dataset(
         cloud_convention=convention,
         slide_ratio=slide_ratio,
         trend=trend,
+        beyond_aperture=beyond_aperture_share(
+            [accepted_frames[i] for i in _spread_positions(len(accepted_frames), _OVERLAP_FRAMES)],
+            consolidated.theta,
+            dataset.fan,
+        ),
     )
     progress("verdict", 1, 1)
     return CalibrationResult(

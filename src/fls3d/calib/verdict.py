@@ -146,6 +146,7 @@ class VerdictThresholds:
     trend_interval_warn: float = 0.45
     trend_interval_fail: float = 1.0
     trend_min_frames: float = float(TREND_MIN_FRAMES)
+    beyond_aperture_warn: float = 0.12
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -210,6 +211,7 @@ def judge(
     slide_ratio: float = math.nan,
     trend: FrameTrend | None = None,
     thresholds: VerdictThresholds | None = None,
+    beyond_aperture: float = math.nan,
 ) -> Verdict:
     """Combine the checks of a run into a verdict (module docstring).
 
@@ -229,6 +231,8 @@ def judge(
         slide_ratio: the lateral-slide ratio of the held-out frames (:class:`VerdictThresholds`; NaN: not measured).
         trend: the per-frame estimates against time (:func:`~fls3d.calib.trend.frame_trend`; ``None``: not measured).
         thresholds: the thresholds (defaults: :class:`VerdictThresholds`).
+        beyond_aperture: share of the cloud's points the result puts beside the FLS fan, beyond its azimuth edges
+            (:func:`~fls3d.calib.checks.beyond_aperture_share`; NaN: not measured).
     """
     limits = thresholds or VerdictThresholds()
     fails: list[str] = []
@@ -412,6 +416,17 @@ def judge(
         (fails if slide_ratio > limits.slide_fail else warns).append(message)
     if trend is not None:
         _judge_trend(trend, limits, figures, fails, warns)
+    if math.isfinite(beyond_aperture) and beyond_aperture > 0:
+        figures["beyond_aperture"] = beyond_aperture
+        if beyond_aperture > limits.beyond_aperture_warn:
+            # Measured (docs/design/calib.md, session 10): a 70 deg fan over the blocks scene (seed 0, 256 and 512
+            # beams) passed 11-17 cm and 3.5-5.4 deg off, every other check content; nothing else in the run shows it.
+            warns.append(
+                f"{100 * beyond_aperture:.0f} % of the 3D sonar's points fall beside the FLS's "
+                f"{math.degrees(hfov):.0f} deg aperture: objects cut by the fan's edges can pull psi and s_alpha "
+                "onto the wrong blobs (on simulated blocks seen through a 70 deg fan: 11-17 cm and 3.5-5.4 deg off "
+                "with every other check passing); check the overlays, or keep the objects well inside the fan"
+            )
     fails += unspecific
     warns += unspecific_warns
     status: VerdictStatus = "fail" if fails else ("warn" if warns else "pass")
