@@ -47,7 +47,7 @@ def test_a_cloud_beside_the_fan_warns() -> None:
 def test_a_cloud_inside_the_fan_changes_nothing(beyond: float) -> None:
     status, reasons, figures = _verdict(beyond)
     assert status == "pass", reasons
-    assert ("beyond_aperture" in figures) == (beyond == 0.1)  # the default fan's figures keep their keys
+    assert ("beyond_aperture" in figures) == math.isfinite(beyond)
 
 
 @pytest.fixture(scope="module")

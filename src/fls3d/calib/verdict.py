@@ -416,7 +416,7 @@ def judge(
         (fails if slide_ratio > limits.slide_fail else warns).append(message)
     if trend is not None:
         _judge_trend(trend, limits, figures, fails, warns)
-    if math.isfinite(beyond_aperture) and beyond_aperture > 0:
+    if math.isfinite(beyond_aperture):
         figures["beyond_aperture"] = beyond_aperture
         if beyond_aperture > limits.beyond_aperture_warn:
             # Measured (docs/design/calib.md, session 10): a 70 deg fan over the blocks scene (seed 0, 256 and 512
