@@ -115,7 +115,7 @@ def run(arguments: argparse.Namespace) -> None:
         sweep = ["segment", "sweep", "--model", str(model), "--out", str(out / "sweep"), "--levels", arguments.levels]
         _run([*sweep, "--frames", str(arguments.sweep_frames), "--seed", str(arguments.sweep_seed)], timings, "sweep")
     timings["total"] = round(time.perf_counter() - started, 1)
-    _summary(out, skip_sweep=arguments.skip_sweep or arguments.validation_only, recordings=recordings)
+    _summary(out, skip_sweep=arguments.skip_sweep or arguments.validation_only, recordings=recordings, model=model)
     timings["total_cpu"] = round(sum(v for k, v in timings.items() if k.endswith("_cpu")), 1)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(timings, indent=2))
@@ -144,9 +144,15 @@ def _simulate_moved(dataset: Path, *, frames: int, seed: int, validation: bool =
     write_calibration_toml(dataset / "truth" / "calibration.toml", data.truth.calibration)
 
 
-def _summary(out: Path, *, skip_sweep: bool, recordings: list[tuple[str, str, int]]) -> None:
+def _summary(out: Path, *, skip_sweep: bool, recordings: list[tuple[str, str, int]], model: Path) -> None:
     """The held-out table: Dice raw / SOR / FLS of PointNet, the baseline and all-object on every recording."""
+    document = json.loads((model / "model.json").read_text(encoding="utf-8"))
+    # The training source decides what the network has seen (paper IV.A clouds, realistic recordings, both), so
+    # every table says which it is.
     rows = [
+        f"Model {model}: trained on --source {document.get('source', '?')} ({document.get('clouds', 0)} synthetic "
+        f"clouds, {document.get('recordings', 0)} simulated recordings), best epoch {document.get('best_epoch')}",
+        "",
         "| recording | segmenter | Dice raw | Dice SOR | Dice SOR range-normalised | Dice FLS | raw < SOR < FLS | "
         "raw < SOR-range < FLS | FLS >= 0.85 |",
         "|---|---|---|---|---|---|---|---|---|",
