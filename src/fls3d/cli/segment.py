@@ -1,6 +1,7 @@
 """``fls3d segment train | evaluate | sweep``: PointNet segmentation of raw, SOR- and FLS-filtered clouds.
 
-* ``train --out MODEL_DIR``: seeded synthetic clouds (paper IV.A), then PointNet training. MODEL_DIR holds
+* ``train --out MODEL_DIR``: seeded training clouds (``--source``: realistic-world recordings by default, the paper's
+  IV.A synthetic clouds, or both), then PointNet training. MODEL_DIR holds
   ``model.pt`` (the best epoch's state dict), ``model.json`` (architecture, settings, history, provenance) and
   ``checkpoint.pt`` (the resumable state), all rewritten atomically after every epoch; a rerun with the same
   settings resumes from the checkpoint, other settings need ``--overwrite``.
@@ -172,7 +173,7 @@ def train(
         bool, typer.Option("--overwrite", help="Start afresh even if OUT holds another run's checkpoint.")
     ] = False,
 ) -> None:
-    """Train PointNet on seeded synthetic clouds (paper section IV.A)."""
+    """Train PointNet on seeded realistic-world recordings (default) or the paper's IV.A synthetic clouds (--source)."""
     import time
 
     from rich.console import Console
