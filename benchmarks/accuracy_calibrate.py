@@ -214,6 +214,12 @@ def main() -> None:
         help="RefineSettings.psi_polish_px, the last polish along psi (0: off)",
     )
     parser.add_argument(
+        "--structure-restarts",
+        type=int,
+        default=None,
+        help="RefineSettings.structure_restarts, more joint Powell runs on the wall / hull path (0: one, main's)",
+    )
+    parser.add_argument(
         "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
     )
     parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
@@ -243,6 +249,9 @@ def main() -> None:
     if options.psi_polish is not None:
         refine = dataclasses.replace(refine, psi_polish_px=options.psi_polish)
         print(f"psi polish: +-{options.psi_polish:g} px (RefineSettings.psi_polish_px)")
+    if options.structure_restarts is not None:
+        refine = dataclasses.replace(refine, structure_restarts=options.structure_restarts)
+        print(f"structure restarts: {options.structure_restarts} (RefineSettings.structure_restarts)")
     fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
     losses = dataclasses.replace(SETTINGS.losses, visibility=options.visibility)
     SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls, losses=losses)

@@ -862,9 +862,11 @@ def _refine(
     valley search along the accepted frames' ``(K, 4)`` estimates follows it, elsewhere the polish along psi
     (``RefineSettings.psi_polish_px``)."""
     joint = refine_jointly(contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
+    on_structure = bool(contexts) and all(shows_structure(context) for context in contexts)
+    if on_structure:
+        joint = _restarted(contexts, joint, weights, settings)
     shift = joint.theta - consolidated.theta
     interval = _joint_interval(consolidated.interval95, shift)
-    on_structure = bool(contexts) and all(shows_structure(context) for context in contexts)
 
     def joint_mean_loss(theta: NDArray[np.float64]) -> float:
         return float(np.mean([frame_objective(context, theta, weights) for context in contexts]))
@@ -878,7 +880,8 @@ def _refine(
             contexts_units(contexts),
             theta_bounds(settings.optimizer),
         )
-        if math.isfinite(valley_loss):
+        lower_only = settings.refine.valley_only_lower
+        if math.isfinite(valley_loss) and not (lower_only and not valley_loss < joint.loss):
             interval = _joint_interval(interval, valley - joint.theta)
             joint = dataclasses.replace(joint, theta=valley, loss=valley_loss)
     # Not on the wall path: psi alone crosses the wall's valley there, and its conditional minimum at a d_y that
@@ -895,6 +898,27 @@ def _refine(
             joint = dataclasses.replace(joint, theta=polished, loss=polished_loss)
     interval = _image_formation_interval(contexts, joint.theta, interval, weights, settings)
     return joint, dataclasses.replace(consolidated, theta=joint.theta, interval95=interval)
+
+
+def _restarted(
+    contexts: Sequence[FrameContext], joint: JointEstimate, weights: LossWeights, settings: CalibrationSettings
+) -> JointEstimate:
+    """``joint`` searched on by up to ``RefineSettings.structure_restarts`` more Powell runs, each from where the
+    previous one stopped, while each lowers the joint loss; the evaluations add up.
+
+    On a wall's rugged valley scipy's Powell ends when one sweep of line searches gains next to nothing (its
+    ``ftol``), though a sweep along fresh directions still descends: on the random wall seed 106 the first search
+    stopped at s_alpha -1.93 % and two more reached -1.40 % and -0.42 %, each with a lower joint loss
+    (docs/design/calib.md, "Issue 10 wall, session 10"). A restart that gains nothing ends the loop.
+    """
+    evaluations = joint.n_evaluations
+    for _ in range(settings.refine.structure_restarts):
+        again = refine_jointly(contexts, joint.theta, weights, settings.refine, settings.optimizer)
+        evaluations += again.n_evaluations
+        if not again.loss < joint.loss:
+            break
+        joint = dataclasses.replace(joint, theta=again.theta, loss=again.loss)
+    return dataclasses.replace(joint, n_evaluations=evaluations)
 
 
 def _usable_positions(count: int, wanted: int) -> list[int]:

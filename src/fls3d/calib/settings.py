@@ -494,6 +494,13 @@ class RefineSettings:
             mean loss is flat and rugged near its optimum, and Powell stops where a ripple is. Not on the wall /
             hull path, whose valley search takes its place (docs/design/calib.md, "Issue 10 wall valley,
             session 9").
+        structure_restarts: on the wall / hull path, how many more Powell searches of the joint loss start
+            where the previous one stopped, as long as each still lowers it (default 2; 0: main's single search
+            before session 10). Powell stops on the rugged mean loss of a wall when one sweep's line searches
+            gain next to nothing, with the search directions it has built; a fresh start along the basis goes on
+            (random wall seed 106: s_alpha -1.93 % -> -0.42 %, docs/design/calib.md, "Issue 10 wall, session 10").
+        valley_only_lower: the wall's valley search moves the estimate only where its parabola's vertex scores a
+            lower joint loss than the search's start (default False: it always moves, main's path).
     """
 
     n_frames: int = 16
@@ -501,6 +508,8 @@ class RefineSettings:
     xtol_px: float = 0.05
     max_evals: int = 200
     psi_polish_px: float = 1.0
+    structure_restarts: int = 2
+    valley_only_lower: bool = False
 
     def __post_init__(self) -> None:
         if self.n_frames < 0:
@@ -510,6 +519,8 @@ class RefineSettings:
             raise CalibrationError(f"refine max_evals must be at least 10, got {self.max_evals}")
         if not (math.isfinite(self.psi_polish_px) and self.psi_polish_px >= 0):
             raise CalibrationError(f"refine psi_polish_px must be finite and >= 0, got {self.psi_polish_px}")
+        if self.structure_restarts < 0:
+            raise CalibrationError(f"refine structure_restarts must be >= 0, got {self.structure_restarts}")
 
 
 @dataclass(frozen=True)
