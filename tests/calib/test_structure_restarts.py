@@ -20,7 +20,8 @@ MI = LossWeights(("mi",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=
 def test_restarts_go_on_from_where_powell_stopped_and_never_score_worse(
     toy_contexts: list[FrameContext], toy_truth: Calibration
 ) -> None:
-    settings = CalibrationSettings()
+    base = CalibrationSettings()
+    settings = dataclasses.replace(base, refine=dataclasses.replace(base.refine, structure_restarts=2))
     contexts = toy_contexts[:3]
     units = contexts_units(contexts)
     start = toy_truth.as_array() + units * np.array([3.0, -2.0, 2.0, 4.0])
@@ -40,4 +41,4 @@ def test_restarts_go_on_from_where_powell_stopped_and_never_score_worse(
 def test_the_setting_is_checked() -> None:
     with pytest.raises(CalibrationError, match="structure_restarts"):
         RefineSettings(structure_restarts=-1)
-    assert RefineSettings().structure_restarts == 2
+    assert RefineSettings().structure_restarts == 0  # an option: main's single search by default

@@ -880,8 +880,7 @@ def _refine(
             contexts_units(contexts),
             theta_bounds(settings.optimizer),
         )
-        lower_only = settings.refine.valley_only_lower
-        if math.isfinite(valley_loss) and not (lower_only and not valley_loss < joint.loss):
+        if math.isfinite(valley_loss):
             interval = _joint_interval(interval, valley - joint.theta)
             joint = dataclasses.replace(joint, theta=valley, loss=valley_loss)
     # Not on the wall path: psi alone crosses the wall's valley there, and its conditional minimum at a d_y that
@@ -908,8 +907,8 @@ def _restarted(
 
     On a wall's rugged valley scipy's Powell ends when one sweep of line searches gains next to nothing (its
     ``ftol``), though a sweep along fresh directions still descends: on the random wall seed 106 the first search
-    stopped at s_alpha -1.93 % and two more reached -1.40 % and -0.42 %, each with a lower joint loss
-    (docs/design/calib.md, "Issue 10 wall, session 10"). A restart that gains nothing ends the loop.
+    stopped at s_alpha -1.93 % off the truth (relative), two more reached -1.40 % and -0.42 %, each with a lower
+    joint loss (docs/design/calib.md, "Issue 10 wall, session 10"). A restart that gains nothing ends the loop.
     """
     evaluations = joint.n_evaluations
     for _ in range(settings.refine.structure_restarts):

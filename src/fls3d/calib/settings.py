@@ -495,12 +495,10 @@ class RefineSettings:
             hull path, whose valley search takes its place (docs/design/calib.md, "Issue 10 wall valley,
             session 9").
         structure_restarts: on the wall / hull path, how many more Powell searches of the joint loss start
-            where the previous one stopped, as long as each still lowers it (default 2; 0: main's single search
-            before session 10). Powell stops on the rugged mean loss of a wall when one sweep's line searches
-            gain next to nothing, with the search directions it has built; a fresh start along the basis goes on
-            (random wall seed 106: s_alpha -1.93 % -> -0.42 %, docs/design/calib.md, "Issue 10 wall, session 10").
-        valley_only_lower: the wall's valley search moves the estimate only where its parabola's vertex scores a
-            lower joint loss than the search's start (default False: it always moves, main's path).
+            where the previous one stopped, as long as each still lowers it (default 0: one search, main's path;
+            2 is the measured option). Powell stops on the rugged mean loss of a wall when one sweep's line
+            searches gain next to nothing; a fresh start along the basis goes on (random wall seed 106: s_alpha
+            -1.98 % -> -0.42 %, but d_y +1.9 -> +2.7 cm; docs/design/calib.md, "Issue 10 wall, session 10").
     """
 
     n_frames: int = 16
@@ -508,8 +506,7 @@ class RefineSettings:
     xtol_px: float = 0.05
     max_evals: int = 200
     psi_polish_px: float = 1.0
-    structure_restarts: int = 2
-    valley_only_lower: bool = False
+    structure_restarts: int = 0
 
     def __post_init__(self) -> None:
         if self.n_frames < 0:
