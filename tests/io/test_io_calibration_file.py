@@ -66,6 +66,17 @@ def test_json_file_is_read(tmp_path):
         ("g.json", '{"theta": [0, 0, 1, 1]}', r"g\.json: a JSON calibration needs a \"params\" object"),
         ("h.json", '{"params": {"dy": "0", "psi": 0, "radius_scale": 1, "az_scale": 1}}', "dy must be a finite"),
         ("i.json", "{", r"i\.json: not valid JSON"),
+        # units users slip into a hand-written file: psi in degrees, dy in millimetres
+        (
+            "j.toml",
+            "[calibration_params]\ndy = 0.1\npsi = 12.0\nradius_scale = 1\naz_scale = 1\n",
+            r"j\.toml: \[calibration_params\]: psi must be in radians .* got 12\.0 \(in degrees that would be 0\.2094",
+        ),
+        (
+            "k.json",
+            '{"params": {"dy": -264.5, "psi": 0, "radius_scale": 1, "az_scale": 1}}',
+            r"k\.json: params: dy must be in metres, got -264\.5 m.*millimetres that would be -0\.2645 m",
+        ),
     ],
 )
 def test_bad_files_are_named(tmp_path, name, text, message):
@@ -77,6 +88,16 @@ def test_bad_files_are_named(tmp_path, name, text, message):
 def test_missing_file(tmp_path):
     with pytest.raises(DatasetError, match=r"nope\.toml: calibration file not found"):
         read_calibration(tmp_path / "nope.toml")
+
+
+def test_a_calibrate_output_folder_points_at_its_file(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    with pytest.raises(DatasetError, match=r"run: a directory, not a calibration file \(\.json or \.toml\)$"):
+        read_calibration(run)
+    write_calibration_toml(run / "calibration.toml", PAPER_THETA)
+    with pytest.raises(DatasetError, match=r"run: a directory, .*; did you mean .*run/calibration\.toml\?"):
+        read_calibration(run)
 
 
 @pytest.mark.parametrize(

@@ -280,6 +280,12 @@ def test_corrupt_png(written):
         read_native(written)
 
 
+def test_empty_png_is_named_not_an_opencv_assertion(written):
+    (written / "fls" / "000001.png").write_bytes(b"")
+    with pytest.raises(DatasetError, match=r"fls/000001\.png: empty file \(0 bytes\), not an image"):
+        read_native(written)
+
+
 def test_colour_png_is_converted_to_grey(written, small_dataset):
     grey = small_dataset.pings[2].image
     cv2.imwrite(str(written / "fls" / "000002.png"), cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))
@@ -303,6 +309,49 @@ def swap_first_two_fls_stamps(lines):
     a, b = fls_rows[0], fls_rows[1]
     rows[a][2], rows[b][2] = rows[b][2], rows[a][2]
     return [",".join(row) for row in rows]
+
+
+def repeat_first_cloud_stamp(lines):
+    rows = [line.split(",") for line in lines]
+    cloud_rows = [i for i, row in enumerate(rows) if i > 0 and row[3]]
+    rows[cloud_rows[1]][4] = rows[cloud_rows[0]][4]
+    return [",".join(row) for row in rows]
+
+
+def stamps_in_seconds(lines):
+    rows = [line.split(",") for line in lines]
+    for row in rows[1:]:
+        for column in (2, 4):
+            row[column] = str(int(row[column]) // 1_000_000_000) if row[column] else ""
+    return [",".join(row) for row in rows]
+
+
+def stamps_in_milliseconds(lines):
+    rows = [line.split(",") for line in lines]
+    for row in rows[1:]:
+        for column in (2, 4):
+            row[column] = str(int(row[column]) // 1_000_000) if row[column] else ""
+    return [",".join(row) for row in rows]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            repeat_first_cloud_stamp,
+            r"frames\.csv: 3D-sonar stamp \d+ ns appears twice \(line \d+ and line \d+; 1 repeated in all\); each "
+            r"message needs its own stamp$",
+        ),
+        # 10 Hz pings stamped in whole seconds collide; the message says why
+        (stamps_in_seconds, r"FLS stamp \d+ ns appears twice .*they look like seconds or milliseconds"),
+        # in milliseconds they stay distinct but 100 "ns" apart: a 10 MHz sonar
+        (stamps_in_milliseconds, r"frames\.csv: the FLS stamps are a median 100 ns apart, a rate no sonar pings at"),
+    ],
+)
+def test_repeated_or_mis_scaled_stamps_are_refused(written, edit, message):
+    rewrite_frames(written, edit)
+    with pytest.raises(DatasetError, match=message):
+        read_native(written)
 
 
 @pytest.mark.parametrize(

@@ -12,7 +12,7 @@ import wlsonar.range_image_protocol as rip
 
 from fls3d.cli.app import main
 from fls3d.data import Dataset
-from fls3d.io import DatasetError
+from fls3d.io import DatasetError, read_dataset
 from fls3d.io.native import read_native, write_native
 from fls3d.io.waterlinked import (
     MODEL_NAME,
@@ -151,5 +151,22 @@ def test_foreign_and_missing_files_are_refused(tmp_path: Path) -> None:
         read_sonar_recording(tmp_path / "missing.sonar")
     empty = tmp_path / "empty.sonar"
     empty.write_bytes(b"")
-    with pytest.raises(DatasetError, match="no range images"):
+    with pytest.raises(DatasetError, match=r"empty\.sonar: empty file \(0 bytes\)"):
         read_sonar_recording(empty)
+
+
+def test_read_dataset_sends_every_sonar_suffix_to_the_recording_reader(tmp_path: Path) -> None:
+    # an empty or foreign .sonar is not a "directory" problem: the recording reader names what is wrong
+    empty = tmp_path / "empty.sonar"
+    empty.write_bytes(b"")
+    with pytest.raises(DatasetError, match=r"empty\.sonar: empty file"):
+        read_dataset(empty)
+    foreign = tmp_path / "capture.sonar"
+    foreign.write_bytes(b"\x00\x01junk" * 10)
+    with pytest.raises(DatasetError, match=r"capture\.sonar: not a Range Image Protocol recording: packet 0"):
+        read_dataset(foreign)
+    with pytest.raises(DatasetError, match=r"gone\.sonar: file not found"):
+        read_dataset(tmp_path / "gone.sonar")
+    (tmp_path / "folder.sonar").mkdir()
+    with pytest.raises(DatasetError, match=r"folder\.sonar: a directory, not a recording"):
+        read_dataset(tmp_path / "folder.sonar")

@@ -41,7 +41,13 @@ def calibration_names(paths: list[Path]) -> list[str]:
 
 
 def file_time_offset(path: Path) -> float | None:
-    """The time offset a ``fls3d calibrate`` output stores (``[time_offset] seconds`` / ``time_offset_s``)."""
+    """The time offset a ``fls3d calibrate`` output stores (``[time_offset] seconds`` / ``time_offset_s``).
+
+    ``None`` when the file stores none (or cannot be parsed: :func:`~fls3d.io.read_calibration` reports that).
+
+    Raises:
+        DatasetError: a stored offset that is not a finite number.
+    """
     try:
         text = path.read_text(encoding="utf-8")
         document: Any = json.loads(text) if text.lstrip().startswith("{") else tomllib.loads(text)
@@ -51,9 +57,14 @@ def file_time_offset(path: Path) -> float | None:
     table = document.get("time_offset")
     if isinstance(table, dict):
         value = table.get("seconds", value)
+    if value is None:
+        return None
     if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
         return float(value)
-    return None
+    from fls3d.io.errors import DatasetError
+
+    # a stored offset that is not a number is a damaged file: applying 0 instead would pair the wrong frames
+    raise DatasetError(f"{path}: the stored time offset must be a finite number of seconds, got {value!r}")
 
 
 def read_labels_file(path: Path) -> list[CornerLabel]:
@@ -122,6 +133,7 @@ def evaluate(
 
     from fls3d import __version__
     from fls3d.data import parse_frame_slice
+    from fls3d.errors import Fls3dError
     from fls3d.evaluate import (
         compare_calibrations,
         comparison_tables,
@@ -147,9 +159,25 @@ def evaluate(
     selection = parse_frame_slice(frames) if frames is not None else None
     chosen_labels = read_labels_file(labels) if labels is not None else None
     data = read_dataset(dataset, range_max=range_max, lazy=True)
+    if not data.pings:
+        raise Fls3dError(
+            f"{dataset}: the dataset has no FLS images to score the calibration on (a .sonar recording holds the "
+            "3D sonar only: join it with an FLS recording with fls3d extract --fls FLS --cloud CLOUD)"
+        )
     offset = time_offset if time_offset is not None else (file_time_offset(calibration) or 0.0)
     console = Console()
     errors = Console(stderr=True)
+    n_paired = len(data.frames(max_gap_s=max_gap, time_offset_s=offset))
+    if selection is not None and not range(n_paired)[selection]:
+        # as overlay, denoise and targets do: an empty selection is a typo, not an empty Table II
+        raise Fls3dError(f"{dataset}: --frames {frames} selects no paired frame (of {n_paired})")
+    if not n_paired:
+        errors.print(
+            "[yellow]warning:[/yellow] no cloud pairs with an FLS ping"
+            + (f" within --max-gap {max_gap:g} s" if max_gap is not None else "")
+            + ": Table II is empty",
+            soft_wrap=True,
+        )
     with Progress(transient=True, console=errors) as progress:
         task = progress.add_task("frame contours", total=None)
         comparison = compare_calibrations(

@@ -60,7 +60,8 @@ def info(
         if stamps.size > 1:
             period = float(np.median(np.diff(stamps))) / 1e9
             span = float(stamps[-1] - stamps[0]) / 1e9
-            table.add_row(name, f"{1 / period:.2f} Hz (median period {period * 1e3:.1f} ms), span {span:.1f} s")
+            rate = f"{1 / period:.2f} Hz (median period {period * 1e3:.1f} ms)" if period > 0 else "repeated stamps"
+            table.add_row(name, f"{rate}, span {span:.1f} s")
     if frames:
         gaps_ms = np.abs([f.gap_ns for f in frames]) / 1e6
         table.add_row(

@@ -117,6 +117,7 @@ def report(
     from fls3d.cli.evaluate import file_time_offset
     from fls3d.data import parse_frame_slice
     from fls3d.denoise import DEFAULT_PERCENTILE, DenoiseSettings
+    from fls3d.errors import Fls3dError
     from fls3d.features import MaskSettings
     from fls3d.io.atomic import atomic_write_bytes, atomic_write_text
     from fls3d.io.calibration_file import read_calibration
@@ -128,10 +129,21 @@ def report(
     theta = read_calibration(calibration)
     selection = parse_frame_slice(frames) if frames is not None else None
     data = read_dataset(dataset, range_max=range_max, lazy=True)
+    if not data.pings:
+        raise Fls3dError(
+            f"{dataset}: the dataset has no FLS images to score the calibration on (a .sonar recording holds the "
+            "3D sonar only: join it with an FLS recording with fls3d extract --fls FLS --cloud CLOUD)"
+        )
     offset = time_offset if time_offset is not None else (file_time_offset(calibration) or 0.0)
     paired = data.frames(time_offset_s=offset)
     selected = paired if selection is None else paired[selection]
     folder = calibration_dir if calibration_dir is not None else calibration.parent
+    run = read_run_record(folder)
+    if run is None and calibration_dir is not None:
+        # asked for by name: a wrong folder must not give a report silently without the run's estimates
+        raise Fls3dError(f"--calibration-dir {folder}: holds no calibration.json or frames.csv of fls3d calibrate")
+    if selection is not None and not selected:
+        raise Fls3dError(f"{dataset}: --frames {frames} selects no paired frame (of {len(paired)})")
     options = ReportOptions(
         overlays=overlays,
         profile_frames=profile_frames,
@@ -151,7 +163,7 @@ def report(
             name=calibration.stem,
             dataset_label=str(dataset),
             calibration_label=str(calibration),
-            run=read_run_record(folder),
+            run=run,
             options=options,
             time_offset_s=offset,
             n_paired=len(paired),

@@ -18,9 +18,11 @@ from fls3d.io.errors import DatasetError
 __all__ = [
     "WritableStreams",
     "as_fan_image",
+    "check_cloud_units",
     "check_clouds_not_all_empty",
     "check_corner_labels",
     "check_sorted_stamps",
+    "check_stamp_spacing",
     "check_writable_image",
     "checked_streams",
     "corner_labels_from_json",
@@ -75,6 +77,68 @@ def check_sorted_stamps(stamps: Sequence[int], *, where: str, stream: str) -> No
             )
 
 
+_MIN_PERIOD_NS = 100_000
+"""Median spacing below which a sonar stream's stamps cannot be nanoseconds: 100 us is a 10 kHz ping rate, while
+FLS and 3D sonars ping at 1-50 Hz; stamps written in seconds or milliseconds land far below it."""
+
+
+def check_stamp_spacing(stamps: Sequence[int], *, where: str, stream: str, names: Sequence[str] | None = None) -> None:
+    """Raise if a sorted stream repeats a stamp or its spacing says the stamps are not nanoseconds.
+
+    Args:
+        stamps: the stream's stamps, int ns, sorted (checked elsewhere).
+        where: the file, for the message.
+        stream: the sensor ("FLS", "3D-sonar").
+        names: what each message is called in the error (default ``message i``; ``frames.csv`` gives its lines).
+    """
+
+    def label(position: int) -> str:
+        return names[position] if names is not None else f"message {position}"
+
+    if len(stamps) < 2:
+        return
+    steps = np.diff(np.asarray(stamps, dtype=np.int64))
+    positive = steps[steps > 0]
+    median = float(np.median(positive)) if positive.size else 0.0
+    units = ""
+    if len(stamps) >= 3 and median < _MIN_PERIOD_NS:
+        units = (
+            f"; the {stream} stamps are a median {median:g} ns apart, a rate no sonar pings at: they look like "
+            "seconds or milliseconds, while fls3d reads int64 nanoseconds since the epoch"
+        )
+    repeated = np.flatnonzero(steps == 0)
+    if repeated.size:
+        position = int(repeated[0]) + 1
+        raise DatasetError(
+            f"{where}: {stream} stamp {stamps[position]} ns appears twice ({label(position - 1)} and "
+            f"{label(position)}; {repeated.size} repeated in all); each message needs its own stamp{units}"
+        )
+    if units:
+        raise DatasetError(f"{where}: {units[2:]}")
+
+
+_UNIT_FACTOR = 10.0
+"""A cloud whose median point lies this many times beyond the 3D sonar's range cannot be in metres."""
+
+
+def check_cloud_units(cloud: Cloud, *, range_max: float, where: str) -> None:
+    """Raise if ``cloud`` (metres, by contract) lies so far beyond ``range_max`` (m) that it must be in mm or cm.
+
+    A cloud written in millimetres reads as a cloud kilometres away: every point then falls outside the FLS fan,
+    and denoising or calibration silently finds nothing. The median distance is compared, so a few far
+    outliers do not trip it.
+    """
+    if len(cloud) == 0 or not (math.isfinite(range_max) and range_max > 0):
+        return
+    median = float(np.median(np.linalg.norm(np.asarray(cloud.points, dtype=np.float64), axis=1)))
+    if median > _UNIT_FACTOR * range_max:
+        raise DatasetError(
+            f"{where}: the points lie a median {median:.1f} m from the sonar, {median / range_max:.0f} times the "
+            f"3D sonar's range of {range_max:g} m: is the cloud in millimetres (or centimetres)? fls3d reads "
+            "metres; scale the points before reading"
+        )
+
+
 def check_clouds_not_all_empty(clouds: Sequence[Cloud], *, where: str) -> None:
     """Raise if there is no cloud or every cloud is empty: such a dataset cannot be calibrated or denoised."""
     if not clouds:
@@ -124,7 +188,12 @@ def as_fan_image(image: NDArray[Any], fan: FanGeometry | None, *, where: str) ->
 
 def decode_grey_png(data: bytes, fan: FanGeometry | None, *, where: str) -> NDArray[np.uint8]:
     """Decode PNG (or any OpenCV-readable) bytes into a grey uint8 fan image (see :func:`as_fan_image`)."""
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if not data:  # OpenCV asserts on an empty buffer instead of returning None
+        raise DatasetError(f"{where}: empty file (0 bytes), not an image")
+    try:
+        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as error:
+        raise DatasetError(f"{where}: not a readable image file") from error
     if image is None:
         raise DatasetError(f"{where}: not a readable image file")
     return as_fan_image(image, fan, where=where)

@@ -24,6 +24,11 @@ from fls3d.io.errors import DatasetError
 __all__ = ["RIGID6_TABLE", "read_calibration", "write_calibration_toml"]
 
 
+_DY_LIMIT_M = 10.0
+"""Largest ``|dy|`` a calibration file may hold: two sonars on one vehicle are never 10 m apart, while a dy
+written in millimetres (-264.5 for -0.2645 m) is; refusing it beats exporting a 264 m transform."""
+
+
 def _from_params(params: Any, *, where: str) -> Calibration:
     if not isinstance(params, Mapping):
         raise DatasetError(f"{where}: expected an object with {', '.join(TOML_KEYS)}")
@@ -37,6 +42,16 @@ def _from_params(params: Any, *, where: str) -> Calibration:
             raise DatasetError(f"{where}: {key} must be a finite number, got {value!r}")
         if key in ("radius_scale", "az_scale") and value <= 0:
             raise DatasetError(f"{where}: {key} must be positive (a scale of the FLS display), got {value!r}")
+        if key == "psi" and abs(value) > math.pi:
+            raise DatasetError(
+                f"{where}: psi must be in radians within [-pi, pi], got {value!r} (in degrees that would be "
+                f"{math.radians(value):.4f} rad)"
+            )
+        if key == "dy" and abs(value) > _DY_LIMIT_M:
+            raise DatasetError(
+                f"{where}: dy must be in metres, got {value!r} m, more than {_DY_LIMIT_M:g} m between two sonars "
+                f"on one vehicle (in millimetres that would be {value / 1000:.4f} m)"
+            )
         values.append(float(value))
     try:
         return Calibration(*values)
@@ -67,6 +82,10 @@ def read_calibration(path: Path | str) -> Calibration:
             or non-positive-scale value; the message names the file.
     """
     source = Path(path)
+    if source.is_dir():
+        inside = [name for name in ("calibration.json", "calibration.toml") if (source / name).is_file()]
+        hint = f"; did you mean {source / inside[0]}?" if inside else ""
+        raise DatasetError(f"{source}: a directory, not a calibration file (.json or .toml){hint}")
     if not source.is_file():
         raise DatasetError(f"{source}: calibration file not found")
     try:

@@ -30,9 +30,12 @@ def detect_layout(path: Path | str) -> str:
     if root.is_file() and root.name in (DATASET_TOML, SONAR_NPY):
         root = root.parent
     if not root.exists():
-        raise DatasetError(f"{root}: no such dataset directory")
+        raise DatasetError(f"{root}: no such file or directory")
     if not root.is_dir():
-        raise DatasetError(f"{root}: not a directory (a dataset is a directory)")
+        raise DatasetError(
+            f"{root}: not a recording fls3d reads (expected a dataset or snapshot directory, a ROS bag "
+            "(.bag, .mcap, .db3 or a folder with metadata.yaml) or a Water Linked .sonar recording)"
+        )
     if (root / DATASET_TOML).is_file():
         return "native"
     if (root / SONAR_NPY).is_file():
@@ -101,7 +104,8 @@ def read_dataset(
         if max_gap_s is not None:
             _check_pairs(dataset, max_gap_s)
         return dataset
-    if is_sonar_recording(path):
+    if is_sonar_recording(path) or Path(path).suffix.lower() == ".sonar":
+        # by suffix too, so an empty or foreign ".sonar" file gets the recording reader's message
         return read_sonar_recording(path)
     layout = detect_layout(path)
     if layout == "paper":

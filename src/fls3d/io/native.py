@@ -46,8 +46,10 @@ from numpy.typing import NDArray
 from fls3d.data import Cloud, Dataset, FlsPing, LazyStream, Sonar3DInfo, Truth
 from fls3d.geometry import TOML_KEYS, Calibration, FanGeometry, GeometryError
 from fls3d.io._checks import (
+    check_cloud_units,
     check_clouds_not_all_empty,
     check_corner_labels,
+    check_stamp_spacing,
     checked_streams,
     corner_labels_from_json,
     corner_labels_to_json,
@@ -501,6 +503,12 @@ def _read_frames_csv(root: Path) -> tuple[list[tuple[str, int, int]], list[tuple
                     f"{csv_path} line {stream[position][2]}: {name} stamp {stream[position][1]} ns is older than the "
                     f"previous {name} message ({stream[position - 1][1]} ns, line {stream[position - 1][2]})"
                 )
+        check_stamp_spacing(
+            [stamp for _, stamp, _ in stream],
+            where=str(csv_path),
+            stream=name,
+            names=[f"line {line}" for _, _, line in stream],
+        )
     return fls, clouds
 
 
@@ -515,11 +523,13 @@ def _read_ping(root: Path, name: str, stamp: int, line: int, fan: FanGeometry) -
     return FlsPing(stamp_ns=stamp, image=decode_grey_png(data, fan, where=str(path)), source=str(path))
 
 
-def _read_cloud(root: Path, name: str, stamp: int, line: int) -> Cloud:
+def _read_cloud(root: Path, name: str, stamp: int, line: int, range_max: float) -> Cloud:
     path = _member(root, name, where=f"{root / FRAMES_CSV} line {line}")
     if not path.is_file():
         raise DatasetError(f"{path}: cloud listed in {FRAMES_CSV} line {line} not found")
-    return read_ply(path, stamp_ns=stamp)
+    cloud = read_ply(path, stamp_ns=stamp)
+    check_cloud_units(cloud, range_max=range_max, where=str(path))
+    return cloud
 
 
 def _read_ping_row(root: Path, rows: Sequence[tuple[str, int, int]], fan: FanGeometry, index: int) -> FlsPing:
@@ -527,9 +537,9 @@ def _read_ping_row(root: Path, rows: Sequence[tuple[str, int, int]], fan: FanGeo
     return _read_ping(root, name, stamp, line, fan)
 
 
-def _read_cloud_row(root: Path, rows: Sequence[tuple[str, int, int]], index: int) -> Cloud:
+def _read_cloud_row(root: Path, rows: Sequence[tuple[str, int, int]], range_max: float, index: int) -> Cloud:
     name, stamp, line = rows[index]
-    return _read_cloud(root, name, stamp, line)
+    return _read_cloud(root, name, stamp, line, range_max)
 
 
 def _read_labels(root: Path, *, n_clouds: int, n_pings: int) -> list[Any]:
@@ -642,10 +652,13 @@ def read_native(path: Path | str, *, lazy: bool = False) -> Dataset:
                 if not _member(root, name, where=f"{root / FRAMES_CSV} line {line}").is_file():
                     raise DatasetError(f"{root / name}: {kind} listed in {FRAMES_CSV} line {line} not found")
         pings = LazyStream([stamp for _, stamp, _ in fls_rows], functools.partial(_read_ping_row, root, fls_rows, fan))
-        clouds = LazyStream([stamp for _, stamp, _ in cloud_rows], functools.partial(_read_cloud_row, root, cloud_rows))
+        clouds = LazyStream(
+            [stamp for _, stamp, _ in cloud_rows],
+            functools.partial(_read_cloud_row, root, cloud_rows, sonar3d.range_max),
+        )
     else:
         pings = [_read_ping(root, name, stamp, line, fan) for name, stamp, line in fls_rows]
-        clouds = [_read_cloud(root, name, stamp, line) for name, stamp, line in cloud_rows]
+        clouds = [_read_cloud(root, name, stamp, line, sonar3d.range_max) for name, stamp, line in cloud_rows]
     check_clouds_not_all_empty(clouds, where=str(root))  # stops at the first cloud with points
     labels = _read_labels(root, n_clouds=len(clouds), n_pings=len(pings))
     truth = _read_truth(root, document, n_clouds=len(clouds), n_pings=len(pings))

@@ -28,13 +28,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.data import Cloud, CornerLabel, Dataset, FlsPing
+from fls3d.data import Cloud, CornerLabel, Dataset, FlsPing, Sonar3DInfo
 from fls3d.geometry import FanGeometry, GeometryError
 from fls3d.io._checks import (
     as_fan_image,
+    check_cloud_units,
     check_clouds_not_all_empty,
     check_corner_labels,
     check_sorted_stamps,
+    check_stamp_spacing,
     checked_streams,
     corner_labels_from_json,
     corner_labels_to_json,
@@ -81,6 +83,7 @@ def _read_times(path: Path, expected: int, *, what: str, counted_in: str) -> lis
         raise DatasetError(f"{path}: holds {times.shape[0]} stamps but {counted_in} holds {expected} {what}")
     stamps = [int(stamp) for stamp in times]
     check_sorted_stamps(stamps, where=str(path), stream=what)
+    check_stamp_spacing(stamps, where=str(path), stream=what)
     return stamps
 
 
@@ -107,14 +110,14 @@ def _read_clouds(path: Path, stamps_path: Path) -> list[Cloud]:
         points = array.astype(np.float32)
         finite = np.all(np.isfinite(points), axis=1)
         dropped = int(points.shape[0] - np.count_nonzero(finite))
-        clouds.append(
-            Cloud(
-                stamp_ns=stamp,
-                points=np.ascontiguousarray(points[finite]) if dropped else points,
-                dropped_nonfinite=dropped,
-                source=f"{path}[{index}]",
-            )
+        cloud = Cloud(
+            stamp_ns=stamp,
+            points=np.ascontiguousarray(points[finite]) if dropped else points,
+            dropped_nonfinite=dropped,
+            source=f"{path}[{index}]",
         )
+        check_cloud_units(cloud, range_max=Sonar3DInfo().range_max, where=f"{path}: cloud {index}")
+        clouds.append(cloud)
     return clouds
 
 

@@ -429,6 +429,8 @@ class BagReader:
         self.fls_frame: str | None = None
         self.cloud_frame: str | None = None
         self.zero_stamps = 0
+        self.repeated_stamps: dict[str, int] = {}
+        self._stamps_seen: dict[str, set[int]] = {}
         self.static_edges: dict[tuple[str, str], NDArray[np.float64]] = {}
         self.image_shape: tuple[int, int] | None = None
         self.n_pings = 0
@@ -522,6 +524,12 @@ class BagReader:
                         continue
                     counters[topic] = index + 1
                     stamp = self._stamp_ns(message, bag_time)
+                    seen = self._stamps_seen.setdefault(topic, set())
+                    if stamp in seen:
+                        # a republished or re-stamped message: a stream holds one message per stamp
+                        self.repeated_stamps[topic] = self.repeated_stamps.get(topic, 0) + 1
+                        continue
+                    seen.add(stamp)
                     if topic == fls_name and decoder is not None:
                         self.fls_frame = self.fls_frame or _frame(str(message.header.frame_id))
                         if decoder.threaded:
@@ -697,6 +705,8 @@ class BagReader:
             )
         if self.zero_stamps:
             warnings.append(f"{self.zero_stamps} messages had a zero header stamp; their bag time was used")
+        for topic, count in sorted(self.repeated_stamps.items()):
+            warnings.append(f"{topic}: {count} messages repeated an earlier header stamp of the topic; dropped")
         provenance: dict[str, Any] = {"source": "rosbag", "bag": str(self.source)}
         if fls is not None:
             provenance["fls_topic"] = {

@@ -170,7 +170,9 @@ def iter_range_images(path: Path | str, *, counts: dict[str, int] | None = None)
 
     source = Path(path)
     if not source.is_file():
-        raise DatasetError(f"{source}: file not found")
+        raise DatasetError(f"{source}: {'a directory, not a recording' if source.is_dir() else 'file not found'}")
+    if source.stat().st_size == 0:
+        raise DatasetError(f"{source}: empty file (0 bytes), not a Water Linked recording")
     tally = counts if counts is not None else {}
     tally.update({"range_images": 0, "strength_images": 0, "other_bitmaps": 0, "imu_batches": 0, "unknown": 0})
     waiting: deque[Any] = deque()
