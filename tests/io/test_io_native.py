@@ -286,6 +286,19 @@ def test_empty_png_is_named_not_an_opencv_assertion(written):
         read_native(written)
 
 
+def test_a_cloud_in_millimetres_is_refused_with_the_hint(written):
+    ply = written / "cloud" / "000001.ply"
+    points = plyfile.PlyData.read(str(ply))["vertex"].data
+    millimetres = np.zeros(len(points), dtype=[("x", "f4"), ("y", "f4"), ("z", "f4")])
+    for axis in "xyz":
+        millimetres[axis] = points[axis] * 1000.0 + 5000.0
+    plyfile.PlyData([plyfile.PlyElement.describe(millimetres, "vertex")]).write(str(ply))
+    with pytest.raises(DatasetError, match=r"cloud/000001\.ply: the points lie a median .* times the 3D sonar's range"):
+        read_native(written)
+    with pytest.raises(DatasetError, match=r"is the cloud in millimetres \(or centimetres\)\? fls3d reads metres"):
+        read_native(written, lazy=True).clouds[1]
+
+
 def test_colour_png_is_converted_to_grey(written, small_dataset):
     grey = small_dataset.pings[2].image
     cv2.imwrite(str(written / "fls" / "000002.png"), cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR))

@@ -138,6 +138,18 @@ def test_write_refuses_existing_and_invalid(tmp_path, make_dataset):
         ("sonar.npy", np.zeros((4, 40, 64, 3), dtype=np.uint16), r"sonar\.npy: expected uint8 images, got uint16"),
         ("sonar.npy", np.zeros((4, 40), dtype=np.uint8), r"sonar\.npy: expected \(K, H, W, 3\) BGR"),
         ("points.npy", np.zeros((3, 4)), r"points\.npy: expected an object array"),
+        # stamps in seconds: the 10 Hz pings of one second share a stamp, and the message says why
+        (
+            "sonar_times.npy",
+            np.array([1_700_000_000] * 3 + [1_700_000_001], dtype=np.int64),
+            r"sonar_times\.npy: FLS images stamp 1700000000 ns appears twice .*they look like seconds",
+        ),
+        # clouds in millimetres: every point kilometres away, outside any fan
+        (
+            "points.npy",
+            object_array([np.full((5, 3), 2000.0), np.full((4, 3), 2500.0), np.full((6, 3), 3000.0)]),
+            r"points\.npy: cloud 0: the points lie a median 3464\.1 m from the sonar, .* in millimetres",
+        ),
     ],
 )
 def test_inconsistent_files(authors_snapshot, name, array, message):

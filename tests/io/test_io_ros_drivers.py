@@ -324,3 +324,15 @@ def test_16_bit_and_db_pings_give_the_same_bright_mask_by_default(tmp_path: Path
         assert (mine & theirs).sum() / (mine | theirs).sum() > 0.9
         assert np.mean(got.image[inside] < 8) <= np.mean(want.image[inside] < 8) + 0.05  # as dark as 8-bit, no darker
         assert np.mean(old.image[inside] < 8) > 0.9  # what the type-max / [0, 1] reading gave
+
+
+def test_a_republished_header_stamp_is_dropped_with_a_warning(tmp_path: Path) -> None:
+    # a driver that republishes (or re-stamps) a ping: one stream holds one message per stamp, so the extracted
+    # dataset stays readable (the native reader refuses repeated stamps)
+    data = _tiny_dataset()
+    repeated = FlsPing(stamp_ns=data.pings[1].stamp_ns, image=data.pings[2].image)
+    twice = Dataset(fan=data.fan, pings=[data.pings[0], data.pings[1], repeated, data.pings[2]], clouds=data.clouds)
+    back = read_bag(write_driver_bag(twice, tmp_path / "bag"))
+    assert [ping.stamp_ns for ping in back.pings] == [ping.stamp_ns for ping in data.pings]
+    np.testing.assert_array_equal(back.pings[1].image, read_bag(write_driver_bag(data, tmp_path / "b2")).pings[1].image)
+    assert any("1 messages repeated an earlier header stamp" in line for line in back.provenance["warnings"])

@@ -9,7 +9,16 @@ import typer
 
 from fls3d.geometry import Calibration, GeometryError, MountPose
 
-__all__ = ["DATASET_HELP", "MaxGapOption", "TimeOffsetOption", "parse_mount", "parse_scheduler", "parse_theta"]
+__all__ = [
+    "DATASET_HELP",
+    "MaxGapOption",
+    "TimeOffsetOption",
+    "interrupted_exit",
+    "interruption_reported",
+    "parse_mount",
+    "parse_scheduler",
+    "parse_theta",
+]
 
 DATASET_HELP = (
     "Native dataset directory, paper snapshot folder, ROS 1 .bag / ROS 2 bag (folder or .mcap/.db3), or Water "
@@ -82,3 +91,22 @@ def parse_mount(text: str, *, option: str) -> MountPose:
         return MountPose(x, y, z, math.radians(roll), math.radians(pitch), math.radians(yaw))
     except GeometryError as error:
         raise typer.BadParameter(f"{option}: {error}") from error
+
+
+class _Interruption:
+    reported = False
+
+
+def interrupted_exit() -> typer.Exit:
+    """The ``Exit(130)`` a command raises after it has said what its interruption kept (``main`` adds nothing).
+
+    typer turns a bare Ctrl-C into the same exit code 130 without a word, so :func:`fls3d.cli.app.main` prints
+    ``interrupted`` itself unless the command reported it through this.
+    """
+    _Interruption.reported = True
+    return typer.Exit(130)
+
+
+def interruption_reported() -> bool:
+    """Whether a command has reported its own interruption (:func:`interrupted_exit`)."""
+    return _Interruption.reported

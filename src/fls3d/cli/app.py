@@ -26,6 +26,7 @@ from fls3d.cli import (
     simulate,
     targets,
 )
+from fls3d.cli._options import interruption_reported
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -96,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
             typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
         return int(getattr(error, "exit_code", 2))
     # typer returns the exit code of a typer.Exit (130 for an interrupt) instead of raising it in this mode
+    if code == 130 and not interruption_reported():
+        typer.secho("interrupted", err=True)
     return code if isinstance(code, int) else 0
 
 

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from fls3d.cli._options import DATASET_HELP
+from fls3d.cli._options import DATASET_HELP, interrupted_exit
 from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
@@ -244,7 +244,7 @@ def calibrate(
             if kept
             else "interrupted before any frame was done; nothing was kept"
         )
-        raise typer.Exit(130) from None
+        raise interrupted_exit() from None
     except BaseException:
         if len(known) + written == 0:
             folder.discard_if_empty()

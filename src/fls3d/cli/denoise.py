@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption
+from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption, interrupted_exit
 from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
@@ -299,7 +299,7 @@ def denoise(
                 f"interrupted: {len(per_frame)} denoised frames are kept in {out}; run the same command again to "
                 "resume from them"
             )
-            raise typer.Exit(130) from None
+            raise interrupted_exit() from None
 
     summary = _summary(run, per_frame, counts if labelled else None, paired=paired, reused=reused)
     atomic_write_text(out / SUMMARY_JSON, json.dumps(summary, indent=2) + "\n")
