@@ -121,20 +121,20 @@ _UNIT_FACTOR = 10.0
 """A cloud whose median point lies this many times beyond the 3D sonar's range cannot be in metres."""
 
 
-def check_cloud_units(cloud: Cloud, *, range_max: float, where: str) -> None:
+def check_cloud_units(cloud: Cloud, *, range_max: float, where: str, reach: str = "the 3D sonar's range") -> None:
     """Raise if ``cloud`` (metres, by contract) lies so far beyond ``range_max`` (m) that it must be in mm or cm.
 
     A cloud written in millimetres reads as a cloud kilometres away: every point then falls outside the FLS fan,
     and denoising or calibration silently finds nothing. The median distance is compared, so a few far
-    outliers do not trip it.
+    outliers do not trip it. ``reach`` names what ``range_max`` is in the message.
     """
     if len(cloud) == 0 or not (math.isfinite(range_max) and range_max > 0):
         return
     median = float(np.median(np.linalg.norm(np.asarray(cloud.points, dtype=np.float64), axis=1)))
     if median > _UNIT_FACTOR * range_max:
         raise DatasetError(
-            f"{where}: the points lie a median {median:.1f} m from the sonar, {median / range_max:.0f} times the "
-            f"3D sonar's range of {range_max:g} m: is the cloud in millimetres (or centimetres)? fls3d reads "
+            f"{where}: the points lie a median {median:.1f} m from the sonar, {median / range_max:.0f} times "
+            f"{reach} of {range_max:g} m: is the cloud in millimetres (or centimetres)? fls3d reads "
             "metres; scale the points before reading"
         )
 

@@ -277,6 +277,8 @@ class NativeStreamWriter:
         self._fls: list[tuple[int, str]] = []
         self._clouds: list[tuple[int, str]] = []
         self._shape: tuple[int, int] | None = None
+        self._points = 0
+        self._dropped = 0
         self._finished = False
 
     def __enter__(self) -> NativeStreamWriter:
@@ -331,12 +333,15 @@ class NativeStreamWriter:
         name = f"cloud/{len(self._clouds):06d}.ply"
         write_file_synced(self._staging / name, encode_ply(cloud, where=f"{self.path}: {name}"))
         self._clouds.append((int(cloud.stamp_ns), name))
+        self._points += len(cloud)
+        self._dropped += cloud.dropped_nonfinite
 
     def finish(self, *, fan: FanGeometry, sonar3d: Sonar3DInfo, provenance: Mapping[str, Any]) -> Path:
         """Write ``frames.csv`` and ``dataset.toml``; the dataset appears at ``path`` when the block ends.
 
         Raises:
-            DatasetError: images of another size than ``fan``, no message at all, or provenance TOML cannot hold.
+            DatasetError: images of another size than ``fan``, no message at all, clouds that are all empty,
+                repeated or mis-scaled stamps (what :func:`read_native` refuses), or provenance TOML cannot hold.
         """
         assert self._staging is not None, "use NativeStreamWriter as a context manager"
         if self._shape is not None and self._shape != fan.shape:
@@ -345,6 +350,12 @@ class NativeStreamWriter:
             )
         if not self._fls and not self._clouds:
             raise DatasetError(f"{self.path}: no FLS image and no cloud to write")
+        # what read_native would refuse is not written: a dataset that cannot be opened is no result
+        if self._clouds and not self._points:
+            detail = f" ({self._dropped} non-finite points were dropped)" if self._dropped else ""
+            raise DatasetError(f"{self.path}: all {len(self._clouds)} 3D-sonar clouds are empty{detail}")
+        for sensor, items in (("FLS", self._fls), ("3D-sonar", self._clouds)):
+            check_stamp_spacing(sorted(stamp for stamp, _ in items), where=str(self.path), stream=sensor)
         document: dict[str, Any] = {
             "format": {"version": FORMAT_VERSION},
             "fls": _fan_table(fan),

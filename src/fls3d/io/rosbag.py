@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from fls3d.data import Cloud, Dataset, FlsPing, Sonar3DInfo, pair_by_timestamp
 from fls3d.geometry import FanGeometry, GeometryError
+from fls3d.io._checks import check_cloud_units, check_clouds_not_all_empty
 from fls3d.io.errors import DatasetError
 from fls3d.io.export import calibration_from_pose_frd, quaternion_to_rotation
 from fls3d.io.ros.decoders import FLS_DECODERS, FlsDecodeState, decoder_definitions, fls_types
@@ -263,6 +264,10 @@ def _topic_list(topics: Sequence[BagTopic]) -> str:
     return ", ".join(f"{t.name} [{_short_type(t.msgtype)}, {t.count} msgs]" for t in topics)
 
 
+_BAG_CLOUD_RANGE_M = 100.0
+"""Range assumed by the units check of bag clouds (:func:`~fls3d.io._checks.check_cloud_units` trips at 10 x)."""
+
+
 def _choose_topic(
     topics: Sequence[BagTopic],
     requested: str | None,
@@ -281,10 +286,20 @@ def _choose_topic(
             raise DatasetError(
                 f"{where}: topic {match[0].name} holds {_short_type(match[0].msgtype)}; {what} needs {accepted_text}"
             )
+        if match[0].count == 0:
+            raise DatasetError(f"{where}: the {what} topic {match[0].name} holds no message")
         return match[0]
     candidates = [t for t in topics if t.msgtype in accepted and t.count > 0]
     if len(candidates) == 1:
         return candidates[0]
+    silent = [t for t in topics if t.msgtype in accepted and t.count == 0]
+    if not candidates and silent:
+        # the topic was recorded but its driver never published: say so, not "no topic"
+        raise DatasetError(
+            f"{where}: the {what} topic{'s' if len(silent) > 1 else ''} {', '.join(t.name for t in silent)} "
+            f"({_short_type(silent[0].msgtype)}) hold{'' if len(silent) > 1 else 's'} no message; topics: "
+            f"{_topic_list(topics)}"
+        )
     if not candidates:
         raise DatasetError(f"{where}: no {what} topic ({accepted_text}) in the bag; topics: {_topic_list(topics)}")
     raise DatasetError(
@@ -460,6 +475,7 @@ class BagReader:
             kind="bag",
             provenance=header.provenance,
         )
+        check_clouds_not_all_empty(dataset.clouds, where=f"{self.source}: {self.cloud.name if self.cloud else ''}")
         warnings: list[str] = header.provenance["warnings"]
         max_gap_s = self.options.max_gap_s
         if max_gap_s is not None:
@@ -603,13 +619,16 @@ class BagReader:
                 self.intensity_skipped.get(decoded.intensity_skipped, 0) + 1
             )
         self.n_clouds += 1
-        return Cloud(
+        cloud = Cloud(
             stamp_ns=stamp,
             points=points,
             intensity=decoded.intensity,
             dropped_nonfinite=decoded.dropped_nonfinite,
             source=where,
         )
+        # a bag does not say which 3D sonar it holds: 1 km (any 3D imaging sonar's reach) still trips on millimetres
+        check_cloud_units(cloud, range_max=_BAG_CLOUD_RANGE_M, where=where, reach="the reach of any 3D imaging sonar")
+        return cloud
 
     def _add_static_transforms(self, message: Any) -> None:
         for item in message.transforms:
