@@ -68,6 +68,17 @@ def test_mount_sources(tmp_path: Path) -> None:
         parse_mount("0,0,0,120")
 
 
+def test_offsets_measured_in_centimetres_are_refused(tmp_path: Path) -> None:
+    # a tape read in centimetres: 12 cm forward typed as 12 would export a 12 m transform
+    with pytest.raises(DatasetError, match=r"x 12 m is more than 10 m .*in centimetres that would be 0\.12 m"):
+        parse_mount("12,8,0,-3")
+    yaml_file = tmp_path / "mount.yaml"
+    yaml_file.write_text("mount: {x_m: 0.12, z_m: -80, roll_deg: 0, pitch_deg: 0}\n")
+    with pytest.raises(DatasetError, match=r"mount\.yaml.*: z -80 m is more than 10 m"):
+        parse_mount(yaml_file)
+    assert parse_mount("9.5,-2,0,0").x == 9.5  # a large vehicle's offsets stay accepted
+
+
 def test_a_mount_says_how_well_it_was_measured(tmp_path: Path) -> None:
     assert (parse_mount("0.12,0.08,1.5,-4").length_accuracy, parse_mount("0,0,0,0").angle_accuracy) == (
         TAPE_LENGTH_ACCURACY,

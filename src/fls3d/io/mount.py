@@ -39,6 +39,10 @@ from fls3d.io.errors import DatasetError
 __all__ = ["TAPE_ANGLE_ACCURACY", "TAPE_LENGTH_ACCURACY", "Mount", "full_pose_frd", "parse_mount"]
 
 
+_OFFSET_LIMIT_M = 10.0
+"""Largest forward or vertical offset a mount may hold: offsets measured in centimetres (12 for 0.12 m) exceed it."""
+
+
 @dataclass(frozen=True)
 class Mount:
     """Measured pose parts of the 3D sonar in the FLS frame (FRD, metres, radians) and where they came from.
@@ -63,6 +67,13 @@ class Mount:
         for name in ("length_accuracy", "angle_accuracy"):
             if getattr(self, name) <= 0:
                 raise DatasetError(f"mount {self.source}: {name} must be positive, got {getattr(self, name)}")
+        for name in ("x", "z"):
+            value = getattr(self, name)
+            if abs(value) > _OFFSET_LIMIT_M:
+                raise DatasetError(
+                    f"mount {self.source}: {name} {value:g} m is more than {_OFFSET_LIMIT_M:g} m between two sonars on "
+                    f"one vehicle; the offsets are in metres (in centimetres that would be {value / 100:g} m)"
+                )
         for name in ("roll", "pitch"):
             if abs(getattr(self, name)) > math.pi / 2:
                 raise DatasetError(
