@@ -83,3 +83,18 @@ def test_ctrl_c_outside_a_journalled_loop_still_says_interrupted(
     monkeypatch.setattr(fls3d.io.detect, "read_dataset", interrupt)
     assert main(["info", str(workspace / "sim")]) == 130
     assert capsys.readouterr().err.strip().splitlines()[-1] == "interrupted"
+
+
+@pytest.mark.parametrize(("status", "warned"), [("fail", True), ("pass", False), (None, False)])
+def test_exporting_a_calibration_whose_run_failed_warns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], status: str | None, warned: bool
+) -> None:
+    document: dict[str, object] = {"params": {"dy": -0.26, "psi": 0.0, "radius_scale": 1.03, "az_scale": 1.03}}
+    if status is not None:
+        document["verdict"] = {"status": status, "reasons": ["the cloud covers 2 % of the FLS targets"]}
+    path = tmp_path / "calibration.json"
+    path.write_text(json.dumps(document))
+    assert main(["export", str(path), "--to", "yaml"]) == 0
+    error = capsys.readouterr().err
+    expected = f"warning: {path}: fls3d calibrate's verdict on this calibration was FAIL (the cloud covers 2 % of"
+    assert (expected in error) is warned

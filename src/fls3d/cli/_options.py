@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -13,6 +14,7 @@ __all__ = [
     "DATASET_HELP",
     "MaxGapOption",
     "TimeOffsetOption",
+    "failed_verdict_warning",
     "interrupted_exit",
     "interruption_reported",
     "parse_mount",
@@ -110,3 +112,32 @@ def interrupted_exit() -> typer.Exit:
 def interruption_reported() -> bool:
     """Whether a command has reported its own interruption (:func:`interrupted_exit`)."""
     return _Interruption.reported
+
+
+def failed_verdict_warning(path: Path) -> None:
+    """Warn on stderr when the calibration file at ``path`` records a ``fail`` verdict of ``fls3d calibrate``.
+
+    Such a file still holds numbers, and the commands that use a calibration (export, denoise, fuse, overlay)
+    would apply them without a word; a robot would then carry a transform its own run called unsupported.
+    A file without a verdict (the authors' TOML, a hand-made one) or one that cannot be parsed says nothing here
+    (:func:`fls3d.io.read_calibration` reports unreadable files).
+    """
+    import json
+    import tomllib
+
+    try:
+        text = path.read_text(encoding="utf-8")
+        document = json.loads(text) if text.lstrip().startswith("{") else tomllib.loads(text)
+    except (OSError, UnicodeDecodeError, ValueError):
+        return
+    verdict = document.get("verdict") if isinstance(document, dict) else None
+    if not isinstance(verdict, dict) or verdict.get("status") != "fail":
+        return
+    reasons = verdict.get("reasons")
+    why = f" ({'; '.join(str(reason) for reason in reasons)})" if isinstance(reasons, list) and reasons else ""
+    typer.secho(
+        f"warning: {path}: fls3d calibrate's verdict on this calibration was FAIL{why}; its numbers are not "
+        "supported by the data",
+        fg=typer.colors.YELLOW,
+        err=True,
+    )

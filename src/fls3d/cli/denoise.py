@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption, interrupted_exit
+from fls3d.cli._options import DATASET_HELP, MaxGapOption, TimeOffsetOption, failed_verdict_warning, interrupted_exit
 from fls3d.cli._outdir import removes_empty_output
 
 if TYPE_CHECKING:
@@ -211,6 +211,8 @@ def denoise(
     if calibration is None and settings.uses_fls:
         raise Fls3dError(f"--method {method.value} projects the cloud into the FLS image: give --calibration FILE")
     theta = read_calibration(calibration) if calibration is not None else Calibration.identity()
+    if calibration is not None:
+        failed_verdict_warning(calibration)
     selection = parse_frame_slice(frames) if frames is not None else None
     file_offset = file_time_offset(calibration) if calibration is not None else None
     offset = time_offset if time_offset is not None else (file_offset or 0.0)

@@ -8,6 +8,8 @@ from typing import Annotated
 
 import typer
 
+from fls3d.cli._options import failed_verdict_warning
+
 __all__ = ["export"]
 
 
@@ -44,6 +46,7 @@ def export(
     from fls3d.io.mount import parse_mount
 
     theta = read_calibration(calibration)
+    failed_verdict_warning(calibration)
     measured = parse_mount(mount) if mount is not None else None
     text = export_calibration(theta, to.value, parent=parent, child=child, mount=measured)
     if out is None:

@@ -21,7 +21,7 @@ from typing import Annotated, Any
 
 import typer
 
-from fls3d.cli._options import MaxGapOption, TimeOffsetOption
+from fls3d.cli._options import MaxGapOption, TimeOffsetOption, failed_verdict_warning
 from fls3d.cli._outdir import removes_empty_output
 
 __all__ = ["fuse"]
@@ -84,6 +84,7 @@ def fuse(
     check_output_dir(out)
     console = Console(stderr=True)
     calib = read_calibration(calibration)
+    failed_verdict_warning(calibration)
     measured = parse_mount(mount, option="--mount") if mount is not None else None
     model = rigid6_from_calibration(calib, mount=measured)
     if calib.model == "rigid6":

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from fls3d.cli._options import DATASET_HELP
+from fls3d.cli._options import DATASET_HELP, failed_verdict_warning
 from fls3d.cli._outdir import removes_empty_output
 
 __all__ = ["overlay"]
@@ -41,6 +41,7 @@ def overlay(
 
     check_output_dir(out)
     theta = read_calibration(calibration)
+    failed_verdict_warning(calibration)
     data = read_dataset(dataset, range_max=range_max)
     chosen = data.frames()[parse_frame_slice(frames)]
     if not chosen:
