@@ -129,12 +129,27 @@ def test_cli_extract_turns_a_recording_into_a_dataset(tmp_path: Path, capsys: py
     assert len(read_native(out).clouds) == 6
 
 
-def test_truncated_recording_names_the_packet(tmp_path: Path) -> None:
+def test_a_recording_cut_short_keeps_its_complete_pings_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a recording stopped by a power loss ends inside a packet: the pings before the cut are the recording
     data = RECORDING.read_bytes()
     cut = tmp_path / "cut.sonar"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(DatasetError, match=r"cut\.sonar: damaged or truncated: packet \d+ at byte \d+"):
-        read_sonar_recording(cut)
+    whole, kept = read_sonar_recording(RECORDING), read_sonar_recording(cut)
+    assert 0 < len(kept.clouds) < len(whole.clouds)
+    for got, want in zip(kept.clouds, whole.clouds, strict=False):
+        np.testing.assert_array_equal(got.points, want.points)
+    (warning,) = kept.provenance["warnings"]
+    assert f"the recording ends inside a packet (the last {len(data) // 2 - 88931} bytes" in warning
+    assert f"the {len(kept.clouds)} complete range images before it are kept" in warning
+    assert main(["extract", str(cut), "--out", str(tmp_path / "ds")]) == 0
+    assert "warning: the recording ends inside a packet" in capsys.readouterr().err
+    assert len(read_native(tmp_path / "ds").clouds) == len(kept.clouds)
+
+
+def test_a_damaged_packet_names_the_packet(tmp_path: Path) -> None:
+    data = RECORDING.read_bytes()
     corrupt = tmp_path / "corrupt.sonar"
     corrupt.write_bytes(data[:100] + bytes([data[100] ^ 0xFF]) + data[101:])
     with pytest.raises(DatasetError, match=r"corrupt\.sonar: .*CRC mismatch"):

@@ -99,3 +99,7 @@ def info(
             f"s_r {c.s_r:.4f}, s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s",
         )
     console.print(table)
+    found = data.provenance.get("warnings")
+    for warning in found if isinstance(found, list) else []:
+        # what the reader noticed (a cut recording, repeated stamps, a guessed range): the table alone hides it
+        typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)

@@ -32,7 +32,13 @@ from fls3d.io.errors import DatasetError
 from fls3d.io.fanfolder import is_fan_folder, iter_fan_folder
 from fls3d.io.native import NativeStreamWriter, write_native
 from fls3d.io.rosbag import DEFAULT_IMAGE_HFOV, DEFAULT_IMAGE_RANGE_MAX, BagReader, BagReadOptions, is_bag
-from fls3d.io.waterlinked import is_sonar_recording, iter_range_images, range_frame_to_cloud, sonar3d_info
+from fls3d.io.waterlinked import (
+    is_sonar_recording,
+    iter_range_images,
+    range_frame_to_cloud,
+    sonar3d_info,
+    truncation_warnings,
+)
 
 __all__ = ["DEFAULT_PAIR_GAP_S", "ExtractSummary", "extract_pair", "extract_recording"]
 
@@ -122,8 +128,8 @@ class _Counting:
         self._tick()
 
 
-def _sonar_clouds(path: Path, info: list[Sonar3DInfo]) -> Iterator[Cloud]:
-    for index, frame in enumerate(iter_range_images(path)):
+def _sonar_clouds(path: Path, info: list[Sonar3DInfo], counts: dict[str, int] | None = None) -> Iterator[Cloud]:
+    for index, frame in enumerate(iter_range_images(path, counts=counts)):
         if not info:
             info.append(sonar3d_info(frame))
         yield range_frame_to_cloud(frame, source=path, index=index)
@@ -161,12 +167,13 @@ def extract_recording(
         info: list[Sonar3DInfo] = []
         with NativeStreamWriter(target, overwrite=overwrite) as writer:
             feed = _Counting(writer, progress)
-            for cloud in _sonar_clouds(source, info):
+            counts: dict[str, int] = {}
+            for cloud in _sonar_clouds(source, info, counts):
                 feed.cloud(cloud)
             if not info:
                 raise DatasetError(f"{source}: the recording holds no range images")
             provenance = _sonar_provenance(source, len(feed.clouds)) | {"cloud_convention": dict(_SONAR_CONVENTION)}
-            provenance["warnings"] = []
+            provenance["warnings"] = truncation_warnings(counts)
             writer.finish(fan=FanGeometry(), sonar3d=info[0], provenance=provenance)
         return ExtractSummary(target, 0, len(feed.clouds), 0, None, provenance)
     if not (is_bag(source) or not source.exists()):
@@ -266,12 +273,14 @@ def extract_pair(
         # -- the cloud stream
         if cloud_path.is_file() and (cloud_path.suffix.lower() == ".sonar" or is_sonar_recording(cloud_path)):
             info: list[Sonar3DInfo] = []
-            for cloud in _sonar_clouds(cloud_path, info):
+            sonar_counts: dict[str, int] = {}
+            for cloud in _sonar_clouds(cloud_path, info, sonar_counts):
                 feed.cloud(cloud)
             if not info:
                 raise DatasetError(f"{cloud_path}: the recording holds no range images")
             sonar3d = info[0]
             cloud_provenance = _sonar_provenance(cloud_path, len(feed.clouds))
+            warnings += [f"{cloud_path}: {w}" for w in truncation_warnings(sonar_counts)]
             convention: dict[str, Any] = dict(_SONAR_CONVENTION)
         elif is_bag(cloud_path) and cloud_path.exists():
             cloud_reader = BagReader(cloud_path, dataclasses.replace(opts, read_fls=False))

@@ -45,6 +45,7 @@ __all__ = [
     "read_range_images",
     "read_sonar_recording",
     "sonar3d_info",
+    "truncation_warnings",
     "write_sonar_recording",
 ]
 
@@ -141,7 +142,8 @@ def read_range_images(path: Path | str) -> tuple[list[RangeImageFrame], dict[str
 
     Returns:
         ``(frames, counts)``; ``counts`` tallies the packets by kind (``range_images``, ``strength_images``,
-        ``other_bitmaps``, ``imu_batches``, ``unknown``).
+        ``other_bitmaps``, ``imu_batches``, ``unknown``) and, for a file that ends inside a packet (a recording
+        cut short), ``truncated_tail_bytes``: the complete packets before the cut are returned.
 
     Raises:
         DatasetError: a missing file, a file that is not a recording, or a damaged packet (bad identifier, CRC
@@ -150,6 +152,17 @@ def read_range_images(path: Path | str) -> tuple[list[RangeImageFrame], dict[str
     counts: dict[str, int] = {}
     frames = list(iter_range_images(path, counts=counts))
     return frames, counts
+
+
+def truncation_warnings(counts: dict[str, int]) -> list[str]:
+    """The warning of a recording whose last packet is cut (``counts`` of :func:`read_range_images`), or none."""
+    cut = counts.get("truncated_tail_bytes", 0)
+    if not cut:
+        return []
+    return [
+        f"the recording ends inside a packet (the last {cut} bytes are a cut packet, e.g. a recording stopped by a "
+        f"power loss); the {counts.get('range_images', 0)} complete range images before it are kept"
+    ]
 
 
 # A ping's signal-strength bitmap follows its range image within a few packets; waiting this many later range
@@ -192,6 +205,11 @@ def iter_range_images(path: Path | str, *, counts: dict[str, int] | None = None)
                     packet += 1
                     continue
                 except ValueError as error:
+                    if packet > 0 and str(error).startswith("Incomplete") and not handle.read(1):
+                        # the file ends inside this packet: a recording cut short (power, a full disk); the
+                        # complete packets before it are the recording, so they are kept and the cut counted
+                        tally["truncated_tail_bytes"] = source.stat().st_size - offset
+                        break
                     what = "not a Range Image Protocol recording" if packet == 0 else "damaged or truncated"
                     raise DatasetError(f"{source}: {what}: packet {packet} at byte {offset}: {error}") from error
                 packet += 1
@@ -327,6 +345,7 @@ def read_sonar_recording(path: Path | str, *, fan: FanGeometry | None = None) ->
         "frame_convention": "FRD = the vendor's (x, y, z) unchanged (wlsonar range_image_to_xyz; row 0 is the bottom)",
         "cloud_convention": {"frame": "FRD", "reason": "Water Linked .sonar recording: the vendor's xyz is FRD"},
         "intensity": "log signal strength 0..255 (100 log10(linear / 30))" if clouds[0].intensity is not None else "",
+        "warnings": truncation_warnings(counts),
     }
     return Dataset(
         fan=fan or FanGeometry(),
