@@ -66,6 +66,11 @@ def test_json_file_is_read(tmp_path):
         ("g.json", '{"theta": [0, 0, 1, 1]}', r"g\.json: a JSON calibration needs a \"params\" object"),
         ("h.json", '{"params": {"dy": "0", "psi": 0, "radius_scale": 1, "az_scale": 1}}', "dy must be a finite"),
         ("i.json", "{", r"i\.json: not valid JSON"),
+        (
+            "l.json",
+            '{"params": {"dy": 0, "psi": 0, "radius_scale": 1, "az_scale": 1}, "model": "spline9", "version": "9.0"}',
+            r"l\.json: calibration model 'spline9' is not one this fls3d reads \(paper, rigid6\); .*fls3d 9\.0",
+        ),
         # units users slip into a hand-written file: psi in degrees, dy in millimetres
         (
             "j.toml",

@@ -100,7 +100,14 @@ def read_calibration(path: Path | str) -> Calibration:
         if not isinstance(document, Mapping) or "params" not in document:
             raise DatasetError(f'{source}: a JSON calibration needs a "params" object')
         theta = _from_params(document["params"], where=f"{source}: params")
-        if document.get("model", "paper") == "rigid6":
+        model = document.get("model", "paper")
+        if model not in ("paper", "rigid6"):
+            # a model this version does not know (a newer fls3d's): its params alone would be applied wrongly
+            raise DatasetError(
+                f"{source}: calibration model {model!r} is not one this fls3d reads (paper, rigid6); it was written "
+                f"by fls3d {document.get('version', '(unknown version)')}"
+            )
+        if model == "rigid6":
             observable = document.get("observable")
             held = [name for name, seen in observable.items() if not seen] if isinstance(observable, Mapping) else []
             return _rigid6(theta, document.get("pose"), document.get("scales"), held, where=str(source))
