@@ -68,3 +68,12 @@ def test_a_cloud_in_millimetres_is_refused_with_the_hint(tmp_path: Path) -> None
         DatasetError, match=r"mm: /sonar_point_cloud message 0: the points lie a median .* in millimetres"
     ):
         read_dataset(write_driver_bag(_dataset(millimetres), tmp_path / "mm"))
+
+
+def test_a_cut_bag_directory_gets_the_repair_hint_of_its_storage(tmp_path: Path) -> None:
+    # the hint used to follow the path's suffix, so a ROS 2 bag directory (no suffix) got none
+    bag = write_driver_bag(_dataset([np.ones((5, 3))]), tmp_path / "run_2026")
+    mcap = next(bag.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    with pytest.raises(DatasetError, match=r"run_2026: cannot open the bag .* salvaged with `mcap recover`\.$"):
+        read_dataset(bag)

@@ -214,7 +214,9 @@ def _open_reader(path: Path) -> AnyReader:
         reader = AnyReader([path], default_typestore=default_typestore(path.suffix.lower() == ".bag"))
         reader.open()
     except errors as error:
-        hint = _REPAIR_HINTS.get(path.suffix.lower(), "")
+        # a ROS 2 bag directory takes the hint of the storage files it holds
+        suffixes = {child.suffix.lower() for child in path.iterdir()} if path.is_dir() else {path.suffix.lower()}
+        hint = next((_REPAIR_HINTS[suffix] for suffix in sorted(suffixes) if suffix in _REPAIR_HINTS), "")
         raise DatasetError(
             f"{path}: cannot open the bag ({_describe(error)}); is it truncated or damaged?{hint}"
         ) from error
