@@ -38,7 +38,7 @@ def test_not_a_dataset_lists_what_was_expected(tmp_path):
     (tmp_path / "notes.txt").write_text("x")
     with pytest.raises(DatasetError, match=r"not a dataset: expected dataset\.toml .* or sonar\.npy"):
         read_dataset(tmp_path)
-    with pytest.raises(DatasetError, match="missing: no such file or directory"):
+    with pytest.raises(DatasetError, match=r"missing: no such dataset, bag or recording \(no such file or directory\)"):
         read_dataset(tmp_path / "missing")
     with pytest.raises(DatasetError, match=r"notes\.txt: not a recording fls3d reads .*\.sonar recording"):
         read_dataset(tmp_path / "notes.txt")

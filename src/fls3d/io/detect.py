@@ -30,7 +30,7 @@ def detect_layout(path: Path | str) -> str:
     if root.is_file() and root.name in (DATASET_TOML, SONAR_NPY):
         root = root.parent
     if not root.exists():
-        raise DatasetError(f"{root}: no such file or directory")
+        raise DatasetError(f"{root}: no such dataset, bag or recording (no such file or directory)")
     if not root.is_dir():
         raise DatasetError(
             f"{root}: not a recording fls3d reads (expected a dataset or snapshot directory, a ROS bag "
