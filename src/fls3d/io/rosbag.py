@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from fls3d.data import Cloud, Dataset, FlsPing, Sonar3DInfo, pair_by_timestamp
 from fls3d.geometry import FanGeometry, GeometryError
+from fls3d.io._checks import check_cloud_units, check_clouds_not_all_empty
 from fls3d.io.errors import DatasetError
 from fls3d.io.export import calibration_from_pose_frd, quaternion_to_rotation
 from fls3d.io.ros.decoders import FLS_DECODERS, FlsDecodeState, decoder_definitions, fls_types
@@ -213,7 +214,9 @@ def _open_reader(path: Path) -> AnyReader:
         reader = AnyReader([path], default_typestore=default_typestore(path.suffix.lower() == ".bag"))
         reader.open()
     except errors as error:
-        hint = _REPAIR_HINTS.get(path.suffix.lower(), "")
+        # a ROS 2 bag directory takes the hint of the storage files it holds
+        suffixes = {child.suffix.lower() for child in path.iterdir()} if path.is_dir() else {path.suffix.lower()}
+        hint = next((_REPAIR_HINTS[suffix] for suffix in sorted(suffixes) if suffix in _REPAIR_HINTS), "")
         raise DatasetError(
             f"{path}: cannot open the bag ({_describe(error)}); is it truncated or damaged?{hint}"
         ) from error
@@ -263,6 +266,10 @@ def _topic_list(topics: Sequence[BagTopic]) -> str:
     return ", ".join(f"{t.name} [{_short_type(t.msgtype)}, {t.count} msgs]" for t in topics)
 
 
+_BAG_CLOUD_RANGE_M = 100.0
+"""Range assumed by the units check of bag clouds (:func:`~fls3d.io._checks.check_cloud_units` trips at 10 x)."""
+
+
 def _choose_topic(
     topics: Sequence[BagTopic],
     requested: str | None,
@@ -281,10 +288,20 @@ def _choose_topic(
             raise DatasetError(
                 f"{where}: topic {match[0].name} holds {_short_type(match[0].msgtype)}; {what} needs {accepted_text}"
             )
+        if match[0].count == 0:
+            raise DatasetError(f"{where}: the {what} topic {match[0].name} holds no message")
         return match[0]
     candidates = [t for t in topics if t.msgtype in accepted and t.count > 0]
     if len(candidates) == 1:
         return candidates[0]
+    silent = [t for t in topics if t.msgtype in accepted and t.count == 0]
+    if not candidates and silent:
+        # the topic was recorded but its driver never published: say so, not "no topic"
+        raise DatasetError(
+            f"{where}: the {what} topic{'s' if len(silent) > 1 else ''} {', '.join(t.name for t in silent)} "
+            f"({_short_type(silent[0].msgtype)}) hold{'' if len(silent) > 1 else 's'} no message; topics: "
+            f"{_topic_list(topics)}"
+        )
     if not candidates:
         raise DatasetError(f"{where}: no {what} topic ({accepted_text}) in the bag; topics: {_topic_list(topics)}")
     raise DatasetError(
@@ -429,6 +446,8 @@ class BagReader:
         self.fls_frame: str | None = None
         self.cloud_frame: str | None = None
         self.zero_stamps = 0
+        self.repeated_stamps: dict[str, int] = {}
+        self._stamps_seen: dict[str, set[int]] = {}
         self.static_edges: dict[tuple[str, str], NDArray[np.float64]] = {}
         self.image_shape: tuple[int, int] | None = None
         self.n_pings = 0
@@ -458,6 +477,7 @@ class BagReader:
             kind="bag",
             provenance=header.provenance,
         )
+        check_clouds_not_all_empty(dataset.clouds, where=f"{self.source}: {self.cloud.name if self.cloud else ''}")
         warnings: list[str] = header.provenance["warnings"]
         max_gap_s = self.options.max_gap_s
         if max_gap_s is not None:
@@ -522,6 +542,12 @@ class BagReader:
                         continue
                     counters[topic] = index + 1
                     stamp = self._stamp_ns(message, bag_time)
+                    seen = self._stamps_seen.setdefault(topic, set())
+                    if stamp in seen:
+                        # a republished or re-stamped message: a stream holds one message per stamp
+                        self.repeated_stamps[topic] = self.repeated_stamps.get(topic, 0) + 1
+                        continue
+                    seen.add(stamp)
                     if topic == fls_name and decoder is not None:
                         self.fls_frame = self.fls_frame or _frame(str(message.header.frame_id))
                         if decoder.threaded:
@@ -595,13 +621,16 @@ class BagReader:
                 self.intensity_skipped.get(decoded.intensity_skipped, 0) + 1
             )
         self.n_clouds += 1
-        return Cloud(
+        cloud = Cloud(
             stamp_ns=stamp,
             points=points,
             intensity=decoded.intensity,
             dropped_nonfinite=decoded.dropped_nonfinite,
             source=where,
         )
+        # a bag does not say which 3D sonar it holds: 1 km (any 3D imaging sonar's reach) still trips on millimetres
+        check_cloud_units(cloud, range_max=_BAG_CLOUD_RANGE_M, where=where, reach="the reach of any 3D imaging sonar")
+        return cloud
 
     def _add_static_transforms(self, message: Any) -> None:
         for item in message.transforms:
@@ -697,6 +726,8 @@ class BagReader:
             )
         if self.zero_stamps:
             warnings.append(f"{self.zero_stamps} messages had a zero header stamp; their bag time was used")
+        for topic, count in sorted(self.repeated_stamps.items()):
+            warnings.append(f"{topic}: {count} messages repeated an earlier header stamp of the topic; dropped")
         provenance: dict[str, Any] = {"source": "rosbag", "bag": str(self.source)}
         if fls is not None:
             provenance["fls_topic"] = {
