@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import inspect
+import json
 import os
 import pstats
 import time
@@ -59,6 +60,10 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--height", type=int, default=600, help="fan height in pixels (the width follows)")
     parser.add_argument("--profile", type=int, default=0, help="profile this many per-frame jobs (cProfile)")
+    parser.add_argument(
+        "--profile-big", type=int, default=0, help="cProfile the big run's main process: print this many functions"
+    )
+    parser.add_argument("--save", type=Path, default=None, help="write the big run's result (to_dict) as JSON here")
     options = parser.parse_args()
 
     fan = FanGeometry(height=options.height)
@@ -132,18 +137,40 @@ def main() -> None:
         big = simulate(SimConfig(frames=options.big_frames, seed=1))
         stages: dict[str, float] = {}
         finished: dict[str, float] = {}
+        # CPU seconds (this process; this process and its workers) at each stage's first and last progress call
+        cpu_at_start: dict[str, tuple[float, float]] = {}
+        cpu_at_end: dict[str, tuple[float, float]] = {}
         began = time.perf_counter()
+
+        def cpu_now() -> tuple[float, float]:
+            return time.process_time(), sum(_tree_cpu_s().values())
 
         def on_progress(stage: str, done: int, total: int) -> None:
             if done == 0 and stage not in stages:
                 stages[stage] = time.perf_counter()
+                cpu_at_start[stage] = cpu_now()
             if done >= total:
                 finished[stage] = time.perf_counter()
+                cpu_at_end[stage] = cpu_now()
 
         cpu_began = _tree_cpu_s()
+        main_began = time.process_time()
+        profiler = cProfile.Profile() if options.profile_big > 0 else None
+        if profiler is not None:
+            profiler.enable()
         result = calibrate_dataset(big, n_jobs=options.jobs, on_progress=on_progress)
+        if profiler is not None:
+            profiler.disable()
         total = time.perf_counter() - began
         cpu = _tree_cpu_s(cpu_began)
+        main_cpu = time.process_time() - main_began
+        if options.save is not None:
+            record = result.to_dict()
+            record["frames"] = [
+                {**frame.result.to_dict(), "accepted": frame.accepted, "reason": frame.reason}
+                for frame in result.frames
+            ]
+            options.save.write_text(json.dumps(_without_seconds(record), indent=1, sort_keys=True))
         print(
             f"| calibrate_dataset, {options.big_frames} frames, --jobs {options.jobs} | {total:.1f} s wall, "
             f"{cpu:.1f} s CPU of the process and its workers ({result.frames_used}/{result.frames_total} frames "
@@ -155,13 +182,36 @@ def main() -> None:
             "its own last call: stages that run side by side, the setup checks beside the joint refinement with more "
             "than one job, overlap)"
         )
-        print("| stage | wall s to the next stage | wall s to its own end |")
-        print("|---|---|---|")
+        print(f"(CPU of the main process alone: {main_cpu:.1f} s; the workers' CPU counts only while they live)")
+        print(
+            "| stage | wall s to the next stage | wall s to its own end | CPU s to the next stage (main process; "
+            "with workers) |"
+        )
+        print("|---|---|---|---|")
         first = next(iter(stages.values()), began)
-        print(f"| before the first stage (pairing) | {first - began:.2f} | |")
-        for (stage, start), end in zip(stages.items(), ends, strict=True):
+        print(f"| before the first stage (pairing) | {first - began:.2f} | | |")
+        names = list(stages)
+        final_cpu = (main_began + main_cpu, sum(_tree_cpu_s().values()))
+        for position, ((stage, start), end) in enumerate(zip(stages.items(), ends, strict=True)):
             own = finished.get(stage)
-            print(f"| {stage} | {end - start:.2f} | {'' if own is None else f'{own - start:.2f}'} |")
+            here = cpu_at_start[stage]
+            after = cpu_at_start[names[position + 1]] if position + 1 < len(names) else final_cpu
+            print(
+                f"| {stage} | {end - start:.2f} | {'' if own is None else f'{own - start:.2f}'} | "
+                f"{after[0] - here[0]:.2f}; {after[1] - here[1]:.2f} |"
+            )
+        if profiler is not None:
+            print(f"\nprofile of the main process (cumulative time, cProfile; {options.profile_big} functions)")
+            pstats.Stats(profiler).sort_stats("cumulative").print_stats(options.profile_big)
+
+
+def _without_seconds(record: Any) -> Any:
+    """``record`` without its wall-time fields (they differ from run to run), for comparing two runs' results."""
+    if isinstance(record, dict):
+        return {key: _without_seconds(value) for key, value in record.items() if key != "seconds"}
+    if isinstance(record, list):
+        return [_without_seconds(value) for value in record]
+    return record
 
 
 def _tree_cpu_s(since: dict[int, float] | None = None) -> Any:

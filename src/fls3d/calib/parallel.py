@@ -8,8 +8,10 @@ every number of workers, and they come back in job order.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sized
 from dataclasses import dataclass
@@ -33,6 +35,7 @@ __all__ = [
     "run_frame_job",
     "run_parallel",
     "score_frame_job",
+    "start_workers",
 ]
 
 Status = Literal["ok", "skipped"]
@@ -291,3 +294,37 @@ def run_parallel(
             client.close()
         return
     yield from Parallel(n_jobs=n_jobs, return_as="generator")(calls)
+
+
+def _ready(_: int) -> None:
+    """A job that does nothing: unpickling it imports this module (numpy, SciPy, OpenCV, the calibration) in
+    the worker, and :class:`_InWorker` sets the worker's OpenCV threads, as the first frame job would."""
+
+
+def start_workers(*, n_jobs: int, scheduler: str | None = None) -> Callable[[], None]:
+    """Start the local pool of ``n_jobs`` workers in the background (in a thread) and return a function that
+    waits until they are up.
+
+    A local pool's start (spawning the processes, each importing numpy, SciPy, OpenCV and the calibration) took
+    1-2 s on a quiet 2-core machine and 6 s under load, and it used to come at the per-frame stage's first job,
+    after the coarse stage had run in this process while the other core idled; started first, it runs beside the
+    coarse stage. joblib's loky backend keeps the pool for the run's later calls (the same ``n_jobs``), so the
+    per-frame stage finds its workers ready. Nothing to do with one job or a Dask scheduler (its workers are up).
+    A failed start is left to the per-frame stage, which raises the real error.
+    """
+    if scheduler is not None or n_jobs <= 1:
+        return _nothing
+
+    def start() -> None:
+        # a failure here shows again, with its context, when the per-frame stage starts the pool
+        with contextlib.suppress(Exception):
+            for _ in run_parallel(_ready, range(n_jobs), n_jobs=n_jobs):
+                pass
+
+    thread = threading.Thread(target=start, name="fls3d-workers", daemon=True)
+    thread.start()
+    return thread.join
+
+
+def _nothing() -> None:
+    return None

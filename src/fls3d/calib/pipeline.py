@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -28,7 +29,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent import futures as concurrent_futures
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,7 +47,15 @@ from fls3d.calib.consolidate import Consolidated, consolidate
 from fls3d.calib.context import FrameContext, FrameSkippedError, build_frame_context, shows_structure
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.optimize import JointEstimate, frame_objective, refine_jointly
-from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
+from fls3d.calib.parallel import (
+    FrameJob,
+    FrameResult,
+    ScoreJob,
+    run_frame_job,
+    run_parallel,
+    score_frame_job,
+    start_workers,
+)
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
 from fls3d.calib.trend import frame_trend
@@ -69,6 +78,8 @@ _OFFSET_UNCERTAINTY_S = 0.1
 """An estimated time offset whose 95 % uncertainty exceeds this (or twice the scan's resolution) is not applied."""
 _OVERLAP_FRAMES = 8
 """Accepted frames the Table II overlap of the verdict is measured on."""
+
+_T = TypeVar("_T")
 
 ProgressCallback = Callable[[str, int, int], None]
 """``(stage, done, total)``, called as the calibration advances."""
@@ -469,6 +480,7 @@ def _probe_contexts(
         except FrameSkippedError:
             pass
     contexts: list[FrameContext] = []
+    built: list[Frame] = []  # the contexts' frames (at most three times the frames kept; not read twice)
     reasons: Counter[str] = Counter()
     tried: set[int] = set()
     for positions in (_spread_positions(len(frames), 3 * wanted), list(range(len(frames)))):
@@ -478,11 +490,12 @@ def _probe_contexts(
             tried.add(position)
             frame = frames[position]
             try:
+                # without the coarse maps: up to three times the frames kept are built, and the maps (about half
+                # a context's cost) are added to the kept ones below
                 contexts.append(
-                    build_frame_context(
-                        frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index, coarse=coarse
-                    )
+                    build_frame_context(frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index)
                 )
+                built.append(frame)
             except FrameSkippedError as skipped:
                 reasons[str(skipped)] += 1
             if len(contexts) >= 3 * wanted or (contexts and len(tried) >= 3 * wanted and len(contexts) >= wanted):
@@ -490,7 +503,17 @@ def _probe_contexts(
         if contexts:
             break
     if len(contexts) > wanted:
-        contexts = [contexts[i] for i in _spread_positions(len(contexts), wanted)]
+        kept = _spread_positions(len(contexts), wanted)
+        contexts, built = [contexts[i] for i in kept], [built[i] for i in kept]
+    if coarse:
+        # the same context (looked up in this process's recent contexts, or built again: it is a deterministic
+        # function of the frame and the settings) with the coarse maps
+        contexts = [
+            build_frame_context(
+                frame.ping.image, frame.cloud.points, dataset.fan, settings, index=frame.index, coarse=True
+            )
+            for frame in built
+        ]
     return contexts, reasons
 
 
@@ -597,6 +620,9 @@ def calibrate_dataset(
         return selected, contexts, coarse, weights, _bridge(contexts, coarse.theta, weights, settings)
 
     given_offset = offset
+    concurrent = n_jobs > 1 or scheduler is not None
+    # the local pool starts beside the coarse stage, not at the per-frame stage's first job
+    workers_ready = start_workers(n_jobs=n_jobs, scheduler=scheduler)
     selected, contexts, coarse, weights, centre = prepare(offset)
     offset_result: TimeOffsetResult | None = None
     if time_offset == "auto":
@@ -671,6 +697,18 @@ def calibrate_dataset(
         consolidated = consolidate(np.array([result.theta for result in ok]), settings.consolidation, units=units)
         return key, ordered, ok, consolidated, len(ordered) - fresh
 
+    # The setup checks read only the coarse stage's result and frames: with more than one job they run in a thread
+    # of this process beside the per-frame stage (whose work is in the workers) instead of after it. Not with an
+    # estimated time offset, where the per-frame stage's spread may still send the run back to the given offset.
+    early_checks: Callable[[], SetupChecks] | None = None
+    workers_ready()
+    if checks and concurrent and time_offset != "auto":
+        progress("setup checks", 0, 1)
+        early_checks = _started(
+            functools.partial(
+                _setup_checks, dataset, selected, contexts, coarse, start_theta, settings, given_offset_s=offset
+            )
+        )
     key, ordered, ok, consolidated, n_reused = solve(offset, selected, coarse, weights, centre)
     if offset_result is not None:
         cloud_stamps = dataset.cloud_stamps_ns
@@ -718,41 +756,55 @@ def calibrate_dataset(
         # read before the checks start: while both run, only the checks read the recording (a lazy reader's file
         # is not shared between threads)
         accepted = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
-        if checks and (n_jobs > 1 or scheduler is not None):
-            # the refinement goes to a worker process beside the checks (this process): in a second thread the
-            # two shared one interpreter lock (docs/design/calib.md, "Issue 8 speed, session 6")
+        if concurrent:
+            # the refinement goes to a worker process beside the checks and the held-out check (this process): in
+            # a second thread the two shared one interpreter lock (docs/design/calib.md, "Issue 8 speed, session 6")
             refine_job = _refine_job(accepted, dataset, settings, weights, consolidated, accepted_estimates)
         else:
             refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
 
     def setup_checks() -> SetupChecks:
-        # Only the coarse stage's frames are read again (a lazily read recording is never held whole); the checks
-        # rerun the coarse machinery, whose maps were dropped after the stage, so they are rebuilt here.
-        position_in_selected = {cloud: i for i, cloud in enumerate(selected.cloud_index.tolist())}
-        coarse_frames = [
-            selected[position_in_selected[context.index]] for context in contexts[: settings.coarse.n_frames]
-        ]
-        frame_of = {frame.index: frame for frame in coarse_frames}
-        checks_settings = setup_check_settings(settings)
-        coarse_contexts, _ = _probe_contexts(coarse_frames, dataset, checks_settings, len(coarse_frames), coarse=True)
-        return run_setup_checks(
+        if early_checks is not None:  # started beside the per-frame stage, on the same inputs
+            return early_checks()
+        return _setup_checks(
             dataset,
-            [frame_of[context.index] for context in coarse_contexts],
-            coarse_contexts,
-            start_theta,
+            selected,
+            contexts,
             coarse,
-            checks_settings,
+            start_theta,
+            settings,
             given_offset_s=None if time_offset == "auto" else offset,
+        )
+
+    def held_out(consolidated: Consolidated, *, jobs: int, cluster: str | None) -> tuple[float, float, int, float]:
+        return _held_out(
+            dataset,
+            selected,
+            ok,
+            consolidated,
+            start_theta,
+            weights,
+            settings,
+            n_jobs=jobs,
+            scheduler=cluster,
+            progress=progress,
         )
 
     setup: SetupChecks | None = None
     joint: JointEstimate | None = None
+    held: tuple[float, float, int, float] | None = None
     if refine_job is not None:
-        progress("setup checks", 0, 1)
+        if checks and early_checks is None:
+            progress("setup checks", 0, 1)
         progress("joint refinement", 0, 1)
         with _in_worker(refine_job, n_jobs=n_jobs, scheduler=scheduler) as refined:
-            setup = setup_checks()
-            progress("setup checks", 1, 1)
+            if checks:
+                setup = setup_checks()
+                progress("setup checks", 1, 1)
+            if not _held_out_needs_result(len(ok), consolidated.inliers, settings):
+                # beside the refinement, in this process: the held-out frames are scored at the other folds'
+                # medians, which the refinement does not move (it moves the result and its interval only)
+                held = held_out(consolidated, jobs=1, cluster=None)
             outcome = refined()
         if outcome is None:  # a frame failed in the worker after all: the in-process path, which searches on
             refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
@@ -760,8 +812,8 @@ def calibrate_dataset(
         joint, consolidated = outcome
         progress("joint refinement", 1, 1)
     else:
-        with _beside(setup_checks if checks else None, concurrent=n_jobs > 1 or scheduler is not None) as pending:
-            if checks:
+        with _beside(setup_checks if checks else None, concurrent=concurrent) as pending:
+            if checks and early_checks is None:
                 progress("setup checks", 0, 1)
             if settings.refine.n_frames > 0:
                 progress("joint refinement", 0, 1)
@@ -771,18 +823,9 @@ def calibrate_dataset(
                 setup = pending()
                 progress("setup checks", 1, 1)
 
-    loss_start, loss_final, n_held, slide_ratio = _held_out(
-        dataset,
-        selected,
-        ok,
-        consolidated,
-        start_theta,
-        weights,
-        settings,
-        n_jobs=n_jobs,
-        scheduler=scheduler,
-        progress=progress,
-    )
+    if held is None:
+        held = held_out(consolidated, jobs=n_jobs, cluster=scheduler)
+    loss_start, loss_final, n_held, slide_ratio = held
     if math.isfinite(loss_start) and math.isfinite(loss_final) and loss_final >= loss_start:
         warnings.append(
             f"on {n_held} held-out frames the result does not score better than the start "
@@ -989,6 +1032,46 @@ def _beside(work: Callable[[], SetupChecks] | None, *, concurrent: bool) -> Iter
         yield future.result
 
 
+def _setup_checks(
+    dataset: Dataset,
+    selected: FrameSequence,
+    contexts: Sequence[FrameContext],
+    coarse: CoarseResult,
+    start: NDArray[np.float64],
+    settings: CalibrationSettings,
+    *,
+    given_offset_s: float | None,
+) -> SetupChecks:
+    """The setup checks on the coarse stage's frames (``contexts[: settings.coarse.n_frames]``) and result."""
+    # Only the coarse stage's frames are read again (a lazily read recording is never held whole); the checks
+    # rerun the coarse machinery, whose maps were dropped after the stage, so they are rebuilt here.
+    position_in_selected = {cloud: i for i, cloud in enumerate(selected.cloud_index.tolist())}
+    coarse_frames = [selected[position_in_selected[context.index]] for context in contexts[: settings.coarse.n_frames]]
+    frame_of = {frame.index: frame for frame in coarse_frames}
+    checks_settings = setup_check_settings(settings)
+    coarse_contexts, _ = _probe_contexts(coarse_frames, dataset, checks_settings, len(coarse_frames), coarse=True)
+    return run_setup_checks(
+        dataset,
+        [frame_of[context.index] for context in coarse_contexts],
+        coarse_contexts,
+        start,
+        coarse,
+        checks_settings,
+        given_offset_s=given_offset_s,
+    )
+
+
+def _started(work: Callable[[], _T]) -> Callable[[], _T]:
+    """Start ``work`` in a thread now; the returned function waits for its result (and raises its error).
+
+    The thread ends with the work: should the run fail before the result is asked for, it finishes on its own.
+    """
+    pool = concurrent_futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="fls3d-beside")
+    future = pool.submit(work)
+    pool.shutdown(wait=False)
+    return future.result
+
+
 def _no_checks() -> SetupChecks:
     raise AssertionError("no setup checks were asked for")
 
@@ -1033,6 +1116,23 @@ def _slide_shifts(range_max_m: float) -> list[NDArray[np.float64]]:
 _SLIDE_LEVEL_STEPS = (2, 3, 4, 5, 6)
 
 
+def _held_out_folds(n_estimates: int, settings: CalibrationSettings) -> tuple[list[int], NDArray[np.intp]]:
+    """The held-out check's frames (positions among the ``n_estimates`` estimated frames) and each estimated
+    frame's fold (``-1`` for the frames not held out)."""
+    chosen = _spread_positions(n_estimates, settings.consolidation.held_out_frames)
+    fold_of = np.full(n_estimates, -1, dtype=np.intp)
+    for rank, position in enumerate(chosen):
+        fold_of[position] = rank % settings.consolidation.folds
+    return chosen, fold_of
+
+
+def _held_out_needs_result(n_estimates: int, inliers: NDArray[np.bool_], settings: CalibrationSettings) -> bool:
+    """True when a held-out frame has no accepted frame in the other folds, so that :func:`_held_out` scores it
+    at the result itself (which the joint refinement moves) instead of at the other folds' median."""
+    chosen, fold_of = _held_out_folds(n_estimates, settings)
+    return any(not bool((inliers & (fold_of != fold_of[position])).any()) for position in chosen)
+
+
 def _held_out(
     dataset: Dataset,
     selected: FrameSequence,
@@ -1054,13 +1154,9 @@ def _held_out(
     near 0 for a sharp minimum, near 1 where sliding sideways costs nothing (``fls3d.calib.verdict``).
     """
     position_of = {int(cloud): position for position, cloud in enumerate(selected.cloud_index)}
-    folds = settings.consolidation.folds
-    chosen = _spread_positions(len(ok), settings.consolidation.held_out_frames)
+    chosen, fold_of = _held_out_folds(len(ok), settings)
     slide_shifts = _slide_shifts(dataset.fan.range_max)
     estimates = np.array([result.theta for result in ok])
-    fold_of = np.full(len(ok), -1)
-    for rank, position in enumerate(chosen):
-        fold_of[position] = rank % folds
     jobs = []
     for position in chosen:
         others = consolidated.inliers & (fold_of != fold_of[position])

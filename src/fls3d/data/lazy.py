@@ -9,6 +9,7 @@ then use memory bounded by a few frames, whatever the recording's length.
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Generic, TypeVar, overload
@@ -40,6 +41,17 @@ class LazyStream(Sequence[T], Generic[T]):
         self._load = load
         self._cache: OrderedDict[int, T] = OrderedDict()
         self._cache_size = max(0, int(cache))
+        # the calibration reads frames from two threads (the per-frame stage's jobs and the setup checks beside
+        # them): the cache's check, load and insert are one step
+        self._lock = threading.Lock()
+
+    def __getstate__(self) -> dict[str, object]:
+        # a lock does not pickle: a copy in another process gets its own
+        return {name: value for name, value in self.__dict__.items() if name != "_lock"}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
 
     @property
     def stamps_ns(self) -> NDArray[np.int64]:
@@ -63,15 +75,16 @@ class LazyStream(Sequence[T], Generic[T]):
             position += len(self)
         if not 0 <= position < len(self):
             raise IndexError(f"stream index {index} out of range for {len(self)} items")
-        if position in self._cache:
-            self._cache.move_to_end(position)
-            return self._cache[position]
-        item = self._load(position)
-        if self._cache_size:
-            self._cache[position] = item
-            while len(self._cache) > self._cache_size:
-                self._cache.popitem(last=False)
-        return item
+        with self._lock:
+            if position in self._cache:
+                self._cache.move_to_end(position)
+                return self._cache[position]
+            item = self._load(position)
+            if self._cache_size:
+                self._cache[position] = item
+                while len(self._cache) > self._cache_size:
+                    self._cache.popitem(last=False)
+            return item
 
     def __iter__(self) -> Iterator[T]:
         for position in range(len(self)):
