@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from toy_scene import toy_dataset
 from fls3d.calib import CalibrationError, FrameResult, calibrate_dataset, frame_key, run_parallel
 from fls3d.data import Cloud, Dataset, FlsPing
 from fls3d.geometry import Calibration, FanGeometry
+from fls3d.io.native import read_native, write_native
 
 
 def _error_px(result_theta: np.ndarray, truth: Calibration, fan: FanGeometry) -> np.ndarray:
@@ -46,14 +48,25 @@ def test_toy_calibration_from_identity_is_accurate_and_resumable(toy_data: Datas
     assert len(fresh) == 4
 
 
-def test_results_do_not_depend_on_the_number_of_workers(toy_data: Dataset) -> None:
-    one = calibrate_dataset(toy_data, frames=slice(0, 4), n_jobs=1)
-    two = calibrate_dataset(toy_data, frames=slice(0, 4), n_jobs=2)
+def _without_seconds(record: object) -> object:
+    if isinstance(record, dict):
+        return {key: _without_seconds(value) for key, value in record.items() if key != "seconds"}
+    if isinstance(record, list):
+        return [_without_seconds(value) for value in record]
+    return record
+
+
+def test_results_do_not_depend_on_the_number_of_workers(toy_data: Dataset, tmp_path: Path) -> None:
+    # the two-job run reads its recording lazily: its setup checks (a thread of this process) read frames while
+    # the per-frame stage's jobs are read, and the held-out check runs here while the joint refinement runs in a
+    # worker; the one-job run does every stage in turn in this process
+    write_native(toy_data, tmp_path / "toy")
+    one = calibrate_dataset(read_native(tmp_path / "toy"), frames=slice(0, 4), n_jobs=1)
+    two = calibrate_dataset(read_native(tmp_path / "toy", lazy=True), frames=slice(0, 4), n_jobs=2)
     np.testing.assert_array_equal(one.calibration.as_array(), two.calibration.as_array())
     assert [r.result.theta.tolist() for r in one.frames if r.result.theta is not None] == [
         r.result.theta.tolist() for r in two.frames if r.result.theta is not None
     ]
-    # with two jobs the setup checks run beside the joint refinement (a second thread): the same figures
     np.testing.assert_array_equal(one.interval95, two.interval95)
     assert one.checks is not None
     assert two.checks is not None
@@ -66,6 +79,11 @@ def test_results_do_not_depend_on_the_number_of_workers(toy_data: Dataset) -> No
     assert two.joint is not None
     np.testing.assert_array_equal(one.joint.theta, two.joint.theta)
     assert (one.joint.loss, one.joint.n_evaluations) == (two.joint.loss, two.joint.n_evaluations)
+    # the whole of calibration.json and of every frame's record but the wall times
+    assert _without_seconds(one.to_dict()) == _without_seconds(two.to_dict())
+    assert [_without_seconds(r.result.to_dict()) for r in one.frames] == [
+        _without_seconds(r.result.to_dict()) for r in two.frames
+    ]
 
 
 def test_a_start_within_half_a_metre_and_fifteen_degrees_converges() -> None:

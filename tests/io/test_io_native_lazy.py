@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import operator
+import pickle
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +48,39 @@ def test_items_are_read_on_access_and_few_are_kept() -> None:
     assert stream[-1] == 70
     with pytest.raises(IndexError):
         stream[8]
+
+
+def test_threads_reading_one_stream_get_their_items_and_never_load_at_once() -> None:
+    # the calibration reads frames from two threads (the per-frame stage's jobs and the setup checks beside them)
+    active: list[int] = []
+    overlapped: list[int] = []
+
+    def load(index: int) -> int:
+        active.append(index)
+        if len(active) > 1:
+            overlapped.append(index)
+        time.sleep(0.0002)  # lets the other thread run, as a file read does
+        active.remove(index)
+        return index * 10
+
+    stream = LazyStream(np.arange(16) * 1000, load, cache=2)
+    seen: list[list[tuple[int, int]]] = [[], []]
+
+    def read(order: list[int], out: list[tuple[int, int]]) -> None:
+        for index in order:
+            out.append((index, stream[index]))
+
+    orders = [[(7 * i) % 16 for i in range(300)], [(5 * i + 3) % 16 for i in range(300)]]
+    threads = [threading.Thread(target=read, args=(order, out)) for order, out in zip(orders, seen, strict=True)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert overlapped == []
+    for order, out in zip(orders, seen, strict=True):
+        assert out == [(index, index * 10) for index in order]
+    copy = pickle.loads(pickle.dumps(LazyStream(np.arange(4), operator.neg)))  # its lock is not pickled
+    assert copy[3] == -3
 
 
 def test_pairing_reads_no_item_until_a_frame_is_used(small_dataset: Dataset) -> None:

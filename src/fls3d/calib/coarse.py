@@ -215,8 +215,10 @@ def edge_profile(maps: CoarseMaps, fan: FanGeometry) -> NDArray[np.float64]:
     profile = np.full(bins, np.inf)
     np.minimum.at(profile, index, rng)
     profile[~np.isfinite(profile)] = np.nan
-    for key in [key for key, (ref, _) in _EDGE_PROFILES.items() if ref() is None]:
-        del _EDGE_PROFILES[key]
+    # list(): a copy taken at once, so another thread's insert (the setup checks run beside other stages) cannot
+    # change the dictionary while it is read
+    for key in [key for key, (ref, _) in list(_EDGE_PROFILES.items()) if ref() is None]:
+        _EDGE_PROFILES.pop(key, None)
     _EDGE_PROFILES[id(maps)] = (weakref.ref(maps), profile)
     return profile
 
@@ -248,8 +250,8 @@ def front_points(context: FrameContext) -> NDArray[np.bool_]:
         surface = kth <= limit
         if surface.mean() >= 0.5:
             keep = surface
-    for key in [key for key, (ref, _) in _FRONT_POINTS.items() if ref() is None]:
-        del _FRONT_POINTS[key]
+    for key in [key for key, (ref, _) in list(_FRONT_POINTS.items()) if ref() is None]:
+        _FRONT_POINTS.pop(key, None)
     _FRONT_POINTS[id(context)] = (weakref.ref(context), keep)
     return keep
 

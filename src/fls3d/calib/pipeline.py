@@ -596,6 +596,8 @@ def calibrate_dataset(
 
     def prepare(
         lag: float,
+        *,
+        after_coarse: Callable[[FrameSequence, list[FrameContext], CoarseResult], None] | None = None,
     ) -> tuple[FrameSequence, list[FrameContext], CoarseResult, LossWeights, NDArray[np.float64]]:
         paired = dataset.frames(time_offset_s=lag)
         selected = _select(paired, frames)
@@ -612,6 +614,8 @@ def calibrate_dataset(
         coarse = coarse_search(contexts[: settings.coarse.n_frames], start_theta, settings.coarse, settings.optimizer)
         contexts = [context.without_coarse() for context in contexts]  # the maps live only during the stage
         progress("coarse", 1, 1)
+        if after_coarse is not None:
+            after_coarse(selected, contexts, coarse)
         weights = estimate_weights(
             [contexts[i] for i in _spread_positions(len(contexts), settings.weights.n_frames)],
             coarse.theta,
@@ -623,7 +627,24 @@ def calibrate_dataset(
     concurrent = n_jobs > 1 or scheduler is not None
     # the local pool starts beside the coarse stage, not at the per-frame stage's first job
     workers_ready = start_workers(n_jobs=n_jobs, scheduler=scheduler)
-    selected, contexts, coarse, weights, centre = prepare(offset)
+    # The setup checks read only the coarse stage's result and frames: with more than one job they run in a thread
+    # of this process from the end of the coarse search, beside the weights, the bridge and the per-frame stage
+    # (whose work is in the workers), instead of after it. Not with an estimated time offset, where the time
+    # offset and then the per-frame stage's spread may still send the run back to another pairing.
+    early_checks: Callable[[], SetupChecks] | None = None
+
+    def start_checks(selected: FrameSequence, contexts: list[FrameContext], coarse: CoarseResult) -> None:
+        nonlocal early_checks
+        progress("setup checks", 0, 1)
+        early_checks = _started(
+            functools.partial(
+                _setup_checks, dataset, selected, contexts, coarse, start_theta, settings, given_offset_s=offset
+            )
+        )
+
+    selected, contexts, coarse, weights, centre = prepare(
+        offset, after_coarse=start_checks if checks and concurrent and time_offset != "auto" else None
+    )
     offset_result: TimeOffsetResult | None = None
     if time_offset == "auto":
         progress("time offset", 0, 1)
@@ -697,18 +718,7 @@ def calibrate_dataset(
         consolidated = consolidate(np.array([result.theta for result in ok]), settings.consolidation, units=units)
         return key, ordered, ok, consolidated, len(ordered) - fresh
 
-    # The setup checks read only the coarse stage's result and frames: with more than one job they run in a thread
-    # of this process beside the per-frame stage (whose work is in the workers) instead of after it. Not with an
-    # estimated time offset, where the per-frame stage's spread may still send the run back to the given offset.
-    early_checks: Callable[[], SetupChecks] | None = None
     workers_ready()
-    if checks and concurrent and time_offset != "auto":
-        progress("setup checks", 0, 1)
-        early_checks = _started(
-            functools.partial(
-                _setup_checks, dataset, selected, contexts, coarse, start_theta, settings, given_offset_s=offset
-            )
-        )
     key, ordered, ok, consolidated, n_reused = solve(offset, selected, coarse, weights, centre)
     if offset_result is not None:
         cloud_stamps = dataset.cloud_stamps_ns
