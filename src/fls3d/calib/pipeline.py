@@ -800,6 +800,11 @@ def calibrate_dataset(
             progress=progress,
         )
 
+    def overlap_frames() -> list[Frame]:
+        # the accepted frames (the joint refinement does not change which), spread over the recording
+        accepted_frames = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
+        return [accepted_frames[i] for i in _spread_positions(len(accepted_frames), _OVERLAP_FRAMES)]
+
     setup: SetupChecks | None = None
     joint: JointEstimate | None = None
     held: tuple[float, float, int, float] | None = None
@@ -815,7 +820,12 @@ def calibrate_dataset(
                 # beside the refinement, in this process: the held-out frames are scored at the other folds'
                 # medians, which the refinement does not move (it moves the result and its interval only)
                 held = held_out(consolidated, jobs=1, cluster=None)
-            outcome = refined()
+            if not refined.done():
+                # the verdict's overlap builds its frames' contexts again at the result; built here first, at the
+                # consolidated median, they are this process's recent contexts when it comes (the same contexts:
+                # they do not depend on theta), and the figure computed here is dropped
+                overlap_at(dataset, overlap_frames(), consolidated.theta, settings)
+            outcome = refined.result()
         if outcome is None:  # a frame failed in the worker after all: the in-process path, which searches on
             refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
             outcome = _refine(refine_contexts, consolidated, accepted_estimates, weights, settings)
@@ -843,13 +853,7 @@ def calibrate_dataset(
             "constrain theta"
         )
     progress("verdict", 0, 1)
-    accepted_frames = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
-    overlap = overlap_at(
-        dataset,
-        [accepted_frames[i] for i in _spread_positions(len(accepted_frames), _OVERLAP_FRAMES)],
-        consolidated.theta,
-        settings,
-    )
+    overlap = overlap_at(dataset, overlap_frames(), consolidated.theta, settings)
     # the accepted frames' estimates against their pings' time: a pairing that drifts shows as a trend
     inlier_results = [result for result in ok if inlier_of.get(result.index, False)]
     trend = frame_trend(
@@ -1008,16 +1012,15 @@ def _run_refine_job(job: _RefineJob) -> tuple[JointEstimate, Consolidated] | Non
 @contextlib.contextmanager
 def _in_worker(
     job: _RefineJob, *, n_jobs: int, scheduler: str | None
-) -> Iterator[Callable[[], tuple[JointEstimate, Consolidated] | None]]:
+) -> Iterator[concurrent_futures.Future[tuple[JointEstimate, Consolidated] | None]]:
     """Run ``job`` on one of the run's workers (the local pool or the Dask cluster) while the block runs here;
-    hand its result. A thread only waits for the worker, so it holds the interpreter lock for next to nothing."""
+    hand its future. A thread only waits for the worker, so it holds the interpreter lock for next to nothing."""
 
     def remote() -> tuple[JointEstimate, Consolidated] | None:
         return next(iter(run_parallel(_run_refine_job, iter([job]), n_jobs=max(2, n_jobs), scheduler=scheduler)))
 
     with concurrent_futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="fls3d-refine") as pool:
-        future = pool.submit(remote)
-        yield future.result
+        yield pool.submit(remote)
 
 
 @contextlib.contextmanager
