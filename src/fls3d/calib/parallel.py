@@ -306,11 +306,11 @@ def start_workers(*, n_jobs: int, scheduler: str | None = None) -> Callable[[], 
     waits until they are up.
 
     A local pool's start (spawning the processes, each importing numpy, SciPy, OpenCV and the calibration) took
-    1-2 s on a quiet 2-core machine and 6 s under load, and it used to come at the per-frame stage's first job,
-    after the coarse stage had run in this process while the other core idled; started first, it runs beside the
-    coarse stage. joblib's loky backend keeps the pool for the run's later calls (the same ``n_jobs``), so the
-    per-frame stage finds its workers ready. Nothing to do with one job or a Dask scheduler (its workers are up).
-    A failed start is left to the per-frame stage, which raises the real error.
+    2.3 s of CPU for two workers and 6.5 s of wall on a loaded 2-core machine, and it used to come at the per-frame
+    stage's first job, after the coarse stage had run in this process while the other core idled; started first,
+    it runs beside the coarse stage. joblib's loky backend keeps the pool for the run's later calls (the same
+    ``n_jobs``), so the per-frame stage finds its workers ready. Nothing to do with one job or a Dask scheduler
+    (its workers are up). A failed start is left to the per-frame stage, which raises the real error.
     """
     if scheduler is not None or n_jobs <= 1:
         return _nothing

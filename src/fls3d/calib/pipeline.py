@@ -763,8 +763,8 @@ def calibrate_dataset(
     refine_job: _RefineJob | None = None
     accepted_estimates = np.array([result.theta for result in ok], dtype=np.float64)[consolidated.inliers]
     if settings.refine.n_frames > 0:
-        # read before the checks start: while both run, only the checks read the recording (a lazy reader's file
-        # is not shared between threads)
+        # the refinement's frames are read here, in the main thread (the checks' thread may still read others: a
+        # lazy stream reads under its lock)
         accepted = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
         if concurrent:
             # the refinement goes to a worker process beside the checks and the held-out check (this process): in
