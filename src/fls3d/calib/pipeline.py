@@ -854,7 +854,8 @@ def calibrate_dataset(
             "constrain theta"
         )
     progress("verdict", 0, 1)
-    overlap = overlap_at(dataset, overlap_frames(), consolidated.theta, settings)
+    verdict_frames = overlap_frames()
+    overlap = overlap_at(dataset, verdict_frames, consolidated.theta, settings)
     # the accepted frames' estimates against their pings' time: a pairing that drifts shows as a trend
     inlier_results = [result for result in ok if inlier_of.get(result.index, False)]
     trend = frame_trend(
@@ -882,11 +883,7 @@ def calibrate_dataset(
         cloud_convention=convention,
         slide_ratio=slide_ratio,
         trend=trend,
-        beyond_aperture=beyond_aperture_share(
-            [accepted_frames[i] for i in _spread_positions(len(accepted_frames), _OVERLAP_FRAMES)],
-            consolidated.theta,
-            dataset.fan,
-        ),
+        beyond_aperture=beyond_aperture_share(verdict_frames, consolidated.theta, dataset.fan),
     )
     progress("verdict", 1, 1)
     return CalibrationResult(
