@@ -34,6 +34,7 @@ around the best distinct cells.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from collections.abc import Sequence
@@ -89,6 +90,9 @@ class CoarseResult:
         start_score: the cheap score of the start.
         n_grid: thetas scored on the grid.
         n_frames: frames the score was summed over.
+        candidates: ``(K, 4)`` the refined distinct candidates (the basins the stage found), best cheap score
+            first; ``theta`` is the first unless the start scored better than all of them.
+        candidate_scores: ``(K,)`` their cheap scores.
     """
 
     theta: NDArray[np.float64]
@@ -96,6 +100,8 @@ class CoarseResult:
     start_score: float
     n_grid: int
     n_frames: int
+    candidates: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
+    candidate_scores: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.zeros(0))
 
 
 def theta_bounds(settings: OptimizerSettings) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -533,15 +539,20 @@ def coarse_search(
         ),
     )
     start_score = best_score
+    refined: list[tuple[float, NDArray[np.float64]]] = []
     for candidate in chosen:
         theta, score, evaluated = refine_cheap(contexts, candidate, settings, optimizer)
         n_grid += evaluated
+        refined.append((score, theta))
         if score < best_score:
             best_theta, best_score = theta, score
+    order = sorted(range(len(refined)), key=lambda i: refined[i][0])
     return CoarseResult(
         theta=np.asarray(best_theta, dtype=np.float64),
         score=best_score,
         start_score=start_score,
         n_grid=n_grid,
         n_frames=len(contexts),
+        candidates=np.array([refined[i][1] for i in order], dtype=np.float64).reshape(-1, 4),
+        candidate_scores=np.array([refined[i][0] for i in order], dtype=np.float64),
     )

@@ -49,6 +49,7 @@ from fls3d.calib.errors import CalibrationError
 from fls3d.calib.optimize import JointEstimate, frame_objective, refine_jointly
 from fls3d.calib.parallel import FrameJob, FrameResult, ScoreJob, run_frame_job, run_parallel, score_frame_job
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
+from fls3d.calib.start_pick import pick_start
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
 from fls3d.calib.trend import frame_trend
 from fls3d.calib.verdict import SLIDE_NEAR_SHARE, Verdict, judge
@@ -588,6 +589,7 @@ def calibrate_dataset(
         if not contexts:
             raise _no_target_error(selected, reasons, dataset.fan.range_max)
         coarse = coarse_search(contexts[: settings.coarse.n_frames], start_theta, settings.coarse, settings.optimizer)
+        coarse = pick_start(contexts[: settings.coarse.n_frames], contexts, coarse, start_theta, settings)
         contexts = [context.without_coarse() for context in contexts]  # the maps live only during the stage
         progress("coarse", 1, 1)
         weights = estimate_weights(
