@@ -38,7 +38,8 @@ def test_the_default_fan_holds_the_cloud_and_the_start_is_untouched() -> None:
     contexts, _ = _probe_contexts(data.frames(), data, SETTINGS, 3, coarse=True)
     assert beside_fan_share(contexts) == 0.0
     coarse = coarse_search(contexts, IDENTITY, SETTINGS.coarse, SETTINGS.optimizer)
-    assert coarse.candidates.shape[1] == 4 and coarse.candidates.shape[0] >= 1
+    assert coarse.candidates.shape[1] == 4
+    assert coarse.candidates.shape[0] >= 1
     assert np.array_equal(coarse.candidates[0], coarse.theta)
     assert pick_start(contexts, contexts, coarse, IDENTITY, SETTINGS) is coarse
 
@@ -52,6 +53,8 @@ def test_on_a_70_degree_fan_the_start_is_chosen_in_the_true_basin(narrow: Datase
     dy_cm, psi_deg = _error(coarse.theta, narrow)
     assert dy_cm > 8.0 or psi_deg > 3.0
     picked = pick_start(coarse_contexts, contexts, coarse, IDENTITY, SETTINGS)
-    assert picked is not coarse and picked.candidates.shape[0] > coarse.candidates.shape[0]
+    assert picked is not coarse
+    assert picked.candidates.shape[0] > coarse.candidates.shape[0]
     dy_cm, psi_deg = _error(picked.theta, narrow)
-    assert dy_cm < 3.0 and psi_deg < 1.0
+    assert dy_cm < 3.0
+    assert psi_deg < 1.0
