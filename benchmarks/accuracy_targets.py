@@ -69,6 +69,7 @@ def main() -> None:
     parser.add_argument(
         "--setup",
         default="default",
+        choices=sorted({"default", *(setup.name for setup in SETUPS)}),
         help="a sensor setup of benchmarks/accuracy_setups.py (default, m750d-20m, aperture70-256, height1200, ...)",
     )
     args = parser.parse_args()

@@ -3,7 +3,7 @@
 Usage (prints markdown for docs/benchmarks.md):
 
     .venv/bin/python benchmarks/rigid6_search.py --cases 0,1,2,3,4,5,6,7,8,9 --frames 12 \\
-        --variants "powell powell-local parabolic parabolic:step_px=1.5"
+        --variants "powell parabolic parabolic:step_px=1.5"
 
 Per case of ``accuracy_rigid6.py`` (:func:`accuracy_rigid6.case_dataset`, realistic world): the 4-parameter
 calibration once, then for each variant the stage as ``calibrate --model rigid6`` runs it without a mount

@@ -380,3 +380,5 @@ def test_the_parabolic_search_finds_a_bowls_minimum_in_few_evaluations_and_never
     assert np.all(np.abs(z) <= box)
     with pytest.raises(CalibrationError, match="search"):
         Rigid6Settings(search="newton")
+    with pytest.raises(CalibrationError, match="min_step_px"):
+        Rigid6Settings(step_px=0.5, min_step_px=1.0)

@@ -41,7 +41,7 @@ def test_the_default_fan_holds_the_cloud_and_the_start_is_untouched() -> None:
     assert coarse.candidates.shape[1] == 4
     assert coarse.candidates.shape[0] >= 1
     assert np.array_equal(coarse.candidates[0], coarse.theta)
-    assert pick_start(contexts, contexts, coarse, IDENTITY, SETTINGS) is coarse
+    assert pick_start(contexts, contexts, coarse, start=IDENTITY, settings=SETTINGS) is coarse
 
 
 def test_on_a_70_degree_fan_the_start_is_chosen_in_the_true_basin(narrow: Dataset) -> None:
@@ -52,9 +52,14 @@ def test_on_a_70_degree_fan_the_start_is_chosen_in_the_true_basin(narrow: Datase
     # the coarse score alone squeezes the cloud into the fan: a wrong basin, decimetres and degrees off
     dy_cm, psi_deg = _error(coarse.theta, narrow)
     assert dy_cm > 8.0 or psi_deg > 3.0
-    picked = pick_start(coarse_contexts, contexts, coarse, IDENTITY, SETTINGS)
+    picked = pick_start(coarse_contexts, contexts, coarse, start=IDENTITY, settings=SETTINGS)
     assert picked is not coarse
     assert picked.candidates.shape[0] > coarse.candidates.shape[0]
     dy_cm, psi_deg = _error(picked.theta, narrow)
     assert dy_cm < 3.0
     assert psi_deg < 1.0
+    # CoarseResult's contract holds for the pick: theta is the first candidate, its score the cheap score there
+    np.testing.assert_array_equal(picked.candidates[0], picked.theta)
+    assert picked.candidate_scores.shape == (picked.candidates.shape[0],)
+    assert np.all(np.isfinite(picked.candidate_scores))
+    assert picked.score == picked.candidate_scores[0] != coarse.score

@@ -1,9 +1,11 @@
 """A fan narrower than the 3D sonar's view warns (docs/design/calib.md, "Setups nobody tuned on, session 10"): on
 a 70 deg fan over the blocks scene the calibration passed 11-17 cm and 3.5-5.4 deg off with every other check
-content, and the share of the cloud beside the fan is what tells such a setup."""
+content (before the narrow-fan start rule), and the share of the cloud beyond the fan's aperture, in the 3D
+sonar's own azimuth, is what tells such a setup."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +13,7 @@ import pytest
 
 from fls3d.calib.checks import Overlap, beyond_aperture_share
 from fls3d.calib.verdict import VerdictThresholds, judge
+from fls3d.geometry import Calibration
 from fls3d.sim import SimConfig, simulate, with_setup
 
 LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
@@ -39,7 +42,7 @@ def _verdict(beyond: float) -> tuple[str, tuple[str, ...], dict[str, float | boo
 def test_a_cloud_beside_the_fan_warns() -> None:
     status, reasons, figures = _verdict(0.19)
     assert status == "warn"
-    assert "19 % of the 3D sonar's points fall beside the FLS's 70 deg aperture" in reasons[0]
+    assert "19 % of the 3D sonar's points lie beyond the FLS's 70 deg aperture" in reasons[0]
     assert figures["beyond_aperture"] == pytest.approx(0.19)
 
 
@@ -56,15 +59,15 @@ def blocks() -> SimConfig:
 
 
 def test_the_default_fan_holds_the_whole_cloud_and_a_70_degree_fan_does_not(blocks: SimConfig) -> None:
+    # the share reads the two sensors' views, not a theta: a mount yawed 30 deg on the default fan (whose
+    # +-65 deg holds the 3D-15's +-45 deg) is as content as a straight one; only a narrower fan trips it
     wide = simulate(blocks)
-    assert wide.truth is not None
-    theta = wide.truth.calibration.as_array()
-    assert beyond_aperture_share(wide.frames(), theta, wide.fan) == 0.0
-    # the extreme theta of the random benchmark's draws (d_y 0.5 m, psi 15 deg, scales 1.1) turns some of the
-    # near points out of the default fan, but stays below the warning's 12 %
-    extreme = beyond_aperture_share(wide.frames(), np.array([0.5, math.radians(15.0), 1.1, 1.1]), wide.fan)
-    assert 0.0 < extreme < VerdictThresholds().beyond_aperture_warn
+    assert beyond_aperture_share(wide.frames(), wide.fan) == 0.0
+    yawed = simulate(
+        dataclasses.replace(blocks, theta=Calibration(dy=0.5, psi=math.radians(30.0), s_r=1.0, s_alpha=1.0))
+    )
+    assert beyond_aperture_share(yawed.frames(), yawed.fan) == 0.0
     narrow_config, _ = with_setup(blocks, hfov_deg=70.0)
     narrow = simulate(narrow_config)
-    share = beyond_aperture_share(narrow.frames(), theta, narrow.fan)
-    assert 0.1 < share < 0.4  # the 3D-15 sees 90 deg: about a fifth of its points lie beyond +-35 deg
+    share = beyond_aperture_share(narrow.frames(), narrow.fan)
+    assert VerdictThresholds().beyond_aperture_warn < share < 0.4  # about a fifth of the 3D-15's points

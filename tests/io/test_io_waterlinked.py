@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -146,6 +147,19 @@ def test_a_recording_cut_short_keeps_its_complete_pings_and_says_so(
     assert main(["extract", str(cut), "--out", str(tmp_path / "ds")]) == 0
     assert "warning: the recording ends inside a packet" in capsys.readouterr().err
     assert len(read_native(tmp_path / "ds").clouds) == len(kept.clouds)
+
+
+def test_a_damaged_length_field_mid_file_is_an_error_not_a_cut_recording(tmp_path: Path) -> None:
+    # no checksum covers the length field: inflated, it reads on to the end of the file like a cut last packet,
+    # but the tail is far longer than any packet, so it is damage, never a recording cut short
+    data = bytearray(RECORDING.read_bytes())
+    first = struct.unpack("<I", data[4:8])[0]
+    second = first + struct.unpack("<I", data[first + 4 : first + 8])[0]  # the third packet's offset
+    data[second + 4 : second + 8] = struct.pack("<I", len(data))
+    damaged = tmp_path / "damaged.sonar"
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match=rf"damaged\.sonar: damaged or truncated: packet 2 at byte {second}"):
+        read_sonar_recording(damaged)
 
 
 def test_a_damaged_packet_names_the_packet(tmp_path: Path) -> None:

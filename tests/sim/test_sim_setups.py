@@ -129,3 +129,14 @@ def test_world_anchored_speckle_covers_a_long_range_fan() -> None:
     )
     assert n <= size
     assert np.array_equal(near, clipped)
+
+
+def test_cli_refuses_an_aperture_the_paper_snapshot_cannot_store(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the snapshot stores no aperture: read back it would be the paper's 130 deg, silently
+    code = main(["simulate", str(tmp_path / "x"), "-n", "1", "--format", "paper", "--hfov", "70"])
+    err = capsys.readouterr().err
+    assert code != 0
+    assert "stores no aperture or beam count" in err
+    assert not (tmp_path / "x").exists()

@@ -55,9 +55,10 @@ from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import coverage_loss, evaluate, loss_inputs
 from fls3d.calib.selection import select_points
 from fls3d.calib.settings import CalibrationSettings
+from fls3d.calib.start_pick import beside_fan_count
 from fls3d.data import Dataset, Frame
 from fls3d.features import WHOLE_TARGET_PERCENTILE
-from fls3d.geometry import FanGeometry, project_points
+from fls3d.geometry import FanGeometry
 
 __all__ = [
     "CONTRAST_SHIFTS",
@@ -861,22 +862,18 @@ def _contrast(at_result: float, at_wrong: Sequence[float]) -> float:
     return at_result / max(max(at_wrong), _CONTRAST_FLOOR)
 
 
-def beyond_aperture_share(frames: Sequence[Frame], theta: NDArray[np.float64], fan: FanGeometry) -> float:
-    """Share of ``frames``' finite cloud points that ``theta`` puts beside the FLS fan: within its displayed range
-    but beyond its azimuth edges (0 to 1; NaN without points).
+def beyond_aperture_share(frames: Sequence[Frame], fan: FanGeometry) -> float:
+    """Share of ``frames``' finite cloud points, within the fan's display range, whose azimuth in the 3D sonar's
+    own frame (``atan2(y, x)``, FRD) lies beyond the FLS's half aperture (0 to 1; NaN without points).
 
-    A fan at least as wide as the 3D sonar's view (the default 130 deg against the 3D-15's 90) has none. A narrower
-    one (an M1200d's 70 deg) cuts objects the cloud still shows; the fit can then squeeze the cloud into the fan
-    and match those objects with the wrong blobs (docs/design/calib.md, "Setups nobody tuned on, session 10").
+    It reads the two sensors' views, not a theta (:func:`fls3d.calib.start_pick.beside_fan_count`), so a yawed
+    mount on a fan wider than the cloud never trips it: 0 on the default 130 deg fan, whose +-65 deg holds the
+    3D-15's +-45 deg. A narrower fan (an M750d's 1.2 MHz 70 deg) cuts objects the cloud still shows, and the
+    fit can squeeze the cloud into the fan (docs/design/calib.md, "Setups nobody tuned on, session 10").
     """
     beside = total = 0
     for frame in frames:
         points = np.asarray(frame.cloud.points, dtype=np.float64)
-        points = points[np.isfinite(points).all(axis=1)]
-        if points.shape[0] == 0:
-            continue
-        projection = project_points(points, theta, fan)
-        in_range = (projection.range_m >= fan.range_min) & (projection.range_m < fan.range_max)
-        beside += int(np.count_nonzero(in_range & (np.abs(projection.azimuth) > fan.half_fov)))
-        total += points.shape[0]
+        counted = beside_fan_count(points[:, 0], points[:, 1], fan)
+        beside, total = beside + counted[0], total + counted[1]
     return beside / total if total else math.nan

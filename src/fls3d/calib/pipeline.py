@@ -25,6 +25,7 @@ import functools
 import hashlib
 import json
 import math
+import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent import futures as concurrent_futures
@@ -614,7 +615,9 @@ def calibrate_dataset(
         if not contexts:
             raise _no_target_error(selected, reasons, dataset.fan.range_max)
         coarse = coarse_search(contexts[: settings.coarse.n_frames], start_theta, settings.coarse, settings.optimizer)
-        coarse = pick_start(contexts[: settings.coarse.n_frames], contexts, coarse, start_theta, settings)
+        coarse = pick_start(
+            contexts[: settings.coarse.n_frames], contexts, coarse, start=start_theta, settings=settings
+        )
         contexts = [context.without_coarse() for context in contexts]  # the maps live only during the stage
         progress("coarse", 1, 1)
         if after_coarse is not None:
@@ -885,7 +888,7 @@ def calibrate_dataset(
         cloud_convention=convention,
         slide_ratio=slide_ratio,
         trend=trend,
-        beyond_aperture=beyond_aperture_share(verdict_frames, consolidated.theta, dataset.fan),
+        beyond_aperture=beyond_aperture_share(verdict_frames, dataset.fan),
     )
     progress("verdict", 1, 1)
     return CalibrationResult(
@@ -1105,11 +1108,20 @@ def _setup_checks(
 def _started(work: Callable[[], _T]) -> Callable[[], _T]:
     """Start ``work`` in a thread now; the returned function waits for its result (and raises its error).
 
-    The thread ends with the work: should the run fail before the result is asked for, it finishes on its own.
+    The thread is a daemon: should the run fail or be interrupted before the result is asked for, the process
+    exits without waiting for the work (an executor's thread would be joined at exit, seconds after Ctrl-C).
     """
-    pool = concurrent_futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="fls3d-beside")
-    future = pool.submit(work)
-    pool.shutdown(wait=False)
+    future: concurrent_futures.Future[_T] = concurrent_futures.Future()
+
+    def run() -> None:
+        if not future.set_running_or_notify_cancel():
+            return
+        try:
+            future.set_result(work())
+        except BaseException as error:  # the error is raised again where the result is asked for
+            future.set_exception(error)
+
+    threading.Thread(target=run, name="fls3d-beside", daemon=True).start()
     return future.result
 
 

@@ -181,6 +181,11 @@ class Rigid6Settings:
                 raise CalibrationError(f"rigid6 {name} must be a positive number, got {value!r}")
         if self.max_evals < 10:
             raise CalibrationError(f"rigid6 max_evals must be at least 10, got {self.max_evals}")
+        if self.min_step_px > self.step_px:
+            # the probe step only halves down to the minimum: a minimum above the first step would grow it
+            raise CalibrationError(
+                f"rigid6 min_step_px ({self.min_step_px!r}) must not exceed step_px ({self.step_px!r})"
+            )
 
 
 @dataclass(frozen=True)

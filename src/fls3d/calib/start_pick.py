@@ -23,13 +23,14 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from fls3d.calib.coarse import CoarseResult, coarse_search
+from fls3d.calib.coarse import CoarseResult, cheap_score, coarse_search
 from fls3d.calib.context import FrameContext
 from fls3d.calib.optimize import refine_jointly
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import estimate_weights
+from fls3d.geometry import FanGeometry
 
-__all__ = ["NARROW_FAN_SHARE", "beside_fan_share", "pick_start"]
+__all__ = ["NARROW_FAN_SHARE", "beside_fan_count", "beside_fan_share", "pick_start"]
 
 NARROW_FAN_SHARE = 0.05
 """Share of the selected points beyond the fan's half aperture (:func:`beside_fan_share`) above which
@@ -39,20 +40,27 @@ _DESCENTS = 4
 _DISTINCT_STEPS = 1.0
 
 
-def beside_fan_share(contexts: Sequence[FrameContext]) -> float:
-    """Share of the ``contexts``' selected points, within the fan's range, whose azimuth in the 3D sonar's own
-    frame (``atan2(y, x)``, FRD) lies beyond the FLS's half aperture (0 to 1; 0 without points).
+def beside_fan_count(x: NDArray[np.floating], y: NDArray[np.floating], fan: FanGeometry) -> tuple[int, int]:
+    """Of the points ``(x, y)`` (``(N,)`` each, metres, the 3D sonar's FRD frame) within the fan's display range,
+    how many have an azimuth ``atan2(y, x)`` beyond the FLS's half aperture, and how many there are.
 
     It reads the sensors' geometry, not a theta: the 3D-15 sees +-45 deg, so through the default fan's +-65 deg
-    it is 0 for every mounting the search bounds allow up to psi 20 deg, and the rule below stays a no-op there
-    (the random benchmark's extreme draws included); through a 70 deg fan it is about a fifth.
+    the count is 0 for every mounting the search bounds allow up to psi 20 deg; through a 70 deg fan about a
+    fifth of the points lie beyond it. Non-finite points are not counted.
     """
+    finite = np.isfinite(x) & np.isfinite(y)
+    reach = finite & (np.hypot(x, y) < fan.range_max)
+    azimuth = np.abs(np.arctan2(y[reach], x[reach]))
+    return int(np.count_nonzero(azimuth > fan.half_fov)), int(np.count_nonzero(reach))
+
+
+def beside_fan_share(contexts: Sequence[FrameContext]) -> float:
+    """Share of the ``contexts``' selected points, within the fan's range, whose azimuth in the 3D sonar's own
+    frame lies beyond the FLS's half aperture (:func:`beside_fan_count`; 0 to 1, 0 without points)."""
     beside = total = 0
     for context in contexts:
-        reach = np.hypot(context.x, context.y) < context.fan.range_max
-        azimuth = np.abs(np.arctan2(context.y[reach], context.x[reach]))
-        beside += int(np.count_nonzero(azimuth > context.fan.half_fov))
-        total += int(np.count_nonzero(reach))
+        counted = beside_fan_count(context.x, context.y, context.fan)
+        beside, total = beside + counted[0], total + counted[1]
     return beside / total if total else 0.0
 
 
@@ -66,6 +74,7 @@ def pick_start(
     coarse_contexts: Sequence[FrameContext],
     contexts: Sequence[FrameContext],
     coarse: CoarseResult,
+    *,
     start: NDArray[np.float64],
     settings: CalibrationSettings,
 ) -> CoarseResult:
@@ -80,8 +89,9 @@ def pick_start(
 
     Returns:
         ``coarse`` itself when at most :data:`NARROW_FAN_SHARE` of the coarse frames' points lie beyond the fan's
-        aperture or it found no second basin; else a copy whose ``theta`` is the end of the best descent (and whose
-        ``candidates`` hold every basin tried).
+        aperture or it found no second basin; else a copy whose ``theta`` is the end of the best descent, whose
+        ``score`` is the cheap score there, and whose ``candidates`` are that theta then every basin tried, with
+        their cheap scores.
     """
     if not coarse_contexts or beside_fan_share(coarse_contexts) <= NARROW_FAN_SHARE:
         return coarse
@@ -109,10 +119,24 @@ def pick_start(
             theta, loss = descent.theta, descent.loss
         if loss < best_loss:
             best_theta, best_loss = theta, loss
+    # the result keeps CoarseResult's contract: its score is the cheap score (the run's coarse settings) of its
+    # theta, which is the first candidate, so calibration.json's coarse score and the setup checks' bases
+    # belong to the theta the run starts from
+    tried = np.array([best_theta, *basins], dtype=np.float64).reshape(-1, 4)
+    scores = cheap_score(
+        coarse_contexts,
+        tried,
+        n_points=settings.coarse.n_points,
+        truncation_m=settings.coarse.truncation_m,
+        brightness_weight=settings.coarse.brightness_weight,
+        edge_weight=settings.coarse.edge_weight,
+        edge_points=settings.coarse.edge_points,
+    )
     return dataclasses.replace(
         coarse,
         theta=np.asarray(best_theta, dtype=np.float64),
-        candidates=np.array(basins, dtype=np.float64).reshape(-1, 4),
-        candidate_scores=np.full(len(basins), np.nan),
-        n_grid=coarse.n_grid + dark.n_grid,
+        score=float(scores[0]),
+        candidates=tried,
+        candidate_scores=np.asarray(scores, dtype=np.float64),
+        n_grid=coarse.n_grid + dark.n_grid + len(tried),
     )

@@ -110,6 +110,8 @@ class VerdictThresholds:
             clean world's reversed lively clouds (0.74 / 0.51, 20 cm off): docs/benchmarks.md, "Issue 11 verdict,
             session 7".
         trend_min_frames: with fewer frames in the median the trend is not tested (no power) and the figures say so.
+        beyond_aperture_warn: share of the cloud's points beyond the FLS's aperture (in the 3D sonar's azimuth)
+            above which the run warns: a fan narrower than the 3D sonar's view is less certain.
     """
 
     coverage_fail: float = 0.2
@@ -231,7 +233,7 @@ def judge(
         slide_ratio: the lateral-slide ratio of the held-out frames (:class:`VerdictThresholds`; NaN: not measured).
         trend: the per-frame estimates against time (:func:`~fls3d.calib.trend.frame_trend`; ``None``: not measured).
         thresholds: the thresholds (defaults: :class:`VerdictThresholds`).
-        beyond_aperture: share of the cloud's points the result puts beside the FLS fan, beyond its azimuth edges
+        beyond_aperture: share of the cloud's points beyond the FLS's aperture in the 3D sonar's own azimuth
             (:func:`~fls3d.calib.checks.beyond_aperture_share`; NaN: not measured).
     """
     limits = thresholds or VerdictThresholds()
@@ -419,13 +421,14 @@ def judge(
     if math.isfinite(beyond_aperture):
         figures["beyond_aperture"] = beyond_aperture
         if beyond_aperture > limits.beyond_aperture_warn:
-            # Measured (docs/design/calib.md, session 10): a 70 deg fan over the blocks scene (seed 0, 256 and 512
-            # beams) passed 11-17 cm and 3.5-5.4 deg off, every other check content; nothing else in the run shows it.
+            # Measured (docs/design/calib.md, session 10): through a 70 deg fan over the blocks scene the search
+            # ended 11-17 cm off with every check content before the narrow-fan start rule (calib.start_pick);
+            # with it 0.2-1.9 cm, once with the truth outside the interval: a narrow fan is less certain
             warns.append(
-                f"{100 * beyond_aperture:.0f} % of the 3D sonar's points fall beside the FLS's "
-                f"{math.degrees(hfov):.0f} deg aperture: objects cut by the fan's edges can pull psi and s_alpha "
-                "onto the wrong blobs (on simulated blocks seen through a 70 deg fan: 11-17 cm and 3.5-5.4 deg off "
-                "with every other check passing); check the overlays, or keep the objects well inside the fan"
+                f"{100 * beyond_aperture:.0f} % of the 3D sonar's points lie beyond the FLS's "
+                f"{math.degrees(hfov):.0f} deg aperture (in the 3D sonar's own azimuth): the fan cuts objects the "
+                "cloud still shows, which can pull psi and s_alpha onto the wrong blobs (on simulated blocks seen "
+                "through a 70 deg fan the result was 0.2-1.9 cm off, once outside its interval); check the overlays"
             )
     fails += unspecific
     warns += unspecific_warns

@@ -170,6 +170,12 @@ def simulate(
         scene=SceneConfig(kind=scene.value),
         trajectory=motion,
     )
+    if dataset_format is DatasetFormat.paper and (hfov is not None or beams is not None):
+        # the snapshot layout stores images and clouds only: its readers assume the paper's 130 deg, 512-beam fan
+        raise typer.BadParameter(
+            "the paper snapshot format stores no aperture or beam count (its readers assume the paper's 130 deg, "
+            "512 beams): use --format native or bag for --hfov / --beams"
+        )
     config = _with_setup(config, range_max=range_max, hfov=hfov, beams=beams, height=height, scene_scale=scene_scale)
     if theta is not None:
         config = dataclasses.replace(config, theta=parse_theta(theta, option="--theta"))
@@ -236,6 +242,9 @@ def simulate(
         f"s_alpha {c.s_alpha:.4f}; time offset {truth.time_offset_s:+.3f} s -> {out / 'truth' / 'calibration.toml'}\n"
         f"a tape-measured 'manual' calibration for comparison -> {out / 'truth' / 'manual.toml'}"
     )
+    if dataset_format is DatasetFormat.paper and range_max is not None:
+        # the snapshot stores no display range: its readers take 6 m unless told
+        typer.echo(f"note: the snapshot stores no range: read it back with --range-max {range_max:g}")
 
 
 def _with_setup(

@@ -194,6 +194,7 @@ def iter_range_images(path: Path | str, *, counts: dict[str, int] | None = None)
     try:
         with open(source, "rb") as handle:
             packet = 0
+            largest = 0  # bytes of the largest complete packet so far
             while True:
                 offset = handle.tell()
                 try:
@@ -205,14 +206,18 @@ def iter_range_images(path: Path | str, *, counts: dict[str, int] | None = None)
                     packet += 1
                     continue
                 except ValueError as error:
-                    if packet > 0 and str(error).startswith("Incomplete") and not handle.read(1):
+                    tail = source.stat().st_size - offset
+                    if packet > 0 and str(error).startswith("Incomplete") and not handle.read(1) and tail <= largest:
                         # the file ends inside this packet: a recording cut short (power, a full disk); the
-                        # complete packets before it are the recording, so they are kept and the cut counted
-                        tally["truncated_tail_bytes"] = source.stat().st_size - offset
+                        # complete packets before it are the recording, so they are kept and the cut counted. A
+                        # tail longer than the largest packet read is no cut packet but a damaged length field
+                        # mid-file (the format has no checksum) that read on to the end: an error, as below
+                        tally["truncated_tail_bytes"] = tail
                         break
                     what = "not a Range Image Protocol recording" if packet == 0 else "damaged or truncated"
                     raise DatasetError(f"{source}: {what}: packet {packet} at byte {offset}: {error}") from error
                 packet += 1
+                largest = max(largest, handle.tell() - offset)
                 if isinstance(message, rip.RangeImage):
                     tally["range_images"] += 1
                     waiting.append(message)
