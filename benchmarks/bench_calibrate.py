@@ -170,7 +170,7 @@ def main() -> None:
                 {**frame.result.to_dict(), "accepted": frame.accepted, "reason": frame.reason}
                 for frame in result.frames
             ]
-            options.save.write_text(json.dumps(_without_seconds(record), indent=1, sort_keys=True))
+            options.save.write_text(json.dumps(without_seconds(record), indent=1, sort_keys=True))
         print(
             f"| calibrate_dataset, {options.big_frames} frames, --jobs {options.jobs} | {total:.1f} s wall, "
             f"{cpu:.1f} s CPU of the process and its workers ({result.frames_used}/{result.frames_total} frames "
@@ -205,12 +205,12 @@ def main() -> None:
             pstats.Stats(profiler).sort_stats("cumulative").print_stats(options.profile_big)
 
 
-def _without_seconds(record: Any) -> Any:
+def without_seconds(record: Any) -> Any:
     """``record`` without its wall-time fields (they differ from run to run), for comparing two runs' results."""
     if isinstance(record, dict):
-        return {key: _without_seconds(value) for key, value in record.items() if key != "seconds"}
+        return {key: without_seconds(value) for key, value in record.items() if key != "seconds"}
     if isinstance(record, list):
-        return [_without_seconds(value) for value in record]
+        return [without_seconds(value) for value in record]
     return record
 
 

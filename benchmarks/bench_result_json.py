@@ -17,23 +17,15 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import psutil
 
+from bench_calibrate import without_seconds  # the same comparison as bench_calibrate --save
 from fls3d.calib import calibrate_dataset
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
 _FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])
-
-
-def _without_seconds(record: Any) -> Any:
-    if isinstance(record, dict):
-        return {key: _without_seconds(value) for key, value in record.items() if key != "seconds"}
-    if isinstance(record, list):
-        return [_without_seconds(value) for value in record]
-    return record
 
 
 def _tree_cpu_s() -> float:
@@ -67,7 +59,7 @@ def main() -> None:
     record["frames"] = [
         {**frame.result.to_dict(), "accepted": frame.accepted, "reason": frame.reason} for frame in result.frames
     ]
-    options.out.write_text(json.dumps(_without_seconds(record), indent=1, sort_keys=True))
+    options.out.write_text(json.dumps(without_seconds(record), indent=1, sort_keys=True))
     assert data.truth is not None
     error = (result.calibration.as_array() - data.truth.calibration.as_array()) * _FACTORS
     print(
