@@ -53,7 +53,9 @@ def test_scene_scale_moves_the_bodies_out_and_the_vehicle_up() -> None:
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"range_max": 1.0}, "--range-max above 4.2 m"),
+        ({"range_max": 1.0}, "use --scene-scale 0.19 or a --range-max above 4.2 m"),
+        ({"range_max": 0.5}, "sees none of the scene: .*; use a --range-max above 4.2 m"),  # 0.095 < the 0.1 limit
+        ({"hfov_deg": 5.0}, "they lie beside the fan: use an --hfov above 23 deg"),  # in range, missed in bearing
         ({"range_max": -3.0}, "--range-max must lie in 0.5-200 metres"),
         ({"hfov_deg": 200.0}, "--hfov must lie in 5-180 degrees"),
         ({"beams": 3}, "--beams must lie in 8-2048"),

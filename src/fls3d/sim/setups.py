@@ -22,6 +22,9 @@ from fls3d.sim.scene import Box, Cylinder, Sphere, default_scene
 
 __all__ = ["RANGE_MAX_LIMITS_M", "SceneCoverage", "SetupError", "scene_coverage", "with_setup"]
 
+_SCENE_SCALE_LIMITS = (0.1, 20.0)
+"""The --scene-scale factors accepted (the bodies moved out or in, their sizes kept)."""
+
 RANGE_MAX_LIMITS_M = (0.5, 200.0)
 """Display ranges :func:`with_setup` accepts, metres (the FLS on the market reach 0.5-150 m)."""
 _HFOV_LIMITS_DEG = (5.0, 180.0)
@@ -128,7 +131,7 @@ def with_setup(
     _check_range("--hfov", hfov_deg, _HFOV_LIMITS_DEG, "degrees")
     _check_count("--beams", beams, _BEAM_LIMITS, "beams")
     _check_count("--height", height, _HEIGHT_LIMITS_PX, "pixels")
-    _check_range("--scene-scale", scene_scale, (0.1, 20.0), "(a factor)")
+    _check_range("--scene-scale", scene_scale, _SCENE_SCALE_LIMITS, "(a factor)")
     if any(option is not None for option in (range_max, hfov_deg, beams, height)):
         old = config.fan
         try:
@@ -155,11 +158,7 @@ def with_setup(
     if coverage.inside == 0:
         nearest = min(r for r, _ in coverage.outside) if coverage.outside else math.nan
         farthest = max(r for r, _ in coverage.outside) if coverage.outside else math.nan
-        hint = (
-            f"use --scene-scale {0.8 * config.fan.range_max / farthest:.2g} or a --range-max above {farthest:.1f} m"
-            if math.isfinite(farthest)
-            else "the scene has no objects"
-        )
+        hint = _coverage_hint(coverage.outside, config.fan) if coverage.outside else "the scene has no objects"
         raise SetupError(
             f"the FLS fan sees none of the scene: {coverage.describe()} (objects {nearest:.1f}-{farthest:.1f} m "
             f"away); {hint}"
@@ -170,6 +169,18 @@ def with_setup(
             f"{config.sonar3d.range_max:g} m): nothing to calibrate on; use a smaller --scene-scale"
         )
     return config, coverage
+
+
+def _coverage_hint(outside: tuple[tuple[float, float], ...], fan: FanGeometry) -> str:
+    """What would bring objects at ``outside`` (``(range_m, bearing_rad)`` each) into ``fan``: a wider aperture for
+    the ones within its range but beside it, else a longer range or (where the limit allows) a nearer scene."""
+    in_range = [abs(bearing) for r, bearing in outside if fan.range_min <= r < fan.range_max]
+    if in_range:
+        return f"they lie beside the fan: use an --hfov above {2 * math.degrees(min(in_range)) + 5:.0f} deg"
+    farthest = max(r for r, _ in outside)
+    scale = 0.8 * fan.range_max / farthest
+    nearer = f"--scene-scale {scale:.2g} or " if scale >= _SCENE_SCALE_LIMITS[0] else ""
+    return f"use {nearer}a --range-max above {farthest:.1f} m"
 
 
 def _check_range(option: str, value: float | None, limits: tuple[float, float], unit: str) -> None:
