@@ -33,8 +33,7 @@ import numpy as np
 from fls3d.calib import CalibrationSettings, calibrate_dataset, pipeline
 from fls3d.calib.optimize import frame_objective, refine_jointly
 from fls3d.sim import SceneConfig, SimConfig, simulate
-
-PAIRS = [(i, j) for i in range(4) for j in range(i, 4)]
+from wall_valley import unit_quadratic  # the valley study's fit, reused
 
 
 def relative(theta: np.ndarray, truth: np.ndarray) -> str:
@@ -113,16 +112,10 @@ def main() -> None:
         half = np.array([0.03, math.radians(0.6), 0.015 * truth[2], 0.015 * truth[3]])
         unit = np.random.default_rng(7).uniform(-1.0, 1.0, (args.samples, 4))
         values = np.array([joint(truth + half * u) for u in unit])
-        design = np.column_stack([np.ones(len(unit)), unit, *[unit[:, i] * unit[:, j] for i, j in PAIRS]])
-        coef = np.linalg.lstsq(design, values, rcond=None)[0]
-        hessian = np.zeros((4, 4))
-        for (i, j), c in zip(PAIRS, coef[5:], strict=True):
-            hessian[i, j] += c if i != j else 2 * c
-            hessian[j, i] += c if i != j else 0.0
-        vertex = truth + half * np.linalg.solve(hessian, -coef[1:5])
+        gradient, hessian, residual = unit_quadratic(values, unit)
+        vertex = truth + half * np.linalg.solve(hessian, -gradient)
         weak = np.linalg.eigh(hessian)[1][:, 0] * half
         weak = weak / weak[0] * 0.01
-        residual = float(np.std(values - design @ coef))
         print(
             f"  4-D quadratic of J around the truth: vertex {relative(vertex, truth)}, residual rms {residual:.3f} "
             f"(J spans {np.ptp(values):.2f}); weakest direction per cm of d_y {relative(truth + weak, truth)}"

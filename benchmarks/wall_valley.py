@@ -52,15 +52,22 @@ PAIRS = [(i, j) for i in range(4) for j in range(i, 4)]
 PIXEL = np.array([0.01, math.radians(0.1), 0.002, 0.005])  # cm, 0.1 deg, 0.2 %, 0.5 %: a pixel's worth
 
 
-def quadratic(values: np.ndarray, unit: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(gradient, Hessian) at the box centre in physical units of the least-squares quadratic through values."""
+def unit_quadratic(values: np.ndarray, unit: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(gradient, Hessian, residual RMS) at the centre of the least-squares 4-D quadratic through ``values`` at the
+    ``(N, 4)`` sample offsets ``unit`` (the box's half-widths as units)."""
     design = np.column_stack([np.ones(len(unit)), unit, *[unit[:, i] * unit[:, j] for i, j in PAIRS]])
     coef = np.linalg.lstsq(design, values, rcond=None)[0]
     hessian = np.zeros((4, 4))
     for (i, j), c in zip(PAIRS, coef[5:], strict=True):
         hessian[i, j] += c if i != j else 2 * c
         hessian[j, i] += c if i != j else 0.0
-    return coef[1:5] / half, hessian / np.outer(half, half)
+    return coef[1:5], hessian, float(np.std(values - design @ coef))
+
+
+def quadratic(values: np.ndarray, unit: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(gradient, Hessian) at the box centre in physical units of the least-squares quadratic through values."""
+    gradient, hessian, _ = unit_quadratic(values, unit)
+    return gradient / half, hessian / np.outer(half, half)
 
 
 def offsets(delta: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -56,7 +56,7 @@ from fls3d.calib.losses import coverage_loss, evaluate, loss_inputs
 from fls3d.calib.selection import select_points
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.start_pick import beside_fan_count
-from fls3d.data import Dataset, Frame
+from fls3d.data import Dataset, Frame, spread_positions
 from fls3d.features import WHOLE_TARGET_PERCENTILE
 from fls3d.geometry import FanGeometry
 
@@ -268,12 +268,6 @@ result (0.5 m and 8 deg on a 6 m fan: well beyond a good run's error, within its
 _CHECK_POINTS = 100
 
 
-def _spread(count: int, wanted: int) -> list[int]:
-    if count <= wanted:
-        return list(range(count))
-    return sorted(set(np.linspace(0, count - 1, wanted).round().astype(int).tolist()))
-
-
 def _contexts(
     pairs: Sequence[tuple[Frame, NDArray[np.generic]]], dataset: Dataset, settings: CalibrationSettings
 ) -> list[FrameContext | None]:
@@ -347,7 +341,7 @@ def cloud_units_hint(frames: Sequence[Frame], *, range_max_m: float, wanted: int
     ``range_max_m`` (the FLS display range, metres) and a unit of :data:`_UNITS` brings it within 0.1-2 times it.
     """
     ranges = []
-    for position in _spread(len(frames), wanted):
+    for position in spread_positions(len(frames), wanted):
         points = np.asarray(frames[position].cloud.points, dtype=np.float64)
         if points.size:
             ranges.append(np.hypot(points[:, 0], points[:, 1]))

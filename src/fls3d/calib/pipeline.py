@@ -64,7 +64,7 @@ from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_u
 from fls3d.calib.trend import frame_trend
 from fls3d.calib.verdict import SLIDE_NEAR_SHARE, Verdict, judge
 from fls3d.calib.weights import LossWeights, estimate_weights
-from fls3d.data import Dataset, Frame, FrameSequence
+from fls3d.data import Dataset, Frame, FrameSequence, spread_positions
 from fls3d.geometry import Calibration, FanGeometry
 
 __all__ = [
@@ -420,7 +420,7 @@ def _image_formation_interval(
     weighted = {name for name, weight in zip(weights.names, weights.weights, strict=True) if weight > 0}
     other = "mi" if "mi_psf" in weighted else "mi_psf"
     alternative = LossWeights((other,), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
-    chosen = [contexts[i] for i in _spread_positions(len(contexts), check.n_frames)]
+    chosen = [contexts[i] for i in spread_positions(len(contexts), check.n_frames)]
     moved = refine_jointly(chosen, theta, alternative, check, settings.optimizer).theta
     return _joint_interval(interval, moved - theta)
 
@@ -440,14 +440,8 @@ def _bridge(
     """
     if settings.bridge.n_frames == 0 or not contexts:
         return coarse_theta
-    chosen = [contexts[i] for i in _spread_positions(len(contexts), settings.bridge.n_frames)]
+    chosen = [contexts[i] for i in spread_positions(len(contexts), settings.bridge.n_frames)]
     return refine_jointly(chosen, coarse_theta, weights, settings.bridge, settings.optimizer).theta
-
-
-def _spread_positions(count: int, wanted: int) -> list[int]:
-    if count <= wanted:
-        return list(range(count))
-    return sorted(set(np.linspace(0, count - 1, wanted).round().astype(int).tolist()))
 
 
 def _probe_contexts(
@@ -486,7 +480,7 @@ def _probe_contexts(
     built: list[Frame] = []  # the contexts' frames (at most three times the frames kept; not read twice)
     reasons: Counter[str] = Counter()
     tried: set[int] = set()
-    for positions in (_spread_positions(len(frames), 3 * wanted), list(range(len(frames)))):
+    for positions in (spread_positions(len(frames), 3 * wanted), list(range(len(frames)))):
         for position in positions:
             if position in tried:
                 continue
@@ -506,7 +500,7 @@ def _probe_contexts(
         if contexts:
             break
     if len(contexts) > wanted:
-        kept = _spread_positions(len(contexts), wanted)
+        kept = spread_positions(len(contexts), wanted)
         contexts, built = [contexts[i] for i in kept], [built[i] for i in kept]
     if coarse:
         # the same context (looked up in this process's recent contexts, or built again: it is a deterministic
@@ -623,7 +617,7 @@ def calibrate_dataset(
         if after_coarse is not None:
             after_coarse(selected, contexts, coarse)
         weights = estimate_weights(
-            [contexts[i] for i in _spread_positions(len(contexts), settings.weights.n_frames)],
+            [contexts[i] for i in spread_positions(len(contexts), settings.weights.n_frames)],
             coarse.theta,
             settings.weights,
         )
@@ -654,7 +648,7 @@ def calibrate_dataset(
     offset_result: TimeOffsetResult | None = None
     if time_offset == "auto":
         progress("time offset", 0, 1)
-        positions = _spread_positions(len(selected), settings.time_offset.n_frames)
+        positions = spread_positions(len(selected), settings.time_offset.n_frames)
         offset_result = estimate_time_offset(
             dataset, centre, settings, cloud_indices=[selected[p].index for p in positions]
         )
@@ -809,7 +803,7 @@ def calibrate_dataset(
     def overlap_frames() -> list[Frame]:
         # the accepted frames (the joint refinement does not change which), spread over the recording
         accepted_frames = selected.where([inlier_of.get(cloud, False) for cloud in selected.cloud_index.tolist()])
-        return [accepted_frames[i] for i in _spread_positions(len(accepted_frames), _OVERLAP_FRAMES)]
+        return [accepted_frames[i] for i in spread_positions(len(accepted_frames), _OVERLAP_FRAMES)]
 
     setup: SetupChecks | None = None
     joint: JointEstimate | None = None
@@ -987,8 +981,8 @@ def _restarted(
 
 def _usable_positions(count: int, wanted: int) -> list[int]:
     """The positions :func:`_probe_contexts` builds when every frame is known to give a context."""
-    probed = _spread_positions(count, 3 * wanted)
-    return [probed[i] for i in _spread_positions(len(probed), wanted)]
+    probed = spread_positions(count, 3 * wanted)
+    return [probed[i] for i in spread_positions(len(probed), wanted)]
 
 
 @dataclass(frozen=True)
@@ -1172,7 +1166,7 @@ _SLIDE_LEVEL_STEPS = (2, 3, 4, 5, 6)
 def _held_out_folds(n_estimates: int, settings: CalibrationSettings) -> tuple[list[int], NDArray[np.intp]]:
     """The held-out check's frames (positions among the ``n_estimates`` estimated frames) and each estimated
     frame's fold (``-1`` for the frames not held out)."""
-    chosen = _spread_positions(n_estimates, settings.consolidation.held_out_frames)
+    chosen = spread_positions(n_estimates, settings.consolidation.held_out_frames)
     fold_of = np.full(n_estimates, -1, dtype=np.intp)
     for rank, position in enumerate(chosen):
         fold_of[position] = rank % settings.consolidation.folds

@@ -28,6 +28,7 @@ from fls3d.calib.context import FrameContext
 from fls3d.calib.optimize import refine_jointly
 from fls3d.calib.settings import CalibrationSettings
 from fls3d.calib.weights import estimate_weights
+from fls3d.data import spread_positions
 from fls3d.geometry import FanGeometry
 
 __all__ = ["NARROW_FAN_SHARE", "beside_fan_count", "beside_fan_share", "pick_start"]
@@ -62,12 +63,6 @@ def beside_fan_share(contexts: Sequence[FrameContext]) -> float:
         counted = beside_fan_count(context.x, context.y, context.fan)
         beside, total = beside + counted[0], total + counted[1]
     return beside / total if total else 0.0
-
-
-def _spread(contexts: Sequence[FrameContext], wanted: int) -> list[FrameContext]:
-    if len(contexts) <= wanted:
-        return list(contexts)
-    return [contexts[int(i)] for i in np.linspace(0, len(contexts) - 1, wanted).round().astype(np.intp)]
 
 
 def pick_start(
@@ -107,8 +102,12 @@ def pick_start(
             basins.append(np.asarray(candidate, dtype=np.float64))
     if len(basins) < 2:
         return coarse
-    weights = estimate_weights(_spread(contexts, settings.weights.n_frames), coarse.theta, settings.weights)
-    judged = _spread(contexts, max(1, settings.bridge.n_frames))
+    weights = estimate_weights(
+        [contexts[i] for i in spread_positions(len(contexts), settings.weights.n_frames)],
+        coarse.theta,
+        settings.weights,
+    )
+    judged = [contexts[i] for i in spread_positions(len(contexts), max(1, settings.bridge.n_frames))]
     best_theta, best_loss = coarse.theta, np.inf
     for basin in basins:
         theta, loss = basin, np.inf

@@ -7,7 +7,7 @@ consume them. Nothing here reads or writes a file.
 from fls3d.data.errors import DatasetError
 from fls3d.data.lazy import FrameSequence, LazyStream, stream_stamps_ns
 from fls3d.data.pairing import NS_PER_S, pair_by_timestamp
-from fls3d.data.selection import parse_frame_slice
+from fls3d.data.selection import parse_frame_slice, spread_positions
 from fls3d.data.types import Cloud, CornerLabel, Dataset, FlsPing, Frame, PointLabel, Sonar3DInfo, Truth
 
 __all__ = [
@@ -25,5 +25,6 @@ __all__ = [
     "Truth",
     "pair_by_timestamp",
     "parse_frame_slice",
+    "spread_positions",
     "stream_stamps_ns",
 ]

@@ -1,10 +1,12 @@
-"""Frame selection strings (``--frames 10:50:2``) parsed into Python slices."""
+"""Frame selection: strings (``--frames 10:50:2``) parsed into Python slices, and evenly spread positions."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from fls3d.data.errors import DatasetError
 
-__all__ = ["parse_frame_slice"]
+__all__ = ["parse_frame_slice", "spread_positions"]
 
 
 def parse_frame_slice(text: str) -> slice:
@@ -40,3 +42,11 @@ def parse_frame_slice(text: str) -> slice:
     if len(values) == 3 and values[2] == 0:
         raise DatasetError(f"frame selection {text!r}: step must not be zero")
     return slice(*values)
+
+
+def spread_positions(count: int, wanted: int) -> list[int]:
+    """At most ``wanted`` positions of ``range(count)``, evenly spread from the first to the last (all of them when
+    ``count <= wanted``), sorted and distinct: the frames a stage samples over a recording."""
+    if count <= wanted:
+        return list(range(count))
+    return sorted(set(np.linspace(0, count - 1, wanted).round().astype(int).tolist()))
