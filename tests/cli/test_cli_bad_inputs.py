@@ -85,6 +85,23 @@ def test_ctrl_c_outside_a_journalled_loop_still_says_interrupted(
     assert capsys.readouterr().err.strip().splitlines()[-1] == "interrupted"
 
 
+def test_an_earlier_reported_interruption_does_not_silence_a_later_one(
+    workspace: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # one process, two runs: the first command said what its Ctrl-C kept; the second's bare Ctrl-C must still speak
+    import fls3d.io.detect
+    from fls3d.cli._options import interrupted_exit
+
+    interrupted_exit()
+
+    def interrupt(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fls3d.io.detect, "read_dataset", interrupt)
+    assert main(["info", str(workspace / "sim")]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "interrupted"
+
+
 @pytest.mark.parametrize(("status", "warned"), [("fail", True), ("pass", False), (None, False)])
 def test_exporting_a_calibration_whose_run_failed_warns(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], status: str | None, warned: bool

@@ -15,6 +15,7 @@ __all__ = [
     "MaxGapOption",
     "TimeOffsetOption",
     "failed_verdict_warning",
+    "forget_interruption",
     "interrupted_exit",
     "interruption_reported",
     "parse_mount",
@@ -107,6 +108,15 @@ def interrupted_exit() -> typer.Exit:
     """
     _Interruption.reported = True
     return typer.Exit(130)
+
+
+def forget_interruption() -> None:
+    """Forget an earlier command's interruption report, so that :func:`fls3d.cli.app.main` judges each run alone.
+
+    A script or a test that calls ``main`` several times in one process would otherwise stay silent on a later
+    bare Ctrl-C because an earlier command had said what its own interruption kept.
+    """
+    _Interruption.reported = False
 
 
 def interruption_reported() -> bool:

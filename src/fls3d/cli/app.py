@@ -26,7 +26,7 @@ from fls3d.cli import (
     simulate,
     targets,
 )
-from fls3d.cli._options import interruption_reported
+from fls3d.cli._options import forget_interruption, interruption_reported
 from fls3d.errors import Fls3dError
 
 __all__ = ["app", "main"]
@@ -75,6 +75,7 @@ app.add_typer(segment.app, name="segment")
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; return the exit code (0 success, 1 failure of the job or a ``fail`` verdict, 2 bad input,
     130 interrupted)."""
+    forget_interruption()
     try:
         code = app(args=argv, standalone_mode=False)
     except Fls3dError as error:
