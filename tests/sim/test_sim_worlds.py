@@ -173,3 +173,14 @@ def test_instance_ids_say_which_block_owns_each_mask_pixel() -> None:
     present = [o for o in owners if o > 0]
     assert len(present) >= 3
     assert all(o == k + 1 for k, o in enumerate(owners) if o > 0)
+
+
+def test_a_scene_without_bodies_has_no_instance_ids() -> None:
+    # a bare floor (no block, debris or piling): the instance map is all background rather than an IndexError
+    scene = SceneConfig(kind="blocks", blocks=(), debris=0, clutter_pilings=())
+    layout = plan(SimConfig(seed=4, frames=1, scene=scene, corner_labels=0))
+    truth = render_ping_truth(layout, 0, instances=True)
+    assert truth.object_ids is not None
+    assert truth.object_ids.shape == truth.image.shape
+    assert not truth.object_ids.any()
+    assert not truth.object_mask.any()

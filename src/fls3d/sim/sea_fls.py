@@ -224,9 +224,11 @@ def render_fls_sea(
     mask_polar = np.where(dominates & (objects_mean > 1e-3 * reference), np.uint8(255), np.uint8(0))
     object_mask = scan_convert(mask_polar, fan) >= 128
     object_ids = None
-    if instances:
+    if instances and not object_means:  # a scene without bodies: no pixel belongs to one
+        object_ids = np.zeros(object_mask.shape, dtype=np.int32)
+    elif instances:
         bodies = np.flatnonzero(is_object)  # body numbers in channel order
-        owner = np.argmax(np.stack(object_means), axis=0) if object_means else np.zeros(rest_mean.shape, np.intp)
+        owner = np.argmax(np.stack(object_means), axis=0)
         owner_polar = (owner + 1).astype(np.uint8)  # every cell gets its strongest object; the mask decides
         fixed, fraction = _nearest_maps(fan)
         owner_image = cv2.remap(owner_polar, fixed, fraction, cv2.INTER_NEAREST, borderValue=0)
