@@ -116,8 +116,8 @@ def test_ping_background_is_per_ring_and_keeps_a_still_target() -> None:
 def test_bad_input_and_settings_are_named() -> None:
     with pytest.raises(FeatureError, match="shape"):
         target_mask(np.zeros((10, 10), np.uint8), FAN)
-    with pytest.raises(FeatureError, match="uint8"):
-        target_mask(np.zeros(FAN.shape, np.float32), FAN)
+    with pytest.raises(FeatureError, match="uint8, uint16 or float"):
+        target_mask(np.zeros(FAN.shape, np.int32), FAN)
     with pytest.raises(FeatureError, match="seed_sigma"):
         TargetSettings(seed_sigma=1.0, grow_sigma=2.0)
     with pytest.raises(FeatureError, match="min_contrast"):

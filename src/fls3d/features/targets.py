@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import median_filter
 
 from fls3d.features.errors import FeatureError
-from fls3d.features.mask import as_grey
+from fls3d.features.target_input import as_intensity, blank_border, mirror_fill
 from fls3d.geometry import FanGeometry
 
 __all__ = [
@@ -234,8 +234,11 @@ def target_mask(
     """``(H, W)`` bool mask of the targets of an FLS image: what stands out of its local background.
 
     Args:
-        image: ``(H, W)`` uint8 fan image (or ``(H, W, 3)`` BGR) of shape ``fan.shape``: apex at the bottom
-            centre, range upwards, starboard to the right, zeros outside the fan.
+        image: ``(H, W)`` fan image of shape ``fan.shape``: apex at the bottom centre, range upwards, starboard
+            to the right, zeros outside the fan. uint8 (or ``(H, W, 3)`` BGR uint8), or uint16 / float linear
+            intensity (any scale, e.g. [0, 1]; not dB), which is scaled to grey levels with its in-fan maximum
+            at 255 (``fls3d.features.target_input``). A black border drawn inside the fan's edges is found and
+            never marked (its zeros would otherwise make the lit beams beside it stand out).
         fan: its fan geometry (range bins = ``fan.height``, beams = ``fan.n_beams`` set the resolution cell).
         settings: detector settings (defaults: :class:`TargetSettings`).
         background: optional background pooled over several pings of the same recording
@@ -263,12 +266,12 @@ def detect_targets(
     settings = settings or TargetSettings()
     if not isinstance(settings, TargetSettings):
         raise FeatureError(f"target settings must be TargetSettings, got {type(settings).__name__}")
-    grey = as_grey(image)
+    grey = as_intensity(image, fan)
     if grey.shape != fan.shape:
         raise FeatureError(f"FLS image has shape {grey.shape}, but the fan geometry says {fan.shape}")
     grids = _grids(fan, settings.range_step)
     cells = _in_cells(settings)
-    smoothed = _smoothed_polar(grey, grids, settings)
+    smoothed, blank = _smoothed_input(grey, fan, grids, settings)
     level = _level(smoothed, grids.valid)
     empty = np.zeros(fan.shape, dtype=bool)
     if level <= 0:
@@ -286,6 +289,8 @@ def detect_targets(
     sigma = _ring_sigma(contrast, cells)
     score = (contrast - 1.0) / sigma[:, None]
     score[~grids.valid] = 0.0
+    if blank is not None:
+        score[blank[1]] = 0.0
     polar, patches, candidates = _patches(score, contrast, grids, fan, cells)
     noise = float(np.median(sigma))
     if not patches:
@@ -298,6 +303,8 @@ def detect_targets(
         return empty, TargetReport(kept=False, reason=reason, candidates=candidates, background_grey=level, noise=noise)
     # one flat gather (np.take) instead of a two-index fancy lookup: the same cells, a quarter of the time
     mask = np.take(polar.reshape(-1), grids.fan_flat) & grids.fan_inside
+    if blank is not None:
+        mask &= ~blank[0]
     total = sum(patch.area_cells for patch in patches)
     largest_share = patches[0].area_cells / total
     mean_contrast = sum(patch.contrast * patch.area_cells for patch in patches) / total
@@ -337,7 +344,7 @@ def ping_background(
     sector, never per pixel, so a target that does not move (a still sonar) is not absorbed into it.
 
     Args:
-        images: ``(H, W)`` uint8 fan images (or BGR) of shape ``fan.shape``, at least one.
+        images: fan images of shape ``fan.shape`` (pixel types as :func:`target_mask`), at least one.
         fan: their fan geometry.
         settings: detector settings (the same as those the background will be used with).
 
@@ -349,10 +356,14 @@ def ping_background(
     cells = _in_cells(settings)
     profiles: list[NDArray[np.float64]] = []
     for number, image in enumerate(images):
-        grey = as_grey(image, name=f"FLS image {number}")
-        if grey.shape != fan.shape:
-            raise FeatureError(f"FLS image {number} has shape {grey.shape}, but the fan geometry says {fan.shape}")
-        smoothed = _smoothed_polar(grey, grids, settings)
+        if np.asarray(image).shape[:2] != fan.shape:
+            shape = np.asarray(image).shape
+            raise FeatureError(f"FLS image {number} has shape {shape}, but the fan geometry says {fan.shape}")
+        try:
+            grey = as_intensity(image, fan)
+        except FeatureError as error:
+            raise FeatureError(f"FLS image {number}: {error}") from error
+        smoothed, _ = _smoothed_input(grey, fan, grids, settings)
         level = _level(smoothed, grids.valid)
         if level <= 0:
             continue
@@ -460,7 +471,9 @@ def _merge_bins(values: NDArray[np.float64], step: int) -> NDArray[np.float64]:
     return np.asarray(merged, dtype=np.float64)
 
 
-def _smoothed_polar(grey: NDArray[np.uint8], grids: _Grids, settings: TargetSettings) -> NDArray[np.float64]:
+def _smoothed_polar(
+    grey: NDArray[np.uint8] | NDArray[np.float32], grids: _Grids, settings: TargetSettings
+) -> NDArray[np.float64]:
     polar = cv2.remap(
         grey.astype(np.float32),
         grids.polar_map_u,
@@ -471,6 +484,26 @@ def _smoothed_polar(grey: NDArray[np.uint8], grids: _Grids, settings: TargetSett
     rows, beams = settings.smooth_cells
     smoothed = cv2.blur(polar, (beams, rows), borderType=cv2.BORDER_REFLECT)
     return _merge_bins(np.asarray(smoothed, dtype=np.float64), grids.step)
+
+
+def _smoothed_input(
+    grey: NDArray[np.uint8] | NDArray[np.float32], fan: FanGeometry, grids: _Grids, settings: TargetSettings
+) -> tuple[NDArray[np.float64], tuple[NDArray[np.bool_], NDArray[np.bool_]] | None]:
+    """The smoothed polar image and, where the fan has a black border (``target_input.blank_border``), the border
+    as ``(fan pixels, polar cells)``; without a border exactly :func:`_smoothed_polar`."""
+    blank_px = blank_border(grey, fan, near_field_fraction=settings.near_field_fraction)
+    if blank_px is None:
+        return _smoothed_polar(grey, grids, settings), None
+    maps = (grids.polar_map_u, grids.polar_map_v)
+    polar = cv2.remap(grey.astype(np.float32), *maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    # every cell the border's zeros reach through the interpolation
+    reach = cv2.remap(blank_px.astype(np.float32), *maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    blank_cells = np.asarray(reach > 0, dtype=bool)
+    filled = mirror_fill(np.asarray(polar, dtype=np.float32), blank_cells)
+    rows, beams = settings.smooth_cells
+    smoothed = cv2.blur(filled, (beams, rows), borderType=cv2.BORDER_REFLECT)
+    merged_blank = _merge_bins(blank_cells.astype(np.float64), grids.step) > 0
+    return _merge_bins(np.asarray(smoothed, dtype=np.float64), grids.step), (blank_px, merged_blank)
 
 
 def _level(smoothed: NDArray[np.float64], valid: NDArray[np.bool_]) -> float:
