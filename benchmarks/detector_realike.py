@@ -21,7 +21,7 @@ one pixel a beam at its far edge. Cases (``--cases``):
   ``uint16`` (the image x 257), ``border`` (a black band of 4 px inside the fan's edge, as exported images
   have), ``lowgain`` (objects 8 dB dimmer: object / background about 1.3x instead of the real 1.7x).
 
-    .venv/bin/python benchmarks/detector_realike.py --pings 8
+    .venv/bin/python benchmarks/detector_realike.py --pings 8 --seeds 0,1,2
     .venv/bin/python benchmarks/detector_realike.py --pings 8 --cases tank --heights 240,400,800,1200
 """
 
@@ -142,24 +142,29 @@ def score(
 
 
 def run_case(scene: str, height: int, variant: str, args: argparse.Namespace, settings: TargetSettings) -> Tally:
-    config = scene_config(
-        scene, seed=args.seed, frames=max(2, args.pings // 2), height=height, lowgain=variant == "lowgain"
-    )
-    fan = config.fan
     tally = Tally()
+    for seed in (int(s) for s in args.seeds.split(",")):
+        config = scene_config(
+            scene, seed=seed, frames=max(2, args.pings // 2), height=height, lowgain=variant == "lowgain"
+        )
+        run_seed(tally, config, variant, args, settings)
+    return tally
+
+
+def run_seed(tally: Tally, config: SimConfig, variant: str, args: argparse.Namespace, settings: TargetSettings) -> None:
+    fan = config.fan
     for image, ids, wall in pings(config, args.pings):
         given = as_user_passes(image, fan, variant)
         start = time.process_time()
         mask, _ = detect_targets(given, fan, settings)
         tally.seconds.append(time.process_time() - start)
         score(tally, mask, image, ids, wall, fan, tolerance_px=args.tolerance_px, min_object_px=args.min_object_px)
-    return tally
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pings", type=int, default=8)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", default="0", help="comma-separated world seeds; a case pools their pings")
     parser.add_argument("--cases", default="tank,mixed,wall,variants")
     parser.add_argument("--heights", default="240,400,800,1200")
     parser.add_argument("--tolerance-px", type=int, default=2)
@@ -175,7 +180,7 @@ def main() -> None:
         else:
             runs += [(case, height, "uint8") for height in heights]
     print(
-        f"realistic world, ARIS-like fan (5 m, 30 deg, 128 beams), {args.pings} pings a case, seed {args.seed}, "
+        f"realistic world, ARIS-like fan (5 m, 30 deg, 128 beams), {args.pings} pings a seed, seeds {args.seeds}, "
         f"tolerance {args.tolerance_px} px, objects of >= {args.min_object_px} px, background {args.background}"
     )
     print(
@@ -189,7 +194,7 @@ def main() -> None:
         except FeatureError as error:
             print(f"| {scene} | {height} px | {variant} | refused: {error} |", flush=True)
             continue
-        fan = scene_config(scene, seed=args.seed, frames=2, height=height, lowgain=False).fan
+        fan = scene_config(scene, seed=0, frames=2, height=height, lowgain=False).fan
         pooled = tally.on_target_px / tally.mask_px if tally.mask_px else float("nan")
         mean = float(np.mean(tally.shares)) if tally.shares else float("nan")
         touched = tally.touched / tally.objects if tally.objects else float("nan")

@@ -117,6 +117,9 @@ def test_without_debris_the_four_blocks_cover_far_less_and_cast_no_deep_shadow()
     assert bare.shadow_below_06 < 0.04
 
 
+# Compared in the mask's own units as well as px (docs/design/detector.md, "The 99.5 % mask statistic, session 11"):
+# at the mask size where the real largest patch would hold our share of the mask (~30 %), the real mask has
+# ~100 patches per 1000 mask px against our 38-47 (ARIS-like fans: 9-53): no image size reconciles the two.
 @pytest.mark.xfail(strict=True, reason="largest patch ~600 px on a block face, ~95 patches (real: ~136 px, ~44)")
 def test_the_99_5_percent_mask_is_scattered_small_patches(realistic: FlsStatistics) -> None:
     assert near(realistic.p995_largest, 136.0)
