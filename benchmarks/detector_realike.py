@@ -17,18 +17,22 @@ one pixel a beam at its far edge. Cases (``--cases``):
 * ``tank``: the ``blocks`` scene's floor with 24 pieces of debris (about a third of them inside the 30 deg fan),
   its cinder blocks and piling, and a tank wall (a 6 m long, 1.5 m high concrete slab) 4.4 m ahead; 5 m range;
 * ``mixed``, ``wall``: those scenes through the same 30 deg, 128-beam fan at 5 m;
+* ``bare``: the realistic floor with no body at all (no block, debris or piling): "found" should be 0, and
+  "mask share of fan" says how much of the floor the detector takes for targets;
 * variants of ``tank`` at 600 px as a user passes them: ``float`` (the image / 255 as float64 in [0, 1]),
   ``uint16`` (the image x 257), ``border`` (a black band of 4 px inside the fan's edge, as exported images
   have), ``lowgain`` (objects 8 dB dimmer: object / background about 1.3x instead of the real 1.7x).
 
     .venv/bin/python benchmarks/detector_realike.py --pings 8 --seeds 0,1,2
     .venv/bin/python benchmarks/detector_realike.py --pings 8 --cases tank --heights 240,400,800,1200
+    .venv/bin/python benchmarks/detector_realike.py --pings 8 --seeds 0,1,2 --cases bare --heights 240,600,1200
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import time
 from collections.abc import Iterator
 
@@ -67,10 +71,14 @@ class Tally:
     seconds: list[float] = dataclasses.field(default_factory=list)
 
 
-def scene_config(scene: str, *, seed: int, frames: int, height: int, lowgain: bool) -> SimConfig:
+def scene_config(
+    scene: str, *, seed: int, frames: int, height: int, lowgain: bool, beam_width_deg: float | None = None
+) -> SimConfig:
     """The realistic world's ``scene`` through an ARIS-like fan ``height`` px high (``tank``: blocks, debris, wall)."""
     if scene == "tank":
         scene_config = SceneConfig(kind="blocks", debris=24, extra_boxes=(WALL,))
+    elif scene == "bare":
+        scene_config = SceneConfig(kind="blocks", blocks=(), debris=0, clutter_pilings=())
     else:
         scene_config = SceneConfig(kind=scene)  # type: ignore[arg-type]
     base = SimConfig(seed=seed, frames=frames, world="realistic", scene=scene_config)
@@ -78,6 +86,11 @@ def scene_config(scene: str, *, seed: int, frames: int, height: int, lowgain: bo
         base = dataclasses.replace(
             base, sea_fls=dataclasses.replace(base.sea_fls, object_gain_db=base.sea_fls.object_gain_db - LOWER_GAIN_DB)
         )
+    if beam_width_deg is not None:
+        base = dataclasses.replace(base, fls=dataclasses.replace(base.fls, beam_width=math.radians(beam_width_deg)))
+    if scene == "bare":  # nothing for the scene coverage check to see: set the fan alone
+        fan = with_setup(dataclasses.replace(base, scene=SceneConfig()), height=height, **ARIS)[0].fan  # type: ignore[arg-type]
+        return dataclasses.replace(base, fan=fan)
     config, _ = with_setup(base, height=height, **ARIS)  # type: ignore[arg-type]
     return config
 
@@ -104,6 +117,10 @@ def pings(config: SimConfig, count: int) -> Iterator[tuple[NDArray[np.uint8], ND
         wall[number] = size is not None and abs(size[1] - WALL.width) < 1e-9 and abs(size[0] - WALL.length) < 1e-9
     n = len(layout.fls_poses)
     for index in np.linspace(0, n - 1, count).round().astype(int):
+        if not bodies:  # render_ping_truth(instances=True) fails on a scene without bodies (IndexError in sea_fls)
+            image = render_ping_truth(layout, int(index)).image
+            yield image, np.zeros(image.shape, dtype=np.int32), wall
+            continue
         rendered = render_ping_truth(layout, int(index), instances=True)
         assert rendered.object_ids is not None
         yield rendered.image, rendered.object_ids, wall
@@ -145,7 +162,12 @@ def run_case(scene: str, height: int, variant: str, args: argparse.Namespace, se
     tally = Tally()
     for seed in (int(s) for s in args.seeds.split(",")):
         config = scene_config(
-            scene, seed=seed, frames=max(2, args.pings // 2), height=height, lowgain=variant == "lowgain"
+            scene,
+            seed=seed,
+            frames=max(2, args.pings // 2),
+            height=height,
+            lowgain=variant == "lowgain",
+            beam_width_deg=args.beam_width_deg,
         )
         run_seed(tally, config, variant, args, settings)
     return tally
@@ -170,6 +192,12 @@ def main() -> None:
     parser.add_argument("--tolerance-px", type=int, default=2)
     parser.add_argument("--min-object-px", type=int, default=10)
     parser.add_argument("--background", choices=("band", "structure"), default="band")
+    parser.add_argument(
+        "--beam-width-deg",
+        type=float,
+        default=None,
+        help="the FLS's -3 dB horizontal beam width (default: the simulator's, 1 deg, an Oculus M750d's)",
+    )
     args = parser.parse_args()
     settings = TargetSettings(background=args.background)
     heights = [int(h) for h in args.heights.split(",")]
@@ -181,7 +209,8 @@ def main() -> None:
             runs += [(case, height, "uint8") for height in heights]
     print(
         f"realistic world, ARIS-like fan (5 m, 30 deg, 128 beams), {args.pings} pings a seed, seeds {args.seeds}, "
-        f"tolerance {args.tolerance_px} px, objects of >= {args.min_object_px} px, background {args.background}"
+        f"tolerance {args.tolerance_px} px, objects of >= {args.min_object_px} px, background {args.background}, "
+        f"beam width {args.beam_width_deg or 1.0:g} deg"
     )
     print(
         "| scene | fan h x w px | passed as | object / background | found | on objects or wall (pooled; mean) "
