@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from real_like import real_like_image
 
-from fls3d.features import FeatureError, detect_targets, target_mask
+from fls3d.features import FeatureError, detect_targets, ping_background, target_mask
 from fls3d.features.target_input import blank_border, mirror_fill
 from fls3d.geometry import FanGeometry
 
@@ -84,3 +84,12 @@ def test_mirror_fill_continues_the_echo_into_the_blank_cells() -> None:
     np.testing.assert_array_equal(filled[0], [4, 3, 3, 4, 5, 6, 7, 7])
     np.testing.assert_array_equal(filled[4], filled[3])
     np.testing.assert_array_equal(filled[~blank], polar[~blank])
+
+
+def test_ping_background_takes_float_images_and_names_a_bad_one() -> None:
+    samples = [real_like_image(FAN, seed).image for seed in range(3)]
+    reference = ping_background(samples, FAN)
+    pooled = ping_background([image.astype(np.float32) / 255.0 for image in samples], FAN)
+    np.testing.assert_allclose(pooled.profile, reference.profile, rtol=1e-4)
+    with pytest.raises(FeatureError, match=r"FLS image 1: .*dB"):
+        ping_background([samples[0].astype(np.float32), samples[1].astype(np.float32) - 300.0], FAN)
