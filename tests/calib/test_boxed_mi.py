@@ -6,15 +6,18 @@ import dataclasses
 import gc
 import weakref
 
+import cv2
 import numpy as np
 import pytest
 
 from fls3d.calib import CalibrationSettings, FrameContext, LossWeights, build_frame_context, optimize
-from fls3d.calib.boxed_mi import boxed_objective
+from fls3d.calib.boxed_mi import _projection, _tiled_loss, boxed_objective
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.losses import weighted_loss
 from fls3d.calib.optimize import frame_objective, optimize_frame
+from fls3d.calib.terms import mi
 from fls3d.data import Dataset
+from fls3d.features.contours import _splat
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 
@@ -139,3 +142,39 @@ def test_the_kept_objective_does_not_keep_its_context_alive() -> None:
     gc.collect()
     assert alive() is None
     assert key not in optimize._OBJECTIVES
+
+
+@pytest.mark.parametrize("blur_px", [3, 5, 7, 9])
+def test_the_tiled_blur_gives_the_crops_bytes_at_every_grid_cell(
+    small: tuple[Dataset, list[FrameContext]], blur_px: int
+) -> None:
+    # the Gaussian of the reached tiles only (boxed_mi._tiled_loss, the 800 px fan's path) against the Gaussian
+    # of the whole cropped raster, for kernels on both sides of the 800 px fan's 7 px and clouds pushed across
+    # every edge of the crop (where the tiles carry the crop's reflect-101 border)
+    data, contexts = small
+    assert data.truth is not None
+    truth = data.truth.calibration.as_array()
+    context = contexts[0]
+    grid = mi.mi_grid(context)
+    crop = context.crop
+
+    def blur(raster: np.ndarray) -> np.ndarray:
+        return np.asarray(cv2.GaussianBlur(raster, (blur_px, blur_px), 0), dtype=np.uint8)
+
+    tiled = _tiled_loss(crop, grid, blur, blur_px // 2, 1.0, 0.05, 1e6)
+    assert tiled is not None
+    project = _projection(context)
+    thetas = _thetas(data, 10)
+    for shift in np.linspace(-1.5, 1.5, 13):
+        moves = (np.array([shift, 0, 0, 0]), np.array([0, shift / 3, 0, 0]), np.array([0, 0, shift / 3, 0]))
+        thetas += [truth + move for move in moves]
+    near_edge = 0
+    for theta in thetas:
+        u, v = project(theta)
+        raster = _splat(u - crop.col0 - 0.5, v - crop.row0 - 0.5, crop.shape)
+        lit_rows, lit_cols = np.nonzero(raster)
+        if lit_rows.size and min(lit_rows.min(), lit_cols.min()) <= blur_px // 2:
+            near_edge += 1
+        counts = mi.sampled_joint_counts(grid, blur(raster)[:: grid.stride, :: grid.stride])
+        assert tiled(u, v) == -mi.information_of_counts(counts, grid.bins) / 0.05
+    assert near_edge > 0  # the reflected border was exercised

@@ -17,7 +17,9 @@ generic path's (tests/calib/test_boxed_mi.py holds it equal on many thetas, both
 It applies only where that holds: ``mi`` the only weighted loss and the registry's own ``mi``, the sub-pixel
 raster, visibility weighting off, and a grid whose density level 0 is the blank raster's. The blur is the
 generic path's: ``pyrDown`` for the 5 px kernel on a stride-2 grid (the 600 px Oculus fan's defaults), else the
-extractor's Gaussian blur of the box, sampled (the 800 px fan's 7 px kernel). Anywhere else
+extractor's Gaussian blur, sampled (the 800 px fan's 7 px kernel), run not on the whole box but on the 16 x 16 px
+blocks the points reach, each with the kernel's reach around it, laid side by side (:func:`_tiled_loss`: about a
+sixth of the box's pixels at the 800 px fan, the same bytes). Anywhere else
 :func:`boxed_objective` returns ``None`` and the caller uses the generic path. :func:`boxed_pixel_loss` is its body
 after the projection, for pixels another model has projected (the full model's stage, :mod:`fls3d.calib.rigid6`).
 """
@@ -25,6 +27,7 @@ after the projection, for pixels another model has projected (the full model's s
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 
 import cv2
@@ -36,7 +39,7 @@ from fls3d.calib.errors import CalibrationError
 from fls3d.calib.registry import loss_spec
 from fls3d.calib.terms import mi
 from fls3d.calib.weights import LossWeights
-from fls3d.features.contours import _splat_buffer
+from fls3d.features.contours import Crop, _splat_buffer
 from fls3d.geometry import inside_fan, project_xy
 
 __all__ = ["PixelLoss", "boxed_objective", "boxed_pixel_loss"]
@@ -124,6 +127,10 @@ def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss |
     size = bins * bins
     fls_row = grid.fls_row
     penalty = losses.penalty
+    if not pyramid and min(height, width) > extractor.blur_px:
+        tiled = _tiled_loss(crop, grid, extractor.blur, extractor.blur_px // 2, weight, scale, penalty)
+        if tiled is not None:
+            return tiled
 
     def loss(u: NDArray[np.float64], v: NDArray[np.float64]) -> float:
         # fls3d.features.contours._splat, step for step, up to where it writes the whole padded crop
@@ -196,3 +203,166 @@ def _projection(context: FrameContext) -> _Projection:
         return u[inside], v[inside]
 
     return project
+
+
+_TILE_PX = 16  # a tile's core edge (rounded up to the grid's stride); the blur's reach is added on every side
+_RASTERS = threading.local()
+
+
+def _raster_buffer(size: int) -> NDArray[np.uint8]:
+    """A zeroed uint8 buffer of ``size`` values for this thread (callers leave it zeroed), like ``_splat_buffer``."""
+    buffer: NDArray[np.uint8] | None = getattr(_RASTERS, "buffer", None)
+    if buffer is None or buffer.size < size:
+        buffer = np.zeros(size, dtype=np.uint8)
+        _RASTERS.buffer = buffer
+    return buffer[:size]
+
+
+def _tiled_loss(
+    crop: Crop,
+    grid: mi.MiGrid,
+    blur: Callable[[NDArray[np.uint8]], NDArray[np.uint8]],
+    reach: int,
+    weight: float,
+    scale: float,
+    penalty: float,
+) -> PixelLoss | None:
+    """The boxed loss with the blur run on the tiles the points reach, laid side by side, not on their whole box.
+
+    At the 800 px fan the 7 px Gaussian of the points' box (~575 x 717 px) was ~0.36 ms, over half an
+    evaluation, while the ~1,400 points reach about a sixth of its 16 x 16 px blocks. Each reached block (its
+    ``core``) is cut out with ``reach`` px of its surroundings, the tiles are blurred as one ``(T, n T)`` image
+    and each core is read back: a core pixel's kernel window lies inside its own tile, which holds the crop's raster
+    there (and, past the crop's edge, the lit pixels' reflect-101 images, which is all the crop's blur reads there),
+    so its blurred byte is the crop's. Blocks no point reaches are blank after the blur. Same bytes on the grid,
+    same joint table, same value (tests/calib/test_boxed_mi.py).
+    """
+    height, width = crop.shape
+    stride = grid.stride
+    core = -(-max(_TILE_PX, 2 * reach + 2) // stride) * stride
+    tile = core + 2 * reach
+    block_rows = -(-height // core)
+    block_cols = -(-width // core)
+    # the raster of the crop at offset ``reach`` in a buffer of whole blocks plus the reach on every side; the
+    # splat's one-pixel ring (rows -1 and height, columns -1 and width) lands in that margin and is cleared
+    padded_width = block_cols * core + 2 * reach
+    padded_size = (block_rows * core + 2 * reach) * padded_width
+    cells = core // stride
+    # the grid's FLS rows over whole blocks (-1 past the crop: not on the grid)
+    fls_row = np.full((block_rows * cells, block_cols * cells), -1, dtype=np.int64)
+    fls_row[: grid.fls_row.shape[0], : grid.fls_row.shape[1]] = grid.fls_row
+    bins = grid.bins
+    size = bins * bins
+    ring = [reach - 1, reach + height]  # the ring's rows (and, with width, its columns) in the buffer
+
+    def loss(u: NDArray[np.float64], v: NDArray[np.float64]) -> float:
+        # fls3d.features.contours._splat, step for step, up to where it writes the padded crop
+        cols = u - crop.col0 - 0.5
+        rows = v - crop.row0 - 0.5
+        keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
+        cols, rows = cols[keep], rows[keep]
+        counts = grid.base
+        if cols.size:
+            col0 = np.floor(cols)
+            row0 = np.floor(rows)
+            fc, fr = cols - col0, rows - row0
+            top = row0.astype(np.intp)
+            left = col0.astype(np.intp)
+            flat = (top + reach) * padded_width + (left + reach)
+            index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
+            share = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
+            # the same sums in the same order as _splat's (np.add.at adds each pixel's shares in input order)
+            total = _splat_buffer(padded_size)
+            try:
+                np.add.at(total, index, share)
+                values = np.minimum(total[index] * 255.0, 255.0).astype(np.uint8)
+            finally:
+                total[index] = 0.0
+            raster = _raster_buffer(padded_size)
+            padded = raster.reshape(-1, padded_width)
+            images = None
+            try:
+                raster[index] = values
+                padded[ring, :] = 0
+                padded[:, ring[0]] = 0
+                padded[:, reach + width] = 0
+                top_min, top_max = int(top.min()), int(top.max())
+                left_min, left_max = int(left.min()), int(left.max())
+                if (
+                    top_min <= reach
+                    or top_max + 1 > height - 2 - reach
+                    or left_min <= reach
+                    or left_max + 1 > width - 2 - reach
+                ):
+                    images = _reflected(index, values, padded_width, reach, height, width)
+                    raster[images[0]] = images[1]
+                # the blocks whose core a point's pixels reach (the region spans at most 2 x 2 blocks)
+                reached = np.zeros(block_rows * block_cols, dtype=bool)
+                low_row = np.maximum(top - reach, 0) // core
+                high_row = np.minimum(top + 1 + reach, height - 1) // core
+                low_col = np.maximum(left - reach, 0) // core
+                high_col = np.minimum(left + 1 + reach, width - 1) // core
+                reached[low_row * block_cols + low_col] = True
+                reached[low_row * block_cols + high_col] = True
+                reached[high_row * block_cols + low_col] = True
+                reached[high_row * block_cols + high_col] = True
+                blocks = np.flatnonzero(reached)
+                block_row, block_col = np.divmod(blocks, block_cols)
+                # the tiles side by side, (T, n, T), gathered in that layout (a wide image blurs faster than a tall one)
+                step = padded.strides[0]
+                windows = np.lib.stride_tricks.as_strided(
+                    padded, shape=(tile, block_rows, block_cols, tile), strides=(step, core * step, core, 1)
+                )
+                tiles = windows[:, block_row, block_col]
+            finally:
+                raster[index] = 0
+                if images is not None:
+                    raster[images[0]] = 0
+            blurred = blur(tiles.reshape(tile, -1)).reshape(tile, blocks.size, tile)
+            sampled = np.ascontiguousarray(blurred[reach : reach + core : stride, :, reach : reach + core : stride])
+            hot = np.flatnonzero(sampled >= grid.threshold)
+            if hot.size:
+                # sampled is (cells, n, cells): the hot cell's row in its core, its block, its column in the core
+                cell, rest = np.divmod(hot, blocks.size * cells)
+                which, cell_col = np.divmod(rest, cells)
+                table_row = fls_row[block_row[which] * cells + cell, block_col[which] * cells + cell_col]
+                on_grid = table_row >= 0
+                table_row = table_row[on_grid]
+                density = grid.levels[sampled.reshape(-1)[hot[on_grid]]]
+                counts = grid.base + np.bincount(table_row + density, minlength=size)
+                counts -= np.bincount(table_row, minlength=size)
+        value = 0.0
+        value += weight * -mi.information_of_counts(counts, bins) / scale
+        return value if math.isfinite(value) else penalty
+
+    return loss
+
+
+def _reflected(
+    index: NDArray[np.intp], values: NDArray[np.uint8], padded_width: int, reach: int, height: int, width: int
+) -> tuple[NDArray[np.intp], NDArray[np.uint8]]:
+    """Buffer indices and values of the reflect-101 images of the raster's lit pixels within ``reach`` of the
+    crop's edges (OpenCV reads ``-p`` for ``p`` and ``2 (n - 1) - p`` past the ends): across each edge, and across
+    both at the corners."""
+    row, col = np.divmod(index, padded_width)
+    row -= reach
+    col -= reach
+    lit = (values > 0) & (row >= 0) & (row < height) & (col >= 0) & (col < width)
+    row, col, shown = row[lit], col[lit], values[lit]
+    row_images = [row, -row, 2 * (height - 1) - row]
+    row_used = [
+        np.ones(row.size, dtype=bool),
+        (row >= 1) & (row <= reach),
+        (row <= height - 2) & (row >= height - 1 - reach),
+    ]
+    col_images = [col, -col, 2 * (width - 1) - col]
+    col_used = [row_used[0], (col >= 1) & (col <= reach), (col <= width - 2) & (col >= width - 1 - reach)]
+    where, what = [], []
+    for row_image, row_mask in zip(row_images, row_used, strict=True):
+        for col_image, col_mask in zip(col_images, col_used, strict=True):
+            if row_image is row and col_image is col:
+                continue
+            chosen = row_mask & col_mask
+            where.append((row_image[chosen] + reach) * padded_width + col_image[chosen] + reach)
+            what.append(shown[chosen])
+    return np.concatenate(where), np.concatenate(what)
