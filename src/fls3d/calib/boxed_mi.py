@@ -132,12 +132,16 @@ def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss |
         if tiled is not None:
             return tiled
 
+    fls_flat = fls_row.reshape(-1)
+    grid_columns = fls_row.shape[1]
+
     def loss(u: NDArray[np.float64], v: NDArray[np.float64]) -> float:
         # fls3d.features.contours._splat, step for step, up to where it writes the whole padded crop
         cols = u - crop.col0 - 0.5
         rows = v - crop.row0 - 0.5
         keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
-        cols, rows = cols[keep], rows[keep]
+        if not keep.all():
+            cols, rows = cols[keep], rows[keep]
         counts = grid.base
         if cols.size:
             col0 = np.floor(cols)
@@ -155,27 +159,35 @@ def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss |
             ring_width = box_width + 2
             flat = (top - (row_lo - 1)) * ring_width + (left - (col_lo - 1))
             index = np.concatenate([flat, flat + 1, flat + ring_width, flat + ring_width + 1])
-            share = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
+            left_share, top_share = 1 - fc, 1 - fr  # the same values _splat forms twice each
+            share = np.concatenate([left_share * top_share, fc * top_share, left_share * fr, fc * fr])
             # the same sums in the same order as _splat's (np.add.at adds each pixel's shares in input order)
-            total = _splat_buffer((box_height + 2) * ring_width)
+            ring_size = (box_height + 2) * ring_width
+            total = _splat_buffer(ring_size)
             try:
                 np.add.at(total, index, share)
                 values = np.minimum(total[index] * 255.0, 255.0).astype(np.uint8)
             finally:
                 total[index] = 0.0
-            ringed = np.zeros((box_height + 2) * ring_width, dtype=np.uint8)
-            ringed[index] = values
-            box = ringed.reshape(box_height + 2, ring_width)[1:-1, 1:-1]
-            if box.size:
-                if pyramid:
-                    sampled = np.asarray(cv2.pyrDown(box), dtype=np.uint8)
-                else:
-                    sampled = np.ascontiguousarray(extractor.blur(box)[::stride, ::stride])
+            ringed = _raster_buffer(ring_size)  # zeroed, and zeroed again below (no new box to clear every call)
+            try:
+                ringed[index] = values
+                box = ringed.reshape(box_height + 2, ring_width)[1:-1, 1:-1]
+                sampled = None
+                if box.size:
+                    if pyramid:
+                        sampled = np.asarray(cv2.pyrDown(box), dtype=np.uint8)
+                    else:
+                        sampled = np.ascontiguousarray(extractor.blur(box)[::stride, ::stride])
+            finally:
+                ringed[index] = 0
+            if sampled is not None:
                 box_columns = sampled.shape[1]
                 hot = np.flatnonzero(sampled >= grid.threshold)
                 if hot.size:
-                    hot_row, hot_col = np.divmod(hot, box_columns)
-                    table_row = fls_row[hot_row + row_lo // stride, hot_col + col_lo // stride]
+                    # the grid's flat cell of the box's (row, column) = hot + row * (grid - box columns) + origin
+                    origin = row_lo // stride * grid_columns + col_lo // stride
+                    table_row = fls_flat[hot + (hot // box_columns) * (grid_columns - box_columns) + origin]
                     on_grid = table_row >= 0
                     table_row = table_row[on_grid]
                     density = grid.levels[sampled.reshape(-1)[hot[on_grid]]]

@@ -13,6 +13,7 @@ of the full joint index (tests/calib/test_speed_paths.py).
 
 from __future__ import annotations
 
+import functools
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -76,9 +77,18 @@ def information_of_counts(counts: NDArray[np.int64], bins: int) -> float:
     joint = counts.reshape(bins, bins) / count
     first_marginal = joint.sum(axis=1)
     second_marginal = joint.sum(axis=0)
-    rows, cols = np.nonzero(joint)
-    p = joint[rows, cols]
-    return float(np.sum(p * np.log(p / (first_marginal[rows] * second_marginal[cols]))))
+    # the table's non-zero cells in row-major order, as np.nonzero(joint) gives them (one flat pass, no 2-D index)
+    cells = np.flatnonzero(counts)
+    rows, cols = _cell_positions(bins)
+    p = joint.reshape(-1)[cells]
+    return float(np.sum(p * np.log(p / (first_marginal[rows[cells]] * second_marginal[cols[cells]]))))
+
+
+@functools.cache
+def _cell_positions(bins: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The row and the column of each cell of a ``(bins, bins)`` table, flat."""
+    rows, cols = np.divmod(np.arange(bins * bins), bins)
+    return rows, cols
 
 
 @dataclass(frozen=True)
