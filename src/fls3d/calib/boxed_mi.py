@@ -263,6 +263,10 @@ def _tiled_loss(
     # the grid's FLS rows over whole blocks (-1 past the crop: not on the grid)
     fls_row = np.full((block_rows * cells, block_cols * cells), -1, dtype=np.int64)
     fls_row[: grid.fls_row.shape[0], : grid.fls_row.shape[1]] = grid.fls_row
+    fls_flat = fls_row.reshape(-1)
+    grid_columns = fls_row.shape[1]
+    # a block's cell (i, j), i * cells + j, as an offset on the flat grid from the block's first cell
+    in_block = np.add.outer(np.arange(cells) * grid_columns, np.arange(cells)).reshape(-1)
     bins = grid.bins
     size = bins * bins
     ring = [reach - 1, reach + height]  # the ring's rows (and, with width, its columns) in the buffer
@@ -309,16 +313,18 @@ def _tiled_loss(
                     images = _reflected(index, values, padded_width, reach, height, width)
                     raster[images[0]] = images[1]
                 # the blocks whose core a point's pixels reach (the region spans at most 2 x 2 blocks)
-                reached = np.zeros(block_rows * block_cols, dtype=bool)
-                low_row = np.maximum(top - reach, 0) // core
-                high_row = np.minimum(top + 1 + reach, height - 1) // core
-                low_col = np.maximum(left - reach, 0) // core
-                high_col = np.minimum(left + 1 + reach, width - 1) // core
-                reached[low_row * block_cols + low_col] = True
-                reached[low_row * block_cols + high_col] = True
-                reached[high_row * block_cols + low_col] = True
-                reached[high_row * block_cols + high_col] = True
-                blocks = np.flatnonzero(reached)
+                # on a map with a blank block around it, so that no clipping is needed (those blocks are dropped)
+                reached = np.zeros((block_rows + 2, block_cols + 2), dtype=bool)
+                flat_reached = reached.reshape(-1)
+                low_row = (top + (core - reach)) // core * (block_cols + 2)
+                high_row = (top + (core + 1 + reach)) // core * (block_cols + 2)
+                low_col = (left + (core - reach)) // core
+                high_col = (left + (core + 1 + reach)) // core
+                flat_reached[low_row + low_col] = True
+                flat_reached[low_row + high_col] = True
+                flat_reached[high_row + low_col] = True
+                flat_reached[high_row + high_col] = True
+                blocks = np.flatnonzero(reached[1:-1, 1:-1])
                 block_row, block_col = np.divmod(blocks, block_cols)
                 # the tiles side by side, (T, n, T), gathered in that layout (a wide image blurs faster than a tall one)
                 step = padded.strides[0]
@@ -331,13 +337,15 @@ def _tiled_loss(
                 if images is not None:
                     raster[images[0]] = 0
             blurred = blur(tiles.reshape(tile, -1)).reshape(tile, blocks.size, tile)
-            sampled = np.ascontiguousarray(blurred[reach : reach + core : stride, :, reach : reach + core : stride])
+            # (n, cells, cells): each block's grid cells, in the order of in_block
+            sampled = np.ascontiguousarray(
+                blurred[reach : reach + core : stride, :, reach : reach + core : stride].transpose(1, 0, 2)
+            )
             hot = np.flatnonzero(sampled >= grid.threshold)
             if hot.size:
-                # sampled is (cells, n, cells): the hot cell's row in its core, its block, its column in the core
-                cell, rest = np.divmod(hot, blocks.size * cells)
-                which, cell_col = np.divmod(rest, cells)
-                table_row = fls_row[block_row[which] * cells + cell, block_col[which] * cells + cell_col]
+                which, cell = np.divmod(hot, cells * cells)
+                block_origin = block_row * (cells * grid_columns) + block_col * cells
+                table_row = fls_flat[block_origin[which] + in_block[cell]]
                 on_grid = table_row >= 0
                 table_row = table_row[on_grid]
                 density = grid.levels[sampled.reshape(-1)[hot[on_grid]]]
