@@ -627,7 +627,7 @@ def _patches(
         grown = np.asarray(cv2.morphologyEx(grown, cv2.MORPH_CLOSE, kernel), dtype=np.uint8)
     grown[:near] = 0
     count, found, stats, _ = cv2.connectedComponentsWithStats(np.ascontiguousarray(grown), connectivity=8)
-    labels: NDArray[np.intp] = np.asarray(found, dtype=np.intp)
+    labels: NDArray[np.int32] = np.asarray(found, dtype=np.int32)  # OpenCV's labels as they come (no int64 copy)
     if count <= 1:
         return np.zeros(score.shape, dtype=bool), [], 0
     seeded = np.zeros(count, dtype=bool)
@@ -635,14 +635,17 @@ def _patches(
     seeded[0] = False
     candidates = int(seeded.sum())
     areas = stats[:, cv2.CC_STAT_AREA]
+    # each patch's contrast sum over its own cells only, in the same (row-major) order as over the whole grid, so
+    # the same sums; the background's label 0 is left out (its sum is never read)
     flat = labels.reshape(-1)
-    contrast_sum = np.bincount(flat, weights=contrast.reshape(-1), minlength=count)
+    labelled = np.flatnonzero(flat)
+    contrast_sum = np.bincount(flat[labelled], weights=contrast.reshape(-1)[labelled], minlength=count)
     mean_contrast = contrast_sum / np.maximum(areas, 1)
     kept = seeded & (areas >= settings.min_area_cells) & (mean_contrast >= settings.min_contrast)
     kept[0] = False
     if settings.min_relative_area > 0 and kept.any():
         kept &= areas >= settings.min_relative_area * areas[kept].max()
-    polar = kept[labels]
+    polar = np.zeros(score.shape, dtype=bool)  # the kept patches' cells, drawn per patch in its box below
     patches: list[TargetPatch] = []
     for label in np.flatnonzero(kept):
         top, left = stats[label, cv2.CC_STAT_TOP], stats[label, cv2.CC_STAT_LEFT]
@@ -651,6 +654,7 @@ def _patches(
             slice(left, left + stats[label, cv2.CC_STAT_WIDTH]),
         )
         inside = labels[box] == label
+        polar[box] |= inside
         local_rows, local_cols = np.nonzero(inside)
         where_rows, where_cols = local_rows + top, local_cols + left
         peak = float(score[box][inside].max())  # per kept patch, not np.maximum.at over every cell
