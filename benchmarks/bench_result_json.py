@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_result_json.py --scene wall --frames 20 --jobs 2 --out /tmp/wall_2.json
     PYTHONPATH=/tmp/main/src .venv/bin/python benchmarks/bench_result_json.py --scene wall --jobs 1 --out /tmp/m.json
     cmp /tmp/wall_2.json /tmp/m.json
+    .venv/bin/python benchmarks/bench_result_json.py --scene blocks --frames 10 --height 800 --out /tmp/b800.json
 
 The case is ``benchmarks/accuracy_calibrate.py``'s default case (``--world realistic --only default``: seed 0,
 identity start, turbidity 1). The file holds ``CalibrationResult.to_dict()`` (the content of ``calibration.json``)
@@ -23,6 +24,7 @@ import psutil
 
 from bench_calibrate import without_seconds  # the same comparison as bench_calibrate --save
 from fls3d.calib import calibrate_dataset
+from fls3d.geometry import FanGeometry
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
 _FACTORS = np.array([100.0, 180.0 / math.pi, 100.0, 100.0])
@@ -48,9 +50,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--height", type=int, default=0, help="fan height in pixels (0: the simulator's default fan)")
     options = parser.parse_args()
+    fan = {"fan": FanGeometry(height=options.height)} if options.height > 0 else {}
     data = simulate(
-        SimConfig(world=options.world, scene=SceneConfig(kind=options.scene), frames=options.frames, seed=options.seed)
+        SimConfig(
+            world=options.world,
+            scene=SceneConfig(kind=options.scene),
+            frames=options.frames,
+            seed=options.seed,
+            **fan,
+        )
     )
     began, cpu = time.perf_counter(), _tree_cpu_s()
     result = calibrate_dataset(data, n_jobs=options.jobs)
