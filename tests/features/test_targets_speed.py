@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import cv2
 import numpy as np
 import pytest
@@ -35,7 +37,9 @@ def test_row_median_equals_numpys(width: int) -> None:
 
 
 @pytest.mark.parametrize(("height", "scene"), [(300, "blocks"), (600, "wall"), (600, "mixed")])
-def test_patches_give_the_whole_grid_forms_mask_and_contrasts(height: int, scene: str) -> None:
+def test_patches_give_the_whole_grid_forms_mask_and_contrasts(
+    height: int, scene: Literal["blocks", "mixed", "wall"]
+) -> None:
     # _patches sums each patch's contrast over its own cells and draws the kept patches in their boxes; the
     # straightforward form sums over the whole label image (np.bincount of every cell) and looks every cell's
     # label up (kept[labels]): the same mask and the same patch contrasts, to the bit
