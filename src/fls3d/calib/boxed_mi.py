@@ -128,9 +128,7 @@ def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss |
     fls_row = grid.fls_row
     penalty = losses.penalty
     if not pyramid and min(height, width) > extractor.blur_px:
-        tiled = _tiled_loss(crop, grid, extractor.blur, extractor.blur_px // 2, weight, scale, penalty)
-        if tiled is not None:
-            return tiled
+        return _tiled_loss(crop, grid, extractor.blur, extractor.blur_px // 2, weight, scale, penalty)
 
     fls_flat = fls_row.reshape(-1)
     grid_columns = fls_row.shape[1]
@@ -238,7 +236,7 @@ def _tiled_loss(
     weight: float,
     scale: float,
     penalty: float,
-) -> PixelLoss | None:
+) -> PixelLoss:
     """The boxed loss with the blur run on the tiles the points reach, laid side by side, not on their whole box.
 
     At the 800 px fan the 7 px Gaussian of the points' box (~575 x 717 px) was ~0.36 ms, over half an
@@ -324,7 +322,7 @@ def _tiled_loss(
                 flat_reached[low_row + high_col] = True
                 flat_reached[high_row + low_col] = True
                 flat_reached[high_row + high_col] = True
-                blocks = np.flatnonzero(reached[1:-1, 1:-1])
+                blocks = np.flatnonzero(reached[1:-1, 1:-1])  # never empty: a point has a corner in a crop block
                 block_row, block_col = np.divmod(blocks, block_cols)
                 # the tiles side by side, (T, n, T), gathered in that layout (a wide image blurs faster than a tall one)
                 step = padded.strides[0]
