@@ -221,6 +221,23 @@ def fov_redrawn(data: Dataset, stated: float) -> Dataset:
     return dataclasses.replace(wrong_fov(data, stated), truth=dataclasses.replace(data.truth, calibration=kept))
 
 
+def range_flipped(data: Dataset) -> Dataset:
+    """Each FLS image flipped in range (a driver that writes the beams' samples far to near): the pixel at range r
+    and azimuth a shows what the sonar saw at range_max - r (nearest sample; the fan drawn again)."""
+    fan = data.fan
+    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
+    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    inside = fan.contains_polar(r, a)
+    u, v = fan.polar_to_pixel(np.where(inside, fan.range_max - r, 0.0), np.where(inside, a, 0.0))
+    u = np.clip(np.floor(u).astype(int), 0, fan.w - 1)
+    v = np.clip(np.floor(v).astype(int), 0, fan.height - 1)
+    pings = []
+    for ping in data.pings:
+        image = np.where(inside, ping.image[v, u], 0).astype(ping.image.dtype)
+        pings.append(dataclasses.replace(ping, image=np.ascontiguousarray(image)))
+    return dataclasses.replace(data, pings=pings, truth=None)
+
+
 def _no_truth(data: Dataset) -> Dataset:
     """A broken run whose calibration error is not the question (the benchmark then prints no error)."""
     return dataclasses.replace(data, truth=None)
@@ -303,6 +320,15 @@ UNSEEN: dict[str, Callable[[int, int], tuple[Dataset, float]]] = {
     # 1 s by the end of the recording (frames / 5 Hz seconds), both on a lively run, and 50 ms a second on a slow one
     "clockdrift": lambda seed, frames: (clock_drift(simulate(_config(seed, frames, trajectory=LIVELY)), 0.05), 0.0),
     "mountmoved": lambda seed, frames: (mount_moved(_config(seed, frames), (0.15, math.radians(4.0))), 0.0),
+    # session 11: the FLS image flipped in range; the 3D sonar rolled 180 deg without telling (its y and z negated:
+    # the same clouds as the other convention); a clock offset of seconds, beyond the +-2 s lag scan
+    "rangeflip": lambda seed, frames: (range_flipped(simulate(_config(seed, frames))), 0.0),
+    "sonar3dupsidedown": lambda seed, frames: (other_convention(simulate(_config(seed, frames))), 0.0),
+    "offset5slively": lambda seed, frames: (
+        _no_truth(simulate(_config(seed, frames, time_offset_s=5.0, trajectory=LIVELY))),
+        0.0,
+    ),
+    "offset5s": lambda seed, frames: (simulate(_config(seed, frames, time_offset_s=5.0)), 0.0),
     "clockdriftslow": lambda seed, frames: (clock_drift(simulate(_config(seed, frames)), 0.05), 0.0),
     "clockdrift1s": lambda seed, frames: (
         clock_drift(simulate(_config(seed, frames, trajectory=LIVELY)), 1.0 / max(frames / 5.0 - 0.2, 0.2)),
@@ -343,6 +369,10 @@ FIGURES = (
     "trend_drift_interval_psi",
     "trend_drift_d_y",
     "trend_drift_psi",
+    "rangeflip_ratio",
+    "rangeflip_contrast",
+    "check_scale_m",
+    "whole_target_percentile",
 )
 
 

@@ -79,6 +79,16 @@ def test_offsets_measured_in_centimetres_are_refused(tmp_path: Path) -> None:
     assert parse_mount("9.5,-2,0,0").x == 9.5  # a large vehicle's offsets stay accepted
 
 
+def test_degrees_written_in_a_urdf_are_refused_naming_the_radians(tmp_path: Path) -> None:
+    # a 10 deg pitch typed into URDF's rpy (radians) as 10: 573 deg, and the fix in radians is quoted
+    urdf = tmp_path / "mount.urdf"
+    urdf.write_text('<origin xyz="0.1 0 -0.2" rpy="0 10 0"/>')
+    with pytest.raises(DatasetError, match=r"mount\.urdf: URDF rpy is in radians.*pitch 10 rad is 573 deg.*0\.1745"):
+        parse_mount(urdf)
+    urdf.write_text('<origin xyz="0.1 0 -0.2" rpy="0 0.1745 0"/>')
+    assert parse_mount(urdf).pitch == pytest.approx(-0.1745)
+
+
 def test_a_mount_says_how_well_it_was_measured(tmp_path: Path) -> None:
     assert (parse_mount("0.12,0.08,1.5,-4").length_accuracy, parse_mount("0,0,0,0").angle_accuracy) == (
         TAPE_LENGTH_ACCURACY,

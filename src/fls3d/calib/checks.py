@@ -42,6 +42,7 @@ documented there.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -62,6 +63,8 @@ from fls3d.geometry import FanGeometry
 
 __all__ = [
     "CONTRAST_SHIFTS",
+    "REFERENCE_FAN_AREA_M2",
+    "TARGET_SCALE_FACTOR",
     "AzimuthCheck",
     "ControlResult",
     "FootprintCheck",
@@ -72,6 +75,7 @@ __all__ = [
     "SetupChecks",
     "azimuth_check",
     "beyond_aperture_share",
+    "check_scale_m",
     "cloud_distance",
     "cloud_units_hint",
     "fan_footprint",
@@ -80,9 +84,11 @@ __all__ = [
     "offset_check",
     "overlap_at",
     "range_check",
+    "range_flipped_image",
     "run_setup_checks",
     "setup_check_settings",
     "target_contrast",
+    "whole_target_percentile",
 ]
 
 
@@ -129,6 +135,9 @@ class MirrorCheck:
         zflip_score, zflip_ratio, zflip_contrast: the same for the clouds with z negated alone (a driver that
             reports z up with x and y as FRD's); measured only when the points lie mostly above the sonar
             (``median_z_m < 0``), NaN otherwise.
+        rangeflip_score, rangeflip_ratio, rangeflip_contrast: the same for the images flipped in range (what a
+            driver that writes each beam's samples far to near draws: range r shows what lay at range_max - r);
+            NaN where not measured.
     """
 
     score: float
@@ -143,6 +152,9 @@ class MirrorCheck:
     zflip_score: float = math.nan
     zflip_ratio: float = math.nan
     zflip_contrast: float = math.nan
+    rangeflip_score: float = math.nan
+    rangeflip_ratio: float = math.nan
+    rangeflip_contrast: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -245,6 +257,10 @@ class Overlap:
             1). Unlike the coverage itself it does not depend on how much of the FLS mask a cloud can cover at
             all (floor texture, a turbid image). NaN when not measured.
         target_contrast: the same ratio for ``target_coverage``.
+        scale_m: the length the wrong thetas' d_y shifts are shares of (:func:`check_scale_m`: the display range,
+            or three times the targets' median range where that is shorter), metres; NaN when not measured.
+        whole_percentile: the percentile of the whole-target mask the coverage was measured with
+            (:func:`whole_target_percentile`); NaN when not measured.
     """
 
     coverage: float
@@ -253,6 +269,8 @@ class Overlap:
     target_coverage: float = math.nan
     contrast: float = math.nan
     target_contrast: float = math.nan
+    scale_m: float = math.nan
+    whole_percentile: float = math.nan
 
 
 CONTRAST_SHIFTS: tuple[tuple[float, float], ...] = (
@@ -261,8 +279,52 @@ CONTRAST_SHIFTS: tuple[tuple[float, float], ...] = (
     (0.0, math.radians(8.0)),
     (0.0, -math.radians(8.0)),
 )
-"""The wrong thetas of :attr:`Overlap.contrast`: ``(d_y as a share of the FLS range, psi in rad)`` added to the
-result (0.5 m and 8 deg on a 6 m fan: well beyond a good run's error, within its targets' reach)."""
+"""The wrong thetas of :attr:`Overlap.contrast`: ``(d_y as a share of the check scale, psi in rad)`` added to the
+result (0.5 m and 8 deg on a 6 m fan: well beyond a good run's error, within its targets' reach). The scale is
+:func:`check_scale_m`: the display range, or three times the targets' range where that is shorter."""
+
+TARGET_SCALE_FACTOR = 3.0
+"""The verdict's shifts (:data:`CONTRAST_SHIFTS`, the lateral-slide check) are shares of the display range only up to
+this many times the targets' median displayed range (:func:`check_scale_m`). The thresholds were measured on 6 m
+fans whose targets lie at a median 2.2-5.0 m (clean blocks 2.2-2.5 m, realistic blocks 3.3-3.8 m, mixed 3.5-4.3 m,
+walls 4.4-5.0 m: docs/design.md, "Verdicts on setups and mistakes, session 11"), where three times that is at
+least the 6 m range, so there nothing changes; on a 20-30 m display with targets 2-5 m away the shifts stay at the
+targets' scale instead of stepping over them."""
+
+REFERENCE_FAN_AREA_M2 = 0.5 * 6.0**2 * math.radians(130.0)
+"""Area of the default fan (6 m, 130 deg), square metres: the fan that
+:data:`~fls3d.features.WHOLE_TARGET_PERCENTILE` (the top 1.5 % of its pixels: about four cinder blocks) was set on."""
+
+
+def check_scale_m(range_max_m: float, target_ranges_m: Sequence[float]) -> float:
+    """The length, metres, that the verdict's d_y shifts are shares of: ``range_max_m``, or
+    :data:`TARGET_SCALE_FACTOR` times the median of ``target_ranges_m`` (the frames' median displayed ranges of
+    the FLS target pixels, :attr:`~fls3d.calib.context.FrameContext.target_range_m`) where that is shorter.
+
+    Without a finite positive target range it is ``range_max_m``.
+    """
+    if not (math.isfinite(range_max_m) and range_max_m > 0):
+        raise CalibrationError(f"check_scale_m: range_max_m must be a positive number of metres, got {range_max_m}")
+    finite = [float(r) for r in target_ranges_m if math.isfinite(r) and r > 0]
+    if not finite:
+        return range_max_m
+    return min(range_max_m, TARGET_SCALE_FACTOR * float(np.median(finite)))
+
+
+def whole_target_percentile(fan: FanGeometry) -> float:
+    """The whole-target mask's percentile for the verdict's Table II coverage on ``fan``.
+
+    :data:`~fls3d.features.WHOLE_TARGET_PERCENTILE` keeps the brightest 1.5 % of the default fan's pixels, about the
+    area four cinder blocks cover there. Objects have a size in metres, not a share of the fan: on a fan of a larger
+    area (a 10 m display holds 2.8 times the default's square metres) the same objects are a smaller share of it,
+    and the 1.5 % filled up with floor band and clutter that no calibration can cover (an exact calibration at 10 m
+    scored 0.19 against the 0.2 line). So the share kept is 1.5 % of the default fan's area, in square metres, over
+    this fan's area: 99.46 at 10 m, 99.87 at 20 m. On fans no larger than the default it is the percentile itself
+    (a narrow fan holds a larger share of its objects, but also cuts them: no more is kept there).
+    """
+    area = 0.5 * fan.range_max**2 * fan.hfov
+    share = (100.0 - WHOLE_TARGET_PERCENTILE) * min(1.0, REFERENCE_FAN_AREA_M2 / area)
+    return 100.0 - share
 
 
 _CHECK_POINTS = 100
@@ -466,9 +528,14 @@ def _covered(context: FrameContext, theta: NDArray[np.float64]) -> float:
     return 1.0 - coverage_loss(context.fls.filled, cloud, fls_area=context.fls_area_px)
 
 
-def target_contrast(contexts: Sequence[FrameContext], theta: NDArray[np.float64]) -> float:
+def target_contrast(
+    contexts: Sequence[FrameContext], theta: NDArray[np.float64], *, scale_m: float | None = None
+) -> float:
     """The mean share of the FLS mask covered at ``theta`` over its best at the wrong thetas of
-    :data:`CONTRAST_SHIFTS` (d_y moved a twelfth of the range, psi 8 deg, either way), on ``contexts``.
+    :data:`CONTRAST_SHIFTS` (d_y moved a twelfth of ``scale_m``, psi 8 deg, either way), on ``contexts``.
+
+    ``scale_m`` (metres) defaults to the fan's display range; the verdict passes :func:`check_scale_m` of the run's
+    own target contexts.
 
     The same figure as :attr:`Overlap.target_contrast`, on any contexts: the setup checks use it on their own
     (percentile-mask) contexts to tell an alternative setup that is right (the cloud covers the targets where
@@ -477,11 +544,12 @@ def target_contrast(contexts: Sequence[FrameContext], theta: NDArray[np.float64]
     if not contexts:
         return math.nan
     theta = np.asarray(theta, dtype=np.float64)
+    scale = contexts[0].fan.range_max if scale_m is None else scale_m
     at = float(np.mean([_covered(context, theta) for context in contexts]))
     wrong = []
     for dy_share, dpsi in CONTRAST_SHIFTS:
         shifted = theta.copy()
-        shifted[0] += dy_share * contexts[0].fan.range_max
+        shifted[0] += dy_share * scale
         shifted[1] += dpsi
         wrong.append(float(np.mean([_covered(context, shifted) for context in contexts])))
     return _contrast(at, wrong)
@@ -493,6 +561,8 @@ def _alternative(
     start: NDArray[np.float64],
     base: float,
     settings: CalibrationSettings,
+    *,
+    scale_m: float | None = None,
 ) -> tuple[float, float, float] | None:
     """``(score per frame, score / base, target contrast at its optimum)`` of one alternative setup."""
     built = []
@@ -505,7 +575,28 @@ def _alternative(
         return None
     result = coarse_search(built, start, settings.coarse, settings.optimizer)
     score = _per_frame(result)
-    return score, (score / base if base > 0 else math.inf), target_contrast(built, result.theta)
+    return score, (score / base if base > 0 else math.inf), target_contrast(built, result.theta, scale_m=scale_m)
+
+
+@functools.lru_cache(maxsize=4)
+def _range_flip_index(fan: FanGeometry) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+    """For each pixel of ``fan``, the ``(row, column)`` of the pixel at the same azimuth and the range mirrored about
+    the middle of the displayed span (``range_min + range_max - r``, nearest pixel), and the fan mask."""
+    rows, cols = np.mgrid[0 : fan.height, 0 : fan.w]
+    r, a = fan.pixel_to_polar(cols + 0.5, rows + 0.5)
+    inside = fan.fan_mask
+    u, v = fan.polar_to_pixel(np.where(inside, fan.range_min + fan.range_max - r, 0.0), np.where(inside, a, 0.0))
+    column = np.clip(np.floor(u).astype(np.intp), 0, fan.w - 1)
+    row = np.clip(np.floor(v).astype(np.intp), 0, fan.height - 1)
+    return row, column, inside
+
+
+def range_flipped_image(image: NDArray[np.generic], fan: FanGeometry) -> NDArray[np.generic]:
+    """``(H, W)`` ``image`` (a fan image of ``fan``) flipped in range: the pixel at range r and azimuth a gets what
+    the image shows at ``range_min + range_max - r`` and a; pixels outside the fan are 0."""
+    row, column, inside = _range_flip_index(fan)
+    flipped = np.where(inside, np.asarray(image)[row, column], 0).astype(image.dtype)
+    return np.ascontiguousarray(flipped)
 
 
 def mirror_check(
@@ -515,12 +606,15 @@ def mirror_check(
     start: NDArray[np.float64],
     normal: CoarseResult,
     settings: CalibrationSettings,
+    *,
+    scale_m: float | None = None,
 ) -> MirrorCheck | None:
-    """The coarse stage on the images flipped left-right, on the clouds in the other convention (y and z negated)
-    and, when the points lie mostly above the sonar, on the clouds with z negated alone, each against ``normal``:
-    the run's own setup searched with the same ``settings`` on ``contexts`` (the frames' own contexts), so that
-    each ratio compares two optima of one search. Each setup's target contrast at its own optimum comes with it
-    (:class:`MirrorCheck`)."""
+    """The coarse stage on the images flipped left-right, on the images flipped in range, on the clouds in the
+    other convention (y and z negated) and, when the points lie mostly above the sonar, on the clouds with z negated
+    alone, each against ``normal``: the run's own setup searched with the same ``settings`` on ``contexts`` (the
+    frames' own contexts), so that each ratio compares two optima of one search. Each setup's target contrast at
+    its own optimum comes with it (:class:`MirrorCheck`; its d_y shifts are shares of ``scale_m``, metres, by
+    default the display range)."""
     if not contexts:
         return None
     base = _per_frame(normal)
@@ -531,6 +625,7 @@ def mirror_check(
         start,
         base,
         settings,
+        scale_m=scale_m,
     )
     cloud = _alternative(
         dataset,
@@ -538,6 +633,15 @@ def mirror_check(
         start,
         base,
         settings,
+        scale_m=scale_m,
+    )
+    ranges = _alternative(
+        dataset,
+        [(frame, range_flipped_image(frame.ping.image, dataset.fan), frame.cloud.points) for frame in frames],
+        start,
+        base,
+        settings,
+        scale_m=scale_m,
     )
     if image is None or cloud is None:
         return None
@@ -552,6 +656,7 @@ def mirror_check(
             start,
             base,
             settings,
+            scale_m=scale_m,
         )
     return MirrorCheck(
         score=image[0],
@@ -562,10 +667,13 @@ def mirror_check(
         base_score=base,
         contrast=image[2],
         convention_contrast=cloud[2],
-        base_contrast=target_contrast(contexts, normal.theta),
+        base_contrast=target_contrast(contexts, normal.theta, scale_m=scale_m),
         zflip_score=zflip[0] if zflip is not None else math.nan,
         zflip_ratio=zflip[1] if zflip is not None else math.nan,
         zflip_contrast=zflip[2] if zflip is not None else math.nan,
+        rangeflip_score=ranges[0] if ranges is not None else math.nan,
+        rangeflip_ratio=ranges[1] if ranges is not None else math.nan,
+        rangeflip_contrast=ranges[2] if ranges is not None else math.nan,
     )
 
 
@@ -746,6 +854,7 @@ def run_setup_checks(
     settings: CalibrationSettings,
     *,
     given_offset_s: float | None,
+    scale_m: float | None = None,
 ) -> SetupChecks:
     """Run every check of the module docstring on the coarse stage's ``frames`` and ``contexts``.
 
@@ -763,6 +872,8 @@ def run_setup_checks(
         coarse: the run's coarse result on ``contexts``.
         settings: calibration settings.
         given_offset_s: the time offset when the user gave one (the lag scan runs), ``None`` when it was estimated.
+        scale_m: the length the target contrasts' d_y shifts are shares of (:func:`check_scale_m` of the run's own
+            target contexts), metres; ``None``: the display range.
     """
     import time
 
@@ -780,7 +891,7 @@ def run_setup_checks(
     # the run's own setup searched as every alternative is: the control's true pairing and the mirror check's base
     own = coarse_search(contexts, start, light.coarse, light.optimizer) if contexts else None
     control = negative_control(dataset, frames, contexts, start, coarse, light, true_result=own)
-    mirror = mirror_check(dataset, frames, contexts, start, own, light) if own is not None else None
+    mirror = mirror_check(dataset, frames, contexts, start, own, light, scale_m=scale_m) if own is not None else None
     range_scale = range_check(contexts, start, coarse, light)
     azimuth_scale = azimuth_check(contexts, start, coarse, light)
     footprint = fan_footprint([frame.ping.image for frame in frames], dataset.fan)
@@ -801,24 +912,42 @@ def run_setup_checks(
 
 
 def overlap_at(
-    dataset: Dataset, frames: Sequence[Frame], theta: NDArray[np.float64], settings: CalibrationSettings
+    dataset: Dataset,
+    frames: Sequence[Frame],
+    theta: NDArray[np.float64],
+    settings: CalibrationSettings,
+    *,
+    scale_m: float | None = None,
 ) -> Overlap:
     """Mean Table II coverage and IoU of ``theta`` on ``frames``, with the whole-target FLS mask (the definition of
-    :mod:`fls3d.evaluate.contours`, whose percentile is :data:`fls3d.features.WHOLE_TARGET_PERCENTILE`)."""
+    :mod:`fls3d.evaluate.contours`, whose percentile is :data:`fls3d.features.WHOLE_TARGET_PERCENTILE`, kept to the
+    same area in square metres on a fan larger than the default one: :func:`whole_target_percentile`).
+
+    The contrasts' d_y shifts are shares of ``scale_m`` (metres; by default :func:`check_scale_m` of the frames'
+    target contexts).
+    """
     # Table II's definition (fls3d.evaluate.contours.evaluation_settings): the percentile mask, whatever detector
-    # the run used, so that the thresholds measured on it keep their meaning.
-    mask = dataclasses.replace(settings.fls.mask, percentile=WHOLE_TARGET_PERCENTILE)
+    # the run used, so that the thresholds measured on it keep their meaning; its share of the fan follows the
+    # fan's area, so that it holds the same square metres as on the fan those thresholds were measured on.
+    percentile = whole_target_percentile(dataset.fan)
+    mask = dataclasses.replace(settings.fls.mask, percentile=percentile)
     whole = dataclasses.replace(settings, fls=dataclasses.replace(settings.fls, mask=mask, detector="percentile"))
     theta = np.asarray(theta, dtype=np.float64)
+    target_contexts = [c for c in _contexts([(f, f.ping.image) for f in frames], dataset, settings) if c is not None]
+    scale = (
+        check_scale_m(dataset.fan.range_max, [context.target_range_m for context in target_contexts])
+        if scale_m is None
+        else scale_m
+    )
     wrong = []
     for dy_share, dpsi in CONTRAST_SHIFTS:
         shifted = theta.copy()
-        shifted[0] += dy_share * dataset.fan.range_max
+        shifted[0] += dy_share * scale
         shifted[1] += dpsi
         wrong.append(shifted)
     whole_contexts = [c for c in _contexts([(f, f.ping.image) for f in frames], dataset, whole) if c is not None]
     if not whole_contexts:
-        return Overlap(coverage=math.nan, iou=math.nan, n_frames=0)
+        return Overlap(coverage=math.nan, iou=math.nan, n_frames=0, scale_m=scale, whole_percentile=percentile)
     coverage, iou = [], []
     for context in whole_contexts:
         losses = evaluate(context, theta).by_name()
@@ -828,8 +957,6 @@ def overlap_at(
         float(np.mean([1.0 - float(evaluate(context, other).by_name()["coverage"]) for context in whole_contexts]))
         for other in wrong
     ]
-    target_contexts = [c for c in _contexts([(f, f.ping.image) for f in frames], dataset, settings) if c is not None]
-
     covered = _covered
     target = float(np.mean([covered(context, theta) for context in target_contexts])) if target_contexts else math.nan
     wrong_target = [
@@ -843,6 +970,8 @@ def overlap_at(
         target_coverage=target,
         contrast=_contrast(mean_coverage, wrong_coverage),
         target_contrast=_contrast(target, wrong_target),
+        scale_m=scale,
+        whole_percentile=percentile,
     )
 
 

@@ -39,6 +39,7 @@ from fls3d.calib.checks import (
     Overlap,
     SetupChecks,
     beyond_aperture_share,
+    check_scale_m,
     cloud_units_hint,
     overlap_at,
     run_setup_checks,
@@ -798,7 +799,12 @@ def calibrate_dataset(
             n_jobs=jobs,
             scheduler=cluster,
             progress=progress,
+            scale_m=check_scale(),
         )
+
+    def check_scale() -> float:
+        # the verdict's shifts follow the targets' range as the run's own coarse contexts show it
+        return check_scale_m(dataset.fan.range_max, [context.target_range_m for context in contexts])
 
     def overlap_frames() -> list[Frame]:
         # the accepted frames (the joint refinement does not change which), spread over the recording
@@ -824,7 +830,7 @@ def calibrate_dataset(
                 # the verdict's overlap builds its frames' contexts again at the result; built here first, at the
                 # consolidated median, they are this process's recent contexts when it comes (the same contexts:
                 # they do not depend on theta), and the figure computed here is dropped
-                overlap_at(dataset, overlap_frames(), consolidated.theta, settings)
+                overlap_at(dataset, overlap_frames(), consolidated.theta, settings, scale_m=check_scale())
             outcome = refined.result()
         if outcome is None:  # a frame failed in the worker after all: the in-process path, which searches on
             refine_contexts, _ = _probe_contexts(accepted, dataset, settings, settings.refine.n_frames, all_usable=True)
@@ -854,7 +860,7 @@ def calibrate_dataset(
         )
     progress("verdict", 0, 1)
     verdict_frames = overlap_frames()
-    overlap = overlap_at(dataset, verdict_frames, consolidated.theta, settings)
+    overlap = overlap_at(dataset, verdict_frames, consolidated.theta, settings, scale_m=check_scale())
     # the accepted frames' estimates against their pings' time: a pairing that drifts shows as a trend
     inlier_results = [result for result in ok if inlier_of.get(result.index, False)]
     trend = frame_trend(
@@ -1096,6 +1102,8 @@ def _setup_checks(
         coarse,
         checks_settings,
         given_offset_s=given_offset_s,
+        # the run's own target contexts say where the targets are (the checks' percentile masks take in the floor)
+        scale_m=check_scale_m(dataset.fan.range_max, [context.target_range_m for context in contexts]),
     )
 
 
@@ -1151,10 +1159,12 @@ def _warn_coarse_edge(
             )
 
 
-def _slide_shifts(range_max_m: float) -> list[NDArray[np.float64]]:
+def _slide_shifts(scale_m: float) -> list[NDArray[np.float64]]:
     """The d_y shifts of the lateral-slide check: the two near ones first, then the far ones whose median is the
-    objective's level away from the minimum; in shares of the FLS range, so the check means the same at any range."""
-    near = SLIDE_NEAR_SHARE * range_max_m
+    objective's level away from the minimum; in shares of ``scale_m`` (:func:`~fls3d.calib.checks.check_scale_m`:
+    the FLS range, or three times the targets' range where that is shorter), so the check means the same at any
+    range."""
+    near = SLIDE_NEAR_SHARE * scale_m
     offsets = (-near, near, *(-k * near for k in _SLIDE_LEVEL_STEPS), *(k * near for k in _SLIDE_LEVEL_STEPS))
     return [np.array([offset, 0.0, 0.0, 0.0]) for offset in offsets]
 
@@ -1192,17 +1202,19 @@ def _held_out(
     n_jobs: int,
     scheduler: str | None,
     progress: ProgressCallback,
+    scale_m: float | None = None,
 ) -> tuple[float, float, int, float]:
     """Mean held-out loss of the start and of the result, the frames scored, and the lateral-slide ratio.
 
-    The slide ratio is the share of the objective's depth (its level with d_y moved 2-6 times the near shift,
-    minus its value at the result) that it keeps with d_y moved the near shift either way
+    ``scale_m`` (metres) is the length the slide's shifts are shares of (:func:`_slide_shifts`; ``None``: the
+    display range). The slide ratio is the share of the objective's depth (its level with d_y moved 2-6 times the
+    near shift, minus its value at the result) that it keeps with d_y moved the near shift either way
     (:data:`~fls3d.calib.verdict.SLIDE_NEAR_SHARE` of the range; the side that keeps more counts):
     near 0 for a sharp minimum, near 1 where sliding sideways costs nothing (``fls3d.calib.verdict``).
     """
     position_of = {int(cloud): position for position, cloud in enumerate(selected.cloud_index)}
     chosen, fold_of = _held_out_folds(len(ok), settings)
-    slide_shifts = _slide_shifts(dataset.fan.range_max)
+    slide_shifts = _slide_shifts(dataset.fan.range_max if scale_m is None else scale_m)
     estimates = np.array([result.theta for result in ok])
     jobs = []
     for position in chosen:

@@ -328,6 +328,10 @@ def judge(
     # is a fail only where the target contrast (the same frames at wrong thetas) does not show a fit specific to
     # the targets; below the floors no contrast can rescue it (docs/design.md, "Issue 11 verdict, session 5").
     contrast = overlap.target_contrast
+    # the shifts of the contrast and the slide check are shares of the targets' scale (checks.check_scale_m)
+    shift_scale = overlap.scale_m if math.isfinite(overlap.scale_m) else range_max_m
+    figures["check_scale_m"] = shift_scale
+    figures["whole_target_percentile"] = overlap.whole_percentile
     specific = math.isfinite(contrast) and contrast >= limits.target_contrast_rescue
     rescued = (
         f" (a fit specific to the targets rescues a coverage down to {limits.coverage_floor} / "
@@ -361,7 +365,7 @@ def judge(
     if math.isfinite(contrast) and contrast < limits.target_contrast_fail:
         fails.append(
             f"the cloud covers the FLS targets hardly better at the result than beside it (with d_y moved "
-            f"{_SHIFT_DY_SHARE * range_max_m:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio {contrast:.1f} "
+            f"{_SHIFT_DY_SHARE * shift_scale:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio {contrast:.1f} "
             f"< {limits.target_contrast_fail:g}): the fit is not specific to where the targets are. Are the FLS "
             "and the clouds from the same recording, with the right time base?"
         )
@@ -410,7 +414,7 @@ def judge(
     if math.isfinite(slide_ratio) and slide_ratio > limits.slide_warn:
         message = (
             f"d_y is {'not' if slide_ratio > limits.slide_fail else 'poorly'} determined: with d_y moved "
-            f"{SLIDE_NEAR_SHARE * range_max_m:.2g} m "
+            f"{SLIDE_NEAR_SHARE * shift_scale:.2g} m "
             f"either way the objective keeps {100 * slide_ratio:.0f} % of its depth on the held-out frames (a "
             "structure that looks the same slid sideways, such as a long wall); the estimate may be far off: add "
             "frames with distinct objects in view or give a measured --init"
@@ -460,6 +464,8 @@ def _judge_setup(
     figures["mirror_contrast"] = mirror.contrast
     figures["convention_contrast"] = mirror.convention_contrast
     figures["zflip_contrast"] = mirror.zflip_contrast
+    figures["rangeflip_ratio"] = mirror.rangeflip_ratio
+    figures["rangeflip_contrast"] = mirror.rangeflip_contrast
     figures["setup_contrast"] = mirror.base_contrast
     figures["median_z_m"] = mirror.median_z_m
     other = "frd" if cloud_convention == "flu" else "flu" if cloud_convention == "frd" else "flu or frd"
@@ -483,9 +489,13 @@ def _judge_setup(
         candidates.append(("convention", mirror.convention_contrast))
     if fits(mirror.zflip_ratio, mirror.zflip_contrast):
         candidates.append(("zflip", mirror.zflip_contrast))
+    if fits(mirror.rangeflip_ratio, mirror.rangeflip_contrast):
+        candidates.append(("rangeflip", mirror.rangeflip_contrast))
     convention = (
         f"the clouds in the other convention (y and z negated) fit clearly better "
-        f"({figures_of(mirror.convention_ratio, mirror.convention_contrast)}): re-extract with --cloud-frame {other}"
+        f"({figures_of(mirror.convention_ratio, mirror.convention_contrast)}): re-extract with --cloud-frame {other}, "
+        "or, if the 3D sonar is mounted upside down (rolled 180 deg) and its driver does not say so, rotate its "
+        "clouds by 180 deg about x (the same y and z negated)"
     )
     mirrored = (
         f"the FLS image mirrored left-right fits clearly better ({figures_of(mirror.ratio, mirror.contrast)}): "
@@ -494,11 +504,17 @@ def _judge_setup(
     if candidates:
         names = {name for name, _ in candidates}
         best = max(candidates, key=lambda item: item[1] if math.isfinite(item[1]) else -math.inf)[0]
-        contrasts = [value for _, value in candidates if math.isfinite(value)]
         # In the paper's model (no z) a mirrored image and the other convention are alike; where both fit and
         # their target contrasts do not tell them apart (no floor to blanket the fan), the clouds' height does:
         # FRD puts the floor and the targets below the sonar.
-        alike = {"mirror", "convention"} <= names and (len(contrasts) < 2 or max(contrasts) < 2 * min(contrasts))
+        # (only between those two, and only when one of them is the best: an image flipped in range that fits far
+        # better makes both score better too, realistic rangeflip seed 201: ratios 0.92 / 0.97 / 0.36)
+        paired = [value for name, value in candidates if name in ("mirror", "convention") and math.isfinite(value)]
+        alike = (
+            best in ("mirror", "convention")
+            and {"mirror", "convention"} <= names
+            and (len(paired) < 2 or max(paired) < 2 * min(paired))
+        )
         if alike:
             if math.isfinite(mirror.median_z_m) and mirror.median_z_m < 0:
                 fails.append(f"{convention} (the points lie mostly above the sonar, z < 0; or --fls-mirror)")
@@ -508,6 +524,13 @@ def _judge_setup(
             fails.append(convention)
         elif best == "mirror":
             fails.append(mirrored)
+        elif best == "rangeflip":
+            fails.append(
+                "the FLS image flipped in range fits clearly better "
+                f"({figures_of(mirror.rangeflip_ratio, mirror.rangeflip_contrast)}): the image draws the far "
+                "samples near the apex. The driver or the converter writes each beam's samples in the reverse "
+                "order (or reads the rows of a polar image bottom-up): fix the sample order there and extract again"
+            )
         else:
             fails.append(
                 "the clouds with z negated alone fit clearly better "

@@ -116,6 +116,14 @@ def _from_urdf(text: str, where: str) -> Mount:
         raise DatasetError(f"{where}: <origin> needs xyz and rpy of 3 numbers each")
     x, _, z = (_number(v, what="xyz", where=where) for v in xyz)
     roll, pitch, _ = (_number(v, what="rpy", where=where) for v in rpy)
+    for name, value in (("roll", roll), ("pitch", pitch)):
+        if abs(value) > math.pi / 2:
+            # the likeliest cause: degrees written where URDF wants radians (a 10 deg pitch written as 10)
+            raise DatasetError(
+                f"{where}: URDF rpy is in radians, and {name} {value:g} rad is {math.degrees(value):.0f} deg, beyond "
+                f"+-90 deg between two sonars on one vehicle. Was it written in degrees? {value:g} deg is "
+                f"{math.radians(value):.4f} rad: write that (or give --mount x_m,z_m,roll_deg,pitch_deg)"
+            )
     # FLU -> FRD: diag(1, -1, -1) negates z and the rotation about y (pitch); x and roll are unchanged.
     return Mount(x=x, z=-z, roll=roll, pitch=-pitch, source=f"measured ({where}, URDF FLU converted to FRD)")
 
