@@ -4,12 +4,13 @@ rather than the display range, and an FLS image flipped in range is named."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from fls3d.calib import CalibrationSettings
+from fls3d.calib import CalibrationSettings, calibrate_dataset
 from fls3d.calib import checks as checks_module
 from fls3d.calib.checks import (
     REFERENCE_FAN_AREA_M2,
@@ -45,6 +46,9 @@ def test_the_whole_target_mask_keeps_its_square_metres_on_a_larger_fan() -> None
     # a 10 m fan holds (10 / 6)^2 the square metres: the share kept shrinks by as much
     share = 100.0 - whole_target_percentile(FanGeometry(range_max=10.0))
     assert share == pytest.approx((100.0 - WHOLE_TARGET_PERCENTILE) * 0.36)
+    # ... and no less on larger fans, where broken runs were not measured enough (WHOLE_TARGET_MIN_SHARE)
+    for far in (20.0, 30.0):
+        assert 100.0 - whole_target_percentile(FanGeometry(range_max=far)) == pytest.approx(share)
 
 
 def test_the_check_scale_follows_targets_much_nearer_than_the_display_range() -> None:
@@ -178,3 +182,18 @@ def test_the_other_convention_names_a_3d_sonar_mounted_upside_down() -> None:
     assert status == "fail"
     assert "--cloud-frame" in reasons[0]
     assert "upside down" in reasons[0], reasons
+
+
+def test_a_recording_whose_images_are_flipped_in_range_fails_naming_the_sample_order() -> None:
+    data = simulate(SimConfig(frames=10, seed=4, world="clean", fan=FanGeometry(height=300, width=544)))
+    pings = [dataclasses.replace(p, image=range_flipped_image(p.image, data.fan)) for p in data.pings]
+    settings = CalibrationSettings()
+    light = dataclasses.replace(  # as tests/calib/test_calib_verdict.py: a few seconds a calibration
+        settings,
+        refine=dataclasses.replace(settings.refine, n_frames=4, max_evals=60),
+        consolidation=dataclasses.replace(settings.consolidation, held_out_frames=5, n_bootstrap=200),
+    )
+    result = calibrate_dataset(dataclasses.replace(data, pings=pings, truth=None), settings=light)
+    assert result.verdict is not None
+    assert result.verdict.status == "fail"
+    assert "flipped in range" in result.verdict.reasons[0], result.verdict.reasons

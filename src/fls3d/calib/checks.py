@@ -65,6 +65,7 @@ __all__ = [
     "CONTRAST_SHIFTS",
     "REFERENCE_FAN_AREA_M2",
     "TARGET_SCALE_FACTOR",
+    "WHOLE_TARGET_MIN_SHARE",
     "AzimuthCheck",
     "ControlResult",
     "FootprintCheck",
@@ -295,6 +296,12 @@ REFERENCE_FAN_AREA_M2 = 0.5 * 6.0**2 * math.radians(130.0)
 """Area of the default fan (6 m, 130 deg), square metres: the fan that
 :data:`~fls3d.features.WHOLE_TARGET_PERCENTILE` (the top 1.5 % of its pixels: about four cinder blocks) was set on."""
 
+WHOLE_TARGET_MIN_SHARE = 0.36
+"""The whole-target mask's share of the fan shrinks with the fan's area (:func:`whole_target_percentile`) down to this
+fraction of the default share at most: that of a 10 m, 130 deg fan, the largest on which good and broken runs were
+both measured (good 0.38-0.41, clouds of another recording 0.15-0.16). On a 20 m fan the full scaling let clouds of
+another recording cover 0.13-0.39 of the smaller mask (good runs 0.52-0.55): not measured enough to rely on."""
+
 
 def check_scale_m(range_max_m: float, target_ranges_m: Sequence[float]) -> float:
     """The length, metres, that the verdict's d_y shifts are shares of: ``range_max_m``, or
@@ -319,11 +326,12 @@ def whole_target_percentile(fan: FanGeometry) -> float:
     area (a 10 m display holds 2.8 times the default's square metres) the same objects are a smaller share of it,
     and the 1.5 % filled up with floor band and clutter that no calibration can cover (an exact calibration at 10 m
     scored 0.19 against the 0.2 line). So the share kept is 1.5 % of the default fan's area, in square metres, over
-    this fan's area: 99.46 at 10 m, 99.87 at 20 m. On fans no larger than the default it is the percentile itself
-    (a narrow fan holds a larger share of its objects, but also cuts them: no more is kept there).
+    this fan's area (99.46 at 10 m), but no less than :data:`WHOLE_TARGET_MIN_SHARE` of 1.5 % (the largest fan
+    measured on both good and broken runs). On fans no larger than the default it is the percentile itself (a
+    narrow fan holds a larger share of its objects, but also cuts them: no more is kept there).
     """
     area = 0.5 * fan.range_max**2 * fan.hfov
-    share = (100.0 - WHOLE_TARGET_PERCENTILE) * min(1.0, REFERENCE_FAN_AREA_M2 / area)
+    share = (100.0 - WHOLE_TARGET_PERCENTILE) * min(1.0, max(WHOLE_TARGET_MIN_SHARE, REFERENCE_FAN_AREA_M2 / area))
     return 100.0 - share
 
 
