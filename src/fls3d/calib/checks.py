@@ -25,7 +25,11 @@ documented there.
   too (a driver reporting z up with FRD's x and y). Every alternative is compared with the run's own setup searched
   the same way on the same frames, and each comes with its target contrast at its own optimum
   (:func:`target_contrast`): a wrong alternative can score better without fitting (a cloud whose floor is left in
-  blankets the fan), a right one covers the targets where they are and not beside them.
+  blankets the fan), a right one covers the targets where they are and not beside them. The images flipped in
+  range (:func:`range_flipped_image`: a driver that writes each beam's samples far to near) are one more
+  alternative.
+* **Check scale.** The target contrasts' d_y shifts are shares of :func:`check_scale_m`: the display range, or three
+  times the targets' median range where that is shorter (a 20-30 m display with targets 2-5 m away).
 * **Range scale.** The coarse stage with a wide ``s_r`` axis (0.5-2, coarser in d_y and psi): a wrong
   ``--range-max`` scales every range by ``true / stated``, which the normal window (``s_r`` +- 0.12) cannot reach.
   The display range that a scale implies is ``range_max / s_r``.

@@ -8,8 +8,8 @@ on measured checks (:mod:`fls3d.calib.checks` and the pipeline's own figures):
 * the share of the frames with an estimate that agree with the median (the consolidation's inliers);
 * the held-out check (the result must score better than the start on frames it was not fitted on);
 * the negative control (the true pairing must fit clearly better than a shuffled one);
-* the setup checks: a mirrored image / the other cloud convention / z negated alone, a wrong display range or
-  aperture, a wrong time offset;
+* the setup checks: a mirrored image / an image flipped in range / the other cloud convention (or a 3D sonar
+  mounted upside down) / z negated alone, a wrong display range or aperture, a wrong time offset;
 * the drift of the per-frame estimates with time (:mod:`fls3d.calib.trend`): a pairing that goes wrong over the
   recording (clock drift, clouds out of order, a wrong offset) or a mount that moved.
 
@@ -35,7 +35,8 @@ from fls3d.calib.trend import TREND_MIN_FRAMES, TREND_PARAMETERS, FrameTrend
 
 __all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
 
-# The lateral-slide check's near shift of d_y as a share of the FLS range (0.25 m on the 6 m fan it was measured on).
+# The lateral-slide check's near shift of d_y as a share of the check scale (fls3d.calib.checks.check_scale_m: the
+# FLS range, or three times the targets' range where that is shorter; 0.25 m on the 6 m fan it was measured on).
 SLIDE_NEAR_SHARE = 0.25 / 6.0
 
 # the largest wrong-theta shifts of the overlap contrast, as the reason quotes them
@@ -73,9 +74,10 @@ class VerdictThresholds:
         control_warn, control_fail: negative control ratio (true / shuffled coarse score) above which the
             pairing does not fit clearly better than a shuffled one (warn), or no better at all (fail); only
             counted when the control is informative (the clouds move between the swapped frames).
-        mirror_ratio: an alternative setup's (mirrored image, other cloud convention, z negated) coarse score over
-            the run's own setup's, both optima of the same search on the same frames, below which it fits better
-            (session 6: good runs' alternatives >= 1.28; the right alternative of a broken run 0.76-0.89);
+        mirror_ratio: an alternative setup's (mirrored image, image flipped in range, other cloud convention, z
+            negated) coarse score over the run's own setup's, both optima of the same search on the same frames,
+            below which it fits better (session 6: good runs' alternatives >= 1.28; the right alternative of a
+            broken run 0.76-0.89; session 11: good runs' range flip 2.1-2.6, a flipped recording's 0.36);
         alternative_contrast: ... and only when the alternative's target contrast at its own optimum reaches this
             (:attr:`~fls3d.calib.checks.MirrorCheck.contrast`: the right alternative of a broken run 13-15, a
             wrong one that scores well 0.8-2.1), so that neither an unrelated cloud nor a floor blanketing the fan
@@ -97,7 +99,8 @@ class VerdictThresholds:
         offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
         slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
-            d_y moved :data:`SLIDE_NEAR_SHARE` of the range either way, on the held-out frames) above which d_y is
+            d_y moved :data:`SLIDE_NEAR_SHARE` of the check scale either way, on the held-out frames; the scale is
+            :func:`~fls3d.calib.checks.check_scale_m`: the range, or three times the targets' range) above which d_y is
             poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
         trend_rho_warn, trend_sigma_warn, trend_interval_warn: the per-frame estimates of d_y or psi drift with
             time (:class:`~fls3d.calib.trend.FrameTrend`) when all three hold: ``|rho|`` against the frames'
