@@ -8,8 +8,8 @@ on measured checks (:mod:`fls3d.calib.checks` and the pipeline's own figures):
 * the share of the frames with an estimate that agree with the median (the consolidation's inliers);
 * the held-out check (the result must score better than the start on frames it was not fitted on);
 * the negative control (the true pairing must fit clearly better than a shuffled one);
-* the setup checks: a mirrored image / the other cloud convention / z negated alone, a wrong display range or
-  aperture, a wrong time offset;
+* the setup checks: a mirrored image / an image flipped in range / the other cloud convention (or a 3D sonar
+  mounted upside down) / z negated alone, a wrong display range or aperture, a wrong time offset;
 * the drift of the per-frame estimates with time (:mod:`fls3d.calib.trend`): a pairing that goes wrong over the
   recording (clock drift, clouds out of order, a wrong offset) or a mount that moved.
 
@@ -35,7 +35,8 @@ from fls3d.calib.trend import TREND_MIN_FRAMES, TREND_PARAMETERS, FrameTrend
 
 __all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
 
-# The lateral-slide check's near shift of d_y as a share of the FLS range (0.25 m on the 6 m fan it was measured on).
+# The lateral-slide check's near shift of d_y as a share of the check scale (fls3d.calib.checks.check_scale_m: the
+# FLS range, or three times the targets' range where that is shorter; 0.25 m on the 6 m fan it was measured on).
 SLIDE_NEAR_SHARE = 0.25 / 6.0
 
 # the largest wrong-theta shifts of the overlap contrast, as the reason quotes them
@@ -73,9 +74,10 @@ class VerdictThresholds:
         control_warn, control_fail: negative control ratio (true / shuffled coarse score) above which the
             pairing does not fit clearly better than a shuffled one (warn), or no better at all (fail); only
             counted when the control is informative (the clouds move between the swapped frames).
-        mirror_ratio: an alternative setup's (mirrored image, other cloud convention, z negated) coarse score over
-            the run's own setup's, both optima of the same search on the same frames, below which it fits better
-            (session 6: good runs' alternatives >= 1.28; the right alternative of a broken run 0.76-0.89);
+        mirror_ratio: an alternative setup's (mirrored image, image flipped in range, other cloud convention, z
+            negated) coarse score over the run's own setup's, both optima of the same search on the same frames,
+            below which it fits better (session 6: good runs' alternatives >= 1.28; the right alternative of a
+            broken run 0.76-0.89; session 11: good runs' range flip 2.1-2.6, a flipped recording's 0.36);
         alternative_contrast: ... and only when the alternative's target contrast at its own optimum reaches this
             (:attr:`~fls3d.calib.checks.MirrorCheck.contrast`: the right alternative of a broken run 13-15, a
             wrong one that scores well 0.8-2.1), so that neither an unrelated cloud nor a floor blanketing the fan
@@ -97,7 +99,8 @@ class VerdictThresholds:
         offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
         slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
-            d_y moved :data:`SLIDE_NEAR_SHARE` of the range either way, on the held-out frames) above which d_y is
+            d_y moved :data:`SLIDE_NEAR_SHARE` of the check scale either way, on the held-out frames; the scale is
+            :func:`~fls3d.calib.checks.check_scale_m`: the range, or three times the targets' range) above which d_y is
             poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
         trend_rho_warn, trend_sigma_warn, trend_interval_warn: the per-frame estimates of d_y or psi drift with
             time (:class:`~fls3d.calib.trend.FrameTrend`) when all three hold: ``|rho|`` against the frames'
@@ -328,6 +331,10 @@ def judge(
     # is a fail only where the target contrast (the same frames at wrong thetas) does not show a fit specific to
     # the targets; below the floors no contrast can rescue it (docs/design.md, "Issue 11 verdict, session 5").
     contrast = overlap.target_contrast
+    # the shifts of the contrast and the slide check are shares of the targets' scale (checks.check_scale_m)
+    shift_scale = overlap.scale_m if math.isfinite(overlap.scale_m) else range_max_m
+    figures["check_scale_m"] = shift_scale
+    figures["whole_target_percentile"] = overlap.whole_percentile
     specific = math.isfinite(contrast) and contrast >= limits.target_contrast_rescue
     rescued = (
         f" (a fit specific to the targets rescues a coverage down to {limits.coverage_floor} / "
@@ -361,7 +368,7 @@ def judge(
     if math.isfinite(contrast) and contrast < limits.target_contrast_fail:
         fails.append(
             f"the cloud covers the FLS targets hardly better at the result than beside it (with d_y moved "
-            f"{_SHIFT_DY_SHARE * range_max_m:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio {contrast:.1f} "
+            f"{_SHIFT_DY_SHARE * shift_scale:.2g} m or psi {math.degrees(_SHIFT_PSI):.0f} deg: ratio {contrast:.1f} "
             f"< {limits.target_contrast_fail:g}): the fit is not specific to where the targets are. Are the FLS "
             "and the clouds from the same recording, with the right time base?"
         )
@@ -410,7 +417,7 @@ def judge(
     if math.isfinite(slide_ratio) and slide_ratio > limits.slide_warn:
         message = (
             f"d_y is {'not' if slide_ratio > limits.slide_fail else 'poorly'} determined: with d_y moved "
-            f"{SLIDE_NEAR_SHARE * range_max_m:.2g} m "
+            f"{SLIDE_NEAR_SHARE * shift_scale:.2g} m "
             f"either way the objective keeps {100 * slide_ratio:.0f} % of its depth on the held-out frames (a "
             "structure that looks the same slid sideways, such as a long wall); the estimate may be far off: add "
             "frames with distinct objects in view or give a measured --init"
@@ -460,6 +467,8 @@ def _judge_setup(
     figures["mirror_contrast"] = mirror.contrast
     figures["convention_contrast"] = mirror.convention_contrast
     figures["zflip_contrast"] = mirror.zflip_contrast
+    figures["rangeflip_ratio"] = mirror.rangeflip_ratio
+    figures["rangeflip_contrast"] = mirror.rangeflip_contrast
     figures["setup_contrast"] = mirror.base_contrast
     figures["median_z_m"] = mirror.median_z_m
     other = "frd" if cloud_convention == "flu" else "flu" if cloud_convention == "frd" else "flu or frd"
@@ -483,9 +492,13 @@ def _judge_setup(
         candidates.append(("convention", mirror.convention_contrast))
     if fits(mirror.zflip_ratio, mirror.zflip_contrast):
         candidates.append(("zflip", mirror.zflip_contrast))
+    if fits(mirror.rangeflip_ratio, mirror.rangeflip_contrast):
+        candidates.append(("rangeflip", mirror.rangeflip_contrast))
     convention = (
         f"the clouds in the other convention (y and z negated) fit clearly better "
-        f"({figures_of(mirror.convention_ratio, mirror.convention_contrast)}): re-extract with --cloud-frame {other}"
+        f"({figures_of(mirror.convention_ratio, mirror.convention_contrast)}): re-extract with --cloud-frame {other}, "
+        "or, if the 3D sonar is mounted upside down (rolled 180 deg) and its driver does not say so, rotate its "
+        "clouds by 180 deg about x (the same y and z negated)"
     )
     mirrored = (
         f"the FLS image mirrored left-right fits clearly better ({figures_of(mirror.ratio, mirror.contrast)}): "
@@ -494,11 +507,17 @@ def _judge_setup(
     if candidates:
         names = {name for name, _ in candidates}
         best = max(candidates, key=lambda item: item[1] if math.isfinite(item[1]) else -math.inf)[0]
-        contrasts = [value for _, value in candidates if math.isfinite(value)]
         # In the paper's model (no z) a mirrored image and the other convention are alike; where both fit and
         # their target contrasts do not tell them apart (no floor to blanket the fan), the clouds' height does:
         # FRD puts the floor and the targets below the sonar.
-        alike = {"mirror", "convention"} <= names and (len(contrasts) < 2 or max(contrasts) < 2 * min(contrasts))
+        # (only between those two, and only when one of them is the best: an image flipped in range that fits far
+        # better makes both score better too, realistic rangeflip seed 201: ratios 0.92 / 0.97 / 0.36)
+        paired = [value for name, value in candidates if name in ("mirror", "convention") and math.isfinite(value)]
+        alike = (
+            best in ("mirror", "convention")
+            and {"mirror", "convention"} <= names
+            and (len(paired) < 2 or max(paired) < 2 * min(paired))
+        )
         if alike:
             if math.isfinite(mirror.median_z_m) and mirror.median_z_m < 0:
                 fails.append(f"{convention} (the points lie mostly above the sonar, z < 0; or --fls-mirror)")
@@ -508,6 +527,13 @@ def _judge_setup(
             fails.append(convention)
         elif best == "mirror":
             fails.append(mirrored)
+        elif best == "rangeflip":
+            fails.append(
+                "the FLS image flipped in range fits clearly better "
+                f"({figures_of(mirror.rangeflip_ratio, mirror.rangeflip_contrast)}): the image draws the far "
+                "samples near the apex. The driver or the converter writes each beam's samples in the reverse "
+                "order (or reads the rows of a polar image bottom-up): fix the sample order there and extract again"
+            )
         else:
             fails.append(
                 "the clouds with z negated alone fit clearly better "
