@@ -45,7 +45,10 @@ class BaselineSettings:
             three tolerances below it (the floor has nothing under it).
         max_floor_tilt: the floor's normal lies within this angle of the sensor's z (down) axis (the sonar is
             tilted down by some 10-30 deg in practice).
-        floor_clearance: points lower than this above the floor are floor.
+        floor_clearance: points lower than this above the floor are floor. 0.01 m, two sigmas of the realistic
+            world's range noise on a smooth surface: at the 0.04 m used before session 11 the foot of every
+            block (a fifth of a 0.19 m face) was floor, and on an FLS-filtered cloud, whose few floor patches
+            tilt the fitted plane, more than that (``docs/design/segment.md``, "Session 11").
         cluster_radius: two points closer than this are in one cluster.
         min_points: smallest cluster that can be a block.
         max_extent: largest horizontal extent (longest side of the cluster's footprint) of a block cluster;
@@ -59,7 +62,7 @@ class BaselineSettings:
     min_floor_fraction: float = 0.15
     below_penalty: float = 2.0
     max_floor_tilt: float = math.radians(45.0)
-    floor_clearance: float = 0.04
+    floor_clearance: float = 0.01
     cluster_radius: float = 0.06
     min_points: int = 15
     max_extent: float = 1.0
