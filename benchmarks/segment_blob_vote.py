@@ -171,6 +171,25 @@ def score_baseline(cache: Path, grid: dict[str, list[float]]) -> dict[str, list[
     return pooled
 
 
+def score_ensemble(cache: Path, cuts: dict[str, float]) -> dict[str, list[int]]:
+    """``"kind|ensemble|and" / "...|or" -> [TP, FP, FN]``: PointNet at its cut combined with the baseline (defaults)."""
+    from fls3d.segment.baseline import segment_baseline
+
+    data = np.load(cache)
+    frames = sorted({int(key.split("_")[0]) for key in data.files})
+    pooled: dict[str, list[int]] = {}
+    for index, kind in itertools.product(frames, KINDS):
+        network = data[f"{index}_{kind}_probability"] >= cuts[kind]
+        baseline = segment_baseline(data[f"{index}_{kind}_points"]) == 1
+        truth = data[f"{index}_{kind}_truth"] == 1
+        for name, predicted in (("and", network & baseline), ("or", network | baseline)):
+            counts = pooled.setdefault(f"{kind}|ensemble|{name}", [0, 0, 0])
+            counts[0] += int(np.sum(predicted & truth))
+            counts[1] += int(np.sum(predicted & ~truth))
+            counts[2] += int(np.sum(~predicted & truth))
+    return pooled
+
+
 def dice(counts: list[int]) -> float:
     tp, fp, fn = counts
     return 2 * tp / max(2 * tp + fp + fn, 1)
@@ -214,6 +233,8 @@ def run(arguments: argparse.Namespace) -> None:
         if arguments.baseline_grid:
             baseline = score_baseline(arguments.cache / f"{name}.npz", json.loads(arguments.baseline_grid))
             result["counts"][name].update(baseline)
+        if arguments.ensemble:
+            result["counts"][name].update(score_ensemble(arguments.cache / f"{name}.npz", cuts))
     # One line per (kind, radius, rule): Dice per recording, then the mean and the minimum.
     keys = list(next(iter(result["counts"].values())))
     table = []
@@ -228,10 +249,11 @@ def run(arguments: argparse.Namespace) -> None:
     for kind in KINDS:
         rows = [row for row in table if row[0].startswith(kind + "|")]
         net = next(row for row in rows if row[0] == f"{kind}|net")
-        network_rows = [row for row in rows if "|baseline|" not in row[0]]
+        network_rows = [row for row in rows if "|baseline|" not in row[0] and "|ensemble|" not in row[0]]
         baseline_rows = [row for row in rows if "|baseline|" in row[0]]
         best = sorted(network_rows, key=lambda row: -row[2])[: arguments.top]
         best += sorted(baseline_rows, key=lambda row: -row[2])[: arguments.top]
+        best += [row for row in rows if "|ensemble|" in row[0]]
         for key, values, mean, low in [net, *best]:
             print(f"{key} | " + " | ".join(f"{v:.3f}" for v in values) + f" | {mean:.3f} | {low:.3f}")
 
@@ -253,6 +275,7 @@ def parse() -> argparse.Namespace:
         default="",
         help='JSON: BaselineSettings field -> values (top_min: the lower top height), e.g. {"min_points": [8]}',
     )
+    parser.add_argument("--ensemble", action="store_true", help="also PointNet AND / OR the baseline (point by point)")
     parser.add_argument("--top", type=int, default=12, help="rules printed per input (best mean Dice)")
     return parser.parse_args()
 
