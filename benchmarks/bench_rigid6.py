@@ -3,7 +3,7 @@ whole full-model stage of ``fls3d calibrate --model rigid6``.
 
 Usage:
 
-    .venv/bin/python benchmarks/bench_rigid6.py --frames 60 --repeat 200 [--after-calibration]
+    .venv/bin/python benchmarks/bench_rigid6.py --frames 60 --repeat 200 [--after-calibration [--surface-samples 32]]
 
 ``--after-calibration`` also runs the 4-parameter calibration first and then times what ``calibrate --model
 rigid6`` adds to it (:func:`fls3d.calib.rigid6_stage.run_rigid6_stage`, contexts included: the 4-parameter run
@@ -39,6 +39,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--repeat", type=int, default=200)
     parser.add_argument("--after-calibration", action="store_true")
+    parser.add_argument(
+        "--surface-samples",
+        type=int,
+        default=0,
+        help="with --after-calibration: also time the stage with Rigid6Settings.surface_samples=N, alternating "
+        "with the default three times",
+    )
+    parser.add_argument("--surface-radius", type=float, default=1.5, help="its surface_radius_px")
     args = parser.parse_args()
     mount = MountPose(0.05, -0.25, 0.15, math.radians(2.0), math.radians(8.0), math.radians(3.0))
     config = SimConfig(seed=1, frames=args.frames, geometry_mode="physical")
@@ -105,6 +113,19 @@ def main() -> None:
             f"{wall / len(frames) * 1000:.1f} ms (CPU {cpu / len(frames) * 1000:.1f} ms) per frame of a "
             f"{len(frames)}-frame recording"
         )
+        if args.surface_samples:
+            from fls3d.calib.rigid6 import Rigid6Settings
+
+            surface = Rigid6Settings(surface_samples=args.surface_samples, surface_radius_px=args.surface_radius)
+            for _ in range(3):
+                for label, settings in (("default", None), (f"surface {args.surface_samples}", surface)):
+                    began, cpu_began = time.perf_counter(), time.process_time()
+                    full = run_rigid6_stage(paired, data.fan, calibrated, settings=settings)
+                    wall, cpu = time.perf_counter() - began, time.process_time() - cpu_began
+                    print(
+                        f"  {label}: {wall:.3f} s (CPU {cpu:.3f} s), {full.n_evaluations} evaluations = "
+                        f"{wall / len(frames) * 1000:.1f} ms (CPU {cpu / len(frames) * 1000:.1f} ms) per frame"
+                    )
 
     # The recovery of a failed 4-parameter start (session 7): only where the 4-parameter verdict is not pass.
     cpu_began = time.process_time()

@@ -13,7 +13,9 @@ path runs it (a 1 cm / 0.5 deg tape-measured mount from the truth, seeded per ca
 1.5 x the aperture of the reference result), the observable flags, the largest relative change of an interval; against
 the truth: the mean object-point error (px, ``accuracy_rigid6.py``'s metric). Evaluations and the stage's CPU time.
 
-A variant is ``name`` or ``name:field=value,field=value`` (fields of :class:`fls3d.calib.rigid6.Rigid6Settings`).
+A variant is ``name`` or ``name:field=value,field=value`` (fields of :class:`fls3d.calib.rigid6.Rigid6Settings`;
+``objective=mi_psf`` takes a loss's name). Both paths use the variant's ``n_frames`` (the tape path's frames, its
+matched start and its recovery are built on them).
 """
 
 from __future__ import annotations
@@ -70,7 +72,11 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
         fields["max_evals"] = int(cap)
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
-        fields[key] = type(getattr(Rigid6Settings(), key))(float(value) if "." in value else int(value))
+        default = getattr(Rigid6Settings(), key)
+        if default is None or isinstance(default, str):  # objective=mi_psf
+            fields[key] = value
+        else:
+            fields[key] = type(default)(float(value) if "." in value else int(value))
     return text, fields
 
 
@@ -100,22 +106,34 @@ def case_rows(
     assert data.truth is not None
     truth = true_model(data.truth)
     frames = data.frames(time_offset_s=result.time_offset_s)
-    chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=6)
     status = result.verdict.status if result.verdict is not None else "pass"
     theta = result.calibration
-    if status == "fail":  # as accuracy_rigid6.py's tape path: a recovery from the tape mount
-        recovery = recover_start(chosen, _tape_pose(truth, TAPE, index), result.weights)
-        tape_estimate = recovery.status == "pass"
-        tape_start = (
-            recovery.start if tape_estimate else matched_start(chosen, theta, _tape_measured(theta, truth, TAPE, index))
-        )
-    else:
-        tape_start = matched_start(chosen, theta, _tape_measured(theta, truth, TAPE, index))
-        tape_estimate = status == "pass"
+    tape_paths: dict[int, tuple[Any, ...]] = {}
+
+    def tape_path(count: int) -> tuple[Any, ...]:
+        """The tape path's frames, indices, start and whether it estimates, on ``count`` frames (the variant's)."""
+        if count in tape_paths:
+            return tape_paths[count]
+        chosen, indices = rigid6_frames(frames, data.fan, result.settings, count=count)
+        if status == "fail":  # as accuracy_rigid6.py's tape path: a recovery from the tape mount
+            recovery = recover_start(chosen, _tape_pose(truth, TAPE, index), result.weights)
+            tape_estimate = recovery.status == "pass"
+            tape_start = (
+                recovery.start
+                if tape_estimate
+                else matched_start(chosen, theta, _tape_measured(theta, truth, TAPE, index))
+            )
+        else:
+            tape_start = matched_start(chosen, theta, _tape_measured(theta, truth, TAPE, index))
+            tape_estimate = status == "pass"
+        tape_paths[count] = (chosen, indices, tape_start, tape_estimate)
+        return tape_paths[count]
+
     objects = _object_points(data, truth)
     rows: list[dict[str, Any]] = []
     for label, fields in variants:
         settings = _settings(dict(fields))
+        chosen, indices, tape_start, tape_estimate = tape_path(settings.n_frames)
         cpu = time.process_time()
         # a tree before session 10 takes no settings here (its stage is Powell with the defaults)
         old_tree = "search" not in {field.name for field in dataclasses.fields(Rigid6Settings)}

@@ -382,3 +382,63 @@ def test_the_parabolic_search_finds_a_bowls_minimum_in_few_evaluations_and_never
         Rigid6Settings(search="newton")
     with pytest.raises(CalibrationError, match="min_step_px"):
         Rigid6Settings(step_px=0.5, min_step_px=1.0)
+
+
+def test_the_stage_scores_the_objective_and_the_point_stride_it_is_given(
+    scene: tuple[list[Rigid6Frame], Rigid6],
+) -> None:
+    from fls3d.calib.rigid6 import _imaged
+
+    frames, truth = scene
+    start = truth
+    params = start.as_array()
+    psf = LossWeights(("mi_psf",), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
+    imaged = [dataclasses.replace(frame, points=frame.points[_imaged(frame, params, APERTURE)[2]]) for frame in frames]
+
+    def stage(**fields: object) -> float:
+        settings = dataclasses.replace(Rigid6Settings(), **fields)  # type: ignore[arg-type]
+        return refine_rigid6(frames, start, MI, settings=settings, estimate=False).loss_start
+
+    plain = stage()
+    assert plain == pytest.approx(np.mean([rigid6_loss(f, params, MI, aperture=math.inf) for f in imaged]))
+    # the stage's own objective, not the 4-parameter run's weights
+    with_tail = stage(objective="mi_psf")
+    assert with_tail == pytest.approx(np.mean([rigid6_loss(f, params, psf, aperture=math.inf) for f in imaged]))
+    assert with_tail != pytest.approx(plain)
+    # every second point of each frame's imaged points
+    halved = [dataclasses.replace(f, points=f.points[::2]) for f in imaged]
+    strided = stage(point_stride=2)
+    assert strided == pytest.approx(np.mean([rigid6_loss(f, params, MI, aperture=math.inf) for f in halved]))
+    assert strided != pytest.approx(plain)
+    with pytest.raises(CalibrationError, match="unknown loss"):
+        Rigid6Settings(objective="mutual")
+    with pytest.raises(CalibrationError, match="point_stride"):
+        Rigid6Settings(point_stride=0)
+
+
+def test_the_quadratic_surface_finds_a_rough_bowls_centre_where_the_line_search_stops_in_a_dimple() -> None:
+    from fls3d.calib.rigid6 import _minimise
+
+    centre = np.array([1.3, -0.9, 0.6, 0.8, -0.5])  # whitened pixels
+    widths = np.array([0.5, 0.4, 0.6, 0.45, 0.55])
+
+    def rough(z: np.ndarray) -> float:  # a smooth basin with dimples deeper than its own curvature
+        return float(np.sum((widths * (z - centre)) ** 2) + 0.02 * np.sum(np.cos(7.0 * z)))
+
+    box = np.full(5, 12.0)
+    start = rough(np.zeros(5))
+    line_only, _ = _minimise(rough, 5, box, start, Rigid6Settings())
+    surface, value = _minimise(rough, 5, box, start, Rigid6Settings(surface_samples=60, surface_radius_px=1.5))
+    assert np.abs(line_only - centre).max() > 0.2
+    assert np.abs(surface - centre).max() < 0.1
+    assert value == pytest.approx(rough(surface))
+    assert value <= start
+    # fewer samples than the quadratic's 21 coefficients: the line search's result, untouched
+    few, _ = _minimise(rough, 5, box, start, Rigid6Settings(surface_samples=20))
+    assert np.array_equal(few, line_only)
+    # on noise: whatever is kept scores no worse than the start
+    rng = np.random.default_rng(5)
+    _, value = _minimise(lambda z: float(rng.normal()), 5, box, 0.0, Rigid6Settings(surface_samples=60))
+    assert value <= 0.0
+    with pytest.raises(CalibrationError, match="surface_samples"):
+        Rigid6Settings(surface_samples=-1)

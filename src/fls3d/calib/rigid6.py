@@ -152,6 +152,19 @@ class Rigid6Settings:
             (12 frames): the object points 1.66 px from the truth held at 0 and 0.91 px with a tape mount,
             against Powell's 1.69 and 1.11 px; flags and verdicts the same (docs/design/fullmodel.md, session 10).
         step_px, min_step_px: the first and the last probe step of ``"parabolic"`` (whitened pixel units).
+        point_stride: score every ``point_stride``-th of each frame's selected points (1: all), so that more
+            frames cost what fewer cost with every point.
+        objective: the one registered loss the stage minimises (e.g. ``"mi_psf"``: the cloud drawn with the
+            pulse's range tail of ``LossSettings.psf_tail_*``), or None: the 4-parameter run's weights.
+        surface_samples: after the search, evaluate this many points drawn (seeded) in a ball of
+            ``surface_radius_px`` about its result, fit a quadratic to the loss there by least squares and move
+            to the quadratic's minimum (within the ball) when it is a minimum and scores no worse than the
+            start (0: off; needs more samples than the quadratic's ``1 + n + n (n + 1) / 2`` coefficients).
+            Measured (session 11, 11 passing cases of ``accuracy_rigid6.py``, 12 frames): 32 samples in 1.5 px
+            left the object points 0.757 px from the truth with a tape mount against 0.921 px, 1.648 against 1.683
+            px held at 0, for 1.4-1.5x the stage's CPU (~23 ms a frame of a 12-frame recording, over issue 13's 20
+            ms): off by default (docs/design/fullmodel.md, session 11).
+        surface_radius_px: the ball's radius, whitened pixel units.
     """
 
     n_frames: int = 6
@@ -167,6 +180,10 @@ class Rigid6Settings:
     search: str = "parabolic"
     step_px: float = 2.0
     min_step_px: float = 0.5
+    point_stride: int = 1
+    objective: str | None = None
+    surface_samples: int = 0
+    surface_radius_px: float = 3.0
 
     def __post_init__(self) -> None:
         if self.search not in SEARCHES:
@@ -175,10 +192,24 @@ class Rigid6Settings:
             raise CalibrationError(f"rigid6 n_frames must be >= 1, got {self.n_frames}")
         if len(self.visible) != 8 or not all(math.isfinite(v) and v > 0 for v in self.visible):
             raise CalibrationError(f"rigid6 visible needs 8 positive thresholds, got {self.visible}")
-        for name in ("resolution_px", "box_px", "xtol_px", "aperture_factor", "step_px", "min_step_px"):
+        if self.surface_samples < 0:
+            raise CalibrationError(f"rigid6 surface_samples must be >= 0, got {self.surface_samples}")
+        for name in (
+            "resolution_px",
+            "box_px",
+            "xtol_px",
+            "aperture_factor",
+            "step_px",
+            "min_step_px",
+            "surface_radius_px",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise CalibrationError(f"rigid6 {name} must be a positive number, got {value!r}")
+        if self.objective is not None:
+            loss_spec(self.objective)  # a CalibrationError naming the known losses
+        if self.point_stride < 1:
+            raise CalibrationError(f"rigid6 point_stride must be >= 1, got {self.point_stride}")
         if self.max_evals < 10:
             raise CalibrationError(f"rigid6 max_evals must be at least 10, got {self.max_evals}")
         if self.min_step_px > self.step_px:
@@ -663,6 +694,15 @@ def refine_rigid6(
             for frame in frames
         ]
         aperture = math.inf
+    if settings.point_stride > 1:
+        frames = [
+            Rigid6Frame(
+                context=frame.context,
+                points=frame.points[:: settings.point_stride],
+                weights=None if frame.weights is None else frame.weights[:: settings.point_stride],
+            )
+            for frame in frames
+        ]
     if settings.beam_weighted:
         frames = [
             Rigid6Frame(
@@ -680,6 +720,8 @@ def refine_rigid6(
         seen = Observability(sigma=seen.sigma, observable=np.zeros(8, dtype=bool), n_points=seen.n_points)
     free = np.flatnonzero(seen.observable)
     evaluations = 0
+    if settings.objective is not None:
+        weights = LossWeights((settings.objective,), np.ones(1), np.ones(1), np.full(1, np.nan), n_samples=0)
     frames_loss = _FramesLoss(frames, weights, aperture)
 
     def mean_loss(params: NDArray[np.float64]) -> float:
@@ -754,15 +796,69 @@ def _minimise(
     """The whitened coordinates ``(size,)`` and loss of the minimum ``settings.search`` finds from 0 (loss
     ``loss_start``), within ``box``."""
     if settings.search == "parabolic":
-        return _parabolic_search(objective, size, box, loss_start, settings)
-    result = minimize(
-        objective,
-        np.zeros(size),
-        method="Powell",
-        bounds=list(zip(-box, box, strict=True)),
-        options={"xtol": settings.xtol_px, "ftol": settings.ftol, "maxfev": settings.max_evals},
-    )
-    return np.asarray(result.x, dtype=np.float64), float(result.fun)
+        z, value = _parabolic_search(objective, size, box, loss_start, settings)
+    else:
+        result = minimize(
+            objective,
+            np.zeros(size),
+            method="Powell",
+            bounds=list(zip(-box, box, strict=True)),
+            options={"xtol": settings.xtol_px, "ftol": settings.ftol, "maxfev": settings.max_evals},
+        )
+        z, value = np.asarray(result.x, dtype=np.float64), float(result.fun)
+    if settings.surface_samples > 0:
+        return _surface_minimum(objective, z, value, box, loss_start, settings)
+    return z, value
+
+
+def _quadratic_features(d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(N, 1 + n + n (n + 1) / 2)``: 1, the ``n`` coordinates and their products ``d_i d_j`` (``i <= j``)."""
+    rows, cols = np.triu_indices(d.shape[1])
+    return np.column_stack([np.ones(d.shape[0]), d, d[:, rows] * d[:, cols]])
+
+
+def _surface_minimum(
+    objective: Callable[[NDArray[np.float64]], float],
+    z: NDArray[np.float64],
+    value: float,
+    box: NDArray[np.float64],
+    loss_start: float,
+    settings: Rigid6Settings,
+) -> tuple[NDArray[np.float64], float]:
+    """``Rigid6Settings.surface_samples``: the minimum of a quadratic fitted to the loss about ``z``.
+
+    The loss is rough at the pixel scale (local minima a few hundredths deep, docs/design/fullmodel.md, session
+    10), so a line search stops in whichever dimple it meets; the quadratic through many samples of a ball of a
+    few pixels is the basin's shape without the dimples. Returns ``(z, value)`` unchanged where the quadratic has
+    no minimum, where there are too few samples for it, or where its minimum scores worse than the start."""
+    size = z.size
+    radius = settings.surface_radius_px
+    if settings.surface_samples <= 1 + size + size * (size + 1) // 2:
+        return z, value
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(settings.surface_samples, size))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    offsets = directions * radius * rng.uniform(size=(settings.surface_samples, 1)) ** (1.0 / size)
+    samples = np.clip(z + offsets, -box, box)
+    losses = np.array([objective(sample) for sample in samples])
+    d = np.vstack([np.zeros(size), samples - z])
+    coefficients = np.linalg.lstsq(_quadratic_features(d), np.concatenate([[value], losses]), rcond=None)[0]
+    gradient = coefficients[1 : 1 + size]
+    hessian = np.zeros((size, size))
+    rows, cols = np.triu_indices(size)
+    hessian[rows, cols] = coefficients[1 + size :]
+    hessian = hessian + hessian.T  # d_i^2 enters with c_ii (Hessian 2 c_ii), d_i d_j with c_ij on both sides
+    if np.linalg.eigvalsh(hessian).min() <= 0:
+        return z, value
+    step = -np.linalg.solve(hessian, gradient)
+    length = float(np.linalg.norm(step))
+    if length > radius:
+        step *= radius / length
+    candidate = np.clip(z + step, -box, box)
+    candidate_value = objective(candidate)
+    if candidate_value > loss_start:
+        return z, value
+    return candidate, candidate_value
 
 
 def _parabolic_search(
