@@ -241,6 +241,12 @@ def main() -> None:
         help="RefineSettings.structure_restarts, more joint Powell runs on the wall / hull path (0: one, main's)",
     )
     parser.add_argument(
+        "--face-front-keep",
+        type=float,
+        default=None,
+        help="CloudSelectionSettings.face_front_keep, the share of the points in front of a wall's face kept (1: all)",
+    )
+    parser.add_argument(
         "--detector", choices=("targets", "percentile"), default="targets", help="FLS detector to calibrate with"
     )
     parser.add_argument("--world", choices=("clean", "realistic"), default="realistic", help="simulated world")
@@ -275,7 +281,13 @@ def main() -> None:
         print(f"structure restarts: {options.structure_restarts} (RefineSettings.structure_restarts)")
     fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
     losses = dataclasses.replace(SETTINGS.losses, visibility=options.visibility)
-    SETTINGS = dataclasses.replace(SETTINGS, weights=weights, refine=refine, fls=fls, losses=losses)
+    selection = SETTINGS.selection
+    if options.face_front_keep is not None:
+        selection = dataclasses.replace(selection, face_front_keep=options.face_front_keep)
+        print(f"face front keep: {options.face_front_keep:g} (CloudSelectionSettings.face_front_keep)")
+    SETTINGS = dataclasses.replace(
+        SETTINGS, weights=weights, refine=refine, fls=fls, losses=losses, selection=selection
+    )
     if options.visibility != "off":
         print(f"visibility weights: {options.visibility} (LossSettings.visibility)")
     sections = set(options.only.split(","))

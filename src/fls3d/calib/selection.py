@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 from fls3d.calib.errors import CalibrationError
 from fls3d.calib.settings import CloudSelectionSettings
 
-__all__ = ["SelectedCloud", "fit_floor_plane", "select_points"]
+__all__ = ["SelectedCloud", "face_plane_distance", "fit_floor_plane", "select_points"]
 
 _RANSAC_ITERATIONS = 48
 _MAX_FLOOR_TILT = math.radians(60.0)
@@ -29,6 +29,11 @@ _MAX_BELOW_FRACTION = 0.05
 # An isolated return's k-th neighbour lies farther than both of these (docs/design/calib.md, session 6).
 _ISOLATION_MIN_M = 0.1
 _ISOLATION_MEDIAN_FACTOR = 3.0
+# The structure's face plane (``CloudSelectionSettings.face_front_keep``): RANSAC inliers within this distance,
+# trusted only when the plane holds at least this share of the points (a curved hull may hold none).
+_FACE_RANSAC_ITERATIONS = 200
+_FACE_INLIER_M = 0.02
+_FACE_MIN_FRACTION = 0.3
 
 
 @dataclass(frozen=True)
@@ -178,6 +183,8 @@ def select_points(
         )
         n_aperture = int(xyz.shape[0] - inside.sum())
         xyz = xyz[inside]
+    if settings.floor == "auto" and floor is None and settings.face_front_keep < 1.0:
+        xyz = _thin_in_front_of_face(xyz, settings.face_front_keep, settings.face_band_m)
     if xyz.shape[0] > settings.max_points:
         xyz = xyz[:: math.ceil(xyz.shape[0] / settings.max_points)]
     return SelectedCloud(
@@ -211,3 +218,51 @@ def _on_surface(xyz: NDArray[np.float64], neighbours: int) -> NDArray[np.bool_]:
     limit = max(_ISOLATION_MIN_M, _ISOLATION_MEDIAN_FACTOR * float(np.median(kth)))
     surface: NDArray[np.bool_] = kth <= limit
     return surface if surface.mean() >= 0.5 else keep
+
+
+def face_plane_distance(xyz: NDArray[np.float64], *, seed: int = 0) -> NDArray[np.float64] | None:
+    """``(N,)`` signed distance in metres of each point of ``xyz`` (``(N, 3)`` FRD) from the dominant plane of the
+    cloud, negative on the side of the 3D sonar (the origin), or ``None`` when no plane holds at least 30 % of the
+    points within 2 cm (or there are fewer than 30 points).
+
+    The plane is found by RANSAC (seeded: deterministic) and refined by least squares on its inliers. On a wall or
+    pier it is the face; what stands out towards the sonar (fenders, pipes, a ledge) has negative distances.
+    """
+    count = xyz.shape[0]
+    if count < 30:
+        return None
+    rng = np.random.default_rng(seed)
+    sample = xyz if count <= 3000 else xyz[rng.choice(count, 3000, replace=False)]
+    triples = rng.integers(0, sample.shape[0], size=(_FACE_RANSAC_ITERATIONS, 3))
+    a, b, c = sample[triples[:, 0]], sample[triples[:, 1]], sample[triples[:, 2]]
+    normals = np.cross(b - a, c - a)
+    lengths = np.linalg.norm(normals, axis=1)
+    valid = lengths > 1e-9
+    if not valid.any():
+        return None
+    normals, a = normals[valid] / lengths[valid, None], a[valid]
+    offsets = -np.einsum("ij,ij->i", normals, a)
+    inliers = (np.abs(sample @ normals.T + offsets) < _FACE_INLIER_M).sum(axis=0)
+    best = int(np.argmax(inliers))
+    if inliers[best] < _FACE_MIN_FRACTION * sample.shape[0]:
+        return None
+    mask = np.abs(xyz @ normals[best] + offsets[best]) < _FACE_INLIER_M
+    centre = xyz[mask].mean(axis=0)
+    _, _, vt = np.linalg.svd(xyz[mask] - centre, full_matrices=False)
+    normal = vt[2] if vt[2] @ centre >= 0 else -vt[2]
+    distance: NDArray[np.float64] = (xyz - centre) @ normal
+    return distance
+
+
+def _thin_in_front_of_face(xyz: NDArray[np.float64], keep_share: float, band_m: float) -> NDArray[np.float64]:
+    """``xyz`` with only ``keep_share`` of the points more than ``band_m`` in front of the face plane kept (every
+    point's turn in order); unchanged where no face plane is found."""
+    distance = face_plane_distance(xyz)
+    if distance is None:
+        return xyz
+    front = distance < -band_m
+    turn = np.cumsum(front)
+    kept_front = np.floor(turn * keep_share) > np.floor((turn - 1) * keep_share)
+    keep = ~front | kept_front
+    thinned: NDArray[np.float64] = xyz[keep]
+    return thinned

@@ -80,6 +80,13 @@ class CloudSelectionSettings:
             returns (spurious echoes, range flicker of floor pixels that the floor removal left floating above
             the floor); 0 keeps them. Floor-free frames (walls, hulls) are never filtered here. Measured in
             docs/design/calib.md, "Issue 10 floor scenes, session 6".
+        face_front_keep: where a floor was looked for and none found (a wall, pier or hull), the share of the
+            points lying more than ``face_band_m`` in front of the structure's dominant face plane (towards the
+            3D sonar: fenders, pipes, ledges) that is kept, every point's turn taken in order (deterministic);
+            1 keeps them all (main's path). An option, not the default: measured in docs/design/calib.md, "Issue
+            10 wall, session 11" (the protrusions pull the wall's d_y/psi valley floor away from the truth, and
+            the face alone loses the coarse stage's hold on the slide along the wall).
+        face_band_m: half-width of the face plane's inlier band for ``face_front_keep`` (metres).
     """
 
     range_min_m: float = 0.0
@@ -91,8 +98,14 @@ class CloudSelectionSettings:
     max_points: int = 6000
     elevation_margin: float | None = math.radians(2.0)
     isolation_neighbours: int = 6
+    face_front_keep: float = 1.0
+    face_band_m: float = 0.06
 
     def __post_init__(self) -> None:
+        if not 0 <= self.face_front_keep <= 1:
+            raise CalibrationError(f"face_front_keep must lie in [0, 1], got {self.face_front_keep}")
+        if not (math.isfinite(self.face_band_m) and self.face_band_m > 0):
+            raise CalibrationError(f"face_band_m must be a positive number of metres, got {self.face_band_m}")
         if isinstance(self.isolation_neighbours, bool) or not (
             isinstance(self.isolation_neighbours, int) and 0 <= self.isolation_neighbours <= 64
         ):
