@@ -241,6 +241,11 @@ def main() -> None:
         help="RefineSettings.structure_restarts, more joint Powell runs on the wall / hull path (0: one, main's)",
     )
     parser.add_argument(
+        "--structure-face-only",
+        action="store_true",
+        help="RefineSettings.structure_face_only: the wall path's joint refinement reads the face's points only",
+    )
+    parser.add_argument(
         "--face-front-keep",
         type=float,
         default=None,
@@ -279,6 +284,9 @@ def main() -> None:
     if options.structure_restarts is not None:
         refine = dataclasses.replace(refine, structure_restarts=options.structure_restarts)
         print(f"structure restarts: {options.structure_restarts} (RefineSettings.structure_restarts)")
+    if options.structure_face_only:
+        refine = dataclasses.replace(refine, structure_face_only=True)
+        print("structure face only: the joint refinement on the face's points (RefineSettings.structure_face_only)")
     fls = dataclasses.replace(SETTINGS.fls, detector=options.detector)
     losses = dataclasses.replace(SETTINGS.losses, visibility=options.visibility)
     selection = SETTINGS.selection

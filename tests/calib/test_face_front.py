@@ -1,14 +1,18 @@
-"""The wall path's option to thin the points in front of a structure's face (``face_front_keep``), and only there."""
+"""The wall path's options on the points in front of a structure's face: ``CloudSelectionSettings.face_front_keep``
+(thinned in the selection, and only there) and ``RefineSettings.structure_face_only`` (left out of the joint
+refinement)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from fls3d.calib import CloudSelectionSettings, select_points
+from fls3d.calib import CloudSelectionSettings, FrameContext, RefineSettings, select_points
 from fls3d.calib.errors import CalibrationError
+from fls3d.calib.pipeline import _face_only
 from fls3d.calib.selection import face_plane_distance
 
 
@@ -89,3 +93,25 @@ def test_the_share_must_lie_between_0_and_1(keep: float) -> None:
 def test_the_band_must_be_positive() -> None:
     with pytest.raises(CalibrationError, match="face_band_m"):
         CloudSelectionSettings(face_band_m=0.0)
+
+
+def test_the_joint_refinement_s_face_contexts_drop_what_stands_out(toy_contexts: list[FrameContext]) -> None:
+    # RefineSettings.structure_face_only: the wall path's joint refinement reads the face and what lies behind it
+    face, fender = _wall(np.random.default_rng(10))
+    cloud = np.vstack([face, fender])
+    context = toy_contexts[0]
+    wall = dataclasses.replace(
+        context,
+        x=np.ascontiguousarray(cloud[:, 0]),
+        y=np.ascontiguousarray(cloud[:, 1]),
+        selection=dataclasses.replace(context.selection, xy=cloud[:, :2].copy(), z=cloud[:, 2].copy()),
+    )
+    kept = _face_only(wall, 0.06)
+    assert kept.x.shape[0] == face.shape[0]
+    assert _kept(np.column_stack([kept.x, kept.y]), fender) == 0
+    assert kept.selection.z is not None
+    assert kept.selection.z.shape[0] == face.shape[0]
+    # without the points' heights there is no face plane to measure from: the context is left as it is
+    flat = dataclasses.replace(wall, selection=dataclasses.replace(wall.selection, z=None))
+    assert _face_only(flat, 0.06) is flat
+    assert RefineSettings().structure_face_only is False  # an option: main's path by default

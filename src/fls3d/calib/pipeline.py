@@ -58,6 +58,7 @@ from fls3d.calib.parallel import (
     score_frame_job,
     start_workers,
 )
+from fls3d.calib.selection import face_plane_distance
 from fls3d.calib.settings import PARAMETER_NAMES, CalibrationSettings
 from fls3d.calib.start_pick import pick_start
 from fls3d.calib.timeoffset import TimeOffsetResult, estimate_time_offset, lag_uncertainty, target_speed
@@ -910,6 +911,24 @@ def calibrate_dataset(
     )
 
 
+def _face_only(context: FrameContext, band_m: float) -> FrameContext:
+    """``context`` without the selected points more than ``band_m`` in front of the cloud's face plane
+    (``RefineSettings.structure_face_only``); unchanged where the selection has no z or no face plane."""
+    selection = context.selection
+    if selection.z is None:
+        return context
+    distance = face_plane_distance(np.column_stack([context.x, context.y, selection.z]))
+    if distance is None:
+        return context
+    keep = distance >= -band_m
+    return dataclasses.replace(
+        context,
+        x=np.ascontiguousarray(context.x[keep]),
+        y=np.ascontiguousarray(context.y[keep]),
+        selection=dataclasses.replace(selection, xy=selection.xy[keep], z=selection.z[keep]),
+    )
+
+
 def _refine(
     contexts: Sequence[FrameContext],
     consolidated: Consolidated,
@@ -920,8 +939,10 @@ def _refine(
     """The joint refinement from the consolidated median and the interval it leaves (stage 8); on a wall, the
     valley search along the accepted frames' ``(K, 4)`` estimates follows it, elsewhere the polish along psi
     (``RefineSettings.psi_polish_px``)."""
-    joint = refine_jointly(contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
     on_structure = bool(contexts) and all(shows_structure(context) for context in contexts)
+    if on_structure and settings.refine.structure_face_only:
+        contexts = [_face_only(context, settings.selection.face_band_m) for context in contexts]
+    joint = refine_jointly(contexts, consolidated.theta, weights, settings.refine, settings.optimizer)
     if on_structure:
         joint = _restarted(contexts, joint, weights, settings)
     shift = joint.theta - consolidated.theta

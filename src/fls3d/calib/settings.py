@@ -512,6 +512,11 @@ class RefineSettings:
             2 is the measured option). Powell stops on the rugged mean loss of a wall when one sweep's line
             searches gain next to nothing; a fresh start along the basis goes on (random wall seed 106: s_alpha
             -1.98 % -> -0.42 %, but d_y +1.9 -> +2.7 cm; docs/design/calib.md, "Issue 10 wall, session 10").
+        structure_face_only: on the wall / hull path, the joint refinement and the valley search read only the
+            points within ``CloudSelectionSettings.face_band_m`` of the face plane or behind it (the points in
+            front of the face, which hold the slide along the wall for the earlier stages but shift the
+            valley's floor, left out); frames without a face plane keep every point. Default off (main's path);
+            measured in docs/design/calib.md, "Issue 10 wall, session 11".
     """
 
     n_frames: int = 16
@@ -520,6 +525,7 @@ class RefineSettings:
     max_evals: int = 200
     psi_polish_px: float = 1.0
     structure_restarts: int = 0
+    structure_face_only: bool = False
 
     def __post_init__(self) -> None:
         if self.n_frames < 0:
