@@ -80,6 +80,13 @@ class CloudSelectionSettings:
             returns (spurious echoes, range flicker of floor pixels that the floor removal left floating above
             the floor); 0 keeps them. Floor-free frames (walls, hulls) are never filtered here. Measured in
             docs/design/calib.md, "Issue 10 floor scenes, session 6".
+        face_front_keep: where a floor was looked for and none found (a wall, pier or hull), the share of the
+            points lying more than ``face_band_m`` in front of the structure's dominant face plane (towards the
+            3D sonar: fenders, pipes, ledges) that is kept, every point's turn taken in order (deterministic);
+            1 keeps them all (main's path). An option, not the default: measured in docs/design/calib.md, "Issue
+            10 wall, session 11" (the protrusions pull the wall's d_y/psi valley floor away from the truth, and
+            the face alone loses the coarse stage's hold on the slide along the wall).
+        face_band_m: half-width of the face plane's inlier band for ``face_front_keep`` (metres).
     """
 
     range_min_m: float = 0.0
@@ -91,8 +98,14 @@ class CloudSelectionSettings:
     max_points: int = 6000
     elevation_margin: float | None = math.radians(2.0)
     isolation_neighbours: int = 6
+    face_front_keep: float = 1.0
+    face_band_m: float = 0.06
 
     def __post_init__(self) -> None:
+        if not 0 <= self.face_front_keep <= 1:
+            raise CalibrationError(f"face_front_keep must lie in [0, 1], got {self.face_front_keep}")
+        if not (math.isfinite(self.face_band_m) and self.face_band_m > 0):
+            raise CalibrationError(f"face_band_m must be a positive number of metres, got {self.face_band_m}")
         if isinstance(self.isolation_neighbours, bool) or not (
             isinstance(self.isolation_neighbours, int) and 0 <= self.isolation_neighbours <= 64
         ):
@@ -499,6 +512,11 @@ class RefineSettings:
             2 is the measured option). Powell stops on the rugged mean loss of a wall when one sweep's line
             searches gain next to nothing; a fresh start along the basis goes on (random wall seed 106: s_alpha
             -1.98 % -> -0.42 %, but d_y +1.9 -> +2.7 cm; docs/design/calib.md, "Issue 10 wall, session 10").
+        structure_face_only: on the wall / hull path, the joint refinement and the valley search read only the
+            points within ``CloudSelectionSettings.face_band_m`` of the face plane or behind it (the points in
+            front of the face, which hold the slide along the wall for the earlier stages but shift the
+            valley's floor, left out); frames without a face plane keep every point. Default off (main's path);
+            measured in docs/design/calib.md, "Issue 10 wall, session 11".
     """
 
     n_frames: int = 16
@@ -507,6 +525,7 @@ class RefineSettings:
     max_evals: int = 200
     psi_polish_px: float = 1.0
     structure_restarts: int = 0
+    structure_face_only: bool = False
 
     def __post_init__(self) -> None:
         if self.n_frames < 0:
