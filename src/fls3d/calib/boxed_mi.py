@@ -186,11 +186,7 @@ def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss |
                     # the grid's flat cell of the box's (row, column) = hot + row * (grid - box columns) + origin
                     origin = row_lo // stride * grid_columns + col_lo // stride
                     table_row = fls_flat[hot + (hot // box_columns) * (grid_columns - box_columns) + origin]
-                    on_grid = table_row >= 0
-                    table_row = table_row[on_grid]
-                    density = grid.levels[sampled.reshape(-1)[hot[on_grid]]]
-                    counts = grid.base + np.bincount(table_row + density, minlength=size)
-                    counts -= np.bincount(table_row, minlength=size)
+                    counts = _reached_counts(grid, table_row, sampled.reshape(-1)[hot], size)
         value = 0.0
         value += weight * -mi.information_of_counts(counts, bins) / scale
         return value if math.isfinite(value) else penalty
@@ -217,6 +213,23 @@ def _projection(context: FrameContext) -> _Projection:
 
 _TILE_PX = 16  # a tile's core edge (rounded up to the grid's stride); the blur's reach is added on every side
 _RASTERS = threading.local()
+
+
+def _reached_counts(
+    grid: mi.MiGrid, table_row: NDArray[np.intp], raster: NDArray[np.uint8], size: int
+) -> NDArray[np.int64]:
+    """The joint histogram's ``(size,)`` counts with the grid cells the cloud reaches corrected.
+
+    ``table_row`` holds, per reached cell, its FLS row offset in the table (negative off the grid) and ``raster``
+    its blurred cloud value: each on-grid cell moves from density level 0 (``grid.base`` counts every cell there)
+    to its own level.
+    """
+    on_grid = table_row >= 0
+    rows = table_row[on_grid]
+    density = grid.levels[raster[on_grid]]
+    counts = grid.base + np.bincount(rows + density, minlength=size)
+    counts -= np.bincount(rows, minlength=size)
+    return counts
 
 
 def _raster_buffer(size: int) -> NDArray[np.uint8]:
@@ -344,11 +357,7 @@ def _tiled_loss(
                 which, cell = np.divmod(hot, cells * cells)
                 block_origin = block_row * (cells * grid_columns) + block_col * cells
                 table_row = fls_flat[block_origin[which] + in_block[cell]]
-                on_grid = table_row >= 0
-                table_row = table_row[on_grid]
-                density = grid.levels[sampled.reshape(-1)[hot[on_grid]]]
-                counts = grid.base + np.bincount(table_row + density, minlength=size)
-                counts -= np.bincount(table_row, minlength=size)
+                counts = _reached_counts(grid, table_row, sampled.reshape(-1)[hot], size)
         value = 0.0
         value += weight * -mi.information_of_counts(counts, bins) / scale
         return value if math.isfinite(value) else penalty

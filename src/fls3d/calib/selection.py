@@ -63,6 +63,26 @@ class SelectedCloud:
     n_isolated: int = 0
 
 
+def _plane_hypotheses(
+    points: NDArray[np.float64], *, seed: int, iterations: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """RANSAC's candidate planes through ``points`` (``(N, 3)``, N >= 3): ``(sample, normals, anchors)``.
+
+    ``sample`` is ``points`` or, above 3000 points, 3000 of them drawn with ``seed``; ``normals`` the ``(M, 3)``
+    unit normals of the ``iterations`` random triples of the sample that span a plane (M <= iterations, in draw
+    order) and ``anchors`` each triple's first point.
+    """
+    count = points.shape[0]
+    rng = np.random.default_rng(seed)
+    sample = points if count <= 3000 else points[rng.choice(count, 3000, replace=False)]
+    triples = rng.integers(0, sample.shape[0], size=(iterations, 3))
+    a, b, c = sample[triples[:, 0]], sample[triples[:, 1]], sample[triples[:, 2]]
+    normals = np.cross(b - a, c - a)
+    lengths = np.linalg.norm(normals, axis=1)
+    valid = lengths > 1e-9
+    return sample, normals[valid] / lengths[valid, None], a[valid]
+
+
 def fit_floor_plane(
     points: NDArray[np.float64], *, inlier_m: float, min_fraction: float, seed: int = 0
 ) -> tuple[float, float, float, float] | None:
@@ -76,18 +96,11 @@ def fit_floor_plane(
     count = points.shape[0]
     if count < 30:
         return None
-    rng = np.random.default_rng(seed)
-    sample = points if count <= 3000 else points[rng.choice(count, 3000, replace=False)]
-    triples = rng.integers(0, sample.shape[0], size=(_RANSAC_ITERATIONS, 3))
-    a, b, c = sample[triples[:, 0]], sample[triples[:, 1]], sample[triples[:, 2]]
-    normals = np.cross(b - a, c - a)
-    lengths = np.linalg.norm(normals, axis=1)
-    valid = lengths > 1e-9
-    normals[valid] /= lengths[valid, None]
-    valid &= np.abs(normals[:, 2]) >= math.cos(_MAX_FLOOR_TILT)
-    if not valid.any():
+    sample, normals, a = _plane_hypotheses(points, seed=seed, iterations=_RANSAC_ITERATIONS)
+    level = np.abs(normals[:, 2]) >= math.cos(_MAX_FLOOR_TILT)
+    if not level.any():
         return None
-    normals, a = normals[valid], a[valid]
+    normals, a = normals[level], a[level]
     normals[normals[:, 2] > 0] *= -1.0
     offsets = -np.einsum("ij,ij->i", normals, a)
     heights = sample @ normals.T + offsets
@@ -231,16 +244,9 @@ def face_plane_distance(xyz: NDArray[np.float64], *, seed: int = 0) -> NDArray[n
     count = xyz.shape[0]
     if count < 30:
         return None
-    rng = np.random.default_rng(seed)
-    sample = xyz if count <= 3000 else xyz[rng.choice(count, 3000, replace=False)]
-    triples = rng.integers(0, sample.shape[0], size=(_FACE_RANSAC_ITERATIONS, 3))
-    a, b, c = sample[triples[:, 0]], sample[triples[:, 1]], sample[triples[:, 2]]
-    normals = np.cross(b - a, c - a)
-    lengths = np.linalg.norm(normals, axis=1)
-    valid = lengths > 1e-9
-    if not valid.any():
+    sample, normals, a = _plane_hypotheses(xyz, seed=seed, iterations=_FACE_RANSAC_ITERATIONS)
+    if not normals.shape[0]:
         return None
-    normals, a = normals[valid] / lengths[valid, None], a[valid]
     offsets = -np.einsum("ij,ij->i", normals, a)
     inliers = (np.abs(sample @ normals.T + offsets) < _FACE_INLIER_M).sum(axis=0)
     best = int(np.argmax(inliers))
