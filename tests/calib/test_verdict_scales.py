@@ -197,3 +197,19 @@ def test_a_recording_whose_images_are_flipped_in_range_fails_naming_the_sample_o
     assert result.verdict is not None
     assert result.verdict.status == "fail"
     assert "flipped in range" in result.verdict.reasons[0], result.verdict.reasons
+
+
+def test_a_shorter_check_scale_adds_a_slide_but_never_hides_one() -> None:
+    from fls3d.calib.pipeline import _slide_shifts, worst_slide_ratio
+
+    per_scale = len(_slide_shifts(6.0))
+    # depth 1 (result 1.0, far shifts 2.0); the ratio is what the nearer side keeps of it: (2.0 - min) / 1
+    sharp = np.array([1.9, 1.8, *[2.0] * (per_scale - 2)])  # 0.2: a sharp minimum
+    flat = np.array([1.2, 1.1, *[2.0] * (per_scale - 2)])  # 0.9: sliding sideways costs next to nothing
+    # clouds of another recording on a 20 m fan: flat at the display range's shift, sharp at the targets' scale
+    assert worst_slide_ratio(1.0, np.concatenate([flat, sharp]), n_scales=2) == pytest.approx(0.9)
+    assert worst_slide_ratio(1.0, np.concatenate([sharp, flat]), n_scales=2) == pytest.approx(0.9)
+    assert worst_slide_ratio(1.0, sharp, n_scales=1) == pytest.approx(0.2)
+    # a scale whose far shifts are no higher than the result says nothing; none at all is NaN
+    assert worst_slide_ratio(1.0, np.concatenate([sharp, np.full(per_scale, 0.5)]), n_scales=2) == pytest.approx(0.2)
+    assert math.isnan(worst_slide_ratio(1.0, np.full(per_scale, 0.5), n_scales=1))

@@ -1227,15 +1227,23 @@ def _held_out(
 ) -> tuple[float, float, int, float]:
     """Mean held-out loss of the start and of the result, the frames scored, and the lateral-slide ratio.
 
-    ``scale_m`` (metres) is the length the slide's shifts are shares of (:func:`_slide_shifts`; ``None``: the
-    display range). The slide ratio is the share of the objective's depth (its level with d_y moved 2-6 times the
+    ``scale_m`` (metres) is a second length the slide's shifts are shares of (:func:`_slide_shifts`), beside the
+    display range, where it is shorter (``check_scale_m``: three times the targets' range); the ratio reported is
+    then the worse (larger) of the two, so that a shorter scale can add a slide the display range's shifts step
+    over but never hide one they show (clouds of another recording on a 20 m fan: 0.72 at the display range's
+    shift, 0.42 at the targets'; docs/design.md, "Lead's review of session 11").
+
+    The slide ratio is the share of the objective's depth (its level with d_y moved 2-6 times the
     near shift, minus its value at the result) that it keeps with d_y moved the near shift either way
     (:data:`~fls3d.calib.verdict.SLIDE_NEAR_SHARE` of the range; the side that keeps more counts):
     near 0 for a sharp minimum, near 1 where sliding sideways costs nothing (``fls3d.calib.verdict``).
     """
     position_of = {int(cloud): position for position, cloud in enumerate(selected.cloud_index)}
     chosen, fold_of = _held_out_folds(len(ok), settings)
-    slide_shifts = _slide_shifts(dataset.fan.range_max if scale_m is None else scale_m)
+    scales = [dataset.fan.range_max]
+    if scale_m is not None and scale_m < dataset.fan.range_max:
+        scales.append(scale_m)
+    slide_shifts = [shift for scale in scales for shift in _slide_shifts(scale)]
     estimates = np.array([result.theta for result in ok])
     jobs = []
     for position in chosen:
@@ -1264,8 +1272,27 @@ def _held_out(
     if not starts:
         return math.nan, math.nan, 0, math.nan
     final = float(np.mean(finals))
-    slid = np.mean(np.asarray(slides, dtype=np.float64), axis=0)
-    level = float(np.median(slid[2:]))
-    depth = level - final
-    slide_ratio = float((level - np.min(slid[:2])) / depth) if depth > 0 else math.nan
-    return float(np.mean(starts)), final, len(starts), slide_ratio
+    slide = worst_slide_ratio(final, np.mean(np.asarray(slides, dtype=np.float64), axis=0), n_scales=len(scales))
+    return float(np.mean(starts)), final, len(starts), slide
+
+
+def worst_slide_ratio(final: float, slid: NDArray[np.float64], *, n_scales: int) -> float:
+    """The lateral-slide ratio: the worst (largest) over ``n_scales`` scales of one scale's ratio.
+
+    Args:
+        final: the mean held-out loss at the result.
+        slid: ``(n_scales * S,)`` mean losses at the result moved by each scale's :func:`_slide_shifts` (S of
+            them), the scales one after the other.
+        n_scales: how many scales ``slid`` holds.
+
+    Returns:
+        The largest finite ratio; a scale's ratio is NaN (not counted) where its far shifts are no higher than the
+        result; NaN when no scale has a finite one.
+    """
+    ratios = []
+    for losses in np.split(np.asarray(slid, dtype=np.float64), n_scales):
+        level = float(np.median(losses[2:]))
+        depth = level - final
+        if depth > 0:
+            ratios.append(float((level - np.min(losses[:2])) / depth))
+    return max(ratios) if ratios else math.nan

@@ -35,8 +35,9 @@ from fls3d.calib.trend import TREND_MIN_FRAMES, TREND_PARAMETERS, FrameTrend
 
 __all__ = ["SLIDE_NEAR_SHARE", "VERDICT_STATUSES", "Verdict", "VerdictThresholds", "judge"]
 
-# The lateral-slide check's near shift of d_y as a share of the check scale (fls3d.calib.checks.check_scale_m: the
-# FLS range, or three times the targets' range where that is shorter; 0.25 m on the 6 m fan it was measured on).
+# The lateral-slide check's near shift of d_y as a share of the FLS range and, where it is shorter, of the check
+# scale (fls3d.calib.checks.check_scale_m: three times the targets' range); the worse ratio counts. 0.25 m on the
+# 6 m fan it was measured on.
 SLIDE_NEAR_SHARE = 0.25 / 6.0
 
 # the largest wrong-theta shifts of the overlap contrast, as the reason quotes them
@@ -99,8 +100,8 @@ class VerdictThresholds:
         offset_ratio: the best lag's score over the given lag's below which another offset fits clearly better.
         offset_min_change_s: ... and only when it differs from the given one by more than this many seconds.
         slide_warn, slide_fail: the lateral-slide ratio (the share of the objective's depth that it keeps with
-            d_y moved :data:`SLIDE_NEAR_SHARE` of the check scale either way, on the held-out frames; the scale is
-            :func:`~fls3d.calib.checks.check_scale_m`: the range, or three times the targets' range) above which d_y is
+            d_y moved :data:`SLIDE_NEAR_SHARE` of the range either way, on the held-out frames, and of
+            :func:`~fls3d.calib.checks.check_scale_m` where that is shorter: the worse counts) above which d_y is
             poorly (warn) or not (fail) determined: a structure that looks the same slid sideways, such as a long wall.
         trend_rho_warn, trend_sigma_warn, trend_interval_warn: the per-frame estimates of d_y or psi drift with
             time (:class:`~fls3d.calib.trend.FrameTrend`) when all three hold: ``|rho|`` against the frames'
@@ -417,7 +418,7 @@ def judge(
     if math.isfinite(slide_ratio) and slide_ratio > limits.slide_warn:
         message = (
             f"d_y is {'not' if slide_ratio > limits.slide_fail else 'poorly'} determined: with d_y moved "
-            f"{SLIDE_NEAR_SHARE * shift_scale:.2g} m "
+            f"{' or '.join(f'{SLIDE_NEAR_SHARE * scale:.2g}' for scale in sorted({shift_scale, range_max_m}))} m "
             f"either way the objective keeps {100 * slide_ratio:.0f} % of its depth on the held-out frames (a "
             "structure that looks the same slid sideways, such as a long wall); the estimate may be far off: add "
             "frames with distinct objects in view or give a measured --init"
