@@ -89,6 +89,16 @@ def test_degrees_written_in_a_urdf_are_refused_naming_the_radians(tmp_path: Path
     assert parse_mount(urdf).pitch == pytest.approx(-0.1745)
 
 
+def test_a_urdf_half_turn_is_named_as_an_upside_down_sensor_not_as_degrees(tmp_path: Path) -> None:
+    # rpy="3.14159 0 0" is a correct URDF of a sensor rolled 180 deg; "write 0.0548 rad" would be a wrong fix
+    urdf = tmp_path / "upside.urdf"
+    urdf.write_text('<robot><joint name="j"><origin xyz="0.1 0 0.05" rpy="3.14159 0 0"/></joint></robot>')
+    with pytest.raises(DatasetError, match=r"upside\.urdf: URDF roll 3\.14159 rad is a half turn") as refused:
+        parse_mount(urdf)
+    assert "other --cloud-frame" in str(refused.value)
+    assert "deg is" not in str(refused.value)
+
+
 def test_a_mount_says_how_well_it_was_measured(tmp_path: Path) -> None:
     assert (parse_mount("0.12,0.08,1.5,-4").length_accuracy, parse_mount("0,0,0,0").angle_accuracy) == (
         TAPE_LENGTH_ACCURACY,

@@ -102,6 +102,11 @@ def _from_string(text: str) -> Mount:
     return Mount(x=x, z=z, roll=math.radians(roll), pitch=math.radians(pitch), source=f"measured (--mount {text})")
 
 
+_NEAR_HALF_TURN_RAD = 0.1
+"""A URDF roll or pitch this close to +-pi (about 6 deg) is read as a half turn (an upside-down sensor), not as
+degrees written where radians belong (3.14 deg would be a plausible value, but so is an exact half turn)."""
+
+
 def _from_urdf(text: str, where: str) -> Mount:
     try:
         root = ET.fromstring(text.strip())
@@ -117,6 +122,14 @@ def _from_urdf(text: str, where: str) -> Mount:
     x, _, z = (_number(v, what="xyz", where=where) for v in xyz)
     roll, pitch, _ = (_number(v, what="rpy", where=where) for v in rpy)
     for name, value in (("roll", roll), ("pitch", pitch)):
+        if abs(value) > math.pi / 2 and abs(abs(value) - math.pi) < _NEAR_HALF_TURN_RAD:
+            # a correct URDF of a sensor turned upside down, not a unit slip: the mount model cannot hold it
+            raise DatasetError(
+                f"{where}: URDF {name} {value:g} rad is a half turn ({math.degrees(value):.0f} deg): the mount holds "
+                "roll and pitch within +-90 deg. A 3D sonar rolled 180 deg about x is the other cloud convention "
+                "(y and z negated): re-extract with the other --cloud-frame (flu / frd) and give the mount without "
+                "the half turn"
+            )
         if abs(value) > math.pi / 2:
             # the likeliest cause: degrees written where URDF wants radians (a 10 deg pitch written as 10)
             raise DatasetError(
