@@ -29,6 +29,15 @@ def test_float_and_uint16_images_give_the_uint8_mask() -> None:
     )
 
 
+@pytest.mark.parametrize("unit", [1e37, 1e-40])
+def test_float_images_at_extreme_linear_scales_give_the_uint8_mask(unit: float) -> None:
+    # checked and scaled in float64: a float32 cast first refused 1e37 as "infinite" and blanked 1e-40 to NaN
+    sample = real_like_image(FAN, 5)
+    reference = target_mask(sample.image, FAN)
+    extreme = target_mask(sample.image.astype(np.float64) * unit, FAN)
+    assert np.count_nonzero(extreme ^ reference) <= 0.01 * reference.sum()
+
+
 def test_float_images_in_db_or_with_nan_are_refused_with_a_reason() -> None:
     sample = real_like_image(FAN, 5).image.astype(np.float64) / 255.0
     with pytest.raises(FeatureError, match="dB"):

@@ -64,7 +64,9 @@ def as_intensity(image: NDArray[np.generic], fan: FanGeometry) -> NDArray[np.uin
         raise FeatureError(f"FLS image must be uint8, uint16 or float, got {array.dtype}")
     if array.ndim != 2:
         raise FeatureError(f"a {array.dtype} FLS image must be (H, W) grey, got shape {array.shape}")
-    values = array.astype(np.float32)
+    # checked and scaled in float64: a float32 cast first would turn finite values above 3.4e38 into infinities
+    # and a peak below ~1e-37 into an infinite scale
+    values = array.astype(np.float64)
     if values.shape != fan.shape:
         raise FeatureError(f"FLS image has shape {values.shape}, but the fan geometry says {fan.shape}")
     inside = values[fan.fan_mask]
@@ -76,10 +78,10 @@ def as_intensity(image: NDArray[np.generic], fan: FanGeometry) -> NDArray[np.uin
             "intensity (e.g. in [0, 1]), not dB"
         )
     peak = float(inside.max()) if inside.size else 0.0
-    scaled = np.where(fan.fan_mask, values, 0.0).astype(np.float32)
+    scaled = np.where(fan.fan_mask, values, 0.0)
     if peak > 0:
-        scaled *= np.float32(255.0 / peak)
-    return scaled
+        scaled = scaled / peak * 255.0
+    return scaled.astype(np.float32)
 
 
 def blank_border(
