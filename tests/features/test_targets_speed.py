@@ -69,9 +69,13 @@ def test_patches_give_the_whole_grid_forms_mask_and_contrasts(
         labels = labels.astype(np.intp)
         sums = np.bincount(labels.reshape(-1), weights=contrast.reshape(-1), minlength=count)
         means = sums / np.maximum(stats[:, cv2.CC_STAT_AREA], 1)
-        kept = np.zeros(count, dtype=bool)
-        for patch in patches:
-            matches = np.flatnonzero(means == patch.contrast)
-            assert matches.size >= 1
-            kept[matches[0]] = True
+        # the keep rule, restated: seeded, large enough, bright enough, and not a sliver beside the largest kept
+        areas = stats[:, cv2.CC_STAT_AREA]
+        seeded = np.zeros(count, dtype=bool)
+        seeded[np.unique(labels[(score > settings.seed_sigma) & grow & (grown > 0)])] = True
+        kept = seeded & (areas >= settings.min_area_cells) & (means >= settings.min_contrast)
+        kept[0] = False
+        if settings.min_relative_area > 0 and kept.any():
+            kept &= areas >= settings.min_relative_area * areas[kept].max()
         np.testing.assert_array_equal(polar, kept[labels])
+        assert sorted(patch.contrast for patch in patches) == sorted(means[kept].tolist())
