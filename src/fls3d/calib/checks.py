@@ -141,8 +141,8 @@ class MirrorCheck:
             reports z up with x and y as FRD's); measured only when the points lie mostly above the sonar
             (``median_z_m < 0``), NaN otherwise.
         rangeflip_score, rangeflip_ratio, rangeflip_contrast: the same for the images flipped in range (what a
-            driver that writes each beam's samples far to near draws: range r shows what lay at range_min + range_max - r);
-            NaN where not measured.
+            driver that writes each beam's samples far to near draws: range r shows what lay at
+            range_min + range_max - r); NaN where not measured.
     """
 
     score: float
