@@ -352,6 +352,8 @@ FIGURES = (
     "zflip_contrast",
     "range_ratio",
     "range_s_r",
+    "range_contrast",
+    "range_own_contrast",
     "azimuth_ratio",
     "azimuth_s_alpha",
     "offset_ratio",

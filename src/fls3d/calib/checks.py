@@ -141,8 +141,8 @@ class MirrorCheck:
             reports z up with x and y as FRD's); measured only when the points lie mostly above the sonar
             (``median_z_m < 0``), NaN otherwise.
         rangeflip_score, rangeflip_ratio, rangeflip_contrast: the same for the images flipped in range (what a
-            driver that writes each beam's samples far to near draws: range r shows what lay at range_min + range_max - r);
-            NaN where not measured.
+            driver that writes each beam's samples far to near draws: range r shows what lay at
+            range_min + range_max - r); NaN where not measured.
     """
 
     score: float
@@ -171,12 +171,18 @@ class RangeCheck:
         score: its coarse score per frame.
         ratio: ``score / normal score``.
         implied_range_m: the FLS display range that scale implies, ``range_max / s_r``.
+        contrast: the target contrast (:func:`target_contrast`) at the wide search's optimum: a scale that only
+            lays the cloud on the seabed band or clutter beyond near targets scores well without covering the
+            targets where they are (docs/design.md, "Near targets and the range check"); NaN when not measured.
+        own_contrast: the same at the run's coarse theta, on the same contexts; NaN when not measured.
     """
 
     s_r: float
     score: float
     ratio: float
     implied_range_m: float
+    contrast: float = math.nan
+    own_contrast: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -698,9 +704,9 @@ def _wide_scale_search(
     axis: int,
     scale_range: tuple[float, float],
     step: float,
-) -> tuple[float, float, float]:
+) -> tuple[NDArray[np.float64], float, float]:
     """The coarse stage with one scale axis (``axis`` 2: ``s_r``, 3: ``s_alpha``) widened to ``scale_range`` in
-    steps of ``step``; returns the best scale, its score per frame and that score over the normal one."""
+    steps of ``step``; returns the best theta, its score per frame and that score over the normal one."""
     low, high = scale_range
     half = 0.5 * (high - low)
     if axis == 2:
@@ -717,7 +723,7 @@ def _wide_scale_search(
     result = coarse_search(contexts, wide_start, coarse, optimizer)
     score = _per_frame(result)
     base = _base_score(contexts, normal, settings)
-    return float(result.theta[axis]), score, score / base if base > 0 else math.inf
+    return np.asarray(result.theta, dtype=np.float64), score, score / base if base > 0 else math.inf
 
 
 def range_check(
@@ -727,12 +733,25 @@ def range_check(
     settings: CalibrationSettings,
     *,
     s_r_range: tuple[float, float] = (0.5, 2.0),
+    scale_m: float | None = None,
 ) -> RangeCheck | None:
-    """The coarse stage with a wide ``s_r`` axis (``s_r_range``, steps of 0.05)."""
+    """The coarse stage with a wide ``s_r`` axis (``s_r_range``, steps of 0.05), with the target contrasts
+    (:func:`target_contrast`, d_y shifts shares of ``scale_m``, metres; default the display range) at its optimum
+    and at the run's coarse theta ``normal.theta``."""
     if not contexts:
         return None
-    s_r, score, ratio = _wide_scale_search(contexts, start, normal, settings, axis=2, scale_range=s_r_range, step=0.05)
-    return RangeCheck(s_r=s_r, score=score, ratio=ratio, implied_range_m=contexts[0].fan.range_max / s_r)
+    theta, score, ratio = _wide_scale_search(
+        contexts, start, normal, settings, axis=2, scale_range=s_r_range, step=0.05
+    )
+    s_r = float(theta[2])
+    return RangeCheck(
+        s_r=s_r,
+        score=score,
+        ratio=ratio,
+        implied_range_m=contexts[0].fan.range_max / s_r,
+        contrast=target_contrast(contexts, theta, scale_m=scale_m),
+        own_contrast=target_contrast(contexts, normal.theta, scale_m=scale_m),
+    )
 
 
 def azimuth_check(
@@ -746,9 +765,10 @@ def azimuth_check(
     """The coarse stage with a wide ``s_alpha`` axis (``s_alpha_range``, steps of 0.1, as the coarse stage's own)."""
     if not contexts:
         return None
-    s_alpha, score, ratio = _wide_scale_search(
+    theta, score, ratio = _wide_scale_search(
         contexts, start, normal, settings, axis=3, scale_range=s_alpha_range, step=0.1
     )
+    s_alpha = float(theta[3])
     return AzimuthCheck(s_alpha=s_alpha, score=score, ratio=ratio, implied_hfov=contexts[0].fan.hfov / s_alpha)
 
 
@@ -904,7 +924,7 @@ def run_setup_checks(
     own = coarse_search(contexts, start, light.coarse, light.optimizer) if contexts else None
     control = negative_control(dataset, frames, contexts, start, coarse, light, true_result=own)
     mirror = mirror_check(dataset, frames, contexts, start, own, light, scale_m=scale_m) if own is not None else None
-    range_scale = range_check(contexts, start, coarse, light)
+    range_scale = range_check(contexts, start, coarse, light, scale_m=scale_m)
     azimuth_scale = azimuth_check(contexts, start, coarse, light)
     footprint = fan_footprint([frame.ping.image for frame in frames], dataset.fan)
     offset = None

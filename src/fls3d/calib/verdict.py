@@ -91,6 +91,11 @@ class VerdictThresholds:
             result's target contrast is below ``target_contrast_rescue`` (the overlap shows no specific fit).
         range_ratio: the wide range-scale search's score over the normal one below which it fits clearly better.
         range_min_change: ... and only when its ``s_r`` differs from the run's by more than this.
+        range_contrast: ... and only when the target contrast at the wide search's optimum reaches this and the
+            run's own (at its coarse theta, same contexts): with targets in the near part of the fan a scale of
+            1.8-1.9 lays the cloud on the seabed band beyond them and scores better without fitting (session 11,
+            realistic, blocks 1.5-2.5 m: wide contrast 1.18-1.20 against the run's 1.44-2.09; a wrong
+            ``--range-max``: 6.8 against 0.37; docs/design.md, "Near targets and the range check").
         s_r_warn: a final ``|s_r - 1|`` above this warns (with the implied display range).
         azimuth_ratio: the wide azimuth-scale search's score over the normal one below which it fits clearly better.
         azimuth_min_change: ... and only when its ``s_alpha`` differs from the run's by more than this.
@@ -138,6 +143,7 @@ class VerdictThresholds:
     specific_fail: float = 1.1
     range_ratio: float = 0.8
     range_min_change: float = 0.1
+    range_contrast: float = 1.5
     s_r_warn: float = 0.15
     azimuth_ratio: float = 0.8
     azimuth_min_change: float = 0.1
@@ -270,12 +276,24 @@ def judge(
         wide = checks.range_scale
         figures["range_ratio"] = wide.ratio
         figures["range_s_r"] = wide.s_r
+        figures["range_contrast"] = wide.contrast
+        figures["range_own_contrast"] = wide.own_contrast
         far = abs(wide.s_r - float(theta[2])) > limits.range_min_change or abs(wide.s_r - 1.0) > limits.s_r_warn
-        if wide.ratio < limits.range_ratio and far:
+        # NaN contrasts (checks measured before they were recorded) keep the score rule alone
+        specific = not math.isfinite(wide.contrast) or (
+            wide.contrast >= limits.range_contrast
+            and not (math.isfinite(wide.own_contrast) and wide.contrast < wide.own_contrast)
+        )
+        if wide.ratio < limits.range_ratio and far and specific:
+            contrast_shown = (
+                f", target contrast {wide.contrast:.1f} against the run's {wide.own_contrast:.1f}"
+                if math.isfinite(wide.contrast) and math.isfinite(wide.own_contrast)
+                else ""
+            )
             fails.append(
                 f"a range scale s_r = {wide.s_r:.2f}, far from 1, fits clearly better (score ratio "
-                f"{wide.ratio:.2f}): the FLS display range is probably about {wide.implied_range_m:.1f} m, not "
-                f"{range_max_m:g} m; check --range-max (of extract or calibrate)"
+                f"{wide.ratio:.2f}{contrast_shown}): the FLS display range is probably about "
+                f"{wide.implied_range_m:.1f} m, not {range_max_m:g} m; check --range-max (of extract or calibrate)"
             )
     if checks is not None and checks.azimuth_scale is not None:
         wide_alpha = checks.azimuth_scale
