@@ -52,13 +52,14 @@ def test_a_wide_scale_that_does_not_cover_the_targets_names_no_range() -> None:
     # a wrong --range-max (realistic range8 seed 200): the wide optimum covers the targets, the run's does not
     wrong = dataclasses.replace(near, s_r=1.38, implied_range_m=4.3, contrast=6.8, own_contrast=0.37)
     reasons = _reasons(wrong)
-    assert "--range-max" in reasons[0] and "target contrast 6.8" in reasons[0], reasons
+    assert "--range-max" in reasons[0], reasons
+    assert "target contrast 6.8" in reasons[0], reasons
     # checks that did not measure the contrasts keep the score rule
     unmeasured = dataclasses.replace(near, contrast=math.nan, own_contrast=math.nan)
     assert "--range-max" in _reasons(unmeasured)[0]
 
 
-def _range_check(data: Dataset) -> tuple[RangeCheck, float]:
+def _range_check(data: Dataset) -> RangeCheck:
     base = setup_check_settings(CalibrationSettings())
     light = dataclasses.replace(
         base,
@@ -78,7 +79,7 @@ def _range_check(data: Dataset) -> tuple[RangeCheck, float]:
     normal = coarse_search(contexts, start, base.coarse, base.optimizer)
     wide = range_check(contexts, start, normal, light)
     assert wide is not None
-    return wide, float(normal.theta[2])
+    return wide
 
 
 def _recording(distance_scale: float) -> Dataset:
@@ -90,7 +91,7 @@ def _recording(distance_scale: float) -> Dataset:
 def test_near_targets_wide_optimum_scores_better_without_covering_them() -> None:
     # a real computation: with the blocks 1.5-2.5 m ahead the wide search prefers a far scale (the seabed band
     # beyond the blocks), yet covers the blocks less specifically there than the run's own theta does
-    wide, _ = _range_check(_recording(0.6))
+    wide = _range_check(_recording(0.6))
     assert wide.s_r > 1.4, wide
     assert wide.contrast < wide.own_contrast, wide
 
@@ -99,6 +100,7 @@ def test_a_wrong_display_range_is_still_specific_at_the_wide_optimum() -> None:
     # 8 m stated for 6 m images on the default scene: the wide optimum (s_r ~1.38, 8/6 = 1.33) covers the targets
     # where they are, the run's own window cannot reach it
     data = _recording(1.0)
-    wide, _ = _range_check(dataclasses.replace(data, fan=dataclasses.replace(data.fan, range_max=8.0)))
+    wide = _range_check(dataclasses.replace(data, fan=dataclasses.replace(data.fan, range_max=8.0)))
     assert 1.25 < wide.s_r < 1.45, wide
-    assert wide.contrast >= 1.5 and wide.contrast > wide.own_contrast, wide
+    assert wide.contrast >= 1.5, wide
+    assert wide.contrast > wide.own_contrast, wide
