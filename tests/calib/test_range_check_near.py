@@ -9,34 +9,23 @@ import dataclasses
 import math
 
 import numpy as np
+from verdict_cases import judge_checks
 
 from fls3d.calib import CalibrationSettings
 from fls3d.calib.checks import Overlap, RangeCheck, SetupChecks, range_check, setup_check_settings
 from fls3d.calib.coarse import coarse_search
 from fls3d.calib.context import build_frame_context
-from fls3d.calib.verdict import judge
 from fls3d.data import Dataset
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SceneConfig, SimConfig, simulate
 
-LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
-UPPER = np.array([1.5, math.radians(45.0), 1.4, 1.4])
-
 
 def _reasons(wide: RangeCheck) -> tuple[str, ...]:
     checks = SetupChecks(control=None, mirror=None, range_scale=wide, offset=None, seconds=0.0)
-    verdict = judge(
+    verdict = judge_checks(
+        checks,
         theta=np.array([-0.24, -0.01, 1.03, 1.04]),
-        lower=LOWER,
-        upper=UPPER,
         overlap=Overlap(coverage=0.45, iou=0.3, n_frames=8, target_coverage=0.32, target_contrast=5.0),
-        frames_used=18,
-        frames_estimated=20,
-        loss_start=-5.0,
-        loss_final=-9.0,
-        start_is_identity=True,
-        checks=checks,
-        range_max_m=6.0,
     )
     return verdict.reasons
 

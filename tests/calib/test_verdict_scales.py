@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from verdict_cases import judge_checks
 
 from fls3d.calib import CalibrationSettings, calibrate_dataset
 from fls3d.calib import checks as checks_module
@@ -25,14 +26,11 @@ from fls3d.calib.checks import (
     whole_target_percentile,
 )
 from fls3d.calib.context import build_frame_context
-from fls3d.calib.verdict import judge
 from fls3d.data import Dataset
 from fls3d.features import WHOLE_TARGET_PERCENTILE
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 
-LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
-UPPER = np.array([1.5, math.radians(45.0), 1.4, 1.4])
 NAN = math.nan
 
 
@@ -116,18 +114,10 @@ def test_an_image_flipped_in_range_shows_the_far_samples_near_the_apex() -> None
 
 def _judge(mirror: MirrorCheck) -> tuple[str, tuple[str, ...]]:
     checks = SetupChecks(control=None, mirror=mirror, range_scale=None, offset=None, seconds=0.0)
-    verdict = judge(
+    verdict = judge_checks(
+        checks,
         theta=np.array([0.1, 0.05, 1.02, 0.98]),
-        lower=LOWER,
-        upper=UPPER,
         overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=1.6),
-        frames_used=18,
-        frames_estimated=20,
-        loss_start=-5.0,
-        loss_final=-9.0,
-        start_is_identity=True,
-        checks=checks,
-        range_max_m=6.0,
     )
     return verdict.status, verdict.reasons
 
