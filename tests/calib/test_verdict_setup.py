@@ -8,16 +8,14 @@ import math
 
 import numpy as np
 import pytest
+from verdict_cases import judge_checks
 
 from fls3d.calib import CalibrationSettings
 from fls3d.calib.checks import MirrorCheck, Overlap, RangeCheck, SetupChecks, setup_check_settings, target_contrast
 from fls3d.calib.context import build_frame_context
-from fls3d.calib.verdict import judge
 from fls3d.geometry import FanGeometry
 from fls3d.sim import SimConfig, simulate
 
-LOWER = np.array([-1.5, -math.radians(45.0), 0.7, 0.7])
-UPPER = np.array([1.5, math.radians(45.0), 1.4, 1.4])
 NAN = math.nan
 
 
@@ -47,18 +45,10 @@ def _judge(
         offset=None,
         seconds=0.0,
     )
-    verdict = judge(
+    verdict = judge_checks(
+        checks,
         theta=np.array([0.1, 0.05, 1.02, 0.98]),
-        lower=LOWER,
-        upper=UPPER,
         overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=overlap_contrast),
-        frames_used=18,
-        frames_estimated=20,
-        loss_start=-5.0,
-        loss_final=-9.0,
-        start_is_identity=True,
-        checks=checks,
-        range_max_m=6.0,
     )
     return verdict.status, verdict.reasons
 
@@ -162,17 +152,10 @@ def test_a_named_fix_comes_before_the_setups_lack_of_specificity() -> None:
         offset=None,
         seconds=0.0,
     )
-    verdict = judge(
+    verdict = judge_checks(
+        checks,
         theta=np.array([0.1, 0.05, 1.25, 0.9]),
-        lower=LOWER,
-        upper=UPPER,
         overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2, target_contrast=1.2),
-        frames_used=18,
-        frames_estimated=20,
-        loss_start=-5.0,
-        loss_final=-9.0,
-        start_is_identity=True,
-        checks=checks,
         range_max_m=8.0,
     )
     assert verdict.status == "fail"

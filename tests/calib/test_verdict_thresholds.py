@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from verdict_cases import judge_checks
 
 from fls3d.calib.checks import MirrorCheck, Overlap, SetupChecks
 from fls3d.calib.verdict import VerdictThresholds, judge
@@ -93,18 +94,10 @@ def _with_mirror(mirror_ratio: float, convention_ratio: float) -> tuple[str, tup
         offset=None,
         seconds=0.0,
     )
-    verdict = judge(
+    verdict = judge_checks(
+        checks,
         theta=np.array([0.1, 0.05, 1.02, 0.98]),
-        lower=LOWER,
-        upper=UPPER,
         overlap=Overlap(coverage=0.3, iou=0.2, n_frames=8, target_coverage=0.2),
-        frames_used=18,
-        frames_estimated=20,
-        loss_start=-5.0,
-        loss_final=-9.0,
-        start_is_identity=True,
-        checks=checks,
-        range_max_m=6.0,
     )
     return verdict.status, verdict.reasons
 

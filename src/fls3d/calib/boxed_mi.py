@@ -135,18 +135,9 @@ def boxed_pixel_loss(context: FrameContext, weights: LossWeights) -> PixelLoss |
 
     def loss(u: NDArray[np.float64], v: NDArray[np.float64]) -> float:
         # fls3d.features.contours._splat, step for step, up to where it writes the whole padded crop
-        cols = u - crop.col0 - 0.5
-        rows = v - crop.row0 - 0.5
-        keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
-        if not keep.all():
-            cols, rows = cols[keep], rows[keep]
+        top, left, fc, fr = _splat_corners(u, v, crop, height, width)
         counts = grid.base
-        if cols.size:
-            col0 = np.floor(cols)
-            row0 = np.floor(rows)
-            fc, fr = cols - col0, rows - row0
-            top = row0.astype(np.intp)
-            left = col0.astype(np.intp)
+        if top.size:
             # the raster pixels a point touches are (top..top + 1, left..left + 1), those inside the crop drawn
             row_lo = max(0, int(top.min()) - margin) // stride * stride
             col_lo = max(0, int(left.min()) - margin) // stride * stride
@@ -213,6 +204,23 @@ def _projection(context: FrameContext) -> _Projection:
 
 _TILE_PX = 16  # a tile's core edge (rounded up to the grid's stride); the blur's reach is added on every side
 _RASTERS = threading.local()
+
+
+def _splat_corners(
+    u: NDArray[np.float64], v: NDArray[np.float64], crop: Crop, height: int, width: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+    """``(top, left, fc, fr)`` of the imaged points (full-image pixel coordinates ``u``, ``v``) that touch the
+    ``height`` x ``width`` crop, as ``fls3d.features.contours._splat`` forms them: each point's upper-left raster
+    pixel in crop coordinates (it touches that pixel and the three below and to the right) and its fractional
+    offsets from it."""
+    cols = u - crop.col0 - 0.5
+    rows = v - crop.row0 - 0.5
+    keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
+    if not keep.all():
+        cols, rows = cols[keep], rows[keep]
+    col0 = np.floor(cols)
+    row0 = np.floor(rows)
+    return row0.astype(np.intp), col0.astype(np.intp), cols - col0, rows - row0
 
 
 def _reached_counts(
@@ -284,17 +292,9 @@ def _tiled_loss(
 
     def loss(u: NDArray[np.float64], v: NDArray[np.float64]) -> float:
         # fls3d.features.contours._splat, step for step, up to where it writes the padded crop
-        cols = u - crop.col0 - 0.5
-        rows = v - crop.row0 - 0.5
-        keep = (cols >= -1) & (cols < width) & (rows >= -1) & (rows < height)
-        cols, rows = cols[keep], rows[keep]
+        top, left, fc, fr = _splat_corners(u, v, crop, height, width)
         counts = grid.base
-        if cols.size:
-            col0 = np.floor(cols)
-            row0 = np.floor(rows)
-            fc, fr = cols - col0, rows - row0
-            top = row0.astype(np.intp)
-            left = col0.astype(np.intp)
+        if top.size:
             flat = (top + reach) * padded_width + (left + reach)
             index = np.concatenate([flat, flat + 1, flat + padded_width, flat + padded_width + 1])
             share = np.concatenate([(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr])
