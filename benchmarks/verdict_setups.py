@@ -11,6 +11,12 @@ range of the run's own target contexts (what ``check_scale_m`` reads).
 
     .venv/bin/python benchmarks/verdict_setups.py --only run --setups m750d-10m,beams128 --seeds 0,1
     .venv/bin/python benchmarks/verdict_setups.py --only truth --setups m750d-10m,m750d-20m,wide-30m --seeds 0,1
+
+``unrelated``: the negative control on a setup: its FLS pings with the clouds of another recording and block field
+(``accuracy_verdict.unrelated``), calibrated with default settings; prints the verdict and its figures (it must
+never pass).
+
+    .venv/bin/python benchmarks/verdict_setups.py --only unrelated --setups m750d-20m --seeds 200,201 --frames 20
 """
 
 from __future__ import annotations
@@ -22,8 +28,10 @@ import numpy as np
 
 import accuracy_calibrate
 import accuracy_setups
-from fls3d.calib import CalibrationSettings
+import accuracy_verdict
+from fls3d.calib import CalibrationSettings, calibrate_dataset
 from fls3d.calib.checks import overlap_at, whole_target_percentile
+from fls3d.calib.verdict import Verdict
 from fls3d.features import WHOLE_TARGET_PERCENTILE
 from fls3d.sim import simulate
 
@@ -54,15 +62,25 @@ def _setup(name: str) -> accuracy_setups.Setup:
 def run(setup: accuracy_setups.Setup, scene: str, seed: int, frames: int) -> None:
     data = simulate(accuracy_setups.config_for(setup, scene=scene, seed=seed, frames=frames))
     measured = accuracy_calibrate.measure(data, 1)
-    verdict = measured.result.verdict
+    assert measured.result.verdict is not None
+    error = np.round(measured.error, 3).tolist()
+    _print(f"{setup.name} {scene} seed {seed}: error {error} (cm, deg, %, %)", measured.result.verdict)
+
+
+def unrelated(setup: accuracy_setups.Setup, scene: str, seed: int, frames: int) -> None:
+    data = accuracy_verdict.unrelated(accuracy_setups.config_for(setup, scene=scene, seed=seed, frames=frames))
+    verdict = calibrate_dataset(data).verdict
     assert verdict is not None
+    _print(f"{setup.name} {scene} seed {seed}, clouds of another recording:", verdict)
+
+
+def _print(heading: str, verdict: Verdict) -> None:
     figures = {
         name: round(value, 3) if isinstance(value, float) else value
         for name in FIGURES
         if (value := verdict.figures.get(name)) is not None
     }
-    error = np.round(measured.error, 3).tolist()
-    print(f"{setup.name} {scene} seed {seed}: error {error} (cm, deg, %, %) -> {verdict.status} {json.dumps(figures)}")
+    print(f"{heading} -> {verdict.status} {json.dumps(figures)}")
     for reason in verdict.reasons:
         print(f"    - {reason[:160]}")
 
@@ -93,7 +111,7 @@ def truth(setup: accuracy_setups.Setup, scene: str, seed: int, frames: int) -> N
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--only", choices=("run", "truth"), default="run")
+    parser.add_argument("--only", choices=("run", "truth", "unrelated"), default="run")
     parser.add_argument("--setups", default="default,m750d-10m,beams128,m750d-20m")
     parser.add_argument("--scenes", default="blocks")
     parser.add_argument("--seeds", default="0,1")
@@ -103,7 +121,7 @@ def main() -> None:
         setup = _setup(name)
         for scene in options.scenes.split(","):
             for seed in (int(s) for s in options.seeds.split(",")):
-                (run if options.only == "run" else truth)(setup, scene, seed, options.frames)
+                {"run": run, "truth": truth, "unrelated": unrelated}[options.only](setup, scene, seed, options.frames)
 
 
 if __name__ == "__main__":
